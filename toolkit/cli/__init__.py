@@ -1,0 +1,72 @@
+"""Command-line interface of taskfn (thin: parse, call the library, print).
+
+Each command lives in its own module ``toolkit/cli/cmd_*.py`` exposing
+``register(app)``; this package discovers them, so features can add commands
+without touching each other's files.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import typer
+
+from ..errors import TaskfnError
+
+app = typer.Typer(
+    name="taskfn",
+    help="Design and verify multi-sensor task-function robot controllers "
+    "(Malis, Morel & Chaumette).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _register_commands() -> None:
+    pkg = sys.modules[__name__]
+    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
+        if info.name.startswith("cmd_"):
+            mod = importlib.import_module(f"{__name__}.{info.name}")
+            mod.register(app)
+
+
+_register_commands()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``taskfn`` console script.
+
+    User errors (:class:`toolkit.errors.TaskfnError`, missing files) are
+    printed on one line to stderr with exit code 2; no traceback.
+    """
+    try:
+        app(args=argv, standalone_mode=False)
+    except TaskfnError as exc:
+        print(f"taskfn: error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"taskfn: error: {exc.filename}: file not found", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("taskfn: interrupted", file=sys.stderr)
+        return 130
+    except typer.Exit as exc:  # raised by commands to set the exit code
+        return int(exc.exit_code or 0)
+    except Exception as exc:  # click usage errors and friends
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, click.exceptions.Abort):
+            print("taskfn: aborted", file=sys.stderr)
+            return 1
+        raise
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
