@@ -1,0 +1,96 @@
+"""Stability conditions on ``M`` (eq. 13-17, 26-27), batched over points.
+
+* ``lambda_min_sym``: λ_min of ``(M + Mᵀ)/2``; ``> 0`` is the paper's
+  ``M > 0`` (``xᵀMx > 0`` for all ``x``, so ``V = ‖e‖²`` decreases).
+* ``min_real_eig``: ``min Re eig(M)``; ``> 0`` means local exponential
+  stability of ``ė = −λ M e`` (a weaker, necessary-and-sufficient test
+  for the linear loop).
+* ``rank`` and :func:`classify`: a point contact gives a rank-1 PSD matrix
+  (*semi*-definite), which the combined sum can still make definite.
+
+Never test strict positivity: compare with a ``margin`` (STYLE.md, 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: default relative tolerance for rank / semidefiniteness decisions
+RANK_RTOL = 1e-9
+
+
+def sym(M: np.ndarray) -> np.ndarray:
+    """Symmetric part ``(M + Mᵀ)/2`` (works on stacks ``(..., n, n)``)."""
+    M = np.asarray(M, float)
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
+
+
+def lambda_min_sym(M: np.ndarray) -> np.ndarray:
+    """λ_min of the symmetric part, for one matrix or a stack."""
+    return np.linalg.eigvalsh(sym(M))[..., 0]
+
+
+def min_real_eig(M: np.ndarray) -> np.ndarray:
+    """Smallest real part of the eigenvalues, for one matrix or a stack."""
+    return np.linalg.eigvals(np.asarray(M, float)).real.min(axis=-1)
+
+
+def numerical_rank(M: np.ndarray, rtol: float = RANK_RTOL) -> int:
+    """Rank of ``M`` with singular values below ``rtol·σ_max`` treated as 0."""
+    s = np.linalg.svd(np.asarray(M, float), compute_uv=False)
+    if s[0] == 0:
+        return 0
+    return int(np.sum(s > rtol * s[0]))
+
+
+def condition_number(L: np.ndarray) -> float:
+    """2-norm condition number ``σ_max/σ_min`` of an interaction matrix."""
+    s = np.linalg.svd(np.asarray(L, float), compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Conditions of one matrix.
+
+    Attributes
+    ----------
+    lambda_min_sym, min_real_eig : float
+    rank : int
+    definiteness : {"definite", "semidefinite", "indefinite"}
+        Of the symmetric part, with tolerance ``rtol·‖M‖``.
+    """
+
+    lambda_min_sym: float
+    min_real_eig: float
+    rank: int
+    definiteness: str
+
+    def holds(self, margin: float = 0.0) -> bool:
+        """The paper's sufficient condition: ``λ_min(sym M) > margin``."""
+        return self.lambda_min_sym > margin
+
+    def as_dict(self) -> dict:
+        return {
+            "lambda_min_sym": self.lambda_min_sym,
+            "min_real_eig": self.min_real_eig,
+            "rank": self.rank,
+            "definiteness": self.definiteness,
+        }
+
+
+def classify(M: np.ndarray, rtol: float = RANK_RTOL) -> Verdict:
+    """All conditions of one numeric matrix."""
+    M = np.asarray(M, float)
+    ev = np.linalg.eigvalsh(sym(M))
+    scale = max(np.abs(ev).max(), 1e-300)
+    tol = rtol * scale * 1e3
+    if ev[0] > tol:
+        kind = "definite"
+    elif ev[0] >= -tol:
+        kind = "semidefinite"
+    else:
+        kind = "indefinite"
+    return Verdict(float(ev[0]), float(min_real_eig(M)), numerical_rank(M, rtol), kind)
