@@ -25,6 +25,11 @@ app = typer.Typer(
 )
 
 
+@app.callback()
+def _root() -> None:
+    """taskfn: stability reports, sweeps, robustness, tuning, simulation and design documents."""
+
+
 def _register_commands() -> None:
     pkg = sys.modules[__name__]
     for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
