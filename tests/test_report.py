@@ -98,3 +98,10 @@ def test_cli_not_toml(tmp_path, capsys):
     bad.write_text("this is = = not toml")
     assert main(["report", str(bad)]) == 2
     assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_cli_usage_errors_exit_2_without_traceback(capsys):
+    assert main(["report", "--samples", "0"]) == 2
+    assert main(["no-such-command"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "No such command" in err
