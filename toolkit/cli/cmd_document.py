@@ -1,0 +1,39 @@
+"""`taskfn document`: a design document (Markdown + self-contained HTML)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from ..document import build_document, write_document
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("document")
+    def document(
+        source: Optional[Path] = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
+        output: Path = typer.Option(Path("design-document"), "-o", "--output", help="Output folder."),
+        sim: List[Path] = typer.Option([], "--sim", help="Metrics JSON from `taskfn simulate` (repeatable)."),
+        samples: int = typer.Option(4096, "--samples", min=1, help="Calibration-error samples for the margins."),
+        seed: int = typer.Option(0, "--seed"),
+    ) -> None:
+        """Write the design document: equations, assumptions, margins, maps, gains, simulation."""
+        from ..config import load_system
+        from ..design import load_design
+
+        if source is None:
+            system, design = load_system(None), None
+        else:
+            design = load_design(source)
+            system = design.system
+            if not design.verdicts:
+                design = design  # a system file: the gains section says it is untuned
+        for p in sim:
+            if not p.exists():
+                raise FileNotFoundError(2, "not found", str(p))
+        doc = build_document(system, design, sim, n_samples=samples, seed=seed)
+        paths = write_document(doc, output)
+        for k, p in paths.items():
+            print(f"{k}: {p}")
