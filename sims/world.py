@@ -77,7 +77,7 @@ class PegHoleSpec:
     clearance: float = 0.1e-3
     hole_depth: float = 0.040
     chamfer: float = 0.003
-    wall: float = 0.020
+    wall: float = 0.050
     insertion_depth: float = 0.025
     friction: float = 0.3
     tool_mass: float = 0.4
@@ -267,7 +267,11 @@ def build_plant(eTf_true: np.ndarray, wTe_desired: np.ndarray | None = None, wit
     mj, tool = add_tool(arm, flange, eTf_true, mount, peg)
     world = dart.simulation.World()
     world.setTimeStep(dt)
-    world.setGravity(np.array([0.0, 0.0, -9.81]))
+    # Gravity off: the servo is gravity-compensated, as the Mitsubishi
+    # controller is.  With gravity on, DART's split (joint springs integrated
+    # before the SERVO velocity constraints) turns the arm's gravity into a
+    # fake 6 N reading on the compliant mount (measured, docs/simulation.md).
+    world.setGravity(np.zeros(3))
     world.addSkeleton(arm)
     hole = None
     if with_hole:

@@ -1,0 +1,171 @@
+"""The paper's controller inside the simulation (eq. 10-11, 26, §5.1, §5.2).
+
+It sees only measured pixels and wrenches and the design's estimates:
+
+* per camera ``ê_i = Ŵ_i⁻¹ L̂_i*⁺ (ŝ_i − ŝ_i*)`` with ``ŝ = Â⁻¹ (u, v, 1)``
+  and ``ŝ*`` taught by showing (:class:`toolkit.control.CameraLaw`);
+* the force task ``ê_f = Ŵ_f⁻¹ B⁻¹ dz(τ)`` (:class:`toolkit.control.ForceLaw`);
+* ``v_r = −λ Σ κ_i ê_i`` with the design's κ, multi-rate: camera tasks are
+  refreshed after each vision cycle, the force task every force period, and
+  the sum is held in between (zero-order hold);
+* camera selection of §5.1 when a target is not visible; a sensor failing
+  mid-task gets κ = 0 and the remaining weights are renormalised (§2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from toolkit.control import CameraLaw, ForceLaw
+
+SELECTION_MODES = ("fov", "sequential", "all")
+
+
+@dataclass(frozen=True, eq=False)
+class CameraChannel:
+    """Constant part of one camera in the controller.
+
+    Parameters
+    ----------
+    name : str
+    A_hat_inv : (3, 3) ndarray
+        Inverse of the ESTIMATED intrinsics.
+    law : CameraLaw
+        ``C = Ŵ⁻¹ L̂*⁺`` and the taught ``ŝ*`` (normalized, with Â).
+    uv_star : (p, 2) ndarray
+        Taught desired pixels (for the pixel error and the stop test).
+    """
+
+    name: str
+    A_hat_inv: np.ndarray
+    law: CameraLaw
+    uv_star: np.ndarray
+
+    def normalized(self, uv: np.ndarray) -> np.ndarray:
+        """``ŝ = [x1 y1 …]`` from pixels with the ESTIMATED intrinsics."""
+        Ai = self.A_hat_inv
+        y = Ai[1, 1] * uv[:, 1] + Ai[1, 2]
+        x = Ai[0, 0] * uv[:, 0] + Ai[0, 1] * uv[:, 1] + Ai[0, 2]
+        return np.column_stack([x, y]).reshape(-1)
+
+
+@dataclass
+class ControllerState:
+    """Working state (changes every tick)."""
+
+    tasks: dict = field(default_factory=dict)        # sensor → ê_i (6,)
+    pixel_error: dict = field(default_factory=dict)  # camera → max |uv − uv*| [px]
+    visible: dict = field(default_factory=dict)      # camera → bool
+    failed: set = field(default_factory=set)
+    active: dict = field(default_factory=dict)       # sensor → effective κ
+    v_r: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+class Controller:
+    """Multi-rate paper law.
+
+    Parameters
+    ----------
+    cameras : dict name → CameraChannel
+    force : dict name → ForceLaw
+    weights : dict sensor → κ (the design's combination)
+    gain : float
+        λ [1/s].
+    epsilon_px : float
+        Convergence threshold of a camera (§5.1) [px].
+    selection : {"fov", "sequential", "all"}
+        §5.1 algorithm 2 (converged + visible cameras), algorithm 1 (converged
+        + the one nearest to convergence), or every visible camera.
+    """
+
+    def __init__(self, cameras: dict, force: dict, weights: dict, gain: float,
+                 epsilon_px: float = 1.0, selection: str = "fov"):
+        if selection not in SELECTION_MODES:
+            raise ValueError(f"selection must be one of {SELECTION_MODES}, got {selection!r}")
+        self.cameras = {n: c for n, c in cameras.items() if weights.get(n, 0.0) > 0}
+        self.force = {n: f for n, f in force.items() if weights.get(n, 0.0) > 0}
+        self.weights = {n: float(k) for n, k in weights.items() if k > 0}
+        self.gain = float(gain)
+        self.eps = float(epsilon_px)
+        self.selection = selection
+        self.state = ControllerState()
+        self._seq_selected: set = set()
+
+    # -- sensor updates ------------------------------------------------
+    def on_images(self, images: dict) -> None:
+        """New vision cycle: ``images[name] = (uv (p, 2), all_seen)``."""
+        st = self.state
+        for n, ch in self.cameras.items():
+            if n in st.failed or n not in images:
+                continue
+            uv, seen = images[n]
+            st.visible[n] = seen
+            if seen:
+                st.pixel_error[n] = float(np.abs(uv - ch.uv_star).max())
+                st.tasks[n] = ch.law.task(ch.normalized(uv))
+            else:
+                st.tasks.pop(n, None)
+        self._select()
+
+    def on_wrench(self, name: str, tau: np.ndarray) -> None:
+        """New force sample ``τ = [f; t]`` (sensor frame)."""
+        if name in self.force and name not in self.state.failed:
+            self.state.tasks[name] = self.force[name].task(tau)
+            self._combine()
+
+    def fail(self, name: str) -> None:
+        """Sensor ``name`` failed: κ = 0, the others renormalised."""
+        self.state.failed.add(name)
+        self.state.tasks.pop(name, None)
+        self._select()
+
+    # -- §5.1 selection and eq. (10-11) ---------------------------------
+    def cameras_converged(self) -> bool:
+        """Every camera with κ > 0 that has not failed is below ε."""
+        st = self.state
+        live = [n for n in self.cameras if n not in st.failed]
+        return bool(live) and all(st.visible.get(n, False) and st.pixel_error.get(n, np.inf) <= self.eps for n in live)
+
+    def _select(self) -> None:
+        st = self.state
+        cams = [n for n in self.cameras if n not in st.failed and st.visible.get(n, False)]
+        if self.selection == "sequential" and cams:
+            conv = {n for n in cams if st.pixel_error[n] <= self.eps}
+            rest = [n for n in cams if n not in conv]
+            chosen = set(conv) | set(self._seq_selected & set(cams))
+            if rest and not (set(rest) & chosen):
+                chosen.add(min(rest, key=lambda n: st.pixel_error[n]))
+            self._seq_selected = chosen
+            cams = [n for n in cams if n in chosen]
+        k = {n: self.weights[n] for n in cams}
+        for n in self.force:
+            if n not in st.failed:
+                k[n] = self.weights[n]
+        s = sum(k.values())
+        st.active = {n: v / s for n, v in k.items()} if s > 0 else {}
+        self._combine()
+
+    def _combine(self) -> None:
+        st = self.state
+        v = np.zeros(6)
+        for n, k in st.active.items():
+            e = st.tasks.get(n)
+            if e is not None:
+                v += k * e
+        st.v_r = -self.gain * v
+
+    @property
+    def v_r(self) -> np.ndarray:
+        """Commanded end-effector twist ``[v; ω]`` (flange frame) [m/s, rad/s]."""
+        return self.state.v_r
+
+    def any_camera_active(self) -> bool:
+        return any(n in self.state.active for n in self.cameras)
+
+
+def make_force_law(damping: np.ndarray, dead_zone: np.ndarray, eTf_hat: np.ndarray, use_dead_zone: bool = True) -> ForceLaw:
+    """The design's force law (``C = Ŵ_f⁻¹ B⁻¹``), optionally without dead-zone."""
+    dz = np.asarray(dead_zone, float) if use_dead_zone else np.zeros(6)
+    return ForceLaw.from_design(np.asarray(damping, float), dz, eTf_hat)
