@@ -192,7 +192,10 @@ def parse_system(doc: dict, file: str | None = None, sha256: str | None = None) 
             if s not in sensors:
                 raise r.fail(f"{path}.{s}", f"unknown sensor (expected one of: {', '.join(sorted(sensors))})")
             ws[s] = r.number(w, s, path)
-        if any(k < 0 for k in ws.values()) or abs(sum(ws.values()) - 1.0) > 1e-9:
+        neg = [f"{s} = {k:g}" for s, k in ws.items() if k < 0]
+        if neg:
+            raise r.fail(path, f"κ must be ≥ 0 and sum to 1, got {', '.join(neg)}")
+        if abs(sum(ws.values()) - 1.0) > 1e-9:
             raise r.fail(path, f"κ must be ≥ 0 and sum to 1, got {sum(ws.values()):.6g}")
         combos[cname] = ws
 
