@@ -1,0 +1,260 @@
+"""The four scenarios of issue 6, as lists of episodes plus a summary.
+
+1. ``cover``: two-camera cover positioning (§5.1.1, Table 1): the paper's
+   four displacements, one camera (κ = 0/1) against two (κ = 0.5/0.5),
+   stop at 1 px; final position/orientation errors over seeds.
+2. ``insertion``: tool-changer insertion (§5.2, Figs. 7-8): square peg,
+   0.1 mm clearance, friction 0.3; pure vision against combined
+   vision + force, with and without the dead-zone; peak and 10 ms-averaged
+   forces and torques and their ratio (paper: about 9).
+3. ``large-error``: combined insertion from a large 6-DOF initial error
+   (Fig. 9): success rate over seeds.
+4. ``refute``: designs the analysis calls unstable (λ above the sampled-data
+   limit; hand-eye rotation errors making ``M`` indefinite) must fail, stable
+   ones converge; agreement rate between analysis and simulation.
+
+Every seed draws its own pixel/force noise and its own calibration error
+(uniform in the design's error box: "roughly known" calibration, §5.1.2);
+the same seed gives the same error for every variant, so variants are
+compared on the same worlds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from toolkit.errors import TaskfnError
+from toolkit.geometry import pose
+
+from .design import SimDesign
+from .loop import EpisodeConfig
+
+DEG = np.pi / 180.0
+MM = 1e-3
+
+#: Table 1 of the paper: one-camera error and two-camera improvement.
+TABLE1 = {
+    "D1": {"translation_mm": 1.7, "translation_gain_pct": 31, "rotation_deg": 0.3, "rotation_gain_pct": 36},
+    "D2": {"translation_mm": 2.0, "translation_gain_pct": 56, "rotation_deg": 0.4, "rotation_gain_pct": 58},
+    "D3": {"translation_mm": 1.9, "translation_gain_pct": 46, "rotation_deg": 0.3, "rotation_gain_pct": 27},
+    "D4": {"translation_mm": 2.0, "translation_gain_pct": 48, "rotation_deg": 0.4, "rotation_gain_pct": 44},
+}
+
+#: The four displacements of §5.1.1 (initial flange pose in the desired frame):
+#: pure translation, mainly rotation about x, about y, large combined one.
+DISPLACEMENTS = {
+    "D1": ((20.0, 10.0, -30.0), (0.0, 0.0, 0.0)),
+    "D2": ((5.0, 0.0, 0.0), (6.0, 0.0, 0.0)),
+    "D3": ((0.0, 5.0, 0.0), (0.0, 6.0, 0.0)),
+    "D4": ((40.0, 30.0, -60.0), (8.0, 8.0, 0.0)),
+}
+
+SCENARIOS = ("cover", "insertion", "large-error", "refute")
+
+
+def displacement(xyz_mm, rpy_deg) -> np.ndarray:
+    return pose(np.asarray(xyz_mm, float) * MM, np.asarray(rpy_deg, float) * DEG)
+
+
+def sample_errors(design: SimDesign, seed: int, scale: float = 1.0) -> dict:
+    """A calibration error drawn uniformly in the design's box (scaled), per seed."""
+    box = design.system.box
+    if box.dim == 0 or scale == 0:
+        return {}
+    rng = np.random.default_rng(10_000 + seed)
+    mid = 0.5 * (box.lo + box.hi)
+    th = mid + scale * (box.hi - box.lo) * (rng.random(box.dim) - 0.5)
+    out: dict = {}
+    for p, v in zip(box.params, th):
+        out.setdefault(p.sensor, {})[p.name] = float(v)
+    return out
+
+
+def _camera_pair(design: SimDesign, combination: str) -> str:
+    """The one-camera variant of a combination: the camera acquired last (κ = 0/1)."""
+    cams = [n for n in design.system.cameras if design.weights(combination).get(n, 0) > 0]
+    if not cams:
+        raise TaskfnError(f"combination {combination!r} has no camera")
+    return f"{cams[-1]}=1"
+
+
+def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0) -> list[tuple[str, EpisodeConfig, bool]]:
+    """Episodes of a scenario: ``(variant, config, keep_traces)``.
+
+    ``short`` gives the CI versions (fewer displacements, shorter runs).
+    """
+    if name not in SCENARIOS:
+        raise TaskfnError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
+    if seeds < 1:
+        raise TaskfnError(f"--seeds must be ≥ 1, got {seeds}")
+    jobs: list[tuple[str, EpisodeConfig, bool]] = []
+    if name == "cover":
+        two = "cover" if "cover" in design.combinations else next(iter(design.combinations))
+        one = _camera_pair(design, two)
+        disp = {"D1": DISPLACEMENTS["D1"]} if short else DISPLACEMENTS
+        for dname, (t, r) in disp.items():
+            for s in range(seeds):
+                err = sample_errors(design, s, calib_scale)
+                for label, comb in (("one", one), ("two", two)):
+                    cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err, seed=s,
+                                        t_max=40.0 if short else 150.0, task="position")
+                    jobs.append((f"{dname}/{label}", cfg, s == 0))
+    elif name == "insertion":
+        comb = "insertion" if "insertion" in design.combinations else next(iter(design.combinations))
+        vision = _camera_pair(design, comb)
+        for s in range(seeds):
+            err = sample_errors(design, s, calib_scale)
+            base = EpisodeConfig(combination=comb, eTe0=displacement((0, 0, -35.0), (0, 0, 0)), errors=err,
+                                 seed=s, t_max=20.0 if short else 90.0, task="insertion")
+            jobs.append(("vision", replace(base, combination=vision), s == 0))
+            jobs.append(("combined", base, s == 0))
+            if not short:
+                jobs.append(("combined-no-dead-zone", replace(base, use_dead_zone=False), s == 0))
+    elif name == "large-error":
+        comb = "insertion" if "insertion" in design.combinations else next(iter(design.combinations))
+        for s in range(seeds):
+            rng = np.random.default_rng(20_000 + s)
+            ang = rng.uniform(0, 2 * np.pi)
+            lat = rng.uniform(30.0, 50.0)
+            t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(40.0, 60.0))
+            r = tuple(rng.choice([-1, 1], 3) * rng.uniform(4.0, 8.0, 3))
+            cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=sample_errors(design, s, calib_scale),
+                                seed=s, t_max=60.0 if short else 200.0, task="insertion")
+            jobs.append(("combined", cfg, s < 3))
+    else:  # refute
+        comb = "cover" if "cover" in design.combinations else next(iter(design.combinations))
+        cams = [n for n in design.system.cameras if design.weights(comb).get(n, 0) > 0]
+        start = displacement((5.0, -3.0, -5.0), (1.0, -1.0, 1.0))
+        gains = (0.1, 5.0, 40.0) if short else (0.1, 2.0, 10.0, 20.0, 30.0, 40.0)
+        for g in gains:
+            for s in range(seeds if not short else 1):
+                cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, gain=g, t_max=20.0 if short else 80.0)
+                jobs.append((f"gain={g:g}", cfg, s == 0))
+        yaws = (0.0, 100.0) if short else (0.0, 45.0, 80.0, 100.0, 135.0, 170.0)
+        for y in yaws:
+            err = {n: {"handeye_yaw_deg": y} for n in cams}
+            for s in range(seeds if not short else 1):
+                cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, errors=err, gain=1.0,
+                                    t_max=20.0 if short else 40.0)
+                jobs.append((f"yaw={y:g}", cfg, s == 0))
+    return jobs
+
+
+# ---------------------------------------------------------------- analysis side
+def sampled_data_stable(M: np.ndarray, gain: float, period: float, delay_periods: int = 0) -> bool:
+    """Independent sampled-data check of ``e_{k+1} = e_k − λT M e_{k−d}``.
+
+    For every eigenvalue μ of ``M`` the roots of ``z^{d+1} − z^d + λTμ`` must
+    lie inside the unit circle (d = 0: ``|1 − λTμ| < 1``, i.e. ``λ < 2/(Tμ)``
+    for real μ).
+    """
+    for mu in np.linalg.eigvals(np.asarray(M, float)):
+        c = np.zeros(delay_periods + 2, complex)
+        c[0], c[1], c[-1] = 1.0, -1.0, c[-1] + gain * period * mu
+        if delay_periods == 0:
+            c = np.array([1.0, -1.0 + gain * period * mu])
+        if np.max(np.abs(np.roots(c))) >= 1.0:
+            return False
+    return True
+
+
+def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
+    """What the analysis says about an episode's design and calibration error.
+
+    Uses the foundation's ``M_i`` (eq. 15/17, :mod:`toolkit.subsystem`) at the
+    episode's calibration error, ``Σ κ_i M_i`` (eq. 14), the paper's
+    sufficient condition ``λ_min(sym M) > 0``, the continuous-time
+    ``min Re eig M > 0`` and the sampled-data check at the vision period.
+    """
+    from toolkit.conditions import lambda_min_sym, min_real_eig
+
+    from .loop import parse_weights
+
+    w = parse_weights(design, cfg.combination)
+    subs = design.system.subsystems
+    M = sum(k * np.asarray(subs[n].M((cfg.errors or {}).get(n)), float) for n, k in w.items() if k > 0
+            and subs[n].kind == "camera")
+    gain = design.gain if cfg.gain is None else cfg.gain
+    lmin = float(lambda_min_sym(M))
+    mre = float(min_real_eig(M))
+    sd = sampled_data_stable(M, gain, design.rates.vision_period, 0)
+    return {"lambda_min_sym": lmin, "min_real_eig": mre, "sampled_data_stable": sd,
+            "stable_sufficient": bool(lmin > 0 and sd), "stable_eig": bool(mre > 0 and sd)}
+
+
+# ---------------------------------------------------------------- summaries
+def _stats(vals):
+    a = np.array([v for v in vals if v is not None and np.isfinite(v)], float)
+    if a.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    return {"mean": float(a.mean()), "std": float(a.std()), "median": float(np.median(a)), "max": float(a.max()), "n": int(a.size)}
+
+
+def summarize(name: str, design: SimDesign, jobs: list, results: list[dict]) -> dict:
+    """Scenario metrics (JSON-ready) from the episodes' results."""
+    by: dict[str, list] = {}
+    for (label, cfg, _), r in zip(jobs, results):
+        by.setdefault(label, []).append((cfg, r))
+    out: dict[str, Any] = {"scenario": name, "design": design.source, "gain": design.gain, "variants": {}}
+    for label, rs in by.items():
+        res = [r for _, r in rs]
+        ok = [r for r in res if r["status"] == "success"]
+        v = {
+            "episodes": len(res),
+            "success_rate": len(ok) / len(res),
+            "failures": [{"seed": r["seed"], "reason": r["reason"], "t": r.get("t_fail"), "detail": r.get("detail")}
+                         for r in res if r["status"] != "success"],
+            "final_translation_mm": _stats([r.get("final_translation_mm") for r in ok]),
+            "final_rotation_deg": _stats([r.get("final_rotation_deg") for r in ok]),
+            "time_s": _stats([r.get("t_end") for r in ok]),
+            "peak_force_N": _stats([r.get("peak_force_N") for r in res]),
+            "peak_torque_Nm": _stats([r.get("peak_torque_Nm") for r in res]),
+            "peak_force_10ms_N": _stats([r.get("peak_force_10ms_N") for r in res]),
+            "peak_torque_10ms_Nm": _stats([r.get("peak_torque_10ms_Nm") for r in res]),
+            "realtime_factor": _stats([r.get("realtime_factor") for r in res]),
+            "joint_limits_respected": all(r.get("joint_limits_respected", True) for r in res),
+        }
+        out["variants"][label] = v
+    V = out["variants"]
+    if name == "cover":
+        table = {}
+        for d in DISPLACEMENTS:
+            if f"{d}/one" in V and f"{d}/two" in V:
+                o, t = V[f"{d}/one"], V[f"{d}/two"]
+                row = {"paper": TABLE1[d]}
+                for q in ("final_translation_mm", "final_rotation_deg"):
+                    mo, mt = o[q]["mean"], t[q]["mean"]
+                    row[q] = {"one": mo, "two": mt,
+                              "improvement_pct": (100.0 * (1 - mt / mo)) if mo and mt is not None else None}
+                row["success_rate"] = {"one": o["success_rate"], "two": t["success_rate"]}
+                table[d] = row
+        out["table1"] = table
+    if name == "insertion" and "vision" in V and "combined" in V:
+        ratios = {}
+        for q in ("peak_force_N", "peak_torque_Nm", "peak_force_10ms_N", "peak_torque_10ms_Nm"):
+            a, b = V["vision"][q]["mean"], V["combined"][q]["mean"]
+            ratios[q] = a / b if a is not None and b else None
+        # per-seed ratio of the 10 ms-averaged peaks (same world for both)
+        pv = {cfg.seed: r for (l, cfg, _), r in zip(jobs, results) if l == "vision"}
+        pc = {cfg.seed: r for (l, cfg, _), r in zip(jobs, results) if l == "combined"}
+        per_seed = [pv[s]["peak_force_10ms_N"] / pc[s]["peak_force_10ms_N"] for s in pv if s in pc and pc[s]["peak_force_10ms_N"] > 0]
+        ratios["per_seed_force_10ms"] = _stats(per_seed)
+        ratios["paper"] = 9.0
+        out["force_ratio_vision_over_combined"] = ratios
+        out["clearance_mm"] = jobs[0][1].peg.clearance * 1e3
+        out["friction"] = jobs[0][1].peg.friction
+    if name == "refute":
+        rows = []
+        for (label, cfg, _), r in zip(jobs, results):
+            a = analysis_verdict(design, cfg)
+            sim_ok = r["status"] == "success"
+            rows.append({"variant": label, "seed": cfg.seed, "simulation": "converged" if sim_ok else f"failed: {r['reason']}",
+                         "t_fail": r.get("t_fail"), **a,
+                         "agree_sufficient": sim_ok == a["stable_sufficient"], "agree_eig": sim_ok == a["stable_eig"]})
+        out["refutation"] = rows
+        out["agreement_rate_sufficient"] = float(np.mean([x["agree_sufficient"] for x in rows]))
+        out["agreement_rate_eig"] = float(np.mean([x["agree_eig"] for x in rows]))
+    return out
