@@ -225,3 +225,59 @@ def test_eq24_321_fixture_makes_K_definite():
     K = multipoint_contact_stiffness([1e5] * 6, ns, ps)
     v = classify(K)
     assert v.rank == 6 and v.definiteness == "definite"
+
+
+# -- the force calibration-error model against brute force ------------------------
+def _wrench_after_sensor_motion(ks, ns, ps, s0Ts):
+    """Wrench in the moved sensor frame after the sensor moved to ``s0Ts`` (in its initial frame).
+
+    Contact point j is at ``p_j`` in the initial sensor frame, on a surface with
+    (world-fixed) normal ``n_j``; the tool point that touched it moves to
+    ``s0Ts·p_j`` and pushes with ``k_j n_jᵀ(s0Ts·p_j − p_j) n_j``.
+    """
+    R, t = s0Ts[:3, :3], s0Ts[:3, 3]
+    F = np.zeros(3)
+    T = np.zeros(3)
+    for k, n, p in zip(ks, ns, ps):
+        d = n @ (R @ p + t - p)
+        f_s = R.T @ (k * d * n)
+        F += f_s
+        T += np.cross(p, f_s)
+    return np.r_[F, T]
+
+
+@pytest.mark.parametrize("kind", ["point", "multi-point"])
+@pytest.mark.parametrize("trial", range(4))
+def test_eq26_force_calibration_error_model_against_bruteforce(trial, kind, rng, se3_exp):
+    """Move the TRUE sensor (true ``eTf = eT̂f δT``) by an end-effector motion ``exp(v t)``; the
+    wrench of the TRUE contact (normals tilted by ``Rx(tilt_x) Ry(tilt_y)``, stiffness ×(1+δk))
+    changes at the rate ``K W_f v``; and ``M_f = Ŵ_f⁻¹ B⁻¹ K W_f`` (eq. 26) from it."""
+    from toolkit.geometry import inv_transform, pose, rotx, roty
+
+    J = 1 if kind == "point" else 3
+    pts = tuple(ContactPoint(tuple(np.zeros(3) if kind == "point" else rng.uniform(-0.05, 0.05, 3)),
+                             tuple(_unit(rng)), float(10 ** rng.uniform(4, 6))) for _ in range(J))
+    f = ForceSubsystem("f", pose(rng.uniform(-0.1, 0.1, 3), rng.uniform(-np.pi, np.pi, 3)),
+                       np.r_[rng.uniform(100, 1000, 3), rng.uniform(1, 10, 3)], np.zeros(6), ContactModel(kind, pts))
+    err = {"normal_tilt_x_deg": rng.uniform(-15, 15), "normal_tilt_y_deg": rng.uniform(-15, 15),
+           "stiffness_scale": rng.uniform(-0.5, 1.0), "handeye_x_mm": rng.uniform(-10, 10),
+           "handeye_y_mm": rng.uniform(-10, 10), "handeye_z_mm": rng.uniform(-10, 10),
+           "handeye_roll_deg": rng.uniform(-5, 5), "handeye_pitch_deg": rng.uniform(-5, 5), "handeye_yaw_deg": rng.uniform(-5, 5)}
+    Rt = rotx(np.deg2rad(err["normal_tilt_x_deg"])) @ roty(np.deg2rad(err["normal_tilt_y_deg"]))
+    ks = [c.stiffness * (1 + err["stiffness_scale"]) for c in pts]
+    ns = [Rt @ np.asarray(c.normal) for c in pts]
+    ps = [np.asarray(c.position) for c in pts]
+    eTf = np.asarray(f.true_eTf(err))
+    cols = []
+    h = 1e-5
+    for e in np.eye(6):
+        wp = _wrench_after_sensor_motion(ks, ns, ps, inv_transform(eTf) @ se3_exp(e, h) @ eTf)
+        wm = _wrench_after_sensor_motion(ks, ns, ps, inv_transform(eTf) @ se3_exp(e, -h) @ eTf)
+        cols.append((wp - wm) / (2 * h))
+    J_bf = np.column_stack(cols)
+    m = f.matrices(err)
+    kmax = max(ks)
+    np.testing.assert_allclose(np.asarray(m["K"]) @ np.asarray(m["W"]), J_bf, rtol=0, atol=FD_K * h**2 * kmax + 1e3 * EPS * kmax)
+    M_bf = np.linalg.inv(np.asarray(m["W_hat"])) @ np.linalg.inv(np.asarray(m["B"])) @ J_bf
+    scale = np.abs(M_bf).max()
+    np.testing.assert_allclose(np.asarray(m["M"]), M_bf, rtol=0, atol=1e-8 * scale)
