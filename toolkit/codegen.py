@@ -1,0 +1,630 @@
+"""Compiled margins: C generated from the model, vectorised across points.
+
+The model's named CasADi Function (``System.function``: θ → M_<name>…) is
+translated, instruction by instruction, into C in which every work variable
+is a vector of :data:`LANES` points (GCC vector extensions: one AVX-512
+register holds 8 doubles), so one instruction advances 8 calibration errors
+at once. The eigenvalue quantities are computed in the same library:
+
+* ``lambda_min_sym`` = λ_min((M + Mᵀ)/2) (eq. 13, 17, 27): Householder
+  tridiagonalisation, then bisection on the Sturm sequence of the
+  tridiagonal (``T − xI`` is positive definite iff all its leading principal
+  minors are positive), vectorised across the 8 lanes, no branches per lane;
+* ``min_real_eig`` = min Re eig(M): Householder reduction to Hessenberg
+  form and the Francis double-shift QR iteration (EISPACK ``hqr``), one
+  point at a time.
+
+Blocks of 8 points are distributed over threads with OpenMP. The library
+is compiled with the system C compiler (``$CC`` or ``cc``), and cached on
+disk under ``$TASKFN_CACHE`` (default ``~/.cache/taskfn``) by the SHA-256
+of the C source, the compiler and the flags, so a second run does not
+recompile. :func:`compile_margins` returns ``None`` (with a one-line notice
+from the caller) when no compiler is found.
+
+Example
+-------
+>>> from toolkit.config import load_system
+>>> from toolkit.codegen import compile_margins
+>>> lib = compile_margins(load_system())          # doctest: +SKIP
+>>> lmin, minre = lib.evaluate(thetas)             # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import TaskfnError
+
+#: points per vector (8 doubles = one AVX-512 register)
+LANES = 8
+#: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
+DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off")
+#: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
+FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast")
+#: bisection stops when the bracket is below this fraction of the matrix scale
+BISECT_RTOL = 2.0 ** -52
+#: version of the generator (part of the cache key)
+GENERATOR_VERSION = "3"
+
+_OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+
+class CodegenError(TaskfnError):
+    """The generated C could not be compiled or loaded."""
+
+
+def cache_dir() -> Path:
+    """Directory of compiled libraries: ``$TASKFN_CACHE`` or ``~/.cache/taskfn``."""
+    d = os.environ.get("TASKFN_CACHE")
+    return Path(d) if d else Path.home() / ".cache" / "taskfn"
+
+
+def find_compiler() -> str | None:
+    """The system C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``), or ``None``."""
+    for c in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if c and shutil.which(c):
+            return shutil.which(c)
+    return None
+
+
+# ---------------------------------------------------------------------------
+# C source
+# ---------------------------------------------------------------------------
+
+_PRELUDE = r"""
+#include <math.h>
+#include <string.h>
+#include <stdint.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+#define W 8
+typedef double vd __attribute__((vector_size(64)));
+typedef int64_t vl __attribute__((vector_size(64)));
+static inline vd vsel(vl m, vd a, vd b) { return (vd)(((vl)a & m) | ((vl)b & ~m)); }
+static inline vd vabs(vd a) { vl m = {0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL,0x7fffffffffffffffLL}; return (vd)((vl)a & m); }
+static inline vd vmax(vd a, vd b) { return vsel(a > b, a, b); }
+static inline vd vmin(vd a, vd b) { return vsel(a < b, a, b); }
+static inline vd vbc(double x) { vd r = {x,x,x,x,x,x,x,x}; return r; }
+#if defined(__AVX512F__) && defined(TASKFN_MVEC)
+#include <immintrin.h>
+extern __m512d _ZGVeN8v_sin(__m512d);
+extern __m512d _ZGVeN8v_cos(__m512d);
+static inline vd vsin(vd a) { return (vd)_ZGVeN8v_sin((__m512d)a); }
+static inline vd vcos(vd a) { return (vd)_ZGVeN8v_cos((__m512d)a); }
+#else
+static inline vd vsin(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sin(a[l]); return r; }
+static inline vd vcos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = cos(a[l]); return r; }
+#endif
+static inline vd vsqrt(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sqrt(a[l]); return r; }
+static inline vd vtan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = tan(a[l]); return r; }
+static inline vd vatan2(vd a, vd b) { vd r; for (int l = 0; l < W; l++) r[l] = atan2(a[l], b[l]); return r; }
+static inline vd vexp(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = exp(a[l]); return r; }
+static inline vd vlog(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = log(a[l]); return r; }
+static inline vd vpow(vd a, vd b) { vd r; for (int l = 0; l < W; l++) r[l] = pow(a[l], b[l]); return r; }
+static inline vd vasin(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = asin(a[l]); return r; }
+static inline vd vacos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = acos(a[l]); return r; }
+static inline vd vatan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = atan(a[l]); return r; }
+static inline vd vfabs(vd a) { return vabs(a); }
+
+/* lambda_min of a symmetric 6x6 (row-major, lanes), eq. 13/17: Householder
+   tridiagonalisation, then bisection on the leading principal minors of
+   T - xI (all > 0 iff x < lambda_min). */
+static vd lmin_sym6(const vd *M)
+{
+    enum { n = 6 };
+    vd a[n][n];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            a[i][j] = 0.5 * (M[i * n + j] + M[j * n + i]);
+    vd d[n], e[n];
+    for (int k = 0; k < n - 2; k++) {
+        vd sig = vbc(0.0);
+        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
+        vd x0 = a[k + 1][k];
+        vd nrm = vsqrt(x0 * x0 + sig);
+        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+        vd v[n];
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
+        vd vtv = v[k + 1] * v[k + 1] + sig;
+        vl ok = vtv > 0.0;
+        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
+        vd p[n];
+        for (int i = k + 1; i < n; i++) {
+            vd s = vbc(0.0);
+            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
+            p[i] = beta * s;
+        }
+        vd K = vbc(0.0);
+        for (int i = k + 1; i < n; i++) K += p[i] * v[i];
+        K = 0.5 * beta * K;
+        for (int i = k + 1; i < n; i++) p[i] -= K * v[i];
+        for (int i = k + 1; i < n; i++)
+            for (int j = k + 1; j < n; j++)
+                a[i][j] -= v[i] * p[j] + p[i] * v[j];
+        e[k] = vsel(ok, alpha, x0);
+    }
+    e[n - 2] = a[n - 1][n - 2];
+    for (int i = 0; i < n; i++) d[i] = a[i][i];
+    /* Gershgorin bracket */
+    vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
+    for (int i = 0; i < n; i++) {
+        vd r = vbc(0.0);
+        if (i > 0) r += vabs(e[i - 1]);
+        if (i < n - 1) r += vabs(e[i]);
+        lo = vmin(lo, d[i] - r);
+        hi = vmax(hi, d[i] + r);
+    }
+    vd scale = vmax(vabs(lo), vabs(hi));
+    vl nz = scale > 0.0;
+    vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
+    vd e2[n];
+    for (int i = 0; i < n; i++) d[i] *= inv;
+    for (int i = 0; i < n - 1; i++) e2[i] = (e[i] * inv) * (e[i] * inv);
+    lo *= inv; hi *= inv;
+    for (int it = 0; it < 64; it++) {
+        vd x = 0.5 * (lo + hi);
+        vd pm2 = vbc(1.0);
+        vd pm1 = d[0] - x;
+        vl pd = pm1 > 0.0;
+        for (int i = 1; i < n; i++) {
+            vd pk = (d[i] - x) * pm1 - e2[i - 1] * pm2;
+            pd &= pk > 0.0;
+            pm2 = pm1; pm1 = pk;
+        }
+        lo = vsel(pd, x, lo);
+        hi = vsel(pd, hi, x);
+        vd w = hi - lo;
+        int done = 1;
+        for (int l = 0; l < W; l++) done &= !(w[l] > %(rtol)r);
+        if (done) break;
+    }
+    return 0.5 * (lo + hi) * scale;
+}
+
+/* min Re eig of a general 6x6 (row-major, one point): Householder
+   Hessenberg reduction, then the Francis double-shift QR of EISPACK hqr
+   (eigenvalues only). Returns NAN if it does not converge. */
+static double min_re_eig6(const double *M)
+{
+    enum { n = 6 };
+    double a[n + 1][n + 1];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            a[i + 1][j + 1] = M[i * n + j];
+    /* Householder reduction to upper Hessenberg form (1-based) */
+    for (int k = 1; k <= n - 2; k++) {
+        double v[n + 1], sig = 0.0;
+        for (int i = k + 2; i <= n; i++) sig += a[i][k] * a[i][k];
+        if (sig == 0.0) continue;
+        double x0 = a[k + 1][k];
+        double nrm = sqrt(x0 * x0 + sig);
+        double alpha = x0 >= 0.0 ? -nrm : nrm;
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i <= n; i++) v[i] = a[i][k];
+        double beta = 2.0 / (v[k + 1] * v[k + 1] + sig);
+        for (int j = 1; j <= n; j++) {           /* A <- (I - b v v') A */
+            double s = 0.0;
+            for (int i = k + 1; i <= n; i++) s += v[i] * a[i][j];
+            s *= beta;
+            for (int i = k + 1; i <= n; i++) a[i][j] -= s * v[i];
+        }
+        for (int i = 1; i <= n; i++) {           /* A <- A (I - b v v') */
+            double s = 0.0;
+            for (int j = k + 1; j <= n; j++) s += a[i][j] * v[j];
+            s *= beta;
+            for (int j = k + 1; j <= n; j++) a[i][j] -= s * v[j];
+        }
+        a[k + 1][k] = alpha;
+        for (int i = k + 2; i <= n; i++) a[i][k] = 0.0;
+    }
+    double best = INFINITY;
+    int nn, m, l, k, j, its, i, mmin;
+    double z = 0, y = 0, x = 0, w = 0, v = 0, u = 0, t = 0, s = 0, r = 0, q = 0, p = 0, anorm = 0.0;
+    for (i = 1; i <= n; i++)
+        for (j = (i - 1 > 1 ? i - 1 : 1); j <= n; j++) anorm += fabs(a[i][j]);
+    nn = n;
+    t = 0.0;
+    while (nn >= 1) {
+        its = 0;
+        do {
+            for (l = nn; l >= 2; l--) {
+                s = fabs(a[l - 1][l - 1]) + fabs(a[l][l]);
+                if (s == 0.0) s = anorm;
+                if (fabs(a[l][l - 1]) + s == s) { a[l][l - 1] = 0.0; break; }
+            }
+            x = a[nn][nn];
+            if (l == nn) {
+                if (x + t < best) best = x + t;
+                nn--;
+            } else {
+                y = a[nn - 1][nn - 1];
+                w = a[nn][nn - 1] * a[nn - 1][nn];
+                if (l == nn - 1) {
+                    p = 0.5 * (y - x);
+                    q = p * p + w;
+                    z = sqrt(fabs(q));
+                    x += t;
+                    if (q >= 0.0) {
+                        z = p + (p >= 0.0 ? fabs(z) : -fabs(z));
+                        double r1 = x + z, r2 = z != 0.0 ? x - w / z : x + z;
+                        if (r1 < best) best = r1;
+                        if (r2 < best) best = r2;
+                    } else {
+                        if (x + p < best) best = x + p;
+                    }
+                    nn -= 2;
+                } else {
+                    if (its == 60) return NAN;
+                    if (its == 10 || its == 20 || its == 40) {
+                        t += x;
+                        for (i = 1; i <= nn; i++) a[i][i] -= x;
+                        s = fabs(a[nn][nn - 1]) + fabs(a[nn - 1][nn - 2]);
+                        y = x = 0.75 * s;
+                        w = -0.4375 * s * s;
+                    }
+                    ++its;
+                    for (m = nn - 2; m >= l; m--) {
+                        z = a[m][m];
+                        r = x - z;
+                        s = y - z;
+                        p = (r * s - w) / a[m + 1][m] + a[m][m + 1];
+                        q = a[m + 1][m + 1] - z - r - s;
+                        r = a[m + 2][m + 1];
+                        s = fabs(p) + fabs(q) + fabs(r);
+                        p /= s; q /= s; r /= s;
+                        if (m == l) break;
+                        u = fabs(a[m][m - 1]) * (fabs(q) + fabs(r));
+                        v = fabs(p) * (fabs(a[m - 1][m - 1]) + fabs(z) + fabs(a[m + 1][m + 1]));
+                        if (u + v == v) break;
+                    }
+                    for (i = m + 2; i <= nn; i++) {
+                        a[i][i - 2] = 0.0;
+                        if (i != m + 2) a[i][i - 3] = 0.0;
+                    }
+                    for (k = m; k <= nn - 1; k++) {
+                        if (k != m) {
+                            p = a[k][k - 1];
+                            q = a[k + 1][k - 1];
+                            r = 0.0;
+                            if (k != nn - 1) r = a[k + 2][k - 1];
+                            if ((x = fabs(p) + fabs(q) + fabs(r)) != 0.0) { p /= x; q /= x; r /= x; }
+                        }
+                        s = sqrt(p * p + q * q + r * r);
+                        if (p < 0.0) s = -s;
+                        if (s != 0.0) {
+                            if (k == m) {
+                                if (l != m) a[k][k - 1] = -a[k][k - 1];
+                            } else
+                                a[k][k - 1] = -s * x;
+                            p += s;
+                            x = p / s; y = q / s; z = r / s;
+                            q /= p; r /= p;
+                            for (j = k; j <= nn; j++) {
+                                p = a[k][j] + q * a[k + 1][j];
+                                if (k != nn - 1) { p += r * a[k + 2][j]; a[k + 2][j] -= p * z; }
+                                a[k + 1][j] -= p * y;
+                                a[k][j] -= p * x;
+                            }
+                            mmin = nn < k + 3 ? nn : k + 3;
+                            for (i = l; i <= mmin; i++) {
+                                p = x * a[i][k] + y * a[i][k + 1];
+                                if (k != nn - 1) { p += z * a[i][k + 2]; a[i][k + 2] -= p * r; }
+                                a[i][k + 1] -= p * q;
+                                a[i][k] -= p;
+                            }
+                        }
+                    }
+                }
+            }
+        } while (l < nn - 1);
+    }
+    return best;
+}
+"""
+
+_BINOPS = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
+_UNOPS = {
+    "OP_NEG": "-({a})", "OP_SQ": "({a})*({a})", "OP_INV": "1.0/({a})", "OP_SQRT": "vsqrt({a})",
+    "OP_SIN": "vsin({a})", "OP_COS": "vcos({a})", "OP_TAN": "vtan({a})", "OP_EXP": "vexp({a})",
+    "OP_LOG": "vlog({a})", "OP_FABS": "vfabs({a})", "OP_ASIN": "vasin({a})", "OP_ACOS": "vacos({a})",
+    "OP_ATAN": "vatan({a})", "OP_TWICE": "2.0*({a})", "OP_ASSIGN": "({a})",
+}
+_BINFUN = {"OP_POW": "vpow({a},{b})", "OP_ATAN2": "vatan2({a},{b})", "OP_FMIN": "vmin({a},{b})", "OP_FMAX": "vmax({a},{b})"}
+
+
+def _emit_model(F: ca.Function, recip: bool = False) -> tuple[str, int]:
+    """C body computing every output of the SX Function ``F`` on lanes.
+
+    Work variables are plain locals ``w<i>`` of type ``vd`` (8 points);
+    outputs are stored row-major into ``out[k*36 + i*6 + j]``. Divisions by
+    a constant become multiplications by its reciprocal (≤ 1 ulp).
+    """
+    if not F.is_a("SXFunction"):
+        raise CodegenError("compiled backend needs an SX Function")
+    nw = F.sz_w()
+    lines = [f"    vd {', '.join(f'w{i}' for i in range(nw))};"]
+    const: dict[int, float] = {}
+    out_sp = [F.sparsity_out(k) for k in range(F.n_out())]
+    for k in range(F.n_out()):
+        if out_sp[k].size() != (6, 6):
+            raise CodegenError(f"output {F.name_out(k)} is {out_sp[k].size()}, expected 6×6")
+        if out_sp[k].nnz() != 36:
+            for r in range(6):
+                for c in range(6):
+                    lines.append(f"    out[{k * 36 + r * 6 + c}] = vbc(0.0);")
+    rowcol = []
+    for k in range(F.n_out()):
+        rows = out_sp[k].row()
+        cols = out_sp[k].get_col()
+        rowcol.append(list(zip(rows, cols)))
+    for i in range(F.n_instructions()):
+        op = _OPS[F.instruction_id(i)]
+        ins = F.instruction_input(i)
+        outs = F.instruction_output(i)
+        if op == "OP_OUTPUT":
+            k, nz = outs
+            r, c = rowcol[k][nz]
+            lines.append(f"    out[{k * 36 + r * 6 + c}] = w{ins[0]};")
+            continue
+        o = outs[0]
+        if op == "OP_CONST":
+            val = float(F.instruction_constant(i))
+            const[o] = val
+            lines.append(f"    w{o} = vbc({val!r});")
+            continue
+        if op == "OP_INPUT":
+            lines.append(f"    w{o} = in[{ins[1]}];")
+        elif op in _BINOPS:
+            a, b = ins
+            if recip and op == "OP_DIV" and b in const and const[b] != 0.0 and np.isfinite(1.0 / const[b]):
+                lines.append(f"    w{o} = w{a} * {1.0 / const[b]!r};")
+            else:
+                lines.append(f"    w{o} = w{a} {_BINOPS[op]} w{b};")
+        elif op in _UNOPS:
+            lines.append(f"    w{o} = {_UNOPS[op].format(a=f'w{ins[0]}')};")
+        elif op in _BINFUN:
+            lines.append(f"    w{o} = {_BINFUN[op].format(a=f'w{ins[0]}', b=f'w{ins[1]}')};")
+        else:
+            raise CodegenError(f"operation {op} is not supported by the compiled backend")
+        const.pop(o, None)
+    return "\n".join(lines), F.n_out()
+
+
+def generate_source(F: ca.Function, recip: bool = False) -> str:
+    """The complete C source of the margins library for Function ``F``.
+
+    Exported symbol::
+
+        int taskfn_margins(const double *theta, long n, double *lmin,
+                           double *minre, double *Mout, int nthreads)
+
+    ``theta`` is ``(n, dim)`` row-major; ``lmin``/``minre`` are ``(n, K)``;
+    ``Mout`` (may be NULL) is ``(n, K, 6, 6)``. Returns the number of points
+    whose QR iteration did not converge (their ``minre`` is NaN).
+    """
+    body, K = _emit_model(F, recip)
+    d = F.nnz_in(0)
+    src = _PRELUDE % {"rtol": BISECT_RTOL}
+    src += f"""
+enum {{ DIM = {d}, K = {K} }};
+
+static void model(const vd *in, vd *out)
+{{
+{body}
+}}
+
+int taskfn_dim(void) {{ return DIM; }}
+int taskfn_nout(void) {{ return K; }}
+
+int taskfn_eig(const double *M, long n, double *lmin, double *minre)
+{{
+    for (long i = 0; i < n; i++) {{
+        vd Mv[36];
+        for (int q = 0; q < 36; q++) Mv[q] = vbc(M[i * 36 + q]);
+        lmin[i] = lmin_sym6(Mv)[0];
+        minre[i] = min_re_eig6(M + i * 36);
+    }}
+    return 0;
+}}
+
+int taskfn_margins(const double *theta, long n, double *lmin, double *minre, double *Mout, int nthreads, int what)
+{{
+    long nblk = (n + W - 1) / W;
+    long bad = 0;
+#ifdef _OPENMP
+    if (nthreads > 0) omp_set_num_threads(nthreads);
+#pragma omp parallel for schedule(dynamic, 16) reduction(+:bad)
+#endif
+    for (long b = 0; b < nblk; b++) {{
+        vd in[DIM > 0 ? DIM : 1];
+        vd out[K * 36];
+        long i0 = b * W;
+        int cnt = (n - i0) < W ? (int)(n - i0) : W;
+        for (int j = 0; j < DIM; j++)
+            for (int l = 0; l < W; l++)
+                in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
+        model(in, out);
+        for (int k = 0; k < K; k++) {{
+            vd lm = (what & 1) ? lmin_sym6(out + k * 36) : vbc(NAN);
+            for (int l = 0; l < cnt; l++) {{
+                double Ml[36];
+                for (int q = 0; q < 36; q++) Ml[q] = out[k * 36 + q][l];
+                double mr = (what & 2) ? min_re_eig6(Ml) : NAN;
+                if (mr != mr) bad++;
+                lmin[(i0 + l) * K + k] = lm[l];
+                minre[(i0 + l) * K + k] = mr;
+                if (Mout)
+                    for (int q = 0; q < 36; q++) Mout[((i0 + l) * K + k) * 36 + q] = Ml[q];
+            }}
+        }}
+    }}
+    return (int)bad;
+}}
+"""
+    return src
+
+
+# ---------------------------------------------------------------------------
+# compile, cache, load
+# ---------------------------------------------------------------------------
+
+def _cc_version(cc: str) -> str:
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout.splitlines()[0]
+    except Exception:  # pragma: no cover - exotic compilers
+        return cc
+
+
+def _try_compile(cc: str, src_path: Path, out_path: Path, flags: list[str]) -> tuple[bool, str]:
+    cmd = [cc, *flags, str(src_path), "-o", str(out_path), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    return proc.returncode == 0, proc.stderr
+
+
+@dataclass
+class CompiledMargins:
+    """A loaded margins library for one model (see :func:`compile_margins`).
+
+    Attributes
+    ----------
+    path : Path
+        The shared library.
+    names : list of str
+        Output names, in order (``system.output_names``).
+    dim : int
+        Length of θ.
+    flags : tuple of str
+    """
+
+    path: Path
+    names: list[str]
+    dim: int
+    flags: tuple[str, ...]
+
+    def __post_init__(self):
+        self._lib = ctypes.CDLL(str(self.path))
+        f = self._lib.taskfn_margins
+        f.restype = ctypes.c_int
+        dp = ctypes.POINTER(ctypes.c_double)
+        f.argtypes = [dp, ctypes.c_long, dp, dp, dp, ctypes.c_int, ctypes.c_int]
+        self._f = f
+        g = self._lib.taskfn_eig
+        g.restype = ctypes.c_int
+        g.argtypes = [dp, ctypes.c_long, dp, dp]
+        self._g = g
+        if self._lib.taskfn_dim() != self.dim or self._lib.taskfn_nout() != len(self.names):
+            raise CodegenError(f"{self.path}: library does not match the model")
+
+    def eig(self, Ms: np.ndarray):
+        """The compiled eigenvalue quantities of given matrices ``(N, 6, 6)`` → (lmin, minre)."""
+        M = np.ascontiguousarray(np.asarray(Ms, float).reshape(-1, 6, 6))
+        lmin = np.empty(M.shape[0])
+        minre = np.empty(M.shape[0])
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp))
+        return lmin, minre
+
+    def evaluate(self, thetas: np.ndarray, threads: int = 0, matrices: bool = False, what: int = 3):
+        """Margins at many points.
+
+        Parameters
+        ----------
+        thetas : (N, dim) array, file units
+        threads : int
+            OpenMP threads (0: the OpenMP default, i.e. all cores).
+        matrices : bool
+            Also return the matrices ``(N, K, 6, 6)``.
+
+        Returns
+        -------
+        lmin, minre : (N, K) arrays (K = len(names))
+            λ_min(sym M) and min Re eig(M) per point and output.
+        Ms : (N, K, 6, 6), only if ``matrices``.
+        """
+        th = np.ascontiguousarray(np.atleast_2d(thetas), dtype=float)
+        if th.ndim != 2 or th.shape[1] != self.dim:
+            raise TaskfnError(f"thetas must be (N, {self.dim}), got {th.shape}")
+        N = th.shape[0]
+        K = len(self.names)
+        lmin = np.empty((N, K))
+        minre = np.empty((N, K))
+        Ms = np.empty((N, K, 6, 6)) if matrices else None
+        if N:
+            dp = ctypes.POINTER(ctypes.c_double)
+            self._f(th.ctypes.data_as(dp), N, lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp),
+                    Ms.ctypes.data_as(dp) if matrices else None, int(threads), int(what))
+        return (lmin, minre, Ms) if matrices else (lmin, minre)
+
+
+def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | None = None,
+                    cc: str | None = None, cse: bool = False, recip: bool = False,
+                    mvec: bool = False) -> CompiledMargins | None:
+    """Generate, compile (or reuse from the cache) and load the margins library.
+
+    Parameters
+    ----------
+    system : toolkit.system.System
+    flags : tuple of str, optional
+        Compiler flags (default :data:`DEFAULT_FLAGS`).
+    cache : Path, optional
+        Cache directory (default :func:`cache_dir`).
+    cc : str, optional
+        Compiler (default :func:`find_compiler`).
+    cse, recip, mvec : bool
+        Optional rewrites: common-subexpression elimination (``casadi.cse``),
+        division by a constant as multiplication by its reciprocal, and
+        libmvec's 8-lane ``sin``/``cos``. The default (all off, and
+        ``-ffp-contract=off``) performs exactly the arithmetic of the CasADi
+        virtual machine, so ``M`` agrees with :meth:`System.evaluate` to the
+        last bit. Any rewrite changes rounding; the model amplifies rounding
+        about 10⁵-fold (its normal equations), measured on the default
+        system: ``M`` then differs by ~7e-11 and min Re eig by up to ~4e-9
+        (see ``docs/sweeps.md``).
+
+    Returns
+    -------
+    CompiledMargins, or None when no C compiler is available.
+    """
+    cc = cc or find_compiler()
+    if cc is None:
+        return None
+    flags = tuple(flags or DEFAULT_FLAGS)
+    F = cse_function(system.function) if cse else system.function
+    src = generate_source(F, recip)
+    key = hashlib.sha256("\n".join([GENERATOR_VERSION, src, _cc_version(cc), " ".join(flags), f"mvec={mvec}"]).encode()).hexdigest()[:24]
+    d = Path(cache or cache_dir())
+    d.mkdir(parents=True, exist_ok=True)
+    lib = d / f"taskfn_margins_{key}.so"
+    if not lib.exists():
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            tmpd = Path(tmp)
+            (tmpd / "m.c").write_text(src)
+            out = tmpd / "m.so"
+            ok = False
+            if mvec:
+                ok, err = _try_compile(cc, tmpd / "m.c", out, [*flags, "-DTASKFN_MVEC", "-lmvec"])
+            if not ok:
+                ok, err = _try_compile(cc, tmpd / "m.c", out, list(flags))
+            if not ok:
+                raise CodegenError(f"compiling the margins library failed: {err.strip().splitlines()[-1] if err.strip() else 'no message'}")
+            os.replace(out, lib)
+    return CompiledMargins(lib, list(system.output_names), system.box.dim, flags)
+
+
+def cse_function(F: ca.Function) -> ca.Function:
+    """``F`` with common subexpressions eliminated (``casadi.cse``), same I/O names."""
+    x = ca.SX.sym(F.name_in(0), F.sparsity_in(0))
+    outs = ca.cse(F.call([x]))
+    return ca.Function(F.name() + "_cse", [x], outs, [F.name_in(0)], [F.name_out(k) for k in range(F.n_out())])
