@@ -172,10 +172,12 @@ def _toml_dump(doc) -> str:
     return tomli_w.dumps(doc)
 
 
-@pytest.mark.parametrize("case,mutate,key,expected", [c for c in CASES if c[0] in {
+CLI_CASES = [c for c in CASES if c[0] in {
     "point-behind-camera", "weights-sum-0.7", "collinear-target", "unknown-camera-key", "gain-is-a-string",
-    "missing-fx", "error-range-lo-above-hi", "unknown-camera-error-parameter", "unknown-sensor-in-combination"}],
-    ids=lambda c: c if isinstance(c, str) else "")
+    "missing-fx", "error-range-lo-above-hi", "unknown-camera-error-parameter", "unknown-sensor-in-combination"}]
+
+
+@pytest.mark.parametrize("case,mutate,key,expected", CLI_CASES, ids=[c[0] for c in CLI_CASES])
 def test_cli_report_on_bad_file_exits_2_with_one_line(case, mutate, key, expected, default_doc, tmp_path, capsys):
     doc = copy.deepcopy(default_doc)
     mutate(doc)
@@ -196,3 +198,18 @@ def test_cli_report_missing_file_exits_2(tmp_path, capsys):
     _, err = capsys.readouterr()
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "absent.toml" in err and "Traceback" not in err
+
+
+def test_cli_subprocess_bad_file_exits_2_without_traceback(default_doc, tmp_path):
+    """The real console entry (``python -m toolkit``), as a user runs it."""
+    import subprocess
+    import sys
+
+    doc = copy.deepcopy(default_doc)
+    doc["combinations"]["cover"]["right"] = 0.2
+    path = tmp_path / "bad.toml"
+    path.write_text(_toml_dump(doc), encoding="utf-8")
+    p = subprocess.run([sys.executable, "-m", "toolkit", "report", str(path)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [f"taskfn: error: {path}: combinations.cover: κ must be ≥ 0 and sum to 1, got 0.7"]
+    assert "Traceback" not in p.stderr and p.stdout == ""

@@ -22,7 +22,7 @@ from toolkit.conditions import classify, lambda_min_sym
 from toolkit.config import load_system
 from toolkit.contact import (ContactModel, ContactPoint, damping_matrix, multipoint_contact_stiffness,
                              point_contact_stiffness)
-from toolkit.geometry import angvec2r
+from toolkit.geometry import angvec2r, inv_transform, pose, rotx, roty
 from toolkit.subsystem import ForceSubsystem
 
 EPS = np.finfo(float).eps
@@ -252,8 +252,6 @@ def test_eq26_force_calibration_error_model_against_bruteforce(trial, kind, rng,
     """Move the TRUE sensor (true ``eTf = eT̂f δT``) by an end-effector motion ``exp(v t)``; the
     wrench of the TRUE contact (normals tilted by ``Rx(tilt_x) Ry(tilt_y)``, stiffness ×(1+δk))
     changes at the rate ``K W_f v``; and ``M_f = Ŵ_f⁻¹ B⁻¹ K W_f`` (eq. 26) from it."""
-    from toolkit.geometry import inv_transform, pose, rotx, roty
-
     J = 1 if kind == "point" else 3
     pts = tuple(ContactPoint(tuple(np.zeros(3) if kind == "point" else rng.uniform(-0.05, 0.05, 3)),
                              tuple(_unit(rng)), float(10 ** rng.uniform(4, 6))) for _ in range(J))
