@@ -92,3 +92,14 @@ def test_split_orders_theta_like_the_box():
     for i, p in enumerate(s.box.params):
         assert errs[p.sensor][p.name] == th[i]
     np.testing.assert_array_equal(s.errors_from_dict({p.key: i for i, p in enumerate(s.box.params)}), th)
+
+
+def test_evaluate_pads_the_last_chunk():
+    """Batches that are not a multiple of the chunk (padding path) give the same matrices."""
+    s = load_system()
+    th = s.box.sample(21, "lhs", seed=11)
+    small = s.evaluate(th, chunk=8)
+    ref = s.evaluate(th)
+    for name in s.output_names:
+        assert small[name].shape == (21, 6, 6)
+        np.testing.assert_allclose(small[name], ref[name], rtol=0, atol=BACKEND_TOL * max(1.0, np.abs(ref[name]).max()))

@@ -145,3 +145,25 @@ def test_calibration_error_truth_accessors_follow_the_documented_model(rng, make
     Lt0, Lt1 = np.asarray(m0["L_hat_star"]), np.asarray(m1["L_hat_star"])
     np.testing.assert_allclose(Lt1[:, :3], Lt0[:, :3] / 1.25, rtol=1e-12, atol=0)
     np.testing.assert_allclose(Lt1[:, 3:], Lt0[:, 3:], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("trial", range(5))
+def test_eq12_task_function_linearization_is_M(trial, rng, make_camera, camera_error, se3_exp):
+    """Near the desired pose ``ê ≈ M ξ t`` when the end effector is displaced by ``exp(ξ t)``:
+    central differences of ``task_function`` (the controller's ê, eq. 6) at the brute-force pose
+    ``cTc* = (eTc⁻¹ exp(ξ t) eTc)⁻¹`` (true hand-eye) give ``M ξ`` (the closed loop of eq. 12)."""
+    cam = make_camera(rng)
+    err = camera_error(rng)
+    eTc = np.asarray(cam.true_eTc(err), float)
+    xi = rng.normal(size=6)
+    xi /= np.linalg.norm(xi)
+
+    def e_at(t):
+        cstarTc = inv_transform(eTc) @ se3_exp(xi, t) @ eTc
+        return np.asarray(cam.task_function(err, inv_transform(cstarTc)), float)
+
+    np.testing.assert_allclose(e_at(0.0), 0.0, rtol=0, atol=1e-12)
+    de = (e_at(DT) - e_at(-DT)) / (2 * DT)
+    m = cam.matrices(err)
+    G = np.linalg.inv(np.asarray(m["W_hat"])) @ np.linalg.pinv(np.asarray(m["L_hat_star"]))
+    np.testing.assert_allclose(de, np.asarray(m["M"]) @ xi, rtol=0, atol=FD_K * DT**2 * np.linalg.norm(G, np.inf))
