@@ -119,6 +119,8 @@ class WorstCaseProblem:
         M = system.function(full)[k]
         self.M_u = M
         self.u = u
+        #: the full θ (SX, file units) as a function of ``u``
+        self.theta_sx = full
         #: named Function u (normalised) → M
         self.M_fun = ca.Function(f"M_{output}_of_u", [u], [M], ["u"], ["M"])
         self._map = None
