@@ -161,6 +161,20 @@ class Controller:
         """Commanded end-effector twist ``[v; ω]`` (flange frame) [m/s, rad/s]."""
         return self.state.v_r
 
+    def reweight_cameras(self, favour: str, share: float = 0.8) -> dict:
+        """§3 remedy for a local minimum (ê = 0 with ê_i ≠ 0): a new set of
+        camera weights favouring camera ``favour`` (``share`` of the camera
+        total), the force weights unchanged. Returns the new weights."""
+        cams = [n for n in self.cameras if n not in self.state.failed]
+        total = sum(self.weights[n] for n in cams)
+        if len(cams) < 2 or favour not in cams:
+            return dict(self.weights)
+        rest = (1.0 - share) * total / (len(cams) - 1)
+        for n in cams:
+            self.weights[n] = share * total if n == favour else rest
+        self._select()
+        return dict(self.weights)
+
     def any_camera_active(self) -> bool:
         return any(n in self.state.active for n in self.cameras)
 

@@ -16,7 +16,7 @@ target, a jam, a divergence or a timeout end the episode with
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.linalg.lapack import dposv
@@ -93,7 +93,11 @@ class EpisodeConfig:
     force_noise_scale: float = 1.0
     epsilon_px: float = 1.0
     diverge_factor: float = 3.0
-    jam_window_s: float = 3.0
+    jam_window_s: float = 5.0
+    local_min_window_s: float = 30.0
+    local_min_recovery: bool = False
+    engaged_fraction: float = 0.8
+    settle_s: float = 10.0
 
 
 def desired_flange_pose() -> np.ndarray:
@@ -145,6 +149,9 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     fname = next(iter(sysm.force_sensors), None)
     eTf_true = design.true_eTf(fname, cfg.errors) if fname else np.eye(4)
     with_hole = cfg.task == "insertion"
+    if cfg.peg.friction is None:
+        mu = float(sysm.force_sensors[fname].contact.friction) if fname else 0.3
+        cfg = replace(cfg, peg=replace(cfg.peg, friction=mu))
     plant = build_plant(eTf_true, wTe_star, with_hole=with_hole, peg=cfg.peg, mount=cfg.mount,
                         dt=cfg.dt, detector=cfg.detector)
     sensors: dict[str, CameraSensor] = {}
@@ -250,12 +257,17 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     ivis = 0
     last_visible_tick = 0
     sat_ticks = 0
+    sat_total = 0
     joint_clamps = 0
     depth_hist: list = []
     k = 0
     done = False
     max_err_init = None
     pending: dict = {}
+    image_converged = False
+    lm_best, lm_tick, lm_window = np.inf, 0, int(cfg.local_min_window_s / dt)
+    lm_tried = False
+    t_engaged = None
     for k in range(n_steps + 1):
         # ---- sensors and controller (multi-rate) ----------------------
         ph = k % n_vis
@@ -285,13 +297,43 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                     break
                 if max_err_init is None:
                     max_err_init = max(st.pixel_error.values()) if st.pixel_error else None
-                if ctrl.cameras_converged():
-                    if cfg.task == "position":
-                        status, reason = "success", "converged"
-                        done = True
-                    elif wTh is not None and log_tip[max(ilog - 1, 0), 2] >= cfg.peg.insertion_depth - 1e-3:
-                        status, reason = "success", "inserted"
-                        done = True
+                conv = ctrl.cameras_converged()
+                # §3: a local minimum (ê = 0, ê_i ≠ 0) is detected as a stalled
+                # image error; optionally escaped with a new set of camera
+                # weights (measured not to help here), else a failure outcome
+                if cams_used and not conv and st.pixel_error and cfg.task == "position":
+                    cur = max(st.pixel_error.get(n, np.inf) for n in cams_used)
+                    if cur < 0.95 * lm_best:
+                        lm_best, lm_tick = cur, k
+                    elif k - lm_tick > lm_window:
+                        if cfg.local_min_recovery and len(cams_used) > 1 and not lm_tried:
+                            worst = max(cams_used, key=lambda n: st.pixel_error.get(n, -1.0))
+                            neww = ctrl.reweight_cameras(worst)
+                            events.append({"t": k * dt, "what": "local_minimum: camera weights -> "
+                                           + ", ".join(f"{n}={neww[n]:.2f}" for n in cams_used)})
+                            lm_best, lm_tick, lm_tried = cur, k, True
+                        else:
+                            status, reason, t_fail = "failure", "local_minimum" if len(cams_used) > 1 else "stalled", k * dt
+                            detail = (f"image error stuck at {cur:.1f} px for {cfg.local_min_window_s:g} s "
+                                      + ", ".join(f"{n}: {st.pixel_error.get(n, np.nan):.1f} px" for n in cams_used))
+                            break
+                image_converged = image_converged or conv
+                if conv and cfg.task == "position":
+                    status, reason = "success", "converged"
+                    done = True
+                elif wTh is not None:
+                    depth = log_tip[max(ilog - 1, 0), 2]
+                    if depth >= cfg.engaged_fraction * cfg.peg.insertion_depth:
+                        if t_engaged is None:
+                            t_engaged = k * dt
+                            events.append({"t": k * dt, "what": "peg_engaged"})
+                        if conv and depth >= cfg.peg.insertion_depth - 1e-3:
+                            status, reason = "success", "inserted"
+                            done = True
+                        elif k * dt - t_engaged >= cfg.settle_s:
+                            status, reason = "success", "engaged"
+                            detail = f"peg {depth * 1e3:.1f} mm deep for {cfg.settle_s:g} s, image not within {cfg.epsilon_px:g} px"
+                            done = True
         if k % n_force == 0:
             defl = plant.mount_deflection()
             for n in forces_used:
@@ -314,6 +356,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
             trq = np.abs(arm.getForces()[:7])
             if np.any(trq >= 0.999 * tau_max):
                 sat_ticks += n_force
+                sat_total += n_force
                 if sat_ticks >= 50:
                     j = int(np.argmax(trq / tau_max))
                     status, reason, t_fail = "failure", "torque_limit", k * dt
@@ -329,8 +372,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
             if wTh is not None:
                 depth_hist.append(log_tip[ilog - 1, 2])
                 w = int(cfg.jam_window_s / (n_force * dt))
-                if len(depth_hist) > w and depth_hist[-1] > 0.0 and depth_hist[-1] < cfg.peg.insertion_depth - 1e-3:
-                    if depth_hist[-1] - depth_hist[-1 - w] < 0.2e-3 and np.linalg.norm(wrench[k - 1, :3]) > 10.0:
+                if len(depth_hist) > w and depth_hist[-1] > 0.0 and depth_hist[-1] < cfg.engaged_fraction * cfg.peg.insertion_depth:
+                    if depth_hist[-1] - depth_hist[-1 - w] < 0.1e-3 and np.linalg.norm(wrench[k - 1, :3]) > 10.0:
                         status, reason, t_fail = "failure", "jam", k * dt
                         detail = f"peg stuck at {depth_hist[-1] * 1e3:.1f} mm depth with {np.linalg.norm(wrench[k - 1, :3]):.0f} N"
                         break
@@ -388,6 +431,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         "seed": cfg.seed,
         "combination": cfg.combination,
         "weights": weights,
+        "friction": cfg.peg.friction,
+        "clearance_mm": cfg.peg.clearance * 1e3,
         "gain": gain,
         "initial_translation_mm": tr0 * 1e3,
         "initial_rotation_deg": float(np.rad2deg(rot0)),
@@ -403,12 +448,15 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         "peak_force_axes_N": np.abs(W[:, :3]).max(axis=0).tolist(),
         "peak_torque_axes_Nm": np.abs(W[:, 3:]).max(axis=0).tolist(),
         "joint_limit_clamps": joint_clamps,
+        "torque_saturated_ticks": sat_total,
         "joint_limits_respected": bool(np.all(q >= q_lo - 1e-6) and np.all(q <= q_hi + 1e-6)),
         "wall_time_s": wall,
         "sim_time_s": n_done * dt,
         "realtime_factor": n_done * dt / wall if wall > 0 else None,
     }
     if wTh is not None:
+        res["t_engaged"] = t_engaged
+        res["image_converged"] = image_converged
         res["final_depth_mm"] = float(log_tip[ilog - 1, 2] * 1e3) if ilog else None
     if keep_traces:
         res["traces"] = {

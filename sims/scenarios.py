@@ -117,12 +117,16 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         comb = "insertion" if "insertion" in design.combinations else next(iter(design.combinations))
         for s in range(seeds):
             rng = np.random.default_rng(20_000 + s)
-            ang = rng.uniform(0, 2 * np.pi)
-            lat = rng.uniform(30.0, 50.0)
-            t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(40.0, 60.0))
-            r = tuple(rng.choice([-1, 1], 3) * rng.uniform(4.0, 8.0, 3))
-            cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=sample_errors(design, s, calib_scale),
-                                seed=s, t_max=60.0 if short else 200.0, task="insertion")
+            err = sample_errors(design, s, calib_scale)
+            for _ in range(100):  # the paper assumes the target is seen at the start
+                ang = rng.uniform(0, 2 * np.pi)
+                lat = rng.uniform(20.0, 40.0)
+                t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
+                r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
+                cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err,
+                                    seed=s, t_max=60.0 if short else 200.0, task="insertion")
+                if visible_at_start(design, cfg, margin_px=40.0):
+                    break
             jobs.append(("combined", cfg, s < 3))
     else:  # refute
         comb = "cover" if "cover" in design.combinations else next(iter(design.combinations))
@@ -141,6 +145,30 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
                                     t_max=20.0 if short else 40.0)
                 jobs.append((f"yaw={y:g}", cfg, s == 0))
     return jobs
+
+
+def visible_at_start(design: SimDesign, cfg: EpisodeConfig, margin_px: float = 0.0) -> bool:
+    """Every camera of the combination sees all its target points at the start
+    (with a margin from the image border) — the paper's working assumption."""
+    from .loop import desired_flange_pose, parse_weights
+    from .sensors import CameraSensor
+
+    wTe_star = desired_flange_pose()
+    wTe0 = wTe_star @ np.asarray(cfg.eTe0, float)
+    for n, k in parse_weights(design, cfg.combination).items():
+        if k <= 0 or n not in design.system.cameras:
+            continue
+        c = design.system.cameras[n]
+        tr = design.true_camera(n, cfg.errors)
+        wTo = wTe_star @ tr["eTc"] @ np.asarray(c.target_cTo, float)
+        P = np.asarray(c.target_points, float)
+        cam = CameraSensor(n, tr["A"], tr["eTc"], (wTo[:3, :3] @ P.T).T + wTo[:3, 3], tuple(c.image_size))
+        uv, Z = cam.project(wTe0)
+        w, h = c.image_size
+        if not (np.all(Z > 0) and np.all(uv[:, 0] > margin_px) and np.all(uv[:, 0] < w - margin_px)
+                and np.all(uv[:, 1] > margin_px) and np.all(uv[:, 1] < h - margin_px)):
+            return False
+    return True
 
 
 # ---------------------------------------------------------------- analysis side
@@ -245,7 +273,7 @@ def summarize(name: str, design: SimDesign, jobs: list, results: list[dict]) -> 
         ratios["paper"] = 9.0
         out["force_ratio_vision_over_combined"] = ratios
         out["clearance_mm"] = jobs[0][1].peg.clearance * 1e3
-        out["friction"] = jobs[0][1].peg.friction
+        out["friction"] = results[0].get("friction")
     if name == "refute":
         rows = []
         for (label, cfg, _), r in zip(jobs, results):

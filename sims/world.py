@@ -65,8 +65,9 @@ class PegHoleSpec:
         Thickness of the walls [m].
     insertion_depth : float
         Depth of the peg tip below the hole's top face at the desired pose [m].
-    friction : float
-        Coulomb friction coefficient between peg and hole [-].
+    friction : float or None
+        Coulomb friction coefficient between peg and hole [-]; None: the
+        design's ``force_sensors.<name>.contact.friction``.
     tool_mass : float
         Mass of the tool (peg and sensor half) [kg].
     """
@@ -79,7 +80,7 @@ class PegHoleSpec:
     chamfer: float = 0.003
     wall: float = 0.050
     insertion_depth: float = 0.025
-    friction: float = 0.3
+    friction: float | None = None
     tool_mass: float = 0.4
 
     @property
@@ -123,7 +124,7 @@ def add_tool(skel, flange, eTf: np.ndarray, mount: MountSpec, peg: PegHoleSpec):
     tool.setGravityMode(False)
     sn = tool.createShapeNode(dart.dynamics.BoxShape(np.array(size)))
     sn.setRelativeTransform(_iso(com))
-    _collide(sn, peg.friction)
+    _collide(sn, 0.3 if peg.friction is None else peg.friction)
     return j, tool
 
 
@@ -167,7 +168,7 @@ def build_hole(wTh: np.ndarray, peg: PegHoleSpec, name: str = "hole"):
         sn = body.createShapeNode(dart.dynamics.BoxShape(np.array(size, float)))
         sn.setName(f"{name}_box{i}")
         sn.setRelativeTransform(_iso(Rz @ np.array(p), Rz @ Rl))
-        _collide(sn, peg.friction)
+        _collide(sn, 0.3 if peg.friction is None else peg.friction)
     return skel
 
 
