@@ -48,7 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     printed on one line to stderr with exit code 2; no traceback.
     """
     try:
-        app(args=argv, standalone_mode=False)
+        rv = app(args=argv, standalone_mode=False)
+        # with standalone_mode=False, click/typer *return* the code of an Exit
+        # (typer turns Ctrl-C into Exit(130)) instead of raising it
+        if isinstance(rv, int) and not isinstance(rv, bool) and rv != 0:
+            if rv == 130:
+                print("taskfn: interrupted", file=sys.stderr)
+            return rv
     except TaskfnError as exc:
         print(f"taskfn: error: {exc}", file=sys.stderr)
         return 2

@@ -22,12 +22,12 @@ eigenvalues in C, OpenMP), ``casadi`` (map + buffer), ``numpy`` (batched),
 """
 
 from .designs import SweepDesign, grid_design, sample_design
-from .engine import DEFAULT_CHUNK, Summary, compute_chunk, open_results, run_sweep, summary_of
+from .engine import DEFAULT_CHUNK, DEFAULT_MARGIN, Summary, compute_chunk, open_results, run_sweep, summary_of
 from .evaluate import AGREE_TOL, BACKENDS, QUANTITIES, Evaluator, evaluate_margins, get_evaluator, numpy_model
 from .plot import plot_slice, slice2d
 
 __all__ = [
-    "AGREE_TOL", "BACKENDS", "DEFAULT_CHUNK", "QUANTITIES", "Evaluator", "Summary", "SweepDesign",
+    "AGREE_TOL", "BACKENDS", "DEFAULT_CHUNK", "DEFAULT_MARGIN", "QUANTITIES", "Evaluator", "Summary", "SweepDesign",
     "compute_chunk", "evaluate_margins", "get_evaluator", "grid_design", "numpy_model", "open_results",
     "plot_slice", "run_sweep", "sample_design", "slice2d", "summary_of",
 ]

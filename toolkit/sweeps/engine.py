@@ -40,6 +40,9 @@ from .evaluate import QUANTITIES, get_evaluator
 
 #: default points per chunk (θ of a chunk: 25 × 2¹⁷ × 8 B = 26 MB)
 DEFAULT_CHUNK = 1 << 17
+#: default margin: a condition "holds" where quantity > DEFAULT_MARGIN (never test strict positivity:
+#: a point contact's semidefinite M_f has λ_min(sym) = 0 up to ~1e-13 of rounding)
+DEFAULT_MARGIN = 1e-9
 MANIFEST = "manifest.json"
 SCHEMA = "taskfn.sweep/1"
 
@@ -278,6 +281,7 @@ def _attrs(system, spec: SweepSpec, summary: dict, backends: Sequence[str], run:
         "system_name": system.name,
         "system_source": str(system.source or ""),
         "system_sha256": str(system.source_sha256 or ""),
+        "combinations": json.dumps(list(system.combinations)),
         "taskfn_version": __version__,
         "backend": ",".join(sorted(set(backends))),
         "design": json.dumps(spec.design, sort_keys=True),
@@ -285,6 +289,7 @@ def _attrs(system, spec: SweepSpec, summary: dict, backends: Sequence[str], run:
         "seed": int(spec.design.get("seed", 0)),
         "chunk": int(spec.chunk),
         "margin": float(spec.margin),
+        "varied": json.dumps(list(SweepDesign.from_dict(spec.design).varied(system.box))),
         "summary": json.dumps(summary),
         "run": json.dumps(run),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -412,7 +417,7 @@ def _client(workers: int | None, scheduler: str | None, processes: bool):
 
 
 def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chunk: int | None = None,
-              backend: str = "auto", quantities: Sequence[str] = QUANTITIES, margin: float = 0.0,
+              backend: str = "auto", quantities: Sequence[str] = QUANTITIES, margin: float = DEFAULT_MARGIN,
               threads: int = 0, workers: int | None = None, scheduler: str | None = None,
               processes: bool = True, resume: bool = False, overwrite: bool = False,
               progress: Callable[[int, int, "Summary"], None] | None = None,
@@ -435,7 +440,8 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     quantities : sequence of str
         ``lambda_min_sym`` and/or ``min_real_eig``.
     margin : float
-        A condition holds where ``quantity > margin`` (units of ``M``).
+        A condition holds where ``quantity > margin`` (units of ``M``;
+        default :data:`DEFAULT_MARGIN`).
     threads : int
         Threads per chunk (0: all cores in-process, 1 on a cluster).
     workers : int, optional

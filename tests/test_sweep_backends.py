@@ -1,0 +1,123 @@
+"""Every margin backend agrees with the reference evaluation (System.evaluate + toolkit.conditions)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import ortho_group
+
+from toolkit import codegen, conditions
+from toolkit.config import load_system
+from toolkit.sweeps import AGREE_TOL, evaluate_margins, get_evaluator
+
+#: exact-arithmetic agreement of the compiled eigen solvers on well-conditioned matrices
+EIG_TOL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_system()
+
+
+@pytest.fixture(scope="module")
+def reference(system):
+    """Reference margins at random points of the whole error box (and 1.5× beyond it)."""
+    rng = np.random.default_rng(7)
+    th = np.vstack([system.box.sample(1500, "random", 11), system.box.scaled(1.5).sample(500, "random", 12),
+                    system.box.nominal()[None, :]])
+    rng.shuffle(th)
+    Ms = system.evaluate(th)
+    ref = {n: {"lambda_min_sym": conditions.lambda_min_sym(M), "min_real_eig": conditions.min_real_eig(M)}
+           for n, M in Ms.items()}
+    return th, ref
+
+
+@pytest.mark.parametrize("backend", ["compiled", "casadi", "numpy"])
+def test_backend_agrees_with_reference_eq13_eq12(system, reference, backend):
+    th, ref = reference
+    got = evaluate_margins(system, th, backend=backend)
+    assert set(got) == set(system.output_names)
+    for n in system.output_names:
+        for q in ("lambda_min_sym", "min_real_eig"):
+            err = np.abs(got[n][q] - ref[n][q]).max()
+            assert err <= AGREE_TOL, (backend, n, q, err)
+
+
+def test_loop_baseline_agrees_with_reference(system, reference):
+    th, ref = reference
+    got = evaluate_margins(system, th[:40], backend="loop")
+    for n in system.output_names:
+        for q in ("lambda_min_sym", "min_real_eig"):
+            assert np.abs(got[n][q] - ref[n][q][:40]).max() <= AGREE_TOL
+
+
+def test_compiled_matrices_are_the_reference_bit_for_bit(system, reference):
+    """Default compiled code performs the CasADi VM's arithmetic exactly (no FMA, no CSE)."""
+    th, _ = reference
+    lib = codegen.compile_margins(system)
+    _, _, Ms = lib.evaluate(th[:500], matrices=True)
+    ref = system.evaluate(th[:500])
+    for k, n in enumerate(system.output_names):
+        np.testing.assert_array_equal(Ms[:, k], ref[n])
+
+
+def test_compiled_eigen_solvers_on_known_spectra(system):
+    """λ_min(sym) vs LAPACK eigvalsh; min Re eig of V diag V⁻¹ with chosen (complex) eigenvalues."""
+    lib = codegen.compile_margins(system)
+    rng = np.random.default_rng(3)
+    mats, want = [], []
+    for i in range(300):
+        # real block-diagonal form with 2 complex pairs + 2 real eigenvalues, similarity by a well-conditioned V
+        a = rng.uniform(-2, 3, 4)
+        b = rng.uniform(0.01, 2, 2)
+        D = np.zeros((6, 6))
+        D[0:2, 0:2] = [[a[0], b[0]], [-b[0], a[0]]]
+        D[2:4, 2:4] = [[a[1], b[1]], [-b[1], a[1]]]
+        D[4, 4], D[5, 5] = a[2], a[3]
+        V = ortho_group.rvs(6, random_state=rng) @ np.diag(rng.uniform(0.5, 2, 6)) @ ortho_group.rvs(6, random_state=rng)
+        mats.append(V @ D @ np.linalg.inv(V))
+        want.append(min(a[0], a[1], a[2], a[3]))
+    mats = np.array(mats)
+    lm, mr = lib.eig(mats)
+    np.testing.assert_allclose(mr, want, atol=1e-10)
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
+    # clustered / repeated eigenvalues: identity, rank-1, scaled identity + tiny perturbation
+    u, v = rng.normal(size=6), rng.normal(size=6)
+    special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6))])
+    lm, mr = lib.eig(special)
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
+    np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
+
+
+def test_compiled_library_is_cached(system, tmp_path):
+    lib1 = codegen.compile_margins(system, cache=tmp_path)
+    st = lib1.path.stat()
+    lib2 = codegen.compile_margins(system, cache=tmp_path)
+    assert lib2.path == lib1.path
+    assert lib2.path.stat().st_mtime_ns == st.st_mtime_ns  # not rebuilt
+    assert len(list(tmp_path.glob("*.so"))) == 1
+    lib3 = codegen.compile_margins(system, cache=tmp_path, flags=codegen.DEFAULT_FLAGS + ("-DTASKFN_TEST_FLAG",))
+    assert lib3.path != lib1.path  # the flags are part of the key
+
+
+def test_auto_falls_back_without_compiler(system, monkeypatch, reference):
+    monkeypatch.setattr(codegen, "find_compiler", lambda: None)
+    notes = []
+    ev = get_evaluator(system, "auto", notice=notes.append)
+    assert ev.backend == "casadi"
+    assert len(notes) == 1 and "no C compiler" in notes[0] and "\n" not in notes[0]
+    th, ref = reference
+    got = ev(th[:100])
+    k = system.output_names.index("cover")
+    assert np.abs(got["lambda_min_sym"][:, k] - ref["cover"]["lambda_min_sym"][:100]).max() <= AGREE_TOL
+
+
+def test_unknown_backend_and_quantity_are_user_errors(system):
+    from toolkit.errors import TaskfnError
+
+    with pytest.raises(TaskfnError, match="backend"):
+        get_evaluator(system, "gpu")
+    with pytest.raises(TaskfnError, match="quantities"):
+        get_evaluator(system, "numpy", ["trace"])
+    with pytest.raises(TaskfnError, match="thetas"):
+        evaluate_margins(system, np.zeros((3, 2)), backend="numpy")

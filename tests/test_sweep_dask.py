@@ -1,0 +1,43 @@
+"""Scale-out: the same sweep on a Dask cluster equals the serial run; chunks are the unit of work."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from toolkit.config import load_system
+from toolkit.sweeps import grid_design, run_sweep, sample_design, summary_of
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_system()
+
+
+@pytest.mark.slow
+def test_two_worker_local_cluster_equals_serial(system, tmp_path):
+    d = sample_design(20_000, "sobol", seed=8)
+    serial = run_sweep(system, d, tmp_path / "serial.nc", chunk=1500, backend="compiled", threads=1)
+    dist = run_sweep(system, d, tmp_path / "dask.nc", chunk=1500, backend="compiled", workers=2, processes=False)
+    run = json.loads(dist.attrs["run"])
+    assert run["workers"] == 2 and run["chunks_computed"] == 14
+    for q in ("lambda_min_sym", "min_real_eig"):
+        np.testing.assert_array_equal(dist[q].values, serial[q].values)
+    assert summary_of(dist) == summary_of(serial)
+    serial.close()
+    dist.close()
+
+
+@pytest.mark.slow
+def test_resume_on_a_cluster_after_a_serial_start(system, tmp_path):
+    d = grid_design(["left.handeye_roll_deg", "right.u0_px"], [40, 30])
+    out = tmp_path / "g.nc"
+    assert run_sweep(system, d, out, chunk=100, backend="numpy", max_chunks=5) is None
+    ds = run_sweep(system, d, out, backend="numpy", resume=True, workers=2, processes=False)
+    run = json.loads(ds.attrs["run"])
+    assert run["chunks_reused"] == 5 and run["chunks_computed"] == 7
+    ref = run_sweep(system, d, None, chunk=100, backend="numpy")
+    np.testing.assert_array_equal(ds["min_real_eig"].values, ref["min_real_eig"].values)
+    ds.close()

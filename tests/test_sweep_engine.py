@@ -1,0 +1,103 @@
+"""Sweep engine: results, summary reduced on the fly, NetCDF round trip, provenance."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import toolkit
+from toolkit import conditions
+from toolkit.config import load_system
+from toolkit.errors import TaskfnError
+from toolkit.sweeps import grid_design, open_results, run_sweep, sample_design, summary_of
+from toolkit.sweeps.engine import _flat_boxes
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_system()
+
+
+def test_flat_range_boxes_cover_exactly_once():
+    shape = (5, 7, 3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a, b = sorted(rng.integers(0, 105, 2))
+        hit = np.zeros(shape, int)
+        total = 0
+        for sl, off, n in _flat_boxes(shape, a, b):
+            blk = np.arange(off, off + n).reshape(tuple(s.stop - s.start for s in sl))
+            np.testing.assert_array_equal(np.arange(105).reshape(shape)[sl], blk)
+            hit[sl] += 1
+            total += n
+        assert total == b - a
+        assert np.all(hit.reshape(-1)[a:b] == 1) and hit.sum() == b - a
+
+
+def test_grid_sweep_values_and_summary(system, tmp_path):
+    keys = ["left.handeye_yaw_deg", "wrist.normal_tilt_x_deg"]
+    d = grid_design(keys, [23, 19])
+    ds = run_sweep(system, d, tmp_path / "g.nc", chunk=50, backend="numpy", margin=1e-9)
+    assert ds["lambda_min_sym"].dims == (*keys, "output")
+    np.testing.assert_allclose(ds[keys[0]].values, np.linspace(-5, 5, 23))
+    assert ds[keys[0]].attrs["units"] == "deg"
+    # values: the reference evaluation at the grid points
+    th = system.box.grid(keys, [23, 19])
+    Ms = system.evaluate(th)
+    for n in system.output_names:
+        want = conditions.lambda_min_sym(Ms[n]).reshape(23, 19)
+        np.testing.assert_allclose(ds["lambda_min_sym"].sel(output=n).values, want, atol=1e-9)
+    # summary: min and its location, fraction holding
+    s = summary_of(ds)
+    assert s["n_points"] == 23 * 19
+    for n in system.output_names:
+        for q in ("lambda_min_sym", "min_real_eig"):
+            a = ds[q].sel(output=n).values.reshape(-1)
+            e = s["outputs"][n][q]
+            assert e["min"] == a.min()
+            assert e["argmin_index"] == int(np.argmin(a))
+            assert e["fraction_holding"] == np.mean(a > 1e-9)
+            np.testing.assert_allclose([e["argmin"][k] for k in system.box.keys], th[np.argmin(a)])
+    # provenance
+    assert ds.attrs["system_sha256"] == system.source_sha256
+    assert ds.attrs["taskfn_version"] == toolkit.__version__
+    assert ds.attrs["backend"] == "numpy"
+    assert json.loads(ds.attrs["design"]) == d.to_dict()
+    # the point contact is only semidefinite: it must not "hold" with a margin
+    assert s["outputs"]["wrist"]["lambda_min_sym"]["fraction_holding"] == 0.0
+    ds.close()
+
+
+def test_sample_sweep_file_equals_memory(system, tmp_path):
+    d = sample_design(3000, "sobol", seed=4)
+    mem = run_sweep(system, d, None, chunk=700, backend="compiled")
+    f = run_sweep(system, d, tmp_path / "s.nc", chunk=700, backend="compiled")
+    assert mem["lambda_min_sym"].dims == ("sample", "output")
+    for q in ("lambda_min_sym", "min_real_eig"):
+        np.testing.assert_array_equal(f[q].values, mem[q].values)
+    for k in system.box.keys:  # parameters are coordinates of the sample dimension
+        np.testing.assert_array_equal(f[k].values, d.points(system.box)[:, system.box.index(k)])
+        assert f[k].dims == ("sample",)
+    assert summary_of(f) == summary_of(mem)
+    assert int(f.attrs["seed"]) == 4
+    f.close()
+    again = open_results(tmp_path / "s.nc")
+    assert again.attrs["schema"] == "taskfn.sweep/1"
+    again.close()
+    assert not (tmp_path / "s.nc.parts").exists()  # checkpoints removed once assembled
+
+
+def test_existing_output_and_mismatched_resume_are_user_errors(system, tmp_path):
+    d = sample_design(500, "random", seed=1)
+    run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy").close()
+    with pytest.raises(TaskfnError, match="exists"):
+        run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy")
+    run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy", overwrite=True).close()
+    assert run_sweep(system, d, tmp_path / "p.nc", chunk=100, backend="numpy", max_chunks=2) is None
+    with pytest.raises(TaskfnError, match="--resume"):
+        run_sweep(system, d, tmp_path / "p.nc", chunk=100, backend="numpy")
+    with pytest.raises(TaskfnError, match="design"):
+        run_sweep(system, sample_design(500, "random", seed=2), tmp_path / "p.nc", backend="numpy", resume=True)

@@ -1,0 +1,94 @@
+"""Benchmark of the margin backends against numpy baselines, in one run.
+
+Every entry is measured in the same process, on the same random θ, as the
+median of ``repeats`` timings of ``evaluator(θ)`` (θ in, both quantities of
+every output out: "end to end"). Baselines: (a) the per-point numpy loop
+(``loop``) and (b) the batched numpy implementation (``numpy``). Extra
+compiled rows isolate where the time goes (M only, M + λ_min).
+The machine may be shared: compare ratios within one run, not across runs.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from typing import Sequence
+
+import numpy as np
+
+from .evaluate import QUANTITIES, get_evaluator
+
+
+def _time(fn, th, repeats: int) -> list[float]:
+    fn(th[: min(len(th), 64)])  # warm-up (first call: allocation, thread start)
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn(th)
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, seed: int = 0,
+              backends: Sequence[str] = ("compiled", "compiled-fast", "casadi", "numpy", "loop"),
+              small: int = 20_000, loop_points: int = 300) -> dict:
+    """Points per second of each backend (medians of ``repeats``).
+
+    Parameters
+    ----------
+    system : toolkit.system.System
+    n : int
+        Points for the compiled backends.
+    small : int
+        Points for the casadi and batched-numpy backends.
+    loop_points : int
+        Points for the per-point loop.
+    threads : int
+        Threads of the compiled / casadi backends (0: all cores).
+
+    Returns
+    -------
+    dict with ``rows`` (list of {backend, what, points, seconds_median,
+    points_per_second, speedup_vs_loop, speedup_vs_numpy}), machine info.
+    """
+    th = system.box.sample(n, "random", seed)
+    rows = []
+    for b in backends:
+        m = n if b.startswith("compiled") else (loop_points if b == "loop" else min(small, n))
+        variants = [("margins", QUANTITIES)]
+        if b == "compiled":
+            variants += [("M + lambda_min_sym", ("lambda_min_sym",))]
+        for what, q in variants:
+            try:
+                ev = get_evaluator(system, b, q, threads)
+            except Exception as exc:  # e.g. no compiler
+                rows.append({"backend": b, "what": what, "error": str(exc)})
+                continue
+            ts = _time(ev, th[:m], repeats)
+            med = float(np.median(ts))
+            rows.append({"backend": b, "what": what, "detail": ev.detail, "points": m, "seconds": ts,
+                         "seconds_median": med, "points_per_second": m / med})
+        if b == "compiled":
+            from .. import codegen
+
+            lib = codegen.compile_margins(system)
+            if lib is not None:
+                ts = _time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)
+                med = float(np.median(ts))
+                rows.append({"backend": b, "what": "M only", "detail": "model alone (no eigenvalues)", "points": n,
+                             "seconds": ts, "seconds_median": med, "points_per_second": n / med})
+    ref = {r["what"] + "|" + r["backend"]: r.get("points_per_second") for r in rows}
+    loop = ref.get("margins|loop")
+    npy = ref.get("margins|numpy")
+    for r in rows:
+        if "points_per_second" in r:
+            r["speedup_vs_loop"] = r["points_per_second"] / loop if loop else None
+            r["speedup_vs_numpy"] = r["points_per_second"] / npy if npy else None
+    return {
+        "system": system.name, "system_sha256": system.source_sha256, "n_params": system.box.dim,
+        "outputs": list(system.output_names), "quantities": list(QUANTITIES), "repeats": repeats,
+        "threads": threads or os.cpu_count(), "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "rows": rows,
+    }
