@@ -90,6 +90,7 @@ class EpisodeConfig:
     gain: float | None = None
     detector: str = "ode"
     pixel_noise: float | None = None
+    dead_zone: tuple | None = None
     force_noise_scale: float = 1.0
     epsilon_px: float = 1.0
     diverge_factor: float = 3.0
@@ -135,6 +136,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     ``keep_traces``, ``traces`` (arrays, see :mod:`sims.outputs`).
     """
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     design.check_errors(cfg.errors)
     weights = parse_weights(design, cfg.combination)
     sysm = design.system
@@ -182,7 +184,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         s_star = ch0.normalized(uv_star)
         law = CameraLaw.from_desired(s_star, z_hat, np.asarray(c.eTc, float))
         channels[n] = CameraChannel(n, A_hat_inv, law, uv_star)
-    flaws = {n: make_force_law(design.damping[n], design.dead_zone[n], np.asarray(sysm.force_sensors[n].eTf, float),
+    flaws = {n: make_force_law(design.damping[n], design.dead_zone[n] if cfg.dead_zone is None else np.asarray(cfg.dead_zone, float), np.asarray(sysm.force_sensors[n].eTf, float),
                                cfg.use_dead_zone) for n in forces_used}
     ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection)
 
@@ -223,7 +225,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     log_pose = np.full((n_log, 6), np.nan)   # e*Te: [t (m); θu (rad)]
     log_v = np.full((n_log, 6), np.nan)      # v_r
     log_tip = np.full((n_log, 3), np.nan)    # peg tip in the hole frame [m]
-    wrench = np.zeros((n_steps + 1, 6))      # true mount wrench at 1 kHz
+    defl_log = np.zeros((n_steps + 1, 6))    # mount deflection at 1 kHz ([θ; δp], DART order)
     n_vlog = n_steps // n_vis + 2
     vis_t = np.full(n_vlog, np.nan)
     vis_uv = {n: np.full((n_vlog,) + channels[n].uv_star.shape, np.nan) for n in cams_used}
@@ -267,6 +269,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     image_converged = False
     lm_best, lm_tick, lm_window = np.inf, 0, int(cfg.local_min_window_s / dt)
     lm_tried = False
+    near_limits = True
     t_engaged = None
     for k in range(n_steps + 1):
         # ---- sensors and controller (multi-rate) ----------------------
@@ -350,6 +353,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                 ilog += 1
             # ---- failure checks ---------------------------------------
             q = arm.getPositions()
+            near_limits = bool(np.any(q[:7] > q_hi - 2 * margin) or np.any(q[:7] < q_lo + 2 * margin))
             if not np.all(np.isfinite(q)) or not np.all(np.isfinite(v_f)):
                 status, reason, t_fail, detail = "failure", "nan", k * dt, "non-finite state"
                 break
@@ -373,9 +377,9 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                 depth_hist.append(log_tip[ilog - 1, 2])
                 w = int(cfg.jam_window_s / (n_force * dt))
                 if len(depth_hist) > w and depth_hist[-1] > 0.0 and depth_hist[-1] < cfg.engaged_fraction * cfg.peg.insertion_depth:
-                    if depth_hist[-1] - depth_hist[-1 - w] < 0.1e-3 and np.linalg.norm(wrench[k - 1, :3]) > 10.0:
+                    if depth_hist[-1] - depth_hist[-1 - w] < 0.1e-3 and kmount[0] * np.linalg.norm(defl_log[k - 1, 3:]) > 10.0:
                         status, reason, t_fail = "failure", "jam", k * dt
-                        detail = f"peg stuck at {depth_hist[-1] * 1e3:.1f} mm depth with {np.linalg.norm(wrench[k - 1, :3]):.0f} N"
+                        detail = f"peg stuck at {depth_hist[-1] * 1e3:.1f} mm depth with {kmount[0] * np.linalg.norm(defl_log[k - 1, 3:]):.0f} N"
                         break
         if done:
             break
@@ -388,8 +392,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         if k % cfg.ik_every == 0:
             J = flange.getJacobian(zero3)[perm]
             qd = J.T @ dposv(J @ J.T + eye6, v_f)[1]
-            q = arm.getPositions()[:7]
-            if (q > q_hi_m).any() or (q < q_lo_m).any():
+            if near_limits:  # set at the 10 ms check: some joint within 2·margin of a limit
+                q = arm.getPositions()[:7]
                 near = ((q > q_hi_m) & (qd > 0)) | ((q < q_lo_m) & (qd < 0))
                 if near.any():
                     J = J.copy()
@@ -406,9 +410,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
             cmd[:7] = qd
         arm.setCommands(cmd)
         world.step()
-        x = mount.getPositions()
-        wrench[k, 0:3] = -kmount[0] * x[3:6]
-        wrench[k, 3:6] = -kmount[3] * x[0:3]
+        defl_log[k] = mount.getPositions()  # [θ; δp] (DART order), wrench computed below
     else:
         t_fail = cfg.t_max
     n_done = k + 1
@@ -416,7 +418,10 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     eTe = wTe_star_inv @ plant.wTe()
     tr_e, rot_e = _pose_error(eTe)
     q = arm.getPositions()[:7]
-    W = wrench[:n_done]
+    D = defl_log[:n_done]
+    W = np.empty_like(D)
+    W[:, :3] = -kmount[0] * D[:, 3:]
+    W[:, 3:] = -kmount[3] * D[:, :3]
     nb = n_done // n_force
     W10 = W[: nb * n_force].reshape(nb, n_force, 6).mean(axis=1) if nb else W[:1]
     fn, tn = np.linalg.norm(W[:, :3], axis=1), np.linalg.norm(W[:, 3:], axis=1)
@@ -453,6 +458,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         "wall_time_s": wall,
         "sim_time_s": n_done * dt,
         "realtime_factor": n_done * dt / wall if wall > 0 else None,
+        "cpu_time_s": time.process_time() - cpu0,
+        "realtime_factor_cpu": n_done * dt / max(time.process_time() - cpu0, 1e-9),
     }
     if wTh is not None:
         res["t_engaged"] = t_engaged
