@@ -1,0 +1,147 @@
+"""`taskfn tune` (derive and write a design) and `taskfn check` (re-verify one)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ..config import load_system
+from ..design import load_design, save_design
+from ..io import write_text_atomic
+
+console = Console(width=None if Console().is_terminal else 140)
+
+
+def _progress():
+    t0 = time.time()
+
+    def cb(msg: str) -> None:
+        console.print(f"[dim][{time.time() - t0:6.1f} s][/dim] {msg}")
+
+    return cb
+
+
+def _fmt(x) -> str:
+    if isinstance(x, bool):
+        return "yes" if x else "NO"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return "" if x is None else str(x)
+
+
+def verdict_table(verdicts: dict, title: str) -> Table:
+    t = Table(title=title)
+    for col in ("verdict", "holds", "value", "bound", "margin", "unit", "kind"):
+        t.add_column(col)
+    for name, v in verdicts.items():
+        style = None if v["holds"] or v.get("kind") != "required" else "bold red"
+        t.add_row(name, _fmt(v["holds"]), _fmt(v.get("value")), _fmt(v.get("bound")),
+                  _fmt(v.get("margin")), v.get("unit", ""), v.get("kind", ""), style=style)
+    return t
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("tune")
+    def tune(
+        system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+        output: str = typer.Option("design.toml", "-o", "--output",
+                                    help="Design file to write; if a directory, design.toml and the plots go into it."),
+        plots: Optional[Path] = typer.Option(None, "--plots", help="Directory for the PNG figures."),
+        json_out: Optional[Path] = typer.Option(None, "--json", help="Also write all tables as JSON to this file."),
+        samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
+        seed: int = typer.Option(0, "--seed", help="Sampling seed (validation uses seed + 1)."),
+        worst: int = typer.Option(8, "--worst-cases", min=0, help="Local worst-case searches per combination."),
+        kappa_min: float = typer.Option(0.05, "--kappa-min", min=0.0, help="Lower bound of every κ_i."),
+        gain_margin: float = typer.Option(2.0, "--gain-margin", min=1.0, help="λ ≤ λ_max / gain_margin."),
+        damping_margin: float = typer.Option(2.0, "--damping-margin", min=1.0, help="b = damping_margin · b_safe."),
+        normal_force: float = typer.Option(10.0, "--normal-force", min=0.0, help="Normal contact force F_n while sliding [N]."),
+        lyapunov: int = typer.Option(8, "--lyapunov-samples", min=0,
+                                     help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
+    ) -> None:
+        """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file."""
+        from ..tuning_plots import all_plots
+        from ..tuning_study import tune as run
+
+        sysobj = load_system(system)
+        res = run(sysobj, progress=_progress(), samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min,
+                  gain_margin=gain_margin, damping_margin=damping_margin, normal_force_N=normal_force,
+                  lyapunov_samples=lyapunov)
+        d = res.design
+        out = Path(output)
+        if out.is_dir() or output.endswith(("/", "\\")) or out.suffix.lower() != ".toml":
+            plots = plots or out
+            out = out / "design.toml"
+        save_design(d, out)
+        tb = res.tables
+        t = Table(title="Design")
+        for col in ("quantity", "value", "bound", "margin"):
+            t.add_column(col)
+        v = d.verdicts
+        t.add_row("λ [1/s]", _fmt(d.gain), f"λ_max = {_fmt(v['gain']['bound'])}", _fmt(v["gain"]["margin"]))
+        if d.adaptive:
+            t.add_row("adaptive λ₀ / λ∞ / λ′₀", f"{d.adaptive['lambda_0']:.4g} / {d.adaptive['lambda_inf']:.4g} / {d.adaptive['slope_0']:.4g}",
+                      f"λ_max = {_fmt(v['gain_adaptive']['bound'])}", _fmt(v["gain_adaptive"]["margin"]))
+        for c, w in d.weights.items():
+            t.add_row(f"κ {c}", ", ".join(f"{s}={k:.4g}" for s, k in w.items()),
+                      f"λ_min(sym ΣκM) = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
+                      _fmt(v[f"positivity_{c}"]["margin"]))
+        for n in d.damping:
+            if f"damping_{n}" in v:
+                t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
+                          _fmt(v[f"damping_{n}"]["margin"]))
+                t.add_row(f"dead-zone {n} [N]", _fmt(v[f"dead_zone_{n}"]["value"]), f"μF_n = {_fmt(v[f'dead_zone_{n}']['bound'])}",
+                          _fmt(v[f"dead_zone_{n}"]["margin"]))
+        console.print(t)
+        console.print(verdict_table(d.verdicts, "Verdicts (design sample set; conditions in the design file)"))
+        for n, f in tb.get("friction", {}).items():
+            console.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
+                          f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
+        bad_val = [k for k, x in tb["validation"].items() if not x["holds"]]
+        console.print(f"independent validation sample: {'all conditions hold' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
+        if plots is not None:
+            paths = all_plots(res.curves, plots, d.gain, d.assumptions.get("convergence_px", 1.0))
+            console.print("plots: " + ", ".join(str(p) for p in paths))
+        if json_out is not None:
+            write_text_atomic(json_out, json.dumps(tb, indent=2, default=_json_default) + "\n")
+        console.print(f"design written to {out}")
+
+    @app.command("check")
+    def check(
+        design: Path = typer.Argument(..., help="Design TOML (or a system TOML: its own values are checked)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    ) -> None:
+        """Re-verify a design (also a hand-edited one); exit 1 naming the failing conditions."""
+        from ..tuning_study import check as run
+
+        d = load_design(design)
+        rep = run(d, progress=(lambda m: None) if json_out else _progress())
+        if json_out:
+            print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
+        else:
+            console.print(verdict_table(rep["verdicts"], f"check {design} ({rep['samples']} calibration errors)"))
+        if rep["failed"]:
+            import sys
+
+            for k in rep["failed"]:
+                v = rep["verdicts"][k]
+                print(f"taskfn check: FAILED {k}: {v['condition']}: value {_fmt(v.get('value'))} vs bound "
+                      f"{_fmt(v.get('bound'))} {v.get('unit', '')}".rstrip(), file=sys.stderr)
+            raise typer.Exit(1)
+        if not json_out:
+            console.print("[green]design verified: every required condition holds[/green]")

@@ -1,0 +1,486 @@
+"""The gain-tuning study and the re-verification of a design.
+
+:func:`tune` derives a design from a system: κ by SDP (:mod:`toolkit.lmi`),
+λ from the sampled-data limits (:mod:`toolkit.tuning`), the damping ``B``
+from the force-loop limit with the robot lag, the dead-zone from friction
+(:mod:`toolkit.friction`), an adaptive law inside the limit; each comes
+with the bound it satisfies and its margin (``Design.verdicts``).
+:func:`check` recomputes every condition for a design — also one edited by
+hand — and reports which ones fail.
+
+Both return plain data (dicts with units in the key names) that the CLI
+prints; curves for the plots are in ``TuneResult.curves``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from scipy.optimize import minimize
+
+from . import __version__
+from . import friction as fr
+from . import lmi
+from . import tuning as tu
+from .conditions import lambda_min_sym
+from .design import Design, design_from_system, embedded_hash
+from .errors import TaskfnError
+from .system import System
+from .uncertainty import ErrorBox
+
+#: default study settings (all recorded in the design's assumptions)
+DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
+                damping_margin=2.0, normal_force_N=10.0, initial_error_px=50.0, convergence_px=1.0,
+                friction_spread=0.5, lyapunov_samples=8, adaptive_ratio=4.0, adaptive_half_error=0.02)
+#: a positivity verdict holds when λ_min(sym M) ≥ this (never strict positivity)
+POSITIVITY_MARGIN = 1e-6
+
+Progress = Callable[[str], None]
+
+
+def _noop(msg: str) -> None:
+    pass
+
+
+# ---------------------------------------------------------------------------
+# calibration-error samples and worst cases
+# ---------------------------------------------------------------------------
+def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) -> np.ndarray:
+    """Nominal point + ``n`` samples of the box (file units)."""
+    return np.vstack([box.nominal(), box.sample(n, method=method, seed=seed)]) if n > 0 else box.nominal()[None]
+
+
+def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict, k: int) -> np.ndarray:
+    """Local minimisation (L-BFGS-B in the box) of ``λ_min(sym M_c(θ))`` from the ``k`` worst samples of each combination.
+
+    Uses the sweep / robustness modules when they exist; otherwise this
+    local search. Returns the minimisers (file units).
+    """
+    if k <= 0 or box.dim == 0:
+        return np.zeros((0, box.dim))
+    F = system.function
+    names = system.output_names
+    M = system.evaluate(thetas)
+    lo, hi = box.lo, box.hi
+    out = []
+    for c, w in combos.items():
+        marg = lmi.combined_margin(M, w)
+        idx = np.argsort(marg)[:k]
+
+        def f(th, w=w):
+            res = F(th)
+            res = res if isinstance(res, (list, tuple)) else [res]
+            Ms = {n_: np.asarray(r.full()) for n_, r in zip(names, res)}
+            return float(lambda_min_sym(sum(kk * Ms[s] for s, kk in w.items())))
+
+        for i in idx:
+            r = minimize(f, thetas[i], method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": 30})
+            out.append(np.clip(r.x, lo, hi))
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------
+# per-combination helpers
+# ---------------------------------------------------------------------------
+def _vision_part(system: System, w: dict) -> dict:
+    return {s: k for s, k in w.items() if s in system.cameras}
+
+
+def _force_part(system: System, w: dict) -> dict:
+    return {s: k for s, k in w.items() if s in system.force_sensors}
+
+
+def _kappa_force(design_weights: dict, sensor: str) -> float:
+    return max([w.get(sensor, 0.0) for w in design_weights.values()] + [0.0])
+
+
+def _k_range(system: System, sensor: str, assumptions: dict) -> tuple[float, float]:
+    if "stiffness_N_per_m" in assumptions:
+        a = assumptions["stiffness_N_per_m"]
+        return float(a[0]), float(a[1])
+    d = design_from_system(system)
+    a = d.assumptions["stiffness_N_per_m"]
+    return float(a[0]), float(a[1])
+
+
+def force_condition(lam: float, kappa_f: float, b: np.ndarray, k_max: float, h: float, tau: float) -> dict:
+    """The force-loop verdict: smallest force-axis damping ≥ λ κ_f k_max / a_max(T_f, τ_r)."""
+    bsafe = tu.smallest_safe_damping(lam, kappa_f, k_max, h, tau)
+    bmin = float(np.min(np.asarray(b, float)[:3]))
+    return {"condition": "min(b_force) ≥ b_safe = λ·κ_f·k_max / a_max(T_f, τ_r)  (force loop per direction, robot lag)",
+            "holds": bool(bmin >= bsafe), "value": bmin, "bound": bsafe, "margin": bmin - bsafe,
+            "relative_margin": bmin / bsafe if bsafe > 0 else float("inf"), "unit": "N·s/m", "kind": "required"}
+
+
+def _ms_of(system: System, thetas: np.ndarray) -> dict:
+    return system.evaluate(thetas)
+
+
+@dataclass
+class TuneResult:
+    """What :func:`tune` found: the design, tables (JSON-ready) and plot curves."""
+
+    design: Design
+    tables: dict = field(default_factory=dict)
+    curves: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------
+# the study
+# ---------------------------------------------------------------------------
+def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
+    """Derive λ, κ, B, dead-zones and the adaptive law of a system; verify them.
+
+    Options (defaults in :data:`DEFAULTS`): ``samples``, ``seed``, ``method``,
+    ``worst_cases``, ``kappa_min``, ``gain_margin`` (λ ≤ λ_max / gain_margin),
+    ``damping_margin`` (b = damping_margin · b_safe), ``normal_force_N``,
+    ``initial_error_px``, ``convergence_px``, ``friction_spread`` (μ range
+    ``μ·(1 ± spread)``), ``lyapunov_samples``, ``adaptive_ratio`` (λ₀/λ∞),
+    ``adaptive_half_error`` (‖e‖∞ at which λ is halfway [m, rad]).
+    """
+    unknown = set(opts) - set(DEFAULTS)
+    if unknown:
+        raise TaskfnError(f"tune: unknown options {sorted(unknown)}; known: {sorted(DEFAULTS)}")
+    o = {**DEFAULTS, **opts}
+    if o["gain_margin"] < 1 or o["damping_margin"] < 1:
+        raise TaskfnError("tune: gain_margin and damping_margin must be ≥ 1")
+    base = design_from_system(system)
+    box = system.box
+    rates = system.rates
+    sched = tu.schedule(system)
+    tau = rates.robot_lag
+    tables: dict[str, Any] = {}
+    curves: dict[str, Any] = {}
+
+    # 1. samples + worst cases --------------------------------------------------
+    progress(f"sampling {o['samples']} calibration errors ({o['method']}, seed {o['seed']})")
+    thetas = sample_set(system, box, o["samples"], o["method"], o["seed"])
+    progress(f"searching worst cases ({o['worst_cases']} local searches per combination)")
+    wc = worst_cases(system, box, thetas, system.combinations, o["worst_cases"])
+    thetas = np.vstack([thetas, wc]) if len(wc) else thetas
+    M0 = _ms_of(system, thetas)
+
+    # 2. κ by SDP ---------------------------------------------------------------
+    weights: dict[str, dict[str, float]] = {}
+    tables["weights"] = {}
+    for c, w in system.combinations.items():
+        progress(f"κ design for '{c}' (SDP over {len(thetas)} calibration errors)")
+        if len(w) == 1:
+            weights[c] = {s: 1.0 for s in w}
+            tables["weights"][c] = {"weights": weights[c], "note": "single sensor"}
+            continue
+        wd = lmi.design_weights(M0, list(w), o["kappa_min"], w)
+        if not wd.verified:
+            raise TaskfnError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
+        weights[c] = wd.weights
+        tables["weights"][c] = wd.as_dict()
+
+    # 3. λ from the vision part of every combination ---------------------------
+    tables["gain"] = {}
+    lam_candidates = []
+    for c, w in weights.items():
+        wv = _vision_part(system, w)
+        if not wv:
+            continue
+        progress(f"sampled-data limits of λ for '{c}' (vision part, multi-rate with robot lag)")
+        g = tu.gain_limits(M0, c, wv, sched, tau, rates.vision_period)
+        tables["gain"][c] = {"vision_part": g.as_dict()}
+        lam_candidates.append(min(g.lambda_fast, g.lambda_max / o["gain_margin"]))
+    if not lam_candidates:
+        raise TaskfnError("tune: no camera in any combination; the gain study needs a vision loop")
+    lam = float(min(lam_candidates))
+
+    # 4. damping from the force loop -------------------------------------------
+    damping = {n: np.asarray(v, float).copy() for n, v in base.damping.items()}
+    a_max = tu.force_gain_limit(rates.force_period, tau)
+    tables["damping"] = {}
+    for n, f in system.force_sensors.items():
+        kf = _kappa_force(weights, n)
+        klo, khi = _k_range(system, n, base.assumptions)
+        if kf == 0.0:
+            continue
+        bsafe = tu.smallest_safe_damping(lam, kf, khi, rates.force_period, tau)
+        b_force = o["damping_margin"] * bsafe
+        s = b_force / float(np.min(f.damping[:3]))
+        damping[n] = np.asarray(f.damping, float) * s
+        tables["damping"][n] = {"a_max_per_s": a_max, "kappa_force": kf, "k_range_N_per_m": [klo, khi],
+                                "b_safe_Ns_per_m": bsafe, "b_design_Ns_per_m": b_force, "scale_of_system_B": s}
+
+    # 5. the full loop at the design (doubling B if the coupled loop needs it) ---
+    dz = {n: np.asarray(v, float).copy() for n, v in base.dead_zone.items()}
+    design = base.replace(gain=lam, weights=weights, damping=damping, dead_zone=dz)
+    for _ in range(12):
+        M = _ms_of(design.system, thetas)
+        bad = [c for c, w in weights.items() if tu.multirate_radius(M, w, lam, sched, tau).max() >= 1 - tu.RHO_TOL]
+        if not bad or not system.force_sensors:
+            break
+        progress(f"coupled loop unstable for {bad}: doubling the damping")
+        damping = {n: 2 * v for n, v in damping.items()}
+        design = design.replace(damping=damping)
+    else:
+        raise TaskfnError("tune: no damping found that stabilises the coupled vision + force loop")
+
+    # 6. dead-zone from friction -----------------------------------------------
+    tables["friction"] = {}
+    for n, f in system.force_sensors.items():
+        kf = _kappa_force(weights, n)
+        if kf == 0.0:
+            continue
+        mu = f.contact.friction
+        mu_range = (mu * (1 - o["friction_spread"]), mu * (1 + o["friction_spread"]))
+        cands = [(c, w) for c, w in weights.items() if w.get(n, 0) > 0 and _vision_part(system, w)]
+        c, w = cands[0] if cands else (None, {})
+        wv = _vision_part(system, w)
+        kv = sum(wv.values()) if wv else 1.0
+        Mv = sum(k * M[s] for s, k in wv.items()) / kv if wv else np.eye(6)[None]
+        m_v = float(lambda_min_sym(Mv).min())
+        pm = tu.pixel_map(system)
+        nrm = np.asarray(f.contact.points[0].normal, float)
+        tang = np.linalg.svd(nrm[None])[2][1:]
+        px_per_m = max(float(np.abs(pm[s][:, :3] @ t).max()) for s in wv for t in tang) if wv else float("nan")
+        klo, _ = _k_range(system, n, base.assumptions)
+        b_t = float(np.min(damping[n][:3]))
+        st = fr.study(n, mu_range, o["normal_force_N"], b_t, kf, kv, m_v, px_per_m, klo, float(f.noise[0]))
+        tables["friction"][n] = {"combination": c, **st.as_dict()}
+        dz[n] = dz[n].copy()
+        dz[n][:3] = st.dead_zone_N
+        dz[n][3:] = np.maximum(dz[n][3:], fr.NOISE_SIGMAS * np.asarray(f.noise[3:], float))
+        curves.setdefault("friction", {})[n] = fr.tradeoff_curve(
+            st, np.linspace(0, 2 * st.dead_zone_N, 200), np.linspace(mu_range[0], mu_range[1], 3))
+    design = design.replace(dead_zone=dz)
+
+    # 7. adaptive law inside the limit -----------------------------------------
+    lam_inf = lam / o["adaptive_ratio"]
+    slope = (lam - lam_inf) * np.log(2.0) / o["adaptive_half_error"]
+    design = design.replace(adaptive={"lambda_0": lam, "lambda_inf": lam_inf, "slope_0": float(slope)})
+
+    # 8. assumptions and provenance --------------------------------------------
+    mus = [f.contact.friction for f in system.force_sensors.values()]
+    assumptions = {
+        "error_box": {p.key: [p.lo, p.hi] for p in box.params},
+        "samples": int(o["samples"]), "method": o["method"], "seed": int(o["seed"]),
+        "worst_cases": int(len(wc)), "kappa_min": float(o["kappa_min"]),
+        "normal_force_N": float(o["normal_force_N"]), "initial_error_px": float(o["initial_error_px"]),
+        "convergence_px": float(o["convergence_px"]), "compute_delay_steps": 0,
+        "notes": [
+            "verdicts hold on the sampled set: nominal + samples + worst cases of the error box (not the whole box)",
+            f"multi-rate model: force tick {rates.force_period * 1e3:g} ms, cameras sampled {rates.inter_camera_delay * 1e3:g} ms apart every {rates.vision_period * 1e3:g} ms, first-order robot lag {tau * 1e3:g} ms, no computation delay",
+            "linearised about the goal (ê_i = M_i x); the adaptive law is verified as a frozen gain (every λ in [λ∞, λ₀] is below the limit)",
+            "damping convention: velocity = force / damping (C = B⁻¹, eq. 26); the paper's eq. 28 writes B|τ| for B⁻¹|τ|",
+            f"gain_margin = {o['gain_margin']:g} (λ ≤ λ_max / gain_margin), damping_margin = {o['damping_margin']:g} (b = damping_margin · b_safe)",
+        ],
+    }
+    if system.force_sensors:
+        klo = min(_k_range(system, n, base.assumptions)[0] for n in system.force_sensors)
+        khi = max(_k_range(system, n, base.assumptions)[1] for n in system.force_sensors)
+        assumptions["stiffness_N_per_m"] = [klo, khi]
+        assumptions["friction"] = [min(mus) * (1 - o["friction_spread"]), max(mus) * (1 + o["friction_spread"])]
+    provenance = {
+        "taskfn_version": __version__, "system_file": system.source or "", "system_sha256": system.source_sha256 or "",
+        "embedded_system_sha256": embedded_hash(system.raw),
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "command": "taskfn tune", "solver": lmi._solver(),
+    }
+    design = design.replace(assumptions=assumptions, provenance=provenance,
+                            description=f"Tuned by taskfn {__version__} from {system.name}")
+
+    # 9. verdicts (the same code as `taskfn check`) + Lyapunov ------------------
+    progress("verifying the design (sampled-data limits, force loop, positivity)")
+    rep = verify(design, thetas=thetas, progress=progress, curves=curves)
+    verdicts = rep["verdicts"]
+    for c, w in (weights.items() if o["lyapunov_samples"] > 0 else ()):
+        progress(f"discrete Lyapunov certificate for '{c}' (SDP on the {o['lyapunov_samples']} worst samples)")
+        loop = tu.MultirateLoop(rep["_M"], w, sched, tau)
+        Phi = lmi.reduce_lifted(loop.monodromy(lam))
+        idx = list(np.argsort(-tu.spectral_radius(Phi))[:o["lyapunov_samples"]])
+        for _round in range(3):   # cutting planes: add the samples the last P does not cover
+            cert = lmi.discrete_lyapunov(Phi[idx])
+            if cert.P is None:
+                r_all = float("inf")
+                break
+            per = np.array([lmi.verify_discrete(cert.P, Phi[j:j + 1]) for j in range(len(Phi))])
+            r_all = float(per.max())
+            if r_all < 1 - lmi.CERT_MARGIN:
+                break
+            idx += [int(j) for j in np.argsort(-per)[:4] if j not in idx]
+        ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
+        verdicts[f"lyapunov_{c}"] = {
+            "condition": "∃ P ≻ 0: Φ_jᵀ P Φ_j ≺ P for every sampled θ_j (V = zᵀPz decreases each vision period)",
+            "holds": ok, "value": r_all, "bound": 1.0, "margin": 1.0 - r_all, "unit": "contraction of √V per period",
+            "kind": "certificate",
+            "note": f"holds on the sampled set ({len(thetas)} calibration errors); P from the {len(idx)} worst, checked with NumPy on all; cond(P) = {cert.condition_number:.3g}" if ok else "not found",
+        }
+        tables.setdefault("lyapunov", {})[c] = {**cert.as_dict(), "contraction_all_samples": r_all}
+    design = design.replace(verdicts=verdicts)
+
+    # 10. independent validation sample ---------------------------------------
+    progress("validating on an independent sample")
+    val = verify(design, thetas=sample_set(system, box, o["samples"], o["method"], o["seed"] + 1))
+    tables["validation"] = {k: {kk: vv for kk, vv in v.items() if kk in ("holds", "value", "bound", "margin")}
+                            for k, v in val["verdicts"].items()}
+    tables["verdicts"] = verdicts
+    tables["limits"] = rep["limits"]
+    return TuneResult(design, tables, curves)
+
+
+# ---------------------------------------------------------------------------
+# verification (tune's last step and `taskfn check`)
+# ---------------------------------------------------------------------------
+def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress = _noop,
+           curves: dict | None = None) -> dict:
+    """Recompute every condition of a design; returns ``{"verdicts", "limits", "failed"}``.
+
+    Required conditions (a failing one makes :func:`check` fail):
+    ``gain`` (λ below the multi-rate limit of every combination),
+    ``gain_adaptive`` (λ₀, λ∞ below it), ``damping_<sensor>`` (B above the
+    safe damping), ``dead_zone_<sensor>`` (above the largest friction force),
+    ``sampled_<combination>`` (ρ(Φ) < 1 on every sample),
+    ``positivity_<combination>`` (``λ_min(sym Σκ_iM_i) ≥ margin``, or a
+    common Lyapunov ``P`` when ``P = I`` fails). κ summing to 1 is checked
+    when the file is loaded.
+    """
+    system = design.system
+    a = design.assumptions
+    box = design.error_box()
+    if thetas is None:
+        thetas = sample_set(system, box, int(a.get("samples", DEFAULTS["samples"])), a.get("method", "sobol"),
+                            int(a.get("seed", 0)))
+    rates = design.rates
+    sched = tu.schedule(system, rates)
+    tau = rates.robot_lag
+    lam = design.gain
+    M = system.evaluate(thetas)
+    verdicts: dict[str, dict] = {}
+    limits: dict[str, Any] = {}
+    lam_max = float("inf")
+    for c, w in design.weights.items():
+        progress(f"checking '{c}': multi-rate limit of λ over {len(thetas)} calibration errors")
+        g = tu.gain_limits(M, c, w, sched, tau, rates.vision_period)
+        loop = tu.MultirateLoop(M, w, sched, tau)
+        rho = loop.radius(lam)
+        rho_w = float(rho.max())
+        limits[c] = g.as_dict()
+        lam_max = min(lam_max, g.lambda_max)
+        verdicts[f"sampled_{c}"] = {
+            "condition": "ρ(Φ) < 1: multi-rate loop stable at λ for every sampled θ", "holds": bool(rho_w < 1 - tu.RHO_TOL),
+            "value": rho_w, "bound": 1.0, "margin": 1.0 - rho_w, "unit": "per vision period", "kind": "required"}
+        marg = lmi.combined_margin(M, w)
+        pos = {"condition": "λ_min(sym Σ κ_i M_i) ≥ margin on every sampled θ (paper, P = I)",
+               "holds": bool(marg.min() >= POSITIVITY_MARGIN), "value": float(marg.min()), "bound": POSITIVITY_MARGIN,
+               "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required"}
+        if not pos["holds"]:
+            Mc = sum(k * M[s] for s, k in w.items())
+            cert = lmi.common_lyapunov(Mc)
+            pos["note"] = f"P = I fails; common Lyapunov P: {cert.label}"
+            if cert.verified:
+                pos["holds"] = True
+                pos["condition"] = "∃ P ≻ 0: M_jᵀP + PM_j ≻ 0 on every sampled θ (common Lyapunov function, less conservative than P = I)"
+                pos["value"] = cert.margin
+                pos["bound"] = 0.0
+                pos["margin"] = cert.margin
+        verdicts[f"positivity_{c}"] = pos
+        # convergence
+        pm = tu.pixel_map(system)
+        cams = [s for s in w if s in system.cameras and w[s] > 0]
+        e0 = float(a.get("initial_error_px", DEFAULTS["initial_error_px"]))
+        e1 = float(a.get("convergence_px", DEFAULTS["convergence_px"]))
+        t_asym = tu.convergence_time(rho_w, rates.vision_period, e0, e1)
+        t_sim = float("nan")
+        if cams:
+            j = int(np.argmax(rho))
+            M1 = {s: M[s][j] for s in w}
+            periods = int(min(2000, max(20, 3 * np.ceil(t_asym / rates.vision_period)) if np.isfinite(t_asym) else 200))
+            hist_all = []
+            t_sim = 0.0
+            for ax in range(6):
+                x0 = np.zeros(6)
+                x0[ax] = 1.0
+                px0 = max(float(np.abs(pm[s] @ x0).max()) for s in cams)
+                x0 *= e0 / px0
+                xs = tu.history(M1, w, lam, sched, tau, x0, periods)
+                px = np.array([max(float(np.abs(pm[s] @ x).max()) for s in cams) for x in xs])
+                hist_all.append(px)
+                below = np.where(px <= e1)[0]
+                # first period after which the error stays below the target
+                above = np.where(px > e1)[0]
+                k_conv = (above[-1] + 1) if above.size else 0
+                t_sim = max(t_sim, (k_conv if below.size else np.inf) * rates.vision_period)
+            if curves is not None:
+                curves.setdefault("convergence", {})[c] = {"t_s": np.arange(periods + 1) * rates.vision_period,
+                                                           "px": np.array(hist_all), "sample": j}
+        verdicts[f"convergence_{c}"] = {
+            "condition": f"time for the feature error to fall from {e0:g} px to {e1:g} px (worst sample, worst axis)",
+            "holds": bool(np.isfinite(t_sim) or np.isfinite(t_asym)), "value": t_sim if cams else t_asym,
+            "bound": t_asym, "unit": "s", "kind": "information",
+            "note": "value: simulated multi-rate loop (6 initial directions); bound: asymptotic estimate T_v ln(e0/e1)/(−ln ρ)"}
+        if curves is not None:
+            lams = np.linspace(0, 1.2 * g.lambda_max if np.isfinite(g.lambda_max) else 10 * lam, 121)[1:]
+            curves.setdefault("radius", {})[c] = {"lambdas": lams, "rho": np.array([loop.radius(x).max() for x in lams]),
+                                                  "lambda_max": g.lambda_max, "lambda_fast": g.lambda_fast, "lambda_design": lam}
+            if not any(s in system.force_sensors for s in w):
+                mu = np.linalg.eigvals(sum(k * M[s] for s, k in w.items()))
+                curves["radius"][c]["single"] = {d: np.array([tu.single_rate_radius(mu, x, rates.vision_period, d).max()
+                                                              for x in lams]) for d in (0, 1)}
+    verdicts["gain"] = {"condition": "λ < λ_max: the multi-rate sampled-data limit (min over combinations)",
+                        "holds": bool(lam < lam_max), "value": lam, "bound": lam_max, "margin": lam_max - lam,
+                        "relative_margin": lam_max / lam, "unit": "1/s", "kind": "required"}
+    if design.adaptive is not None:
+        top = max(design.adaptive["lambda_0"], design.adaptive["lambda_inf"])
+        verdicts["gain_adaptive"] = {
+            "condition": "max(λ₀, λ∞) < λ_max: every gain of the adaptive law below the sampled-data limit",
+            "holds": bool(top < lam_max), "value": top, "bound": lam_max, "margin": lam_max - top,
+            "relative_margin": lam_max / top, "unit": "1/s", "kind": "required"}
+    # force sensors
+    for n, f in system.force_sensors.items():
+        kf = _kappa_force(design.weights, n)
+        if kf == 0.0:
+            continue
+        klo, khi = _k_range(system, n, a)
+        lam_top = max([lam] + ([max(design.adaptive["lambda_0"], design.adaptive["lambda_inf"])] if design.adaptive else []))
+        verdicts[f"damping_{n}"] = force_condition(lam_top, kf, design.damping[n], khi, rates.force_period, tau)
+        if curves is not None:
+            lams = np.linspace(0, 2.0 * lam_top, 161)[1:]
+            b0 = float(np.min(design.damping[n][:3]))
+            bs = np.linspace(0, 2.5 * b0, 161)[1:]
+            curves.setdefault("force", {})[n] = {
+                "lambdas": lams, "b": bs, "rho": tu.force_stability_map(lams, bs, (klo, khi), kf, rates.force_period, tau),
+                "rho_no_lag": tu.force_stability_map(lams, bs, (klo, khi), kf, rates.force_period, 0.0),
+                "design": (lam_top, b0), "k_range": (klo, khi), "kappa": kf,
+                "a_max": tu.force_gain_limit(rates.force_period, tau)}
+        mus = a.get("friction", [f.contact.friction, f.contact.friction])
+        fn = float(a.get("normal_force_N", DEFAULTS["normal_force_N"]))
+        dz = fr.smallest_dead_zone(max(mus), fn, 0.0, 1.0)
+        val = float(np.min(design.dead_zone[n][:3]))
+        verdicts[f"dead_zone_{n}"] = {
+            "condition": "min(δ_force) ≥ μ_max·F_n: friction cannot block the vision loop (eq. 28 with the dead-zone)",
+            "holds": bool(val >= dz["bound"]), "value": val, "bound": dz["bound"], "margin": val - dz["bound"],
+            "unit": "N", "kind": "required",
+            "note": f"residual contact force allowed: up to {val:.3g} N per axis (≈ {val / klo * 1e3:.3g} mm at k_min)"}
+    failed = [k for k, v in verdicts.items() if v.get("kind") == "required" and not v["holds"]]
+    return {"verdicts": verdicts, "limits": limits, "failed": failed, "samples": int(len(thetas)), "_M": M}
+
+
+def check(design: Design, progress: Progress = _noop) -> dict:
+    """Re-verify a design on the sample set of its assumptions.
+
+    Returns ``{"ok", "failed", "verdicts", "limits", "samples", "recorded"}``
+    where ``recorded`` compares with the verdicts stored in the file.
+    """
+    a = design.assumptions
+    box = design.error_box()
+    thetas = sample_set(design.system, box, int(a.get("samples", DEFAULTS["samples"])), a.get("method", "sobol"),
+                        int(a.get("seed", 0)))
+    nwc = int(a.get("worst_cases", 0))
+    if nwc > 0:
+        progress("searching worst cases of the design's combinations")
+        per = max(1, nwc // max(1, len(design.weights)))
+        wc = worst_cases(design.system, box, thetas, design.weights, per)
+        thetas = np.vstack([thetas, wc]) if len(wc) else thetas
+    rep = verify(design, thetas=thetas, progress=progress)
+    rep.pop("_M", None)
+    rep["ok"] = not rep["failed"]
+    rep["recorded"] = {k: v.get("holds") for k, v in design.verdicts.items()}
+    return rep
