@@ -179,7 +179,7 @@ class Radius:
             "breaking_value": self.breaking_value,
             "box_at_radius": self.box_at_radius,
             "per_parameter": [p.as_dict() for p in self.per_parameter],
-            "weakest": [p.as_dict() for p in self.weakest()],
+            "weakest": [p.as_dict() for p in self.weakest(10)],
             "n_nlp": self.n_nlp,
             "time_s": self.time_s,
         }

@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
+from ..conditions import classify
 from ..conditions import sym as sym_part
 from ..errors import TaskfnError
 from ..system import System
@@ -244,6 +245,7 @@ class WorstCase:
     scale: float
     time_s: float
     unit: str
+    definiteness: str = ""
     keys: tuple = field(default=(), repr=False)
     units: tuple = field(default=(), repr=False)
     lo: tuple = field(default=(), repr=False)
@@ -274,6 +276,7 @@ class WorstCase:
             "label": "found (multistart NLP, re-verified in numpy), not proven",
             "source": self.source,
             "verified": self.verified,
+            "definiteness": self.definiteness,
             "sampled_value": self.sampled_value,
             "nlp_value": self.nlp_value,
             "n_samples": self.n_samples,
@@ -417,6 +420,7 @@ def worst_case(
     if best is None:
         raise TaskfnError(f"worst case of {output!r}: M is not finite anywhere tried in the box scaled by {scale}")
     th, v, src, ok = best
+    definiteness = classify(np.asarray(system.matrices(th)[output], float)).definiteness
     return WorstCase(
         output=output,
         condition=condition,
@@ -432,6 +436,7 @@ def worst_case(
         scale=float(scale),
         time_s=time.perf_counter() - t0,
         unit=P.unit,
+        definiteness=definiteness,
         keys=tuple(box.keys),
         units=tuple(p.unit for p in box.params),
         lo=tuple(float(a) * scale for a in box.lo),

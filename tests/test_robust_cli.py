@@ -1,0 +1,58 @@
+"""CLI of the robustness commands (toolkit.cli.cmd_robust): JSON with units, plots, one-line errors."""
+
+import json
+
+import pytest
+
+from toolkit.cli import main
+
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_worst_case_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "wc.png"
+    rep = _json(capsys, ["worst-case", "--output", "left", "--json", "--plot", str(png), "-o", str(tmp_path / "wc.json")])
+    r = rep["results"][0]
+    assert r["output"] == "left" and r["unit"] == "1" and r["verified"]
+    assert all("unit" in v for v in r["theta"].values())
+    assert png.stat().st_size > 1000
+    assert json.loads((tmp_path / "wc.json").read_text()) == rep
+
+
+def test_radius_table_mentions_physical_units(capsys):
+    assert main(["radius", "--output", "left"]) == 0
+    out = capsys.readouterr().out
+    assert "depth underestimated by more than" in out and "%" in out
+
+
+def test_certify_plot_needs_two_params(tmp_path, capsys):
+    assert main(["certify", "--output", "left", "--plot", str(tmp_path / "c.png")]) == 2
+    assert "two --params" in capsys.readouterr().err
+
+
+def test_certify_slice_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "c.svg"
+    rep = _json(capsys, ["certify", "--output", "left", "--params", "left.handeye_roll_deg,left.handeye_yaw_deg",
+                         "--max-cells", "50", "--json", "--plot", str(png)])
+    r = rep["results"][0]
+    assert abs(sum(r["fractions"].values()) - 1.0) <= 1e-12
+    assert r["units"] == ["deg", "deg"]
+    assert png.read_text().startswith("<?xml")
+
+
+@pytest.mark.slow
+def test_domain_nominal_json(capsys):
+    rep = _json(capsys, ["domain", "--output", "left", "--nominal-only", "--grid", "21", "--json"])
+    r = rep["results"][0]
+    assert r["calibration"] == "nominal"
+    assert set(r["axis_extent"]) == {"tx", "ty", "tz", "rx", "ry", "rz"}
+    assert r["axis_units"]["tx"] == "mm" and r["axis_units"]["rz"] == "deg"
+
+
+def test_unknown_output_is_a_one_line_error(capsys):
+    assert main(["worst-case", "--output", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("taskfn: error:") and "nope" in err and len(err.strip().splitlines()) == 1
