@@ -94,7 +94,7 @@ class EpisodeConfig:
     force_noise_scale: float = 1.0
     epsilon_px: float = 1.0
     diverge_factor: float = 3.0
-    jam_window_s: float = 5.0
+    jam_window_s: float = 10.0
     local_min_window_s: float = 30.0
     local_min_recovery: bool = False
     engaged_fraction: float = 0.8
@@ -262,6 +262,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     sat_total = 0
     joint_clamps = 0
     depth_hist: list = []
+    perr_hist: list = []
     k = 0
     done = False
     max_err_init = None
@@ -357,14 +358,18 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
             if not np.all(np.isfinite(q)) or not np.all(np.isfinite(v_f)):
                 status, reason, t_fail, detail = "failure", "nan", k * dt, "non-finite state"
                 break
-            trq = np.abs(arm.getForces()[:7])
-            if np.any(trq >= 0.999 * tau_max):
+            # torque limit: a SERVO joint at its force limit stops tracking its
+            # commanded velocity (dartpy reports no motor torque for SERVO joints)
+            qd_act = arm.getVelocities()[:7]
+            lag_err = np.abs(qd_act - cmd[:7])
+            if np.any(lag_err > 1e-3 + 0.2 * np.abs(cmd[:7])):
                 sat_ticks += n_force
                 sat_total += n_force
                 if sat_ticks >= 50:
-                    j = int(np.argmax(trq / tau_max))
+                    j = int(np.argmax(lag_err))
                     status, reason, t_fail = "failure", "torque_limit", k * dt
-                    detail = f"joint {spec.links[j].name} at {trq[j]:.1f} N·m for ≥ 50 ms"
+                    detail = (f"joint {spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
+                              f"for ≥ 50 ms with {kmount[0] * np.linalg.norm(defl_log[max(k - 1, 0), 3:]):.0f} N at the tool")
                     break
             else:
                 sat_ticks = 0
@@ -374,12 +379,19 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                 detail = f"pose error {tr_e * 1e3:.0f} mm, {np.rad2deg(rot_e):.0f}°"
                 break
             if wTh is not None:
-                depth_hist.append(log_tip[ilog - 1, 2])
+                depth_hist.append(log_tip[ilog - 1].copy())
+                perr_hist.append(max(ctrl.state.pixel_error.values()) if ctrl.state.pixel_error else np.inf)
                 w = int(cfg.jam_window_s / (n_force * dt))
-                if len(depth_hist) > w and depth_hist[-1] > 0.0 and depth_hist[-1] < cfg.engaged_fraction * cfg.peg.insertion_depth:
-                    if depth_hist[-1] - depth_hist[-1 - w] < 0.1e-3 and kmount[0] * np.linalg.norm(defl_log[k - 1, 3:]) > 10.0:
+                dnow = depth_hist[-1][2]
+                if len(depth_hist) > w and dnow < cfg.engaged_fraction * cfg.peg.insertion_depth and dnow > -1e-3:
+                    old = depth_hist[-1 - w]
+                    fnow = kmount[0] * np.linalg.norm(defl_log[k - 1, 3:])
+                    # stuck: no progress in depth nor sideways, image error not decreasing, in contact
+                    if (dnow - old[2] < 0.1e-3 and np.linalg.norm(depth_hist[-1][:2] - old[:2]) < 0.2e-3
+                            and perr_hist[-1] > 0.95 * perr_hist[-1 - w] and fnow > 5.0):
                         status, reason, t_fail = "failure", "jam", k * dt
-                        detail = f"peg stuck at {depth_hist[-1] * 1e3:.1f} mm depth with {kmount[0] * np.linalg.norm(defl_log[k - 1, 3:]):.0f} N"
+                        detail = (f"peg stuck at {dnow * 1e3:.1f} mm depth with {fnow:.0f} N for "
+                                  f"{cfg.jam_window_s:g} s (image error {perr_hist[-1]:.1f} px)")
                         break
         if done:
             break

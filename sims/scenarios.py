@@ -124,7 +124,7 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
                 t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
                 r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
                 cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err,
-                                    seed=s, t_max=60.0 if short else 200.0, task="insertion")
+                                    seed=s, t_max=60.0 if short else 300.0, task="insertion")
                 if visible_at_start(design, cfg, margin_px=40.0):
                     break
             jobs.append(("combined", cfg, s < 3))
@@ -142,7 +142,7 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
             err = {n: {"handeye_yaw_deg": y} for n in cams}
             for s in range(seeds if not short else 1):
                 cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, errors=err, gain=1.0,
-                                    t_max=20.0 if short else 40.0)
+                                    t_max=20.0 if short else 120.0)
                 jobs.append((f"yaw={y:g}", cfg, s == 0))
     return jobs
 
