@@ -123,3 +123,25 @@ def robustness_section(system: System, *, n_samples: int = 1024, per_parameter: 
         rad.append(d)
     return {"label": "found by multistart NLP (worst case) and bisection (radius), re-verified in numpy; not proofs",
             "worst_case": wc, "radius": rad, "time_s": time.perf_counter() - t0}
+
+
+def render_robustness(section: dict, console=None) -> None:
+    """Print the ``robustness`` section of ``taskfn report`` (worst case and radius) as tables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    con = console or Console()
+    t = Table(title="Worst case and robustness radius, λmin(sym M) > 0 (NLP + bisection, re-verified; not proofs)")
+    for c in ("output", "worst λmin(sym)", "sym M there", "box scale s*", "breaks at"):
+        t.add_column(c)
+    rad = {r["output"]: r for r in section["radius"]}
+    for w in section["worst_case"]:
+        r = rad.get(w["output"], {})
+        nominal_fail = r.get("status") == "fails_at_nominal"
+        t.add_row(w["output"], f"{w['value']:.4g}", w.get("definiteness", ""), "fails at θ = 0" if nominal_fail else f"{r.get('scale', float('nan')):.3g}",
+                  "—" if nominal_fail or r.get("scale_break") is None else f"{r['scale_break']:.3g}")
+    con.print(t)
+    for r in section["radius"]:
+        weak = r.get("weakest") or []
+        if weak:
+            con.print(f"  {r['output']}: weakest alone — {weak[0]['text']} ({weak[0]['box_multiple']:.3g} × its bound)")
