@@ -142,8 +142,12 @@ def sampled_section(system: System, n_samples: int = 4096, seed: int = 0, method
     return out
 
 
-def build_report(system: System, n_samples: int = 4096, seed: int = 0, method: str = "sobol") -> dict[str, Any]:
-    """The full report as a JSON-able dict (see ``docs/report.md``)."""
+def build_report(system: System, n_samples: int = 4096, seed: int = 0, method: str = "sobol", robust: bool = True) -> dict[str, Any]:
+    """The full report as a JSON-able dict (see ``docs/report.md``).
+
+    ``robust``: add the ``robustness`` section (worst case and robustness
+    radius, :func:`toolkit.robust.reports.robustness_section`).
+    """
     rep = {
         "taskfn_version": __version__,
         "system": {
@@ -159,6 +163,10 @@ def build_report(system: System, n_samples: int = 4096, seed: int = 0, method: s
         "nominal": nominal_section(system),
         "sampled": sampled_section(system, n_samples, seed, method),
     }
+    if robust:
+        from .robust.reports import robustness_section
+
+        rep["robustness"] = robustness_section(system)
     return rep
 
 

@@ -21,10 +21,11 @@ def register(app: typer.Typer) -> None:
         samples: int = typer.Option(4096, "--samples", min=1, help="Calibration-error samples (scrambled Sobol)."),
         seed: int = typer.Option(0, "--seed", help="Sampling seed."),
         output: Optional[Path] = typer.Option(None, "-o", "--output", help="Also write the JSON report to this file."),
+        robust: bool = typer.Option(True, "--robust/--no-robust", help="Include the worst case and the robustness radius (docs/robustness.md)."),
     ) -> None:
         """Stability report: nominal conditions (eq. 9, 14-17, 26) and a sampled look at the error box."""
         sysobj = load_system(system)
-        rep = build_report(sysobj, n_samples=samples, seed=seed)
+        rep = build_report(sysobj, n_samples=samples, seed=seed, robust=robust)
         text = json.dumps(rep, indent=2, default=float)
         if output is not None:
             write_text_atomic(output, text + "\n")
@@ -32,3 +33,7 @@ def register(app: typer.Typer) -> None:
             print(text)
         else:
             render_report(rep)
+            if "robustness" in rep:
+                from ..robust.reports import render_robustness
+
+                render_robustness(rep["robustness"])
