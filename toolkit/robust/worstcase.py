@@ -462,6 +462,20 @@ def worst_cases(
     return res
 
 
+def _margins(system: System, th: np.ndarray, outs: Sequence[str], conditions: Sequence[str]) -> dict:
+    """Margins at many θ: the sweep engine's fast evaluator when present, else ``system.evaluate``."""
+    try:
+        from ..sweeps import evaluate_margins
+    except ImportError:  # pragma: no cover - the sweep engine is optional
+        evaluate_margins = None
+    if evaluate_margins is not None:
+        r = evaluate_margins(system, th, backend="auto")
+        key = {"sym": "lambda_min_sym", "eig": "min_real_eig"}
+        return {o: {c: np.asarray(r[o][key[c]], float) for c in conditions} for o in outs}
+    Ms = system.evaluate(th)
+    return {o: {c: condition_value(Ms[o], c) for c in conditions} for o in outs}
+
+
 def sampled_minimum(
     system: System,
     n: int,
@@ -473,8 +487,10 @@ def sampled_minimum(
 ) -> dict[str, dict[str, dict]]:
     """Best of ``n`` uniform random samples of the box (the brute-force baseline).
 
-    Evaluates ``system.evaluate`` in chunks (memory stays bounded) and numpy
-    eigenvalues. Chunk ``i`` uses ``box.sample(…, "random", seed + i)``.
+    Evaluates in chunks (memory stays bounded) with the sweep engine's
+    ``evaluate_margins`` (``toolkit.sweeps``; falls back to
+    ``system.evaluate`` + numpy eigenvalues). Chunk ``i`` uses
+    ``box.sample(…, "random", seed + i)``.
 
     Returns ``{output: {condition: {"value", "theta", "n"}}}``.
     """
@@ -485,10 +501,10 @@ def sampled_minimum(
     while done < n:
         m = min(chunk, n - done)
         th = system.box.sample(m, "random", seed + i)
-        Ms = system.evaluate(th)
+        vals = _margins(system, th, outs, conditions)
         for o in outs:
             for c in conditions:
-                v = condition_value(Ms[o], c)
+                v = vals[o][c]
                 j = int(np.nanargmin(v))
                 b = best[o][c]
                 b["n"] += m
