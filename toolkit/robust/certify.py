@@ -130,7 +130,9 @@ class CellBounder:
             scale = np.linalg.norm(S0, axis=(1, 2)) + normA.sum(axis=1)
             lb = lam - tail - np.where(ok, e, 0.0) - EIG_ROUND_RTOL * np.maximum(scale, 1.0)
             lb = np.where(ok, lb, -np.inf)
-        score = np.where(ok[:, None], normA, r)
+        # split score: the linear part of each dimension, plus the nonlinear error attributed to the widest ones
+        rn = r / np.maximum(r.max(axis=1, keepdims=True), 1e-300)
+        score = np.where(ok[:, None], normA + np.where(ok, e, 0.0)[:, None] * rn, r)
         return lb, score
 
 
