@@ -242,7 +242,7 @@ def parameter_radius(
         mult = abs(brk) / abs(bound) if (brk is not None and bound != 0) else None
         if brk is None:
             lim = " (physical limit)" if np.isfinite(limit) and tmax == abs(limit) else ""
-            txt = f"{_noun(key, float(ts[-1]), p.unit)}: still holds for '{output}'{lim}"
+            txt = f"'{output}' still holds with {_noun(key, float(ts[-1]), p.unit).replace('by more than', 'by')}{lim}"
         else:
             txt = describe_break(system, output, key, float(brk))
         out.append(ParamRadius(key, p.unit, "-" if sign < 0 else "+", None if brk is None else float(brk), float(ts[-1]), mult, txt))
