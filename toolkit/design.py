@@ -31,6 +31,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
@@ -415,6 +416,14 @@ _HEADER = """\
 """
 
 
+_NUM_ARRAY = re.compile(r"\[\n((?:    [-+0-9.eEinfa]+,\n)+)\]")
+
+
+def _compact_arrays(text: str) -> str:
+    """Put arrays of numbers on one line (tomli_w writes one element per line)."""
+    return _NUM_ARRAY.sub(lambda m: "[" + ", ".join(x.strip().rstrip(",") for x in m.group(1).splitlines()) + "]", text)
+
+
 def save_design(design: Design, path: str | Path) -> Path:
     """Write a design atomically (temp file in the same folder + ``os.replace``).
 
@@ -423,7 +432,7 @@ def save_design(design: Design, path: str | Path) -> Path:
     import tomli_w
 
     doc = design.to_dict()
-    text = tomli_w.dumps(doc)
+    text = _compact_arrays(tomli_w.dumps(doc))
     # refuse to write what we could not read back
     parse_design(tomllib.loads(text), str(path))
     created = design.provenance.get("created") or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")

@@ -85,7 +85,7 @@ def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float]) 
 
 
 def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_min: float = 0.05,
-                   baseline: Mapping[str, float] | None = None) -> WeightDesign:
+                   baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0) -> WeightDesign:
     """κ maximising the worst-case ``λ_min(sym Σ κ_i M_i(θ_j))`` (SDP).
 
     Parameters
@@ -93,7 +93,11 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     Ms : dict sensor → (N, 6, 6) stacks at the samples θ_j
     sensors : the sensors of the combination
     kappa_min : lower bound of every κ_i (``m·κ_min ≤ 1``)
-    baseline : weights to compare with (margin reported, not used)
+    baseline : weights to compare with (margin reported)
+    tie_rtol : float
+        If > 0 (and ``baseline`` given), a second SDP picks, among the κ whose
+        margin is within ``tie_rtol·|t*|`` of the optimum ``t*``, the one
+        closest to ``baseline``; ``solver_margin`` is then that floor.
     """
     sensors = list(sensors)
     m = len(sensors)
@@ -113,12 +117,24 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     prob.solve(solver=solver)
     if k.value is None:
         raise TaskfnError(f"κ design: solver {solver} returned {prob.status}")
+    if baseline and tie_rtol > 0:
+        # second stage: within tie_rtol of the optimum, the weights closest to the baseline
+        # (the optimum over a finite sample set is often flat; this avoids fitting its noise)
+        t_star = float(t.value)
+        k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
+        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), cons[:2] + [
+            0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
+            >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
+        prob2.solve(solver=solver)
+        if k.value is not None and prob2.status.startswith("optimal"):
+            t.value = t_star - tie_rtol * abs(t_star)
     kv = np.clip(np.asarray(k.value, float), kappa_min, None)
     kv = kv / kv.sum()
     w = {s: float(v) for s, v in zip(sensors, kv)}
     marg = combined_margin(Ms, w)
     tm = float(t.value) * scale
-    verified = abs(float(marg.min()) - tm) <= SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
+    tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
+    verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
     base = float(combined_margin(Ms, baseline).min()) if baseline else float("nan")
     return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
 

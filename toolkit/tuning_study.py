@@ -34,7 +34,7 @@ from .uncertainty import ErrorBox
 #: default study settings (all recorded in the design's assumptions)
 DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
                 damping_margin=2.0, normal_force_N=10.0, initial_error_px=50.0, convergence_px=1.0,
-                friction_spread=0.5, lyapunov_samples=8, adaptive_ratio=4.0, adaptive_half_error=0.02)
+                friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, adaptive_ratio=4.0, adaptive_half_error=0.02)
 #: a positivity verdict holds when λ_min(sym M) ≥ this (never strict positivity)
 POSITIVITY_MARGIN = 1e-6
 
@@ -53,14 +53,36 @@ def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) ->
     return np.vstack([box.nominal(), box.sample(n, method=method, seed=seed)]) if n > 0 else box.nominal()[None]
 
 
-def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict, k: int) -> np.ndarray:
-    """Local minimisation (L-BFGS-B in the box) of ``λ_min(sym M_c(θ))`` from the ``k`` worst samples of each combination.
+def robust_worst_cases(system: System, outputs, seed: int = 0) -> np.ndarray:
+    """Worst calibration errors of ``λ_min(sym M)`` and ``min Re eig M`` per output (toolkit.robust, IPOPT).
 
-    Uses the sweep / robustness modules when they exist; otherwise this
-    local search. Returns the minimisers (file units).
+    Returns an empty array when the robustness module is unavailable or the
+    system's box differs from the one to verify.
+    """
+    try:
+        from .robust import worst_case
+    except ImportError:  # pragma: no cover - robust is a sibling feature
+        return np.zeros((0, system.box.dim))
+    out = []
+    for o in outputs:
+        for cond in ("sym", "eig"):
+            wc = worst_case(system, o, cond, seed=seed)
+            out.append(np.asarray(wc.theta, float))
+    return np.array(out) if out else np.zeros((0, system.box.dim))
+
+
+def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict, k: int) -> np.ndarray:
+    """Worst cases of every camera and combination: :mod:`toolkit.robust` (when the
+    box is the system's) plus a local minimisation (L-BFGS-B in the box) of
+    ``λ_min(sym M_c(θ))`` from the ``k`` worst samples of each combination.
+
+    Returns the points found (file units).
     """
     if k <= 0 or box.dim == 0:
         return np.zeros((0, box.dim))
+    extra = np.zeros((0, box.dim))
+    if np.array_equal(box.lo, system.box.lo) and np.array_equal(box.hi, system.box.hi):
+        extra = robust_worst_cases(system, list(system.cameras) + list(combos))
     F = system.function
     names = system.output_names
     M = system.evaluate(thetas)
@@ -79,7 +101,7 @@ def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict,
         for i in idx:
             r = minimize(f, thetas[i], method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": 30})
             out.append(np.clip(r.x, lo, hi))
-    return np.array(out)
+    return np.vstack([extra, np.array(out)]) if out else extra
 
 
 # ---------------------------------------------------------------------------
@@ -137,7 +159,8 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     Options (defaults in :data:`DEFAULTS`): ``samples``, ``seed``, ``method``,
     ``worst_cases``, ``kappa_min``, ``gain_margin`` (λ ≤ λ_max / gain_margin),
     ``damping_margin`` (b = damping_margin · b_safe), ``normal_force_N``,
-    ``initial_error_px``, ``convergence_px``, ``friction_spread`` (μ range
+    ``initial_error_px``, ``convergence_px``, ``kappa_tie`` (κ within this relative
+    margin of the SDP optimum and closest to the system's κ), ``friction_spread`` (μ range
     ``μ·(1 ± spread)``), ``lyapunov_samples``, ``adaptive_ratio`` (λ₀/λ∞),
     ``adaptive_half_error`` (‖e‖∞ at which λ is halfway [m, rad]).
     """
@@ -172,7 +195,15 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
             weights[c] = {s: 1.0 for s in w}
             tables["weights"][c] = {"weights": weights[c], "note": "single sensor"}
             continue
-        wd = lmi.design_weights(M0, list(w), o["kappa_min"], w)
+        wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"])
+        if o["worst_cases"] > 0:
+            # second round: the worst cases of the combination with the new weights join the set
+            trial = base.replace(weights={**system.combinations, c: wd.weights}).system
+            more = robust_worst_cases(trial, [c])
+            if len(more):
+                thetas = np.vstack([thetas, more])
+                M0 = _ms_of(system, thetas)
+                wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"])
         if not wd.verified:
             raise TaskfnError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
         weights[c] = wd.weights
@@ -262,7 +293,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     assumptions = {
         "error_box": {p.key: [p.lo, p.hi] for p in box.params},
         "samples": int(o["samples"]), "method": o["method"], "seed": int(o["seed"]),
-        "worst_cases": int(len(wc)), "kappa_min": float(o["kappa_min"]),
+        "worst_cases": int(o["worst_cases"]), "kappa_min": float(o["kappa_min"]),
         "normal_force_N": float(o["normal_force_N"]), "initial_error_px": float(o["initial_error_px"]),
         "convergence_px": float(o["convergence_px"]), "compute_delay_steps": 0,
         "notes": [
@@ -296,7 +327,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         loop = tu.MultirateLoop(rep["_M"], w, sched, tau)
         Phi = lmi.reduce_lifted(loop.monodromy(lam))
         idx = list(np.argsort(-tu.spectral_radius(Phi))[:o["lyapunov_samples"]])
-        for _round in range(3):   # cutting planes: add the samples the last P does not cover
+        for _round in range(2):   # cutting planes: add the samples the last P does not cover
             cert = lmi.discrete_lyapunov(Phi[idx])
             if cert.P is None:
                 r_all = float("inf")
@@ -476,8 +507,7 @@ def check(design: Design, progress: Progress = _noop) -> dict:
     nwc = int(a.get("worst_cases", 0))
     if nwc > 0:
         progress("searching worst cases of the design's combinations")
-        per = max(1, nwc // max(1, len(design.weights)))
-        wc = worst_cases(design.system, box, thetas, design.weights, per)
+        wc = worst_cases(design.system, box, thetas, design.weights, nwc)
         thetas = np.vstack([thetas, wc]) if len(wc) else thetas
     rep = verify(design, thetas=thetas, progress=progress)
     rep.pop("_M", None)
