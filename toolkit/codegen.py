@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import re
 import os
 import shutil
 import subprocess
@@ -48,13 +49,14 @@ from .errors import TaskfnError
 #: points per vector (8 doubles = one AVX-512 register)
 LANES = 8
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
-DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off")
+DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi")
 #: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
-FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast")
-#: bisection stops when the bracket is below this fraction of the matrix scale
-BISECT_RTOL = 2.0 ** -52
+FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast", "-Wno-psabi")
+#: bisection stops when the bracket is below this fraction of the matrix scale (1.4e-14;
+#: the error of lambda_min is at most half of it)
+BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "7"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -106,7 +108,12 @@ static inline vd vcos(vd a) { return (vd)_ZGVeN8v_cos((__m512d)a); }
 static inline vd vsin(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sin(a[l]); return r; }
 static inline vd vcos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = cos(a[l]); return r; }
 #endif
+#ifdef __AVX512F__
+#include <immintrin.h>
+static inline vd vsqrt(vd a) { return (vd)_mm512_sqrt_pd((__m512d)a); }
+#else
 static inline vd vsqrt(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sqrt(a[l]); return r; }
+#endif
 static inline vd vtan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = tan(a[l]); return r; }
 static inline vd vatan2(vd a, vd b) { vd r; for (int l = 0; l < W; l++) r[l] = atan2(a[l], b[l]); return r; }
 static inline vd vexp(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = exp(a[l]); return r; }
@@ -116,82 +123,6 @@ static inline vd vasin(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = asin(a[l
 static inline vd vacos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = acos(a[l]); return r; }
 static inline vd vatan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = atan(a[l]); return r; }
 static inline vd vfabs(vd a) { return vabs(a); }
-
-/* lambda_min of a symmetric 6x6 (row-major, lanes), eq. 13/17: Householder
-   tridiagonalisation, then bisection on the leading principal minors of
-   T - xI (all > 0 iff x < lambda_min). */
-static vd lmin_sym6(const vd *M)
-{
-    enum { n = 6 };
-    vd a[n][n];
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++)
-            a[i][j] = 0.5 * (M[i * n + j] + M[j * n + i]);
-    vd d[n], e[n];
-    for (int k = 0; k < n - 2; k++) {
-        vd sig = vbc(0.0);
-        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
-        vd x0 = a[k + 1][k];
-        vd nrm = vsqrt(x0 * x0 + sig);
-        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
-        vd v[n];
-        v[k + 1] = x0 - alpha;
-        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
-        vd vtv = v[k + 1] * v[k + 1] + sig;
-        vl ok = vtv > 0.0;
-        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
-        vd p[n];
-        for (int i = k + 1; i < n; i++) {
-            vd s = vbc(0.0);
-            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
-            p[i] = beta * s;
-        }
-        vd K = vbc(0.0);
-        for (int i = k + 1; i < n; i++) K += p[i] * v[i];
-        K = 0.5 * beta * K;
-        for (int i = k + 1; i < n; i++) p[i] -= K * v[i];
-        for (int i = k + 1; i < n; i++)
-            for (int j = k + 1; j < n; j++)
-                a[i][j] -= v[i] * p[j] + p[i] * v[j];
-        e[k] = vsel(ok, alpha, x0);
-    }
-    e[n - 2] = a[n - 1][n - 2];
-    for (int i = 0; i < n; i++) d[i] = a[i][i];
-    /* Gershgorin bracket */
-    vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
-    for (int i = 0; i < n; i++) {
-        vd r = vbc(0.0);
-        if (i > 0) r += vabs(e[i - 1]);
-        if (i < n - 1) r += vabs(e[i]);
-        lo = vmin(lo, d[i] - r);
-        hi = vmax(hi, d[i] + r);
-    }
-    vd scale = vmax(vabs(lo), vabs(hi));
-    vl nz = scale > 0.0;
-    vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
-    vd e2[n];
-    for (int i = 0; i < n; i++) d[i] *= inv;
-    for (int i = 0; i < n - 1; i++) e2[i] = (e[i] * inv) * (e[i] * inv);
-    lo *= inv; hi *= inv;
-    for (int it = 0; it < 64; it++) {
-        vd x = 0.5 * (lo + hi);
-        vd pm2 = vbc(1.0);
-        vd pm1 = d[0] - x;
-        vl pd = pm1 > 0.0;
-        for (int i = 1; i < n; i++) {
-            vd pk = (d[i] - x) * pm1 - e2[i - 1] * pm2;
-            pd &= pk > 0.0;
-            pm2 = pm1; pm1 = pk;
-        }
-        lo = vsel(pd, x, lo);
-        hi = vsel(pd, hi, x);
-        vd w = hi - lo;
-        int done = 1;
-        for (int l = 0; l < W; l++) done &= !(w[l] > %(rtol)r);
-        if (done) break;
-    }
-    return 0.5 * (lo + hi) * scale;
-}
 
 /* min Re eig of a general 6x6 (row-major, one point): Householder
    Hessenberg reduction, then the Francis double-shift QR of EISPACK hqr
@@ -334,6 +265,357 @@ static double min_re_eig6(const double *M)
 }
 """
 
+
+
+
+_LMIN = r"""
+/* lambda_min of a symmetric 6x6 (row-major, lanes), eq. 13/17: Householder
+   tridiagonalisation, then bisection on the leading principal minors of
+   T - xI (all > 0 iff x < lambda_min). */
+static vd lmin_sym6(const vd *M)
+{
+    enum { n = 6 };
+    vd a[n][n];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            a[i][j] = 0.5 * (M[i * n + j] + M[j * n + i]);
+    vd d[n], e[n];
+    for (int k = 0; k < n - 2; k++) {
+        vd sig = vbc(0.0);
+        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
+        vd x0 = a[k + 1][k];
+        vd nrm = vsqrt(x0 * x0 + sig);
+        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+        vd v[n];
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
+        vd vtv = v[k + 1] * v[k + 1] + sig;
+        vl ok = vtv > 0.0;
+        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
+        vd p[n];
+        for (int i = k + 1; i < n; i++) {
+            vd s = vbc(0.0);
+            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
+            p[i] = beta * s;
+        }
+        vd K = vbc(0.0);
+        for (int i = k + 1; i < n; i++) K += p[i] * v[i];
+        K = 0.5 * beta * K;
+        for (int i = k + 1; i < n; i++) p[i] -= K * v[i];
+        for (int i = k + 1; i < n; i++)
+            for (int j = k + 1; j < n; j++)
+                a[i][j] -= v[i] * p[j] + p[i] * v[j];
+        e[k] = vsel(ok, alpha, x0);
+    }
+    e[n - 2] = a[n - 1][n - 2];
+    for (int i = 0; i < n; i++) d[i] = a[i][i];
+    /* Gershgorin bracket */
+    vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
+    for (int i = 0; i < n; i++) {
+        vd r = vbc(0.0);
+        if (i > 0) r += vabs(e[i - 1]);
+        if (i < n - 1) r += vabs(e[i]);
+        lo = vmin(lo, d[i] - r);
+        hi = vmax(hi, d[i] + r);
+    }
+    vd scale = vmax(vabs(lo), vabs(hi));
+    vl nz = scale > 0.0;
+    vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
+    vd e2[n];
+    for (int i = 0; i < n; i++) d[i] *= inv;
+    for (int i = 0; i < n - 1; i++) e2[i] = (e[i] * inv) * (e[i] * inv);
+    lo *= inv; hi *= inv;
+    for (int it = 0; it < 64; it++) {
+        vd x = 0.5 * (lo + hi);
+        vd pm2 = vbc(1.0);
+        vd pm1 = d[0] - x;
+        vl pd = pm1 > 0.0;
+        for (int i = 1; i < n; i++) {
+            vd pk = (d[i] - x) * pm1 - e2[i - 1] * pm2;
+            pd &= pk > 0.0;
+            pm2 = pm1; pm1 = pk;
+        }
+        lo = vsel(pd, x, lo);
+        hi = vsel(pd, hi, x);
+        if ((it & 3) == 3) {   /* converged in every lane? (checked every 4 steps) */
+            vd w = hi - lo;
+            int done = 1;
+            for (int l = 0; l < W; l++) done &= !(w[l] > %(rtol)r);
+            if (done) break;
+        }
+    }
+    return 0.5 * (lo + hi) * scale;
+}
+
+
+/* The same for nk matrices at once (nk <= 8): one tridiagonalisation each,
+   then ONE bisection loop advancing all nk brackets per step, so that the
+   nk dependency chains of the Sturm recurrence overlap in the pipeline. */
+static void tri6(const vd *M, vd *d, vd *e2, vd *lo_, vd *hi_, vd *scale_)
+{
+    enum { n = 6 };
+    vd a[n][n];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            a[i][j] = 0.5 * (M[i * n + j] + M[j * n + i]);
+    vd e[n];
+    for (int k = 0; k < n - 2; k++) {
+        vd sig = vbc(0.0);
+        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
+        vd x0 = a[k + 1][k];
+        vd nrm = vsqrt(x0 * x0 + sig);
+        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+        vd v[n];
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
+        vd vtv = v[k + 1] * v[k + 1] + sig;
+        vl ok = vtv > 0.0;
+        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
+        vd p[n];
+        for (int i = k + 1; i < n; i++) {
+            vd s = vbc(0.0);
+            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
+            p[i] = beta * s;
+        }
+        vd K = vbc(0.0);
+        for (int i = k + 1; i < n; i++) K += p[i] * v[i];
+        K = 0.5 * beta * K;
+        for (int i = k + 1; i < n; i++) p[i] -= K * v[i];
+        for (int i = k + 1; i < n; i++)
+            for (int j = i; j < n; j++) {
+                a[i][j] -= v[i] * p[j] + p[i] * v[j];
+                a[j][i] = a[i][j];
+            }
+        e[k] = vsel(ok, alpha, x0);
+    }
+    e[n - 2] = a[n - 1][n - 2];
+    for (int i = 0; i < n; i++) d[i] = a[i][i];
+    vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
+    for (int i = 0; i < n; i++) {
+        vd r = vbc(0.0);
+        if (i > 0) r += vabs(e[i - 1]);
+        if (i < n - 1) r += vabs(e[i]);
+        lo = vmin(lo, d[i] - r);
+        hi = vmax(hi, d[i] + r);
+    }
+    vd scale = vmax(vabs(lo), vabs(hi));
+    vl nz = scale > 0.0;
+    vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
+    for (int i = 0; i < n; i++) d[i] *= inv;
+    for (int i = 0; i < n - 1; i++) e2[i] = (e[i] * inv) * (e[i] * inv);
+    *lo_ = lo * inv; *hi_ = hi * inv; *scale_ = scale;
+}
+
+static void lmin_sym6_k(const vd *M, int nk, vd *res)
+{
+    enum { n = 6, KX = 8 };
+    vd d[KX][n], e2[KX][n], lo[KX], hi[KX], scale[KX];
+    for (int m = 0; m < nk; m++) tri6(M + 36 * m, d[m], e2[m], &lo[m], &hi[m], &scale[m]);
+    for (int it = 0; it < 64; it++) {
+        for (int m = 0; m < nk; m++) {
+            vd x = 0.5 * (lo[m] + hi[m]);
+            vd pm2 = vbc(1.0);
+            vd pm1 = d[m][0] - x;
+            vl pd = pm1 > 0.0;
+            for (int i = 1; i < n; i++) {
+                vd pk = (d[m][i] - x) * pm1 - e2[m][i - 1] * pm2;
+                pd &= pk > 0.0;
+                pm2 = pm1; pm1 = pk;
+            }
+            lo[m] = vsel(pd, x, lo[m]);
+            hi[m] = vsel(pd, hi[m], x);
+        }
+        if ((it & 3) == 3) {
+            int done = 1;
+            for (int m = 0; m < nk; m++) {
+                vd w = hi[m] - lo[m];
+                for (int l = 0; l < W; l++) done &= !(w[l] > %(rtol)r);
+            }
+            if (done) break;
+        }
+    }
+    for (int m = 0; m < nk; m++) res[m] = 0.5 * (lo[m] + hi[m]) * scale[m];
+}
+"""
+
+_VEC_QR = r"""
+/* min Re eig of 8 general 6x6 matrices at once (lanes; row-major): the
+   algorithm of min_re_eig6 in lock-step. Householder Hessenberg reduction,
+   then Francis double-shift QR sweeps in which every lane keeps its own
+   active block [l, nn]: reflectors outside a lane's block are the identity
+   (zero coefficients), deflations and shifts are selected per lane with
+   masks. Lanes that need more than MAXITS sweeps for one eigenvalue get
+   NAN (the caller recomputes them with LAPACK). */
+#define MAXITS 60
+static vd min_re_eig6_v(const vd *M)
+{
+    enum { n = 6 };
+    vd a[n][n];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) a[i][j] = M[i * n + j];
+    for (int k = 0; k < n - 2; k++) {
+        vd sig = vbc(0.0);
+        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
+        vl ok = sig > 0.0;
+        vd x0 = a[k + 1][k];
+        vd nrm = vsqrt(x0 * x0 + sig);
+        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+        vd v[n];
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
+        vd vtv = v[k + 1] * v[k + 1] + sig;
+        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
+        for (int j = k + 1; j < n; j++) {
+            vd s = vbc(0.0);
+            for (int i = k + 1; i < n; i++) s += v[i] * a[i][j];
+            s *= beta;
+            for (int i = k + 1; i < n; i++) a[i][j] -= s * v[i];
+        }
+        for (int i = 0; i < n; i++) {
+            vd s = vbc(0.0);
+            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
+            s *= beta;
+            for (int j = k + 1; j < n; j++) a[i][j] -= s * v[j];
+        }
+        a[k + 1][k] = vsel(ok, alpha, x0);
+        for (int i = k + 2; i < n; i++) a[i][k] = vbc(0.0);
+    }
+    vd anorm = vbc(0.0);
+    for (int i = 0; i < n; i++)
+        for (int j = (i > 0 ? i - 1 : 0); j < n; j++) anorm += vabs(a[i][j]);
+    vd nn = vbc(n - 1), t = vbc(0.0), its = vbc(0.0), best = vbc(INFINITY);
+    const vd zero = vbc(0.0);
+    for (int iter = 0; iter < 40 * n; iter++) {
+        vl active = nn >= 0.0;
+        int any = 0;
+        for (int q = 0; q < W; q++) any |= active[q] != 0;
+        if (!any) break;
+        /* 1. split point l: largest idx <= nn with a negligible subdiagonal */
+        vd l = zero;
+        for (int i = 1; i < n; i++) {
+            vd s = vabs(a[i - 1][i - 1]) + vabs(a[i][i]);
+            s = vsel(s == 0.0, anorm, s);
+            vl neg = ((vabs(a[i][i - 1]) + s) == s) & (vbc(i) <= nn);
+            a[i][i - 1] = vsel(neg, zero, a[i][i - 1]);
+            l = vsel(neg, vbc(i), l);
+        }
+        /* 2. values at nn */
+        vd x = zero, y = zero, w = zero;
+        for (int i = 0; i < n; i++) {
+            vl m = nn == (double)i;
+            x = vsel(m, a[i][i], x);
+            if (i > 0) {
+                y = vsel(m, a[i - 1][i - 1], y);
+                w = vsel(m, a[i][i - 1] * a[i - 1][i], w);
+            }
+        }
+        vl one = active & (l == nn);
+        vl two = active & (l == nn - 1.0);
+        best = vsel(one, vmin(best, x + t), best);
+        {
+            vd p = 0.5 * (y - x), q = p * p + w, z = vsqrt(vabs(q)), xr = x + t;
+            vd z2 = p + vsel(p >= 0.0, z, -z);
+            vl zn = z2 != 0.0;
+            vd r1 = xr + z2, r2 = vsel(zn, xr - w / vsel(zn, z2, vbc(1.0)), r1);
+            vd ev = vsel(q >= 0.0, vmin(r1, r2), xr + p);
+            best = vsel(two, vmin(best, ev), best);
+        }
+        nn = vsel(one, nn - 1.0, vsel(two, nn - 2.0, nn));
+        its = vsel(one | two, zero, its);
+        vl qr = active & ~one & ~two;
+        vl fail = qr & (its >= MAXITS);
+        best = vsel(fail, vbc(NAN), best);
+        nn = vsel(fail, vbc(-1.0), nn);
+        qr &= ~fail;
+        int anyqr = 0;
+        for (int q = 0; q < W; q++) anyqr |= qr[q] != 0;
+        if (!anyqr) continue;
+        /* 3. exceptional shifts */
+        vl exc = qr & ((its == 10.0) | (its == 20.0) | (its == 40.0));
+        for (int i = 0; i < n; i++) a[i][i] -= vsel(exc & (vbc(i) <= nn), x, zero);
+        t += vsel(exc, x, zero);
+        {
+            vd s = zero;
+            for (int i = 2; i < n; i++)
+                s = vsel(nn == (double)i, vabs(a[i][i - 1]) + vabs(a[i - 1][i - 2]), s);
+            x = vsel(exc, 0.75 * s, x);
+            y = vsel(exc, 0.75 * s, y);
+            w = vsel(exc, -0.4375 * s * s, w);
+        }
+        its += vsel(qr, vbc(1.0), zero);
+        for (int i = 2; i < n; i++) {
+            a[i][i - 2] = zero;
+            if (i >= 3) a[i][i - 3] = zero;
+        }
+        /* 4. one double-shift sweep, started at l, per lane; columns up to the
+           largest active nn (eigenvalues only, like hqr) */
+        int jmax = 0, kmin = n;
+        for (int q = 0; q < W; q++)
+            if (qr[q]) {
+                if ((int)nn[q] > jmax) jmax = (int)nn[q];
+                if ((int)l[q] < kmin) kmin = (int)l[q];
+            }
+        for (int k = kmin; k < jmax; k++) {
+            vd kk = vbc(k);
+            vl in = qr & (kk >= l) & (kk <= nn - 1.0);
+            int anyin = 0;
+            for (int q = 0; q < W; q++) anyin |= in[q] != 0;
+            if (!anyin) continue;
+            vl start = in & (kk == l);
+            vl mid = in & (kk > l);
+            vl last = kk == nn - 1.0;
+            vd p, q, r, xx;
+            {
+                /* start of the sweep (k == l): first column of (H - s1)(H - s2);
+                   inside it (k > l): the bulge a[k..k+2][k-1] */
+                vd z0 = a[k][k], rr = x - z0, ss = y - z0;
+                vd sub = vsel(start, a[k + 1][k], vbc(1.0));
+                vd ps = (rr * ss - w) / sub + a[k][k + 1];
+                vd qs = a[k + 1][k + 1] - z0 - rr - ss;
+                vd rs = (k + 2 < n) ? a[k + 2][k + 1] : zero;
+                vd pm = zero, qm = zero, rm = zero;
+                if (k > 0) {
+                    pm = a[k][k - 1];
+                    qm = a[k + 1][k - 1];
+                    rm = (k + 2 < n) ? vsel(last, zero, a[k + 2][k - 1]) : zero;
+                }
+                p = vsel(start, ps, pm);
+                q = vsel(start, qs, qm);
+                r = vsel(start, rs, rm);
+                xx = vabs(p) + vabs(q) + vabs(r);       /* scaling against over/underflow */
+                vd ix = 1.0 / vsel(xx != 0.0, xx, vbc(1.0));
+                p *= ix; q *= ix; r *= ix;
+            }
+            vd s = vsqrt(p * p + q * q + r * r);
+            s = vsel(p < 0.0, -s, s);
+            vl doit = in & (s != 0.0);
+            if (k > 0) a[k][k - 1] = vsel(doit & mid, -s * xx, a[k][k - 1]);
+            vd is = 1.0 / vsel(doit, s, vbc(1.0));
+            p += s;
+            vd ip = 1.0 / vsel(doit, p, vbc(1.0));
+            vd X = vsel(doit, p * is, zero), Y = vsel(doit, q * is, zero), Z = vsel(doit, r * is, zero);
+            q = vsel(doit, q * ip, zero);
+            r = vsel(doit, r * ip, zero);
+            for (int j = k; j <= jmax; j++) {
+                vd pp = a[k][j] + q * a[k + 1][j];
+                if (k + 2 < n) { pp += r * a[k + 2][j]; a[k + 2][j] -= pp * Z; }
+                a[k + 1][j] -= pp * Y;
+                a[k][j] -= pp * X;
+            }
+            int imax = k + 3 < jmax ? k + 3 : jmax;
+            for (int i = kmin; i <= imax; i++) {
+                vd pp = X * a[i][k] + Y * a[i][k + 1];
+                if (k + 2 < n) { pp += Z * a[i][k + 2]; a[i][k + 2] -= pp * r; }
+                a[i][k + 1] -= pp * q;
+                a[i][k] -= pp;
+            }
+        }
+    }
+    /* lanes still active after the sweep budget: not converged */
+    return vsel(nn >= 0.0, vbc(NAN), best);
+}
+"""
+
 _BINOPS = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
 _UNOPS = {
     "OP_NEG": "-({a})", "OP_SQ": "({a})*({a})", "OP_INV": "1.0/({a})", "OP_SQRT": "vsqrt({a})",
@@ -416,7 +698,10 @@ def generate_source(F: ca.Function, recip: bool = False) -> str:
     """
     body, K = _emit_model(F, recip)
     d = F.nnz_in(0)
-    src = _PRELUDE % {"rtol": BISECT_RTOL}
+    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR
+    # FMA contraction is allowed in the eigenvalue routines (not in the model)
+    eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
+    src = _PRELUDE + eig
     src += f"""
 enum {{ DIM = {d}, K = {K} }};
 
@@ -428,13 +713,13 @@ static void model(const vd *in, vd *out)
 int taskfn_dim(void) {{ return DIM; }}
 int taskfn_nout(void) {{ return K; }}
 
-int taskfn_eig(const double *M, long n, double *lmin, double *minre)
+int taskfn_eig(const double *M, long n, double *lmin, double *minre, int vector)
 {{
     for (long i = 0; i < n; i++) {{
         vd Mv[36];
         for (int q = 0; q < 36; q++) Mv[q] = vbc(M[i * 36 + q]);
         lmin[i] = lmin_sym6(Mv)[0];
-        minre[i] = min_re_eig6(M + i * 36);
+        minre[i] = vector ? min_re_eig6_v(Mv)[0] : min_re_eig6(M + i * 36);
     }}
     return 0;
 }}
@@ -450,20 +735,24 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
     for (long b = 0; b < nblk; b++) {{
         vd in[DIM > 0 ? DIM : 1];
         vd out[K * 36];
+        vd lm[K];
         long i0 = b * W;
         int cnt = (n - i0) < W ? (int)(n - i0) : W;
         for (int j = 0; j < DIM; j++)
             for (int l = 0; l < W; l++)
                 in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
         model(in, out);
+        for (int k0 = 0; k0 < K; k0 += 8)
+            if (what & 1) lmin_sym6_k(out + 36 * k0, K - k0 < 8 ? K - k0 : 8, lm + k0);
+            else for (int k = k0; k < K && k < k0 + 8; k++) lm[k] = vbc(NAN);
         for (int k = 0; k < K; k++) {{
-            vd lm = (what & 1) ? lmin_sym6(out + k * 36) : vbc(NAN);
+            vd mrv = ((what & 2) && !(what & 4)) ? min_re_eig6_v(out + k * 36) : vbc(NAN);
             for (int l = 0; l < cnt; l++) {{
                 double Ml[36];
                 for (int q = 0; q < 36; q++) Ml[q] = out[k * 36 + q][l];
-                double mr = (what & 2) ? min_re_eig6(Ml) : NAN;
-                if (mr != mr) bad++;
-                lmin[(i0 + l) * K + k] = lm[l];
+                double mr = (what & 2) ? ((what & 4) ? min_re_eig6(Ml) : mrv[l]) : NAN;
+                if ((what & 2) && mr != mr) bad++;
+                lmin[(i0 + l) * K + k] = lm[k][l];
                 minre[(i0 + l) * K + k] = mr;
                 if (Mout)
                     for (int q = 0; q < 36; q++) Mout[((i0 + l) * K + k) * 36 + q] = Ml[q];
@@ -522,18 +811,21 @@ class CompiledMargins:
         self._f = f
         g = self._lib.taskfn_eig
         g.restype = ctypes.c_int
-        g.argtypes = [dp, ctypes.c_long, dp, dp]
+        g.argtypes = [dp, ctypes.c_long, dp, dp, ctypes.c_int]
         self._g = g
         if self._lib.taskfn_dim() != self.dim or self._lib.taskfn_nout() != len(self.names):
             raise CodegenError(f"{self.path}: library does not match the model")
 
-    def eig(self, Ms: np.ndarray):
-        """The compiled eigenvalue quantities of given matrices ``(N, 6, 6)`` → (lmin, minre)."""
+    def eig(self, Ms: np.ndarray, vector: bool = True):
+        """The compiled eigenvalue quantities of given matrices ``(N, 6, 6)`` → (lmin, minre).
+
+        ``vector``: the lane (8 points) QR, else the one-point QR.
+        """
         M = np.ascontiguousarray(np.asarray(Ms, float).reshape(-1, 6, 6))
         lmin = np.empty(M.shape[0])
         minre = np.empty(M.shape[0])
         dp = ctypes.POINTER(ctypes.c_double)
-        self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp))
+        self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp), int(vector))
         return lmin, minre
 
     def evaluate(self, thetas: np.ndarray, threads: int = 0, matrices: bool = False, what: int = 3):
