@@ -187,15 +187,16 @@ def register(app: typer.Typer) -> None:
             return
         t = Table(title=f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
                         f"threads={res['threads']}, medians of {res['repeats']}", title_justify="left")
-        for c in ("backend", "what", "points", "points/s", "× loop", "× batched numpy"):
+        for c in ("backend", "what", "points", "points/s", "points/CPU-s", "× loop", "× batched numpy"):
             t.add_column(c, justify="right" if c not in ("backend", "what") else "left")
         for r in res["rows"]:
             if "error" in r:
-                t.add_row(r["backend"], r["what"], "—", r["error"], "", "")
+                t.add_row(r["backend"], r["what"], "—", r["error"], "", "", "")
                 continue
             f = lambda x: "—" if x is None else f"{x:.3g}"
             t.add_row(r["backend"], r["what"], str(r["points"]), f"{r['points_per_second']:.3g}",
-                      f(r["speedup_vs_loop"]), f(r["speedup_vs_numpy"]))
+                      f(r.get("points_per_cpu_second")), f(r["speedup_vs_loop"]), f(r["speedup_vs_numpy"]))
+        Console().print(f"load average {res['load_average']} on {res['cpu_count']} cores (a shared machine slows the wall clock)")
         Console().print(t)
 
     @app.command("plot")

@@ -2,7 +2,8 @@
 
 Every entry is measured in the same process, on the same random θ, as the
 median of ``repeats`` timings of ``evaluator(θ)`` (θ in, both quantities of
-every output out: "end to end"). Baselines: (a) the per-point numpy loop
+every output out: "end to end"; wall-clock, and process CPU time, which
+measures the work per core when other jobs share the machine). Baselines: (a) the per-point numpy loop
 (``loop``) and (b) the batched numpy implementation (``numpy``). Extra
 compiled rows isolate where the time goes (M only, M + λ_min).
 The machine may be shared: compare ratios within one run, not across runs.
@@ -20,14 +21,25 @@ import numpy as np
 from .evaluate import QUANTITIES, get_evaluator
 
 
-def _time(fn, th, repeats: int) -> list[float]:
+def _time(fn, th, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and process-CPU seconds of ``repeats`` calls (after a warm-up)."""
     fn(th[: min(len(th), 64)])  # warm-up (first call: allocation, thread start)
-    out = []
+    wall, cpu = [], []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         fn(th)
-        out.append(time.perf_counter() - t)
-    return out
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return wall, cpu
+
+
+def _row(backend, what, detail, m, wall, cpu):
+    med = float(np.median(wall))
+    cmed = float(np.median(cpu))
+    return {"backend": backend, "what": what, "detail": detail, "points": m, "seconds": wall, "cpu_seconds": cpu,
+            "seconds_median": med, "points_per_second": m / med,
+            "points_per_cpu_second": m / cmed if cmed > 0 else None}
 
 
 def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, seed: int = 0,
@@ -65,19 +77,14 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
             except Exception as exc:  # e.g. no compiler
                 rows.append({"backend": b, "what": what, "error": str(exc)})
                 continue
-            ts = _time(ev, th[:m], repeats)
-            med = float(np.median(ts))
-            rows.append({"backend": b, "what": what, "detail": ev.detail, "points": m, "seconds": ts,
-                         "seconds_median": med, "points_per_second": m / med})
+            rows.append(_row(b, what, ev.detail, m, *_time(ev, th[:m], repeats)))
         if b == "compiled":
             from .. import codegen
 
             lib = codegen.compile_margins(system)
             if lib is not None:
-                ts = _time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)
-                med = float(np.median(ts))
-                rows.append({"backend": b, "what": "M only", "detail": "model alone (no eigenvalues)", "points": n,
-                             "seconds": ts, "seconds_median": med, "points_per_second": n / med})
+                rows.append(_row(b, "M only", "model alone (no eigenvalues)", n,
+                                 *_time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)))
     ref = {r["what"] + "|" + r["backend"]: r.get("points_per_second") for r in rows}
     loop = ref.get("margins|loop")
     npy = ref.get("margins|numpy")
