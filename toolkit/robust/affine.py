@@ -117,6 +117,11 @@ def _trig(x, f, df):
     return c, a, np.where(np.isfinite(R), e, _INF)
 
 
+#: a nonlinear error above this fraction of the magnitude gets its own noise symbol (while any are left)
+NEW_SYMBOL_RTOL = 1e-9
+_NONLINEAR = {ca.OP_MUL, ca.OP_DIV, ca.OP_SQ, ca.OP_INV, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS}
+
+
 class AffineFunction:
     """Affine-arithmetic evaluator of one SX Function with one vector input.
 
@@ -126,7 +131,8 @@ class AffineFunction:
         SX Function ``u (d) → outputs``; outputs are read densely.
     """
 
-    def __init__(self, f: ca.Function):
+    def __init__(self, f: ca.Function, extra_symbols: int = 0):
+        self.extra = int(extra_symbols)
         if not f.is_a("SXFunction"):
             f = f.expand()
         if f.n_in() != 1:
@@ -155,11 +161,17 @@ class AffineFunction:
 
         Returns
         -------
-        list over outputs of ``(x0 (m, B), x (m, d, B), x_e (m, B))``.
+        list over outputs of ``(x0 (m, B), x (m, d + extra, B), x_e (m, B))``: the
+        first ``d`` noise symbols are the inputs', the others (``extra_symbols``)
+        carry the errors of the first nonlinear operations whose error exceeds
+        :data:`NEW_SYMBOL_RTOL` of their magnitude (standard affine arithmetic:
+        a shared error stays correlated downstream instead of adding up).
         """
         c = np.asarray(c, float)
         r = np.asarray(r, float)
-        B, d = c.shape
+        B, d0 = c.shape
+        d = d0 + self.extra
+        nxt = d0
         zero_a = np.zeros((d, B))
         w: list = [None] * self.n_w
         outs = [(np.zeros((m, B)), np.zeros((m, d, B)), np.zeros((m, B))) for m in self.out_nnz]
@@ -206,4 +218,12 @@ class AffineFunction:
                 w[o[0]] = _trig(w[i[0]], np.sin, np.cos)
             elif op == O.OP_COS:
                 w[o[0]] = _trig(w[i[0]], np.cos, lambda t: -np.sin(t))
+            if nxt < d and op in _NONLINEAR:
+                xc, xa, xe = w[o[0]]
+                mag = np.abs(xc) + np.abs(xa).sum(axis=0)
+                if np.all(np.isfinite(xe)) and np.any(xe > NEW_SYMBOL_RTOL * mag):
+                    xa = xa.copy()
+                    xa[nxt] = xe
+                    nxt += 1
+                    w[o[0]] = (xc, xa, np.zeros(B))
         return outs

@@ -77,11 +77,11 @@ class CellBounder:
         SX Function ``u (d) → M (n×n)``.
     """
 
-    def __init__(self, M_fun: ca.Function):
+    def __init__(self, M_fun: ca.Function, extra_symbols: int = 0):
         if not M_fun.is_a("SXFunction"):
             M_fun = M_fun.expand()
         self.M_fun = M_fun
-        self.A_M = AffineFunction(M_fun)
+        self.A_M = AffineFunction(M_fun, extra_symbols)
         self.n = M_fun.size1_out(0)
         self.d = M_fun.nnz_in(0)
         if M_fun.size2_out(0) != self.n or M_fun.nnz_out(0) != self.n * self.n:
@@ -107,7 +107,8 @@ class CellBounder:
             (x0, xa, xe), = self.A_M(c, r)
             # column-major vec: entry i + j n → [b, i, j]
             C = x0.T.reshape(B, n, n).transpose(0, 2, 1)
-            A = xa.transpose(2, 1, 0).reshape(B, d, n, n).transpose(0, 1, 3, 2)
+            D = xa.shape[1]
+            A = xa.transpose(2, 1, 0).reshape(B, D, n, n).transpose(0, 1, 3, 2)
             E = xe.T.reshape(B, n, n).transpose(0, 2, 1)
             S0 = 0.5 * (C + np.swapaxes(C, -1, -2))
             A = 0.5 * (A + np.swapaxes(A, -1, -2))
@@ -118,9 +119,9 @@ class CellBounder:
             S0 = np.where(ok[:, None, None], S0, 0.0)
             A = np.where(ok[:, None, None, None], A, 0.0)
             normA = np.abs(np.linalg.eigvalsh(A)).max(axis=-1) * (1.0 + EIG_ROUND_RTOL)  # (B, d)
-            T = min(VERTEX_DIMS, d)
+            T = min(VERTEX_DIMS, D)
             top = np.argsort(-normA, axis=1)[:, :T]
-            rest = np.ones((B, d), bool)
+            rest = np.ones((B, D), bool)
             np.put_along_axis(rest, top, False, axis=1)
             tail = (normA * rest).sum(axis=1)
             V = np.array(np.meshgrid(*[[-1.0, 1.0]] * T, indexing="ij")).reshape(T, -1).T if T else np.zeros((1, 0))
@@ -132,7 +133,8 @@ class CellBounder:
             lb = np.where(ok, lb, -np.inf)
         # split score: the linear part of each dimension, plus the nonlinear error attributed to the widest ones
         rn = r / np.maximum(r.max(axis=1, keepdims=True), 1e-300)
-        score = np.where(ok[:, None], normA + np.where(ok, e, 0.0)[:, None] * rn, r)
+        extra = normA[:, d:].sum(axis=1) if normA.shape[1] > d else 0.0
+        score = np.where(ok[:, None], normA[:, :d] + (np.where(ok, e, 0.0) + extra)[:, None] * rn, r)
         return lb, score
 
 
@@ -327,16 +329,17 @@ def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
     For a camera with the desired interaction matrix (eq. 15, 17), with
     ``L̂ = L̂₁ D`` (``L̂₁`` at ``depth_scale = 0``; the translational columns
     of eq. 16 scale with ``1/ẑ``, so ``D = diag(I₃/(1+δ_z), I₃)``),
-    ``Δ = L W − L̂ Ŵ`` and a constant ``R₀`` (QR of the nominal ``L̂``):
+    ``Δ₁ = L W − L̂₁ Ŵ`` and a constant ``R₀`` (QR of the nominal ``L̂``):
 
-    .. math:: M = Ŵ^{-1} L̂^+ L W = I + Ŵ^{-1} D^{-1} R_0^{-1} \\tilde L^+ Δ,
+    .. math:: M = Ŵ^{-1} L̂^+ L W = Ŵ^{-1} D^{-1} (Ŵ + R_0^{-1} \\tilde L^+ Δ_1),
               \\qquad \\tilde L = L̂_1 R_0^{-1},
 
-    since ``L̂⁺ L̂ = I``, ``(L̂₁ D)⁺ = D⁻¹ L̂₁⁺`` and ``L̂₁⁺ = R₀⁻¹ L̃⁺``. The
-    normal matrix ``L̃ᵀL̃`` is close to the identity instead of having the
-    squared condition number of ``L̂`` (≈ 2.6·10⁵ on the default system),
-    and ``Δ`` is small near θ = 0; the affine enclosures of
-    :class:`CellBounder` are much tighter. Force sensors and other
+    since ``(L̂₁ D)⁺ = D⁻¹ L̂₁⁺``, ``L̂₁⁺ L̂₁ = I`` and ``L̂₁⁺ = R₀⁻¹ L̃⁺``.
+    ``D⁻¹ = diag((1+δ_z) I₃, I₃)`` is linear in the depth error (no ``1/ẑ``
+    left to linearise); the normal matrix ``L̃ᵀL̃`` is close to the identity
+    instead of having the squared condition number of ``L̂`` (≈ 2.6·10⁵ on
+    the default system); ``Δ₁`` is small near θ = 0. The affine enclosures
+    of :class:`CellBounder` are much tighter. Force sensors and other
     interaction choices use ``M`` as built by the subsystem. Equality with
     ``system.function`` is checked in ``tests/test_robust_certify.py``.
     """
@@ -355,12 +358,13 @@ def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
             _, R0 = np.linalg.qr(L0)
             R0i = ca.DM(np.linalg.inv(R0))
             Lt = ca.mtimes(L1, R0i)
-            Delta = ca.mtimes(m["L_true"], m["W"]) - ca.mtimes(m["L_hat"], ca.DM(np.asarray(m["W_hat"], float)))
+            What = ca.DM(np.asarray(m["W_hat"], float))
+            Delta = ca.mtimes(m["L_true"], m["W"]) - ca.mtimes(L1, What)
             g = 1.0 + (e["depth_scale"] if "depth_scale" in e else 0.0) * sub.errors["depth_scale"][1]
             Dinv = ca.diag(ca.vertcat(g, g, g, 1.0, 1.0, 1.0))
             X = ca.mtimes(R0i, bk.cholesky_solve(ca.mtimes(Lt.T, Lt), ca.mtimes(Lt.T, Delta)))
             Wi = ca.DM(twist_transform(inv_transform(sub.eTc)))
-            Mi = ca.SX.eye(6) + ca.mtimes(ca.mtimes(Wi, Dinv), X)
+            Mi = ca.mtimes(ca.mtimes(Wi, Dinv), What + X)
         else:
             Mi = ca.SX(sub.M(errs[name]))
         total = w * Mi if total is None else total + w * Mi
