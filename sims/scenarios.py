@@ -249,14 +249,23 @@ def summarize(name: str, design: SimDesign, jobs: list, results: list[dict]) -> 
     V = out["variants"]
     if name == "cover":
         table = {}
+        per = {}
+        for (label, cfg, _), r in zip(jobs, results):
+            d, which = label.split("/")
+            per.setdefault(d, {}).setdefault(cfg.seed, {})[which] = r
         for d in DISPLACEMENTS:
             if f"{d}/one" in V and f"{d}/two" in V:
                 o, t = V[f"{d}/one"], V[f"{d}/two"]
                 row = {"paper": TABLE1[d]}
+                pairs = [(v["one"], v["two"]) for v in per.get(d, {}).values()
+                         if "one" in v and "two" in v and v["one"]["status"] == v["two"]["status"] == "success"]
                 for q in ("final_translation_mm", "final_rotation_deg"):
                     mo, mt = o[q]["mean"], t[q]["mean"]
+                    gains = [100.0 * (1 - b[q] / a[q]) for a, b in pairs if a[q] > 0]
                     row[q] = {"one": mo, "two": mt,
-                              "improvement_pct": (100.0 * (1 - mt / mo)) if mo and mt is not None else None}
+                              "improvement_of_means_pct": (100.0 * (1 - mt / mo)) if mo and mt is not None else None,
+                              "paired_improvement_pct": _stats(gains),
+                              "paired_one": _stats([a[q] for a, _ in pairs]), "paired_two": _stats([b[q] for _, b in pairs])}
                 row["success_rate"] = {"one": o["success_rate"], "two": t["success_rate"]}
                 table[d] = row
         out["table1"] = table
