@@ -267,6 +267,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     done = False
     max_err_init = None
     pending: dict = {}
+    was_seen: dict = {}
     image_converged = False
     lm_best, lm_tick, lm_window = np.inf, 0, int(cfg.local_min_window_s / dt)
     lm_tried = False
@@ -291,9 +292,11 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                     vis_err[n][ivis] = st.pixel_error.get(n, np.nan) if st.visible.get(n, False) else np.nan
                 ivis += 1
                 for n in cams_used:
-                    if n in pend and not pend[n][1] and n not in st.failed:
-                        if not events or events[-1].get("what") != f"target_lost:{n}":
-                            events.append({"t": k * dt, "what": f"target_lost:{n}"})
+                    if n in pend and n not in st.failed:
+                        seen = pend[n][1]
+                        if seen != was_seen.get(n, True):
+                            events.append({"t": k * dt, "what": f"{'target_seen' if seen else 'target_lost'}:{n}"})
+                        was_seen[n] = seen
                 if ctrl.any_camera_active():
                     last_visible_tick = k
                 elif k - last_visible_tick > n_vis:
