@@ -30,9 +30,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import os
 import re
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +42,7 @@ from . import __version__
 from .config import SCHEMA as SYSTEM_SCHEMA
 from .config import _Reader, parse_system
 from .errors import ConfigError
+from .io import write_text_atomic
 from .system import Rates, System
 from .uncertainty import ErrorBox, ErrorParam
 
@@ -438,20 +437,7 @@ def save_design(design: Design, path: str | Path) -> Path:
     created = design.provenance.get("created") or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     text = _HEADER.format(schema=SCHEMA, version=__version__, created=created) + "\n" + text
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=str(p.parent))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    write_text_atomic(p, text)
     return p
 
 

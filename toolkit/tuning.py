@@ -451,6 +451,9 @@ def gain_limits(Ms: Mapping[str, np.ndarray], combination: str, weights: Mapping
 
     hi0 = 4.0 / vision_period
     lmax = largest_stable(rad, hi0)
+    if not np.isfinite(lmax) or lmax <= 0:
+        raise TaskfnError(f"combination {combination!r}: no stable gain found (λ_max = {lmax}); "
+                          "is every direction observed by some sensor with κ > 0?")
     lfast, rfast = fastest(rad, lmax)
     Mc = sum(k * np.asarray(Ms[s], float) for s, k in w.items())
     mu = np.linalg.eigvals(Mc)

@@ -30,6 +30,9 @@ def _save(fig, path: Path) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         plt.close(fig)
@@ -95,10 +98,12 @@ def friction(d: dict, sensor: str, path: Path) -> Path:
     for mu, err in zip(d["mu"], d["static_error_mm"]):
         ax.plot(d["dead_zone_N"], err, label=f"μ = {mu:.3g}")
     ax.set_xlabel("force dead-zone δ [N]")
-    ax.set_ylabel("static tangential error without blocking removed [mm]")
+    ax.set_ylabel("static tangential error left by friction [mm]")
     ax2 = ax.twinx()
     ax2.plot(d["dead_zone_N"], d["residual_force_N"], "k--", label="residual force allowed")
     ax2.set_ylabel("residual contact force [N]")
+    if "design_N" in d:
+        ax.axvline(d["design_N"], color="r", lw=1, label=f"design δ = {d['design_N']:.3g} N")
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"Friction vs dead-zone ('{sensor}', eq. 28, velocity = force / damping)")
     return _save(fig, path)

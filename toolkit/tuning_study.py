@@ -279,8 +279,9 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         dz[n] = dz[n].copy()
         dz[n][:3] = st.dead_zone_N
         dz[n][3:] = np.maximum(dz[n][3:], fr.NOISE_SIGMAS * np.asarray(f.noise[3:], float))
-        curves.setdefault("friction", {})[n] = fr.tradeoff_curve(
-            st, np.linspace(0, 2 * st.dead_zone_N, 200), np.linspace(mu_range[0], mu_range[1], 3))
+        curves.setdefault("friction", {})[n] = {**fr.tradeoff_curve(
+            st, np.linspace(0, 2 * st.dead_zone_N, 200), np.linspace(mu_range[0], mu_range[1], 3)),
+            "design_N": st.dead_zone_N}
     design = design.replace(dead_zone=dz)
 
     # 7. adaptive law inside the limit -----------------------------------------
