@@ -85,3 +85,30 @@ def test_noise_free_cover_converges_like_one_camera(design):
     for r in out.values():
         assert r["status"] == "success"
     assert abs(out["cover"]["final_translation_mm"] - out["right=1"]["final_translation_mm"]) < 0.05
+
+
+def test_eq10_exponential_decrease_at_gain_lambda(design):
+    """Noise-free, perfectly calibrated, small translation: M = I (eq. 9), so
+    ė = −λ e (eq. 10) sampled every T = 80 ms gives e(t) ≈ e(0)(1 − λT)^{t/T}.
+    With λ = 1 s⁻¹ after 3 s: 0.92^37.5 = 0.044 (exp(−3) = 0.050); the robot
+    lag (20 ms) and the hold shift this by a few per cent."""
+    cfg = EpisodeConfig(combination="cover", eTe0=pose([0.001, 0.001, -0.001], [0, 0, 0]), gain=1.0,
+                        t_max=3.0, pixel_noise=0.0, quant_px=0.0, epsilon_px=-1.0)
+    r = run_episode(design, cfg, keep_traces=True)
+    P = r["traces"]["pose"]
+    ratio = np.linalg.norm(P[-1, :3]) / np.linalg.norm(P[0, :3])
+    assert 0.035 < ratio < 0.065
+    assert np.abs(P[-1, 3:]).max() < 1e-4  # a pure translation stays a translation
+
+
+def test_regression_pin_noise_free_episode(design):
+    """Regression pin (bit-for-bit deterministic physics): the flange pose after
+    2 s of a noise-free two-camera servo from a 6-DOF offset."""
+    import json
+    from pathlib import Path
+
+    pin = json.loads((Path(__file__).parent / "fixtures" / "sims_pin.json").read_text())
+    cfg = EpisodeConfig(combination="cover", eTe0=pose(pin["xyz_m"], pin["rpy_rad"]), gain=pin["gain"],
+                        t_max=pin["t_s"], pixel_noise=0.0, quant_px=0.0, epsilon_px=-1.0)
+    r = run_episode(design, cfg, keep_traces=True)
+    assert np.allclose(r["traces"]["pose"][-1], pin["final_pose"], atol=1e-7)
