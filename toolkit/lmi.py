@@ -36,6 +36,16 @@ CERT_MARGIN = 1e-9
 P_COND = 1e4
 
 
+def _solve(prob: cp.Problem, solver: str) -> None:
+    """Solve; cvxpy's "may be inaccurate" warning is dropped because every
+    answer is re-verified with NumPy (the status is kept in the result)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+        prob.solve(solver=solver)
+
+
 def _solver() -> str:
     inst = cp.installed_solvers()
     for s in ("CLARABEL", "SCS"):
@@ -114,7 +124,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         cons.append(0.5 * (A + A.T) >> t * np.eye(6))
     prob = cp.Problem(cp.Maximize(t), cons)
     solver = _solver()
-    prob.solve(solver=solver)
+    _solve(prob, solver)
     if k.value is None:
         raise TaskfnError(f"κ design: solver {solver} returned {prob.status}")
     if baseline and tie_rtol > 0:
@@ -125,7 +135,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), cons[:2] + [
             0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
             >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
-        prob2.solve(solver=solver)
+        _solve(prob2, solver)
         if k.value is not None and prob2.status.startswith("optimal"):
             t.value = t_star - tie_rtol * abs(t_star)
     kv = np.clip(np.asarray(k.value, float), kappa_min, None)
@@ -215,7 +225,7 @@ def common_lyapunov(Ms: np.ndarray) -> Certificate:
         cons.append(0.5 * (Q + Q.T) >> 2 * a * np.eye(n))
     prob = cp.Problem(cp.Maximize(a), cons)
     solver = _solver()
-    prob.solve(solver=solver)
+    _solve(prob, solver)
     if P.value is None:
         return Certificate("continuous", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
     Pv = 0.5 * (P.value + P.value.T)
@@ -264,7 +274,7 @@ def discrete_lyapunov(Phis: np.ndarray, r: float | None = None) -> Certificate:
         cons.append(0.5 * (blk + blk.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(P) / n), cons)
     solver = _solver()
-    prob.solve(solver=solver)
+    _solve(prob, solver)
     if P.value is None:
         return Certificate("discrete", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
     Pv = 0.5 * (P.value + P.value.T)

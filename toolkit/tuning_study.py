@@ -141,6 +141,14 @@ def _ms_of(system: System, thetas: np.ndarray) -> dict:
     return system.evaluate(thetas)
 
 
+def _round_weights(w: dict, digits: int = 6) -> dict:
+    """κ rounded to ``digits`` decimals (solver noise off), still summing to 1; verified afterwards."""
+    r = {s: round(float(k), digits) for s, k in w.items()}
+    big = max(r, key=r.get)
+    r[big] = round(1.0 - sum(v for s, v in r.items() if s != big), digits + 6)
+    return r
+
+
 @dataclass
 class TuneResult:
     """What :func:`tune` found: the design, tables (JSON-ready) and plot curves."""
@@ -206,7 +214,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
                 wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"])
         if not wd.verified:
             raise TaskfnError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
-        weights[c] = wd.weights
+        weights[c] = _round_weights(wd.weights)
         tables["weights"][c] = wd.as_dict()
 
     # 3. λ from the vision part of every combination ---------------------------
