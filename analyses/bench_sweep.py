@@ -3,10 +3,11 @@
 1. Points/s of every margin backend against (a) a per-point numpy loop and
    (b) a batched numpy implementation, in the same run, medians of several
    runs (toolkit.sweeps.bench.benchmark).
-2. A 10^7-point grid sweep of the default system (3163 × 3163 over two
-   hand-eye errors of the left camera), written to NetCDF with its summary,
-   and a map of λ_min(sym M_cover) with its zero contour; wall time of each
-   stage.
+2. A 10^7-point grid sweep of the default system (3163 × 3163 over the
+   yaw and pitch hand-eye errors of the left camera, widened to ±120° so
+   that the boundary of eq. 17 is inside the map), written to NetCDF with
+   its summary, and a map of λ_min(sym M_left) with its zero contour; wall
+   time of each stage.
 
 Usage::
 
@@ -34,13 +35,14 @@ from toolkit.sweeps.bench import benchmark  # noqa: E402
 
 
 def sweep_1e7(system, side: int, workdir: Path, quantities) -> dict:
-    d = grid_design(["left.handeye_yaw_deg", "left.handeye_pitch_deg"], [side, side])
+    keys = ["left.handeye_yaw_deg", "left.handeye_pitch_deg"]
+    d = grid_design(keys, [side, side], ranges={k: (-120.0, 120.0) for k in keys})
     out = workdir / f"sweep_{side}x{side}_{'_'.join(q[:4] for q in quantities)}.nc"
     t0 = time.perf_counter()
     c0 = time.process_time()
     ds = run_sweep(system, d, out, quantities=quantities, overwrite=True)
     t1 = time.perf_counter()
-    info = plot_slice(ds, out.with_suffix(".png"), "cover", "lambda_min_sym")
+    info = plot_slice(ds, out.with_suffix(".png"), "left", "lambda_min_sym")
     t2 = time.perf_counter()
     summ = summary_of(ds)
     run = json.loads(ds.attrs["run"])
@@ -50,7 +52,7 @@ def sweep_1e7(system, side: int, workdir: Path, quantities) -> dict:
            "total_seconds": t2 - t0, "cpu_seconds": time.process_time() - c0,
            "compute_seconds": run["compute_seconds"], "compute_points_per_second": run["points_per_second"],
            "end_to_end_points_per_second": d.size / (t1 - t0), "map": info,
-           "summary_cover": summ["outputs"]["cover"], "summary_insertion": summ["outputs"]["insertion"]}
+           "summary": summ["outputs"]}
     out.unlink()
     return res
 

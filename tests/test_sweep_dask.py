@@ -41,3 +41,17 @@ def test_resume_on_a_cluster_after_a_serial_start(system, tmp_path):
     ref = run_sweep(system, d, None, chunk=100, backend="numpy")
     np.testing.assert_array_equal(ds["min_real_eig"].values, ref["min_real_eig"].values)
     ds.close()
+
+
+@pytest.mark.slow
+def test_existing_scheduler_address(system, tmp_path):
+    from dask.distributed import LocalCluster
+
+    d = sample_design(4000, "random", seed=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        ds = run_sweep(system, d, tmp_path / "a.nc", chunk=1000, backend="numpy", scheduler=cluster.scheduler_address)
+        assert len(cluster.scheduler.workers) == 2  # the cluster survives: it is not ours to close
+    ref = run_sweep(system, d, None, chunk=1000, backend="numpy")
+    np.testing.assert_array_equal(ds["lambda_min_sym"].values, ref["lambda_min_sym"].values)
+    assert json.loads(ds.attrs["run"])["scheduler"] == cluster.scheduler_address
+    ds.close()

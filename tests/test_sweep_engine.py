@@ -101,3 +101,24 @@ def test_existing_output_and_mismatched_resume_are_user_errors(system, tmp_path)
         run_sweep(system, d, tmp_path / "p.nc", chunk=100, backend="numpy")
     with pytest.raises(TaskfnError, match="design"):
         run_sweep(system, sample_design(500, "random", seed=2), tmp_path / "p.nc", backend="numpy", resume=True)
+
+
+@pytest.mark.parametrize("key", ["left.handeye_yaw_deg", "left.handeye_pitch_deg", "left.handeye_roll_deg"])
+def test_eq15_pure_handeye_rotation_gives_cos(system, key):
+    """Only a hand-eye rotation error θ: L̂* = L, so M = Ŵ⁻¹W (eq. 15), the twist
+    transform of a rigid motion — similar to blockdiag(R, R), eigenvalues 1, e^{±iθ}
+    (twice). So min Re eig(M_left) = cos θ, and for the cover pair 0.5 (M_left + I)
+    (eq. 14) it is (1 + cos θ)/2; λ_min(sym M) ≤ min Re eig (field of values).
+    """
+    d = grid_design([key], [241], ranges={key: (-120.0, 120.0)})
+    ds = run_sweep(system, d, None, chunk=100, backend="compiled")
+    th = np.deg2rad(ds[key].values)
+    mr = ds["min_real_eig"]
+    lm = ds["lambda_min_sym"]
+    np.testing.assert_allclose(mr.sel(output="left").values, np.cos(th), atol=1e-12)
+    np.testing.assert_allclose(mr.sel(output="cover").values, 0.5 * (1 + np.cos(th)), atol=1e-12)
+    np.testing.assert_allclose(mr.sel(output="right").values, 1.0, atol=1e-12)
+    np.testing.assert_allclose(lm.sel(output="right").values, 1.0, atol=1e-12)
+    assert np.all(lm.values <= mr.values + 1e-12)
+    s = summary_of(ds)["outputs"]["left"]["min_real_eig"]
+    assert s["fraction_holding"] == np.mean(np.cos(th) > 1e-9)

@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "7"
+GENERATOR_VERSION = "8"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -111,8 +111,28 @@ static inline vd vcos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = cos(a[l])
 #ifdef __AVX512F__
 #include <immintrin.h>
 static inline vd vsqrt(vd a) { return (vd)_mm512_sqrt_pd((__m512d)a); }
+/* eigenvalue routines only (never the model): 1/x and sqrt(x) from the
+   14-bit hardware estimates refined by two Newton steps (relative error
+   ~2^-52, 1-2 ulp), several times cheaper than vdivpd / vsqrtpd. The
+   callers never pass x = 0 in a lane whose result they use. */
+static inline vd vrcp(vd x) {
+    vd r = (vd)_mm512_rcp14_pd((__m512d)x);
+    r = r + r * (1.0 - x * r);
+    r = r + r * (1.0 - x * r);
+    return r;
+}
+static inline vd vsqrtf(vd x) {
+    vd r = (vd)_mm512_rsqrt14_pd((__m512d)x);
+    r = r * (1.5 - 0.5 * x * r * r);
+    r = r * (1.5 - 0.5 * x * r * r);
+    vd s = x * r;
+    s = s + 0.5 * r * (x - s * s);   /* one correction on the root itself */
+    return vsel(x > 0.0, s, vbc(0.0));
+}
 #else
 static inline vd vsqrt(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sqrt(a[l]); return r; }
+static inline vd vrcp(vd x) { return 1.0 / x; }
+static inline vd vsqrtf(vd x) { return vsqrt(x); }
 #endif
 static inline vd vtan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = tan(a[l]); return r; }
 static inline vd vatan2(vd a, vd b) { vd r; for (int l = 0; l < W; l++) r[l] = atan2(a[l], b[l]); return r; }
@@ -570,7 +590,7 @@ static vd min_re_eig6_v(const vd *M)
                    inside it (k > l): the bulge a[k..k+2][k-1] */
                 vd z0 = a[k][k], rr = x - z0, ss = y - z0;
                 vd sub = vsel(start, a[k + 1][k], vbc(1.0));
-                vd ps = (rr * ss - w) / sub + a[k][k + 1];
+                vd ps = (rr * ss - w) * vrcp(sub) + a[k][k + 1];
                 vd qs = a[k + 1][k + 1] - z0 - rr - ss;
                 vd rs = (k + 2 < n) ? a[k + 2][k + 1] : zero;
                 vd pm = zero, qm = zero, rm = zero;
@@ -583,16 +603,16 @@ static vd min_re_eig6_v(const vd *M)
                 q = vsel(start, qs, qm);
                 r = vsel(start, rs, rm);
                 xx = vabs(p) + vabs(q) + vabs(r);       /* scaling against over/underflow */
-                vd ix = 1.0 / vsel(xx != 0.0, xx, vbc(1.0));
+                vd ix = vrcp(vsel(xx != 0.0, xx, vbc(1.0)));
                 p *= ix; q *= ix; r *= ix;
             }
-            vd s = vsqrt(p * p + q * q + r * r);
+            vd s = vsqrtf(p * p + q * q + r * r);
             s = vsel(p < 0.0, -s, s);
             vl doit = in & (s != 0.0);
             if (k > 0) a[k][k - 1] = vsel(doit & mid, -s * xx, a[k][k - 1]);
-            vd is = 1.0 / vsel(doit, s, vbc(1.0));
+            vd is = vrcp(vsel(doit, s, vbc(1.0)));
             p += s;
-            vd ip = 1.0 / vsel(doit, p, vbc(1.0));
+            vd ip = vrcp(vsel(doit, p, vbc(1.0)));
             vd X = vsel(doit, p * is, zero), Y = vsel(doit, q * is, zero), Z = vsel(doit, r * is, zero);
             q = vsel(doit, q * ip, zero);
             r = vsel(doit, r * ip, zero);

@@ -66,6 +66,7 @@ def register(app: typer.Typer) -> None:
         method: str = typer.Option("sobol", "--method", help="Sampler: sobol, lhs or random (scipy.stats.qmc)."),
         seed: int = typer.Option(0, "--seed", help="Sampler seed."),
         fix: Optional[list[str]] = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
+        ranges: Optional[list[str]] = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
         output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
         chunk: Optional[int] = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
         backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-fast, casadi, numpy or loop."),
@@ -102,8 +103,19 @@ def register(app: typer.Typer) -> None:
                 raise TaskfnError(f"--grid: expected integers, got {grid!r}") from None
             if len(counts) == 1:
                 counts = counts * len(keys)
-            design = grid_design(keys, counts, fixed)
+            rg = {}
+            for it in ranges or []:
+                for part in _split(it):
+                    k, _, v = part.partition("=")
+                    lo, _, hi = v.partition(":")
+                    try:
+                        rg[k.strip()] = (float(lo), float(hi))
+                    except ValueError:
+                        raise TaskfnError(f"--range: expected key=lo:hi, got {part!r}") from None
+            design = grid_design(keys, counts, fixed, rg)
         else:
+            if ranges:
+                raise TaskfnError("--range applies to --grid only")
             design = sample_design(samples, method, seed, keys, fixed)
         from ..sweeps.evaluate import BACKENDS, _check_quantities
 

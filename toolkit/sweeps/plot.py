@@ -4,7 +4,8 @@
 output and quantity, holds every grid parameter other than ``x`` and ``y``
 at the grid value nearest to the requested one (default: nearest to 0), and
 draws the margin as a colour map with the contour ``quantity = margin``
-(the boundary of the region where the paper's condition holds).
+(the boundary of the region where the paper's condition holds), traced on
+at most :data:`CONTOUR_MAX` grid points per axis.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ import numpy as np
 import xarray as xr
 
 from ..errors import TaskfnError
+
+#: largest number of grid points per axis used to trace the contour
+CONTOUR_MAX = 1024
 
 
 def slice2d(ds: xr.Dataset, output: str, quantity: str = "lambda_min_sym", x: str | None = None,
@@ -73,12 +77,18 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
     Z = np.asarray(sl.values, float)
     X, Y = np.asarray(ds[xk].values), np.asarray(ds[yk].values)
     fig, ax = plt.subplots(figsize=(6.4, 5.0), dpi=120)
-    pc = ax.pcolormesh(X, Y, Z, shading="auto", cmap="RdYlGn")
+    # grid axes are evenly spaced (linspace): an image is exact and fast at any size
+    dx = (X[-1] - X[0]) / max(len(X) - 1, 1) / 2 or 0.5
+    dy = (Y[-1] - Y[0]) / max(len(Y) - 1, 1) / 2 or 0.5
+    pc = ax.imshow(Z, origin="lower", aspect="auto", cmap="RdYlGn", interpolation="nearest",
+                   extent=(X[0] - dx, X[-1] + dx, Y[0] - dy, Y[-1] + dy))
     cb = fig.colorbar(pc, ax=ax)
     unit = str(ds["output_units"].sel(output=output).values)
     cb.set_label(f"{quantity} of M_{output} [{unit}]")
     if np.nanmin(Z) <= m <= np.nanmax(Z) and min(Z.shape) >= 2:
-        cs = ax.contour(X, Y, Z, levels=[m], colors="k", linewidths=1.5)
+        # the contour is traced on at most CONTOUR_MAX points per axis (the picture has fewer pixels)
+        sy, sx = (max(1, -(-n // CONTOUR_MAX)) for n in Z.shape)
+        cs = ax.contour(X[::sx], Y[::sy], Z[::sy, ::sx], levels=[m], colors="k", linewidths=1.5)
         ax.clabel(cs, fmt={m: f"{m:g}"})
     ax.set_xlabel(f"{xk} [{ds[xk].attrs.get('units', '')}]")
     ax.set_ylabel(f"{yk} [{ds[yk].attrs.get('units', '')}]")
