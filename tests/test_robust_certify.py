@@ -111,3 +111,21 @@ def test_system_slice_certified_cells_hold_everywhere(system):
 def test_semidefinite_force_sensor_is_refuted_not_certified(system):
     cert = certify(system, "wrist", max_cells=20)
     assert cert.fractions["certified"] == 0.0 and not cert.complete
+
+
+@pytest.mark.slow
+def test_combination_certified_by_composition_of_its_cameras(system):
+    # §3: the sum of positive matrices is positive; rigorous via λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)
+    keys = [f"{c}.{p}" for c in ("left", "right") for p in
+            ("depth_scale", "handeye_x_mm", "handeye_y_mm", "handeye_z_mm", "handeye_roll_deg", "handeye_pitch_deg", "handeye_yaw_deg")]
+    cert = certify(system, "cover", params=keys, max_cells=3000)
+    assert cert.method == "composition" and cert.complete
+    assert all(m.complete for m in cert.members)
+    lb = cert.cells[0].lower_bound
+    assert lb > 0.0
+    th = np.zeros((4000, system.box.dim))
+    rng = np.random.default_rng(4)
+    for k in keys:
+        p = system.box.params[system.box.index(k)]
+        th[:, system.box.index(k)] = rng.uniform(p.lo, p.hi, 4000)
+    assert condition_value(system.evaluate(th)["cover"], "sym").min() >= lb

@@ -24,6 +24,7 @@ cells, while 2-D slices certify most of their area.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import time
 from dataclasses import dataclass
@@ -201,6 +202,8 @@ class Certificate:
     n_bounded: int
     complete: bool
     time_s: float
+    method: str = "direct"
+    members: tuple = ()
 
     def by_status(self, status: str) -> list[Cell]:
         return [c for c in self.cells if c.status == status]
@@ -222,6 +225,8 @@ class Certificate:
             "n_bounded": self.n_bounded,
             "complete": self.complete,
             "time_s": self.time_s,
+            "method": self.method,
+            "members": [m.as_dict(cells=False) for m in self.members],
             "uncertified": [c.as_dict() for c in self.cells if c.status != "certified"],
         }
         if cells:
@@ -371,6 +376,63 @@ def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
     return total
 
 
+def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth) -> "Certificate | None":
+    """Certificate of a combination from certificates of its members (or None)."""
+    from .worstcase import worst_case
+
+    weights = system.combinations[output]
+    P = WorstCaseProblem(system, output)
+    rel = [system.box.keys[j] for j in P.index]
+    keys = list(params) if params else rel
+    fixed = dict(fixed or {})
+    vals = {}
+    for name in weights:
+        sub_keys = [k for k in keys if k.startswith(name + ".")]
+        th = system.errors_from_dict({k: v for k, v in fixed.items() if k.startswith(name + ".")})
+        if sub_keys:
+            wc = worst_case(system, name, "sym", scale=scale, n_samples=256, n_starts=2)
+            vals[name] = (sub_keys, wc.value)
+        else:  # the member does not vary: its value at the fixed errors
+            vals[name] = ([], float(np.linalg.eigvalsh(sym_part(np.asarray(system.matrices(th)[name], float)))[0]))
+    # targets: members found positive get a quarter of their worst case; the others (e.g. a
+    # semidefinite point contact, eq. 27) share half of what is left above the margin
+    pos = [n for n, (_, v) in vals.items() if v > 0]
+    neg = [n for n in vals if n not in pos]
+    A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
+    if not A > margin:
+        return None
+    targets = {n: vals[n][1] / 4.0 for n in pos}
+    targets.update({n: -(A - margin) / (2.0 * len(neg) * weights[n]) for n in neg})
+    members = []
+    total = 0.0
+    for name, (sub_keys, v) in vals.items():
+        t = targets[name]
+        sub_fixed = {k: val for k, val in fixed.items() if k.startswith(name + ".")}
+        if not sub_keys:
+            if not v > t:
+                return None
+            total += weights[name] * t
+            continue
+        c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells, max_depth=max_depth, compose=False)
+        members.append(c)
+        if not c.complete:
+            return None
+        total += weights[name] * t
+    if not total > margin:
+        return None
+    box = system.box
+    sb = box.scaled(scale)
+    lo = tuple(float(min(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
+    hi = tuple(float(max(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
+    cell = Cell(lo, hi, "certified", float(total), float("nan"), 0)
+    return Certificate(
+        output=output, margin=float(margin), keys=tuple(keys), units=tuple(box.params[box.index(k)].unit for k in keys),
+        fixed={k: float(fixed.get(k, 0.0)) for k in rel if k not in keys}, lo=lo, hi=hi, cells=(cell,),
+        fractions={"certified": 1.0, "refuted": 0.0, "undecided": 0.0}, n_bounded=sum(m.n_bounded for m in members),
+        complete=True, time_s=0.0, method="composition", members=tuple(members),
+    )
+
+
 def certify(
     system: System,
     output: str,
@@ -381,8 +443,19 @@ def certify(
     margin: float = 0.0,
     max_cells: int = DEFAULT_MAX_CELLS,
     max_depth: int = DEFAULT_MAX_DEPTH,
+    compose: bool = True,
 ) -> Certificate:
     """Certify ``λ_min(sym M_output(θ)) > margin`` over the box (or a slice of it).
+
+    For a combination, ``compose=True`` first tries the paper's argument made
+    rigorous (§3: "the sum of positive matrices is a positive matrix"): the
+    members depend on disjoint parameters, and by Weyl's inequality
+    ``λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)``; each member is certified over
+    its own sub-box with margin ``t_i`` (``Σ κ_i t_i > margin``: a quarter of
+    the worst case found for members found positive, a share of the rest,
+    possibly negative, for the others, e.g. a semidefinite point contact). If every member is complete, the
+    whole region is one certified cell (``method="composition"``);
+    otherwise the combination is refined directly.
 
     Parameters
     ----------
@@ -405,6 +478,10 @@ def certify(
     Certificate
     """
     t0 = time.perf_counter()
+    if compose and output in system.combinations:
+        comp = _compose(system, output, scale=scale, params=params, fixed=fixed, margin=margin, max_cells=max_cells, max_depth=max_depth)
+        if comp is not None:
+            return dataclasses.replace(comp, time_s=time.perf_counter() - t0)
     P = WorstCaseProblem(system, output)
     box = system.box
     rel = [box.keys[j] for j in P.index]
