@@ -164,6 +164,10 @@ def register(app: typer.Typer) -> None:
                       f"{f['certified']:.1%}", f"{f['refuted']:.1%}", f"{f['undecided']:.1%}", str(r["n_cells"]), f"{r['time_s']:.2f}")
         con = _console()
         con.print(t)
+        for r in rep["results"]:
+            if r.get("method") == "composition":
+                parts = ", ".join(f"{m['output']} > {m['margin']:.3g} ({m['n_cells']} cells)" for m in r["members"])
+                con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")
         con.print("certified = proof over the whole cell; refuted = a re-verified counterexample inside; undecided = neither (see --json for the cells)")
 
     @app.command("domain")
