@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolkit.control import CameraLaw, ForceLaw
+from toolkit.control import CameraLaw, ForceLaw, adaptive_gain
 
 SELECTION_MODES = ("fov", "sequential", "all")
 
@@ -78,10 +78,13 @@ class Controller:
     selection : {"fov", "sequential", "all"}
         §5.1 algorithm 2 (converged + visible cameras), algorithm 1 (converged
         + the one nearest to convergence), or every visible camera.
+    adaptive : dict or None
+        ``{"lambda_0", "lambda_inf", "slope_0"}``: the design's adaptive gain
+        λ(‖ê‖∞) (:func:`toolkit.control.adaptive_gain`) replaces ``gain``.
     """
 
     def __init__(self, cameras: dict, force: dict, weights: dict, gain: float,
-                 epsilon_px: float = 1.0, selection: str = "fov"):
+                 epsilon_px: float = 1.0, selection: str = "fov", adaptive: dict | None = None):
         if selection not in SELECTION_MODES:
             raise ValueError(f"selection must be one of {SELECTION_MODES}, got {selection!r}")
         self.cameras = {n: c for n, c in cameras.items() if weights.get(n, 0.0) > 0}
@@ -92,6 +95,7 @@ class Controller:
         self.selection = selection
         self.state = ControllerState()
         self._seq_selected: set = set()
+        self.adaptive = dict(adaptive) if adaptive else None
 
     # -- sensor updates ------------------------------------------------
     def on_images(self, images: dict) -> None:
@@ -154,7 +158,12 @@ class Controller:
             e = st.tasks.get(n)
             if e is not None:
                 v += k * e
-        st.v_r = -self.gain * v
+        if self.adaptive is not None:
+            a = self.adaptive
+            lam = adaptive_gain(float(np.abs(v).max()), a["lambda_0"], a["lambda_inf"], a["slope_0"])
+        else:
+            lam = self.gain
+        st.v_r = -lam * v
 
     @property
     def v_r(self) -> np.ndarray:

@@ -48,11 +48,12 @@ class SimDesign:
     rates: Rates
     source: str
     raw: Any = field(default=None, repr=False)
+    adaptive: dict | None = None
 
     def with_gain(self, gain: float) -> "SimDesign":
         """The same design with another λ (scenario 4)."""
         return SimDesign(self.system, float(gain), self.combinations, self.damping, self.dead_zone,
-                         self.rates, self.source, self.raw)
+                         self.rates, self.source, self.raw, None)
 
     def weights(self, combination: str) -> dict:
         if combination not in self.combinations:
@@ -102,7 +103,8 @@ def load_sim_design(path: str | Path | None = None) -> SimDesign:
         dead = {n: np.asarray(_get(d, "dead_zone", n, forces[n].dead_zone), float) for n in forces}
         combos = getattr(d, "weights", None) or system.combinations
         return SimDesign(system, float(getattr(d, "gain", system.gain)), dict(combos), damping, dead,
-                         getattr(d, "rates", system.rates), str(path or _default()), d)
+                         getattr(d, "rates", system.rates), str(path or _default()), d,
+                         getattr(d, "adaptive", None))
     from toolkit.config import load_system
 
     system = load_system(path)

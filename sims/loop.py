@@ -186,7 +186,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         channels[n] = CameraChannel(n, A_hat_inv, law, uv_star)
     flaws = {n: make_force_law(design.damping[n], design.dead_zone[n] if cfg.dead_zone is None else np.asarray(cfg.dead_zone, float), np.asarray(sysm.force_sensors[n].eTf, float),
                                cfg.use_dead_zone) for n in forces_used}
-    ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection)
+    adaptive = design.adaptive if cfg.gain is None else None  # an explicit λ override is a fixed gain
+    ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection, adaptive)
 
     # ---------------- initial configuration ---------------------------
     eTe0 = np.eye(4) if cfg.eTe0 is None else np.asarray(cfg.eTe0, float)
@@ -454,6 +455,7 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
         "friction": cfg.peg.friction,
         "clearance_mm": cfg.peg.clearance * 1e3,
         "gain": gain,
+        "adaptive_gain": adaptive,
         "initial_translation_mm": tr0 * 1e3,
         "initial_rotation_deg": float(np.rad2deg(rot0)),
         "final_translation_mm": tr_e * 1e3,

@@ -112,3 +112,22 @@ def test_regression_pin_noise_free_episode(design):
                         t_max=pin["t_s"], pixel_noise=0.0, quant_px=0.0, epsilon_px=-1.0)
     r = run_episode(design, cfg, keep_traces=True)
     assert np.allclose(r["traces"]["pose"][-1], pin["final_pose"], atol=1e-7)
+
+
+def test_controller_adaptive_gain_and_renormalisation():
+    """v_r = −λ(‖ê‖∞) Σ κ_i ê_i with the design's adaptive law; a failed sensor's
+    κ goes to 0 and the others are renormalised (§2)."""
+    from sims.controller import Controller
+    from toolkit.control import ForceLaw, adaptive_gain
+
+    law = ForceLaw.from_design(np.full(6, 100.0), np.zeros(6), np.eye(4))
+    a = {"lambda_0": 4.0, "lambda_inf": 1.0, "slope_0": 50.0}
+    ctrl = Controller({}, {"f1": law, "f2": law}, {"f1": 0.25, "f2": 0.75}, gain=9.0, adaptive=a)
+    ctrl.fail("f2")  # before any sample: only f1 remains, κ_f1 = 1
+    tau = np.array([10.0, 0, 0, 0, 0, 0])
+    ctrl.on_wrench("f1", tau)
+    e = law.task(tau)
+    lam = adaptive_gain(float(np.abs(e).max()), 4.0, 1.0, 50.0)
+    assert ctrl.state.active == {"f1": 1.0}
+    assert np.allclose(ctrl.v_r, -lam * e)
+    assert 1.0 < lam < 4.0
