@@ -9,6 +9,8 @@ from toolkit.report import build_report
 
 TIE_TOL = 1e-9
 
+pytestmark = pytest.mark.slow  # build_report with the robustness section takes ~20 s
+
 
 @pytest.fixture(scope="module")
 def rep():
