@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
+from ..combination import closed_loop_matrix
 from ..conditions import classify
 from ..conditions import sym as sym_part
 from ..errors import TaskfnError
@@ -80,6 +81,16 @@ def condition_value(M: np.ndarray, condition: str) -> np.ndarray:
 def _check_output(system: System, output: str) -> None:
     if output not in system.output_names:
         raise TaskfnError(f"unknown subsystem or combination {output!r}; known: {', '.join(system.output_names)}")
+
+
+def numeric_matrix(system: System, output: str, theta: np.ndarray) -> np.ndarray:
+    """``M_output(θ)`` through the numpy backend (only the sensors it needs; eq. 14 for combinations)."""
+    errs = system.split(np.asarray(theta, float))
+    subs = system.subsystems
+    if output in subs:
+        return np.asarray(subs[output].M(errs[output]), float)
+    w = system.combinations[output]
+    return np.asarray(closed_loop_matrix([w[k] for k in w], [np.asarray(subs[k].M(errs[k]), float) for k in w]), float)
 
 
 class WorstCaseProblem:
@@ -159,8 +170,7 @@ class WorstCaseProblem:
 
     def verify(self, theta: np.ndarray, condition: str) -> float:
         """Condition at ``θ`` recomputed through the numpy backend (independent check)."""
-        M = np.asarray(self.system.matrices(np.asarray(theta, float))[self.output], float)
-        return float(condition_value(M, condition))
+        return float(condition_value(numeric_matrix(self.system, self.output, theta), condition))
 
     # -- solvers ---------------------------------------------------------
     @staticmethod
@@ -420,7 +430,7 @@ def worst_case(
     if best is None:
         raise TaskfnError(f"worst case of {output!r}: M is not finite anywhere tried in the box scaled by {scale}")
     th, v, src, ok = best
-    definiteness = classify(np.asarray(system.matrices(th)[output], float)).definiteness
+    definiteness = classify(numeric_matrix(system, output, th)).definiteness
     return WorstCase(
         output=output,
         condition=condition,
