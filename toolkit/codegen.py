@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "8"
+GENERATOR_VERSION = "9"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -636,6 +636,185 @@ static vd min_re_eig6_v(const vd *M)
 }
 """
 
+_VEC_QR2 = r"""
+/* The lock-step QR of min_re_eig6_v on NP independent blocks of 8 matrices
+   at once: every step is done for all NP blocks before the next, so that
+   their (long, serial) dependency chains overlap in the out-of-order core. */
+#define NP 2
+static void hess6(vd a[6][6])
+{
+    enum { n = 6 };
+    for (int k = 0; k < n - 2; k++) {
+        vd sig = vbc(0.0);
+        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
+        vl ok = sig > 0.0;
+        vd x0 = a[k + 1][k];
+        vd nrm = vsqrt(x0 * x0 + sig);
+        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+        vd v[n];
+        v[k + 1] = x0 - alpha;
+        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
+        vd vtv = v[k + 1] * v[k + 1] + sig;
+        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
+        for (int j = k + 1; j < n; j++) {
+            vd s = vbc(0.0);
+            for (int i = k + 1; i < n; i++) s += v[i] * a[i][j];
+            s *= beta;
+            for (int i = k + 1; i < n; i++) a[i][j] -= s * v[i];
+        }
+        for (int i = 0; i < n; i++) {
+            vd s = vbc(0.0);
+            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
+            s *= beta;
+            for (int j = k + 1; j < n; j++) a[i][j] -= s * v[j];
+        }
+        a[k + 1][k] = vsel(ok, alpha, x0);
+        for (int i = k + 2; i < n; i++) a[i][k] = vbc(0.0);
+    }
+}
+
+static void min_re_eig6_np(const vd *const *Ms, vd *res)
+{
+    enum { n = 6 };
+    vd a[NP][n][n];
+    vd anorm[NP], nn[NP], t[NP], its[NP], best[NP];
+    const vd zero = vbc(0.0);
+    for (int b = 0; b < NP; b++) {
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) a[b][i][j] = Ms[b][i * n + j];
+        hess6(a[b]);
+        anorm[b] = zero;
+        for (int i = 0; i < n; i++)
+            for (int j = (i > 0 ? i - 1 : 0); j < n; j++) anorm[b] += vabs(a[b][i][j]);
+        nn[b] = vbc(n - 1); t[b] = zero; its[b] = zero; best[b] = vbc(INFINITY);
+    }
+    for (int iter = 0; iter < 40 * n; iter++) {
+        int any = 0;
+        for (int b = 0; b < NP; b++)
+            for (int q = 0; q < W; q++) any |= nn[b][q] >= 0.0;
+        if (!any) break;
+        vd l[NP], x[NP], y[NP], w[NP];
+        vl qr[NP];
+        int anyqr = 0;
+        for (int b = 0; b < NP; b++) {
+            vl active = nn[b] >= 0.0;
+            l[b] = zero;
+            for (int i = 1; i < n; i++) {
+                vd s = vabs(a[b][i - 1][i - 1]) + vabs(a[b][i][i]);
+                s = vsel(s == 0.0, anorm[b], s);
+                vl neg = ((vabs(a[b][i][i - 1]) + s) == s) & (vbc(i) <= nn[b]);
+                a[b][i][i - 1] = vsel(neg, zero, a[b][i][i - 1]);
+                l[b] = vsel(neg, vbc(i), l[b]);
+            }
+            x[b] = zero; y[b] = zero; w[b] = zero;
+            for (int i = 0; i < n; i++) {
+                vl m = nn[b] == (double)i;
+                x[b] = vsel(m, a[b][i][i], x[b]);
+                if (i > 0) {
+                    y[b] = vsel(m, a[b][i - 1][i - 1], y[b]);
+                    w[b] = vsel(m, a[b][i][i - 1] * a[b][i - 1][i], w[b]);
+                }
+            }
+            vl one = active & (l[b] == nn[b]);
+            vl two = active & (l[b] == nn[b] - 1.0);
+            best[b] = vsel(one, vmin(best[b], x[b] + t[b]), best[b]);
+            {
+                vd p = 0.5 * (y[b] - x[b]), q = p * p + w[b], z = vsqrt(vabs(q)), xr = x[b] + t[b];
+                vd z2 = p + vsel(p >= 0.0, z, -z);
+                vl zn = z2 != 0.0;
+                vd r1 = xr + z2, r2 = vsel(zn, xr - w[b] / vsel(zn, z2, vbc(1.0)), r1);
+                vd ev = vsel(q >= 0.0, vmin(r1, r2), xr + p);
+                best[b] = vsel(two, vmin(best[b], ev), best[b]);
+            }
+            nn[b] = vsel(one, nn[b] - 1.0, vsel(two, nn[b] - 2.0, nn[b]));
+            its[b] = vsel(one | two, zero, its[b]);
+            qr[b] = active & ~one & ~two;
+            vl fail = qr[b] & (its[b] >= MAXITS);
+            best[b] = vsel(fail, vbc(NAN), best[b]);
+            nn[b] = vsel(fail, vbc(-1.0), nn[b]);
+            qr[b] &= ~fail;
+            for (int q = 0; q < W; q++) anyqr |= qr[b][q] != 0;
+        }
+        if (!anyqr) continue;
+        int jmax = 0, kmin = n;
+        for (int b = 0; b < NP; b++) {
+            vl exc = qr[b] & ((its[b] == 10.0) | (its[b] == 20.0) | (its[b] == 40.0));
+            for (int i = 0; i < n; i++) a[b][i][i] -= vsel(exc & (vbc(i) <= nn[b]), x[b], zero);
+            t[b] += vsel(exc, x[b], zero);
+            vd s = zero;
+            for (int i = 2; i < n; i++)
+                s = vsel(nn[b] == (double)i, vabs(a[b][i][i - 1]) + vabs(a[b][i - 1][i - 2]), s);
+            x[b] = vsel(exc, 0.75 * s, x[b]);
+            y[b] = vsel(exc, 0.75 * s, y[b]);
+            w[b] = vsel(exc, -0.4375 * s * s, w[b]);
+            its[b] += vsel(qr[b], vbc(1.0), zero);
+            for (int i = 2; i < n; i++) {
+                a[b][i][i - 2] = zero;
+                if (i >= 3) a[b][i][i - 3] = zero;
+            }
+            for (int q = 0; q < W; q++)
+                if (qr[b][q]) {
+                    if ((int)nn[b][q] > jmax) jmax = (int)nn[b][q];
+                    if ((int)l[b][q] < kmin) kmin = (int)l[b][q];
+                }
+        }
+        for (int k = kmin; k < jmax; k++) {
+            vd kk = vbc(k);
+            for (int b = 0; b < NP; b++) {
+                vl in = qr[b] & (kk >= l[b]) & (kk <= nn[b] - 1.0);
+                vl start = in & (kk == l[b]);
+                vl mid = in & (kk > l[b]);
+                vl last = kk == nn[b] - 1.0;
+                vd p, q, r, xx;
+                {
+                    vd z0 = a[b][k][k], rr = x[b] - z0, ss = y[b] - z0;
+                    vd sub = vsel(start, a[b][k + 1][k], vbc(1.0));
+                    vd ps = (rr * ss - w[b]) * vrcp(sub) + a[b][k][k + 1];
+                    vd qs = a[b][k + 1][k + 1] - z0 - rr - ss;
+                    vd rs = (k + 2 < n) ? a[b][k + 2][k + 1] : zero;
+                    vd pm = zero, qm = zero, rm = zero;
+                    if (k > 0) {
+                        pm = a[b][k][k - 1];
+                        qm = a[b][k + 1][k - 1];
+                        rm = (k + 2 < n) ? vsel(last, zero, a[b][k + 2][k - 1]) : zero;
+                    }
+                    p = vsel(start, ps, pm);
+                    q = vsel(start, qs, qm);
+                    r = vsel(start, rs, rm);
+                    xx = vabs(p) + vabs(q) + vabs(r);
+                    vd ix = vrcp(vsel(xx != 0.0, xx, vbc(1.0)));
+                    p *= ix; q *= ix; r *= ix;
+                }
+                vd s = vsqrtf(p * p + q * q + r * r);
+                s = vsel(p < 0.0, -s, s);
+                vl doit = in & (s != 0.0);
+                if (k > 0) a[b][k][k - 1] = vsel(doit & mid, -s * xx, a[b][k][k - 1]);
+                vd is = vrcp(vsel(doit, s, vbc(1.0)));
+                p += s;
+                vd ip = vrcp(vsel(doit, p, vbc(1.0)));
+                vd X = vsel(doit, p * is, zero), Y = vsel(doit, q * is, zero), Z = vsel(doit, r * is, zero);
+                q = vsel(doit, q * ip, zero);
+                r = vsel(doit, r * ip, zero);
+                for (int j = k; j <= jmax; j++) {
+                    vd pp = a[b][k][j] + q * a[b][k + 1][j];
+                    if (k + 2 < n) { pp += r * a[b][k + 2][j]; a[b][k + 2][j] -= pp * Z; }
+                    a[b][k + 1][j] -= pp * Y;
+                    a[b][k][j] -= pp * X;
+                }
+                int imax = k + 3 < jmax ? k + 3 : jmax;
+                for (int i = kmin; i <= imax; i++) {
+                    vd pp = X * a[b][i][k] + Y * a[b][i][k + 1];
+                    if (k + 2 < n) { pp += Z * a[b][i][k + 2]; a[b][i][k + 2] -= pp * r; }
+                    a[b][i][k + 1] -= pp * q;
+                    a[b][i][k] -= pp;
+                }
+            }
+        }
+    }
+    for (int b = 0; b < NP; b++) res[b] = vsel(nn[b] >= 0.0, vbc(NAN), best[b]);
+}
+"""
+
 _BINOPS = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
 _UNOPS = {
     "OP_NEG": "-({a})", "OP_SQ": "({a})*({a})", "OP_INV": "1.0/({a})", "OP_SQRT": "vsqrt({a})",
@@ -718,7 +897,7 @@ def generate_source(F: ca.Function, recip: bool = False) -> str:
     """
     body, K = _emit_model(F, recip)
     d = F.nnz_in(0)
-    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR
+    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR + _VEC_QR2
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
     src = _PRELUDE + eig
@@ -750,33 +929,52 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
     long bad = 0;
 #ifdef _OPENMP
     if (nthreads > 0) omp_set_num_threads(nthreads);
-#pragma omp parallel for schedule(dynamic, 16) reduction(+:bad)
 #endif
-    for (long b = 0; b < nblk; b++) {{
-        vd in[DIM > 0 ? DIM : 1];
-        vd out[K * 36];
-        vd lm[K];
-        long i0 = b * W;
-        int cnt = (n - i0) < W ? (int)(n - i0) : W;
-        for (int j = 0; j < DIM; j++)
-            for (int l = 0; l < W; l++)
-                in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
-        model(in, out);
-        for (int k0 = 0; k0 < K; k0 += 8)
-            if (what & 1) lmin_sym6_k(out + 36 * k0, K - k0 < 8 ? K - k0 : 8, lm + k0);
-            else for (int k = k0; k < K && k < k0 + 8; k++) lm[k] = vbc(NAN);
+    long npair = (nblk + NP - 1) / NP;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic, 8) reduction(+:bad)
+#endif
+    for (long g = 0; g < npair; g++) {{
+        vd out[NP][K * 36];
+        vd lm[NP][K], mr[NP][K];
+        long b0 = g * NP;
+        int nb = nblk - b0 < NP ? (int)(nblk - b0) : NP;
+        for (int b = 0; b < NP; b++) {{
+            long i0 = (b0 + (b < nb ? b : 0)) * W;
+            int cnt = (n - i0) < W ? (int)(n - i0) : W;
+            vd in[DIM > 0 ? DIM : 1];
+            for (int j = 0; j < DIM; j++)
+                for (int l = 0; l < W; l++)
+                    in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
+            model(in, out[b]);
+            for (int k0 = 0; k0 < K; k0 += 8)
+                if (what & 1) lmin_sym6_k(out[b] + 36 * k0, K - k0 < 8 ? K - k0 : 8, lm[b] + k0);
+                else for (int k = k0; k < K && k < k0 + 8; k++) lm[b][k] = vbc(NAN);
+        }}
         for (int k = 0; k < K; k++) {{
-            vd mrv = ((what & 2) && !(what & 4)) ? min_re_eig6_v(out + k * 36) : vbc(NAN);
-            for (int l = 0; l < cnt; l++) {{
-                double Ml[36];
-                for (int q = 0; q < 36; q++) Ml[q] = out[k * 36 + q][l];
-                double mr = (what & 2) ? ((what & 4) ? min_re_eig6(Ml) : mrv[l]) : NAN;
-                if ((what & 2) && mr != mr) bad++;
-                lmin[(i0 + l) * K + k] = lm[k][l];
-                minre[(i0 + l) * K + k] = mr;
-                if (Mout)
-                    for (int q = 0; q < 36; q++) Mout[((i0 + l) * K + k) * 36 + q] = Ml[q];
-            }}
+            if ((what & 2) && !(what & 4)) {{
+                const vd *Ms[NP];
+                vd r[NP];
+                for (int b = 0; b < NP; b++) Ms[b] = out[b] + k * 36;
+                min_re_eig6_np(Ms, r);
+                for (int b = 0; b < NP; b++) mr[b][k] = r[b];
+            }} else
+                for (int b = 0; b < NP; b++) mr[b][k] = vbc(NAN);
+        }}
+        for (int b = 0; b < nb; b++) {{
+            long i0 = (b0 + b) * W;
+            int cnt = (n - i0) < W ? (int)(n - i0) : W;
+            for (int k = 0; k < K; k++)
+                for (int l = 0; l < cnt; l++) {{
+                    double Ml[36];
+                    for (int q = 0; q < 36; q++) Ml[q] = out[b][k * 36 + q][l];
+                    double v = (what & 2) ? ((what & 4) ? min_re_eig6(Ml) : mr[b][k][l]) : NAN;
+                    if ((what & 2) && v != v) bad++;
+                    lmin[(i0 + l) * K + k] = lm[b][k][l];
+                    minre[(i0 + l) * K + k] = v;
+                    if (Mout)
+                        for (int q = 0; q < 36; q++) Mout[((i0 + l) * K + k) * 36 + q] = Ml[q];
+                }}
         }}
     }}
     return (int)bad;
