@@ -21,7 +21,7 @@ def doc():
 
 def test_document_has_every_section(doc):
     for title in ("## Summary", "## 1. The method", "## 2. System and assumptions", "## 3. Nominal conditions",
-                  "## 4. Over the calibration-error box", "## 5. Margin maps"):
+                  "## 4. Over the calibration-error box", "## 5. Margin maps", "## 5b. Worst case and robustness radius"):
         assert title in doc.markdown
     # the equations come from the sympy derivations, with the paper's numbers
     assert "\\tag{16}" in doc.markdown and "(27)" in doc.markdown

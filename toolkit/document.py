@@ -223,6 +223,29 @@ def _maps_section(system: System, rep: dict, figures: dict[str, bytes]) -> str:
     return "\n".join(lines)
 
 
+def _robustness_md(rep: dict) -> str:
+    sec = rep.get("robustness")
+    if not sec:
+        return ""
+    rad = {r["output"]: r for r in sec["radius"]}
+    rows = []
+    for w in sec["worst_case"]:
+        r = rad.get(w["output"], {})
+        fails0 = r.get("status") == "fails_at_nominal"
+        rows.append([w["output"], w["value"], w.get("definiteness", ""),
+                     "fails at θ = 0" if fails0 else r.get("scale", "—"),
+                     "—" if fails0 or r.get("scale_break") is None else r["scale_break"]])
+    lines = ["## 5b. Worst case and robustness radius", "",
+             f"Condition λ_min(sym M) > 0; {sec['label']}. The box scale s* is the largest factor by which the whole "
+             "error box can be scaled with the condition still holding.", "",
+             _md_table(["matrix", "worst λmin(sym)", "sym M there", "box scale s*", "breaks at scale"], rows), ""]
+    for r in sec["radius"]:
+        for w in (r.get("weakest") or [])[:2]:
+            lines.append(f"- **{r['output']}**: {w['text']} ({w['box_multiple']:.3g} × its bound).")
+    lines.append("")
+    return "\n".join(lines)
+
+
 def _design_section(design: Any) -> str:
     lines = ["## 6. The design", ""]
     lines.append(f"Gain λ = {design.gain:g} 1/s" + (
@@ -296,7 +319,7 @@ def build_document(system: System, design: Any = None, sim_results: Sequence[Pat
         srows.append([n, nomv["lambda_min_sym"], lam["min"], verdict])
     summary += [_md_table(["matrix", "nominal λmin(sym)", "worst sampled λmin(sym)", "verdict (sampled)"], srows), ""]
     parts = head + summary + [_equations_section(), _assumptions_section(system), _report_sections(rep),
-                              _maps_section(system, rep, figures)]
+                              _maps_section(system, rep, figures), _robustness_md(rep)]
     if design is not None:
         parts.append(_design_section(design))
     if sim_results:
