@@ -23,6 +23,7 @@ All values are in file units (mm, deg, px, relative), like θ.
 from __future__ import annotations
 
 import json
+import threading
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -167,12 +168,7 @@ class SweepDesign:
             return out
         d = len(keys)
         if self.kind == "sobol":
-            eng = qmc.Sobol(d=d, scramble=True, seed=self.seed)
-            if start:
-                eng.fast_forward(start)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # balance warning for n not a power of 2
-                u = eng.random(m)
+            u = _sobol(d, self.seed, start, m)
         elif self.kind == "lhs":
             u = _lhs(d, self.n, self.seed)[start:stop]
         else:
@@ -204,6 +200,30 @@ class SweepDesign:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
+
+
+_SOBOL = threading.local()
+
+
+def _sobol(d: int, seed: int, start: int, m: int) -> np.ndarray:
+    """Points ``start … start+m-1`` of the scrambled Sobol' sequence (d, seed).
+
+    ``fast_forward`` costs O(start); a per-thread engine is kept where the
+    previous chunk ended, so consecutive chunks only skip the difference.
+    """
+    cache = getattr(_SOBOL, "engines", None)
+    if cache is None:
+        cache = _SOBOL.engines = {}
+    eng, pos = cache.get((d, seed), (None, 0))
+    if eng is None or pos > start:
+        eng, pos = qmc.Sobol(d=d, scramble=True, seed=seed), 0
+    if start > pos:
+        eng.fast_forward(start - pos)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # balance warning for n not a power of 2
+        u = eng.random(m)
+    cache[(d, seed)] = (eng, start + m)
+    return u
 
 
 @lru_cache(maxsize=2)

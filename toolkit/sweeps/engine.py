@@ -339,6 +339,9 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
             for k in sample_keys:
                 p = system.box.params[system.box.index(k)]
                 cvars[k] = f.createVariable(k, "f8", ("sample",), chunksizes=(min(design.size, 1 << 16),))
+                # written once, in order: a small chunk cache (the default, 64 MB per
+                # variable, would keep up to 64 MB of every coordinate in memory)
+                cvars[k].set_var_chunk_cache(size=1 << 20, nelems=17, preemption=1.0)
                 cvars[k].setncatts({"units": p.unit, "long_name": p.description or k})
             qvars = {}
             vchunks = list(min(s_, c) for s_, c in zip(shape, _nc_chunks(shape))) + [K]
@@ -347,6 +350,7 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
                 qv.setncatts({"long_name": _QDOC[q], "units": "units of M (see output_units)",
                               "coordinates": " ".join(["output_units"] + sample_keys)})
                 qv.set_auto_mask(False)
+                qv.set_var_chunk_cache(size=3 * 8 * K * int(np.prod(vchunks[:-1])), nelems=37, preemption=1.0)
                 qvars[q] = qv
             bidx = [system.box.index(k) for k in sample_keys]
             for start, theta, arrays in source():
