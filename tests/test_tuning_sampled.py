@@ -118,3 +118,23 @@ def test_schedule_of_the_default_system():
     s = tu.schedule(load_system())
     assert s.ticks == 8 and s.tick == pytest.approx(0.01)
     assert s.offsets == {"left": 0, "right": 4, "wrist": None}
+
+
+def test_force_loop_one_tick_delay_closed_form():
+    # x_{j+1} = x_j − a h x_{j−1}: z² − z + a h = 0 leaves the unit circle at a h = 1
+    assert tu.force_gain_limit(0.01, 0.0, delay=1) == pytest.approx(100.0, rel=LIMIT_RTOL)
+    # with the lag the delay still costs: smaller limit than without delay
+    assert tu.force_gain_limit(0.01, 0.02, delay=1) < tu.force_gain_limit(0.01, 0.02)
+
+
+@pytest.mark.parametrize("d", [1, 2])
+def test_multirate_delay_equals_single_rate_delay(d):
+    # one camera sampled every tick (N = 1), no lag, d ticks of computation delay:
+    # e_{k+1} = e_k − λ T M e_{k−d}
+    rng = np.random.default_rng(2)
+    M = np.eye(6) + 0.2 * rng.standard_normal((6, 6))
+    sched = tu.Schedule(1, 0.08, {"cam": 0})
+    loop = tu.MultirateLoop({"cam": M[None]}, {"cam": 1.0}, sched, 0.0, delay=d)
+    rho_m = loop.radius(3.0)[0]
+    rho_s = tu.single_rate_radius(np.linalg.eigvals(M), 3.0, 0.08, d).max()
+    assert rho_m == pytest.approx(rho_s, abs=1e-9)

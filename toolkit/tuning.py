@@ -168,6 +168,9 @@ def multirate_monodromy(Ms: Mapping[str, np.ndarray], weights: Mapping[str, floa
                         sched: Schedule, tau: float) -> np.ndarray:
     """Monodromy matrix Φ of the multi-rate loop over one vision period.
 
+    (``MultirateLoop(..., delay=d)`` adds a computation delay of ``d`` ticks:
+    a sample taken at tick j is used from tick j + d.)
+
     Parameters
     ----------
     Ms : dict sensor → (N_s, 6, 6) stack of ``M_i`` (or (6, 6))
@@ -195,10 +198,13 @@ class MultirateLoop:
     samples. Both are built once; ``Φ(λ) = Π_j P(λ) S_j``.
     """
 
-    def __init__(self, Ms: Mapping[str, np.ndarray], weights: Mapping[str, float], sched: Schedule, tau: float):
+    def __init__(self, Ms: Mapping[str, np.ndarray], weights: Mapping[str, float], sched: Schedule, tau: float,
+                 delay: int = 0):
         self.names = [s for s, k in weights.items() if k != 0.0]
         if not self.names:
             raise TaskfnError("combination has no sensor with κ > 0")
+        if delay < 0:
+            raise TaskfnError(f"computation delay must be ≥ 0 ticks, got {delay}")
         stacks = [np.asarray(Ms[s], float) for s in self.names]
         self.single = stacks[0].ndim == 2
         stacks = [S[None] if S.ndim == 2 else S for S in stacks]
@@ -207,11 +213,14 @@ class MultirateLoop:
         self.q = Ad.shape[0]
         nr = 6 * self.q
         m = len(self.names)
-        n = nr + 6 * m
-        self.n, self.nr, self.sched = n, nr, sched
+        self.delay = int(delay)
+        nb = nr + 6 * m                    # start of the delay line x_{j-1}, …, x_{j-d}
+        n = nb + 6 * self.delay
+        self.n, self.nr, self.nb, self.sched = n, nr, nb, sched
         self.kappa = np.array([weights[s] for s in self.names], float)
         self.Adk = np.kron(Ad, np.eye(6))
         self.Bdk = np.kron(Bd, np.eye(6))
+        src = 0 if self.delay == 0 else nb + 6 * (self.delay - 1)   # the pose the sensors see
         self.S = []
         cache: dict[tuple, np.ndarray] = {}
         for j in range(sched.ticks):
@@ -221,18 +230,23 @@ class MultirateLoop:
                 for i in active:
                     r0 = nr + 6 * i
                     S[:, r0:r0 + 6, :] = 0.0
-                    S[:, r0:r0 + 6, :6] = stacks[i]
+                    S[:, r0:r0 + 6, src:src + 6] = stacks[i]
                 cache[active] = S
             self.S.append(cache[active])
 
     def propagation(self, lam: float) -> np.ndarray:
-        """``P(λ)`` (n × n), shared by all samples."""
-        n, nr = self.n, self.nr
+        """``P(λ)`` (n × n), shared by all samples; also shifts the delay line."""
+        n, nr, nb = self.n, self.nr, self.nb
         P = np.eye(n)
         P[:nr, :nr] = self.Adk
         for i, k in enumerate(self.kappa):
             r0 = nr + 6 * i
             P[:nr, r0:r0 + 6] = -lam * k * self.Bdk
+        if self.delay:
+            P[nb:, nb:] = 0.0
+            P[nb:nb + 6, :6] = np.eye(6)                       # x_{j-1} ← x_j
+            for k in range(1, self.delay):
+                P[nb + 6 * k:nb + 6 * k + 6, nb + 6 * (k - 1):nb + 6 * k] = np.eye(6)
         return P
 
     def monodromy(self, lam: float) -> np.ndarray:
@@ -321,14 +335,28 @@ def convergence_time(rho: float, period: float, initial: float, target: float) -
 # ---------------------------------------------------------------------------
 # the force loop per direction
 # ---------------------------------------------------------------------------
-def force_tick_radius(a: np.ndarray, h: float, tau: float) -> np.ndarray:
+def force_tick_radius(a: np.ndarray, h: float, tau: float, delay: int = 0) -> np.ndarray:
     """ρ of the per-direction force loop ``u = −a x`` (``a = λ κ k / b`` [1/s]) per tick.
 
     Without lag: ``|1 − a h|``; with lag ``τ``: eigenvalues of
-    ``A_d − B_d a [1 0]`` (complex ``a`` allowed).
+    ``A_d − B_d a [1 0]`` (complex ``a`` allowed). With a computation delay
+    of ``delay`` ticks the force acting at tick j is the one sampled at
+    ``j − delay`` (state augmented with a delay line).
     """
     a = np.asarray(a, complex)
     Ad, Bd = robot_tick(h, tau)
+    if delay > 0:
+        q = Ad.shape[0]
+        n = q + delay
+        shape = a.shape
+        af = a.reshape(-1)
+        A = np.zeros((af.size, n, n), complex)
+        A[:, :q, :q] = Ad
+        A[:, :q, n - 1] = -Bd[:, 0][None, :] * af[:, None]     # u = −a x_{j−d}
+        A[:, q, 0] = 1.0                                      # x_{j−1} ← x_j
+        for k in range(1, delay):
+            A[:, q + k, q + k - 1] = 1.0
+        return np.abs(np.linalg.eigvals(A)).max(axis=-1).reshape(shape)
     if Ad.shape[0] == 1:
         return np.abs(1.0 - a * h)
     # 2×2 closed loop: [[a11 - b1 a, a12], [a21 - b2 a, a22]]
@@ -341,16 +369,16 @@ def force_tick_radius(a: np.ndarray, h: float, tau: float) -> np.ndarray:
     return np.maximum(np.abs(0.5 * (tr + disc)), np.abs(0.5 * (tr - disc)))
 
 
-def force_gain_limit(h: float, tau: float) -> float:
+def force_gain_limit(h: float, tau: float, delay: int = 0) -> float:
     """Largest ``a = λ κ k / b`` [1/s] with a stable per-direction force loop (real a > 0).
 
-    Without lag ``2 / h``.
+    Without lag and delay ``2 / h``.
     """
-    return largest_stable(lambda a: float(force_tick_radius(np.array([a]), h, tau)[0]), 2.0 / h)
+    return largest_stable(lambda a: float(force_tick_radius(np.array([a]), h, tau, delay)[0]), 2.0 / h)
 
 
 def force_stability_map(lams: np.ndarray, bs: np.ndarray, k_range: Sequence[float], kappa: float, h: float,
-                        tau: float) -> np.ndarray:
+                        tau: float, delay: int = 0) -> np.ndarray:
     """Worst ρ over ``k ∈ {k_lo, k_hi}`` on a (λ, b) grid → array (len(bs), len(lams)).
 
     ρ is monotone in ``a`` up to the limit, so the two ends of the stiffness
@@ -359,13 +387,13 @@ def force_stability_map(lams: np.ndarray, bs: np.ndarray, k_range: Sequence[floa
     L, Bg = np.meshgrid(np.asarray(lams, float), np.asarray(bs, float))
     out = np.zeros_like(L)
     for k in k_range:
-        out = np.maximum(out, force_tick_radius(L * kappa * k / Bg, h, tau))
+        out = np.maximum(out, force_tick_radius(L * kappa * k / Bg, h, tau, delay))
     return out
 
 
-def smallest_safe_damping(lam: float, kappa: float, k_max: float, h: float, tau: float) -> float:
+def smallest_safe_damping(lam: float, kappa: float, k_max: float, h: float, tau: float, delay: int = 0) -> float:
     """``b_min = λ κ k_max / a_max`` [N·s/m]: the smallest stable damping at gain λ."""
-    return float(lam * kappa * k_max / force_gain_limit(h, tau))
+    return float(lam * kappa * k_max / force_gain_limit(h, tau, delay))
 
 
 def force_eigen_max(Mf: np.ndarray) -> float:
@@ -387,18 +415,20 @@ def pixel_map(system: System) -> dict[str, np.ndarray]:
     return out
 
 
-def history(Ms1: Mapping[str, np.ndarray], weights, lam, sched, tau, x0: np.ndarray, periods: int) -> np.ndarray:
+def history(Ms1: Mapping[str, np.ndarray], weights, lam, sched, tau, x0: np.ndarray, periods: int,
+            delay: int = 0) -> np.ndarray:
     """Pose error x (6) at the start of each vision period, ``(periods + 1, 6)``.
 
     Starts at rest with every held task equal to ``M_i x0`` (all sensors sampled).
     """
-    Phi = multirate_monodromy(Ms1, weights, lam, sched, tau)
-    names = [s for s, k in weights.items() if k != 0.0]
-    q = robot_tick(sched.tick, tau)[0].shape[0]
+    loop = MultirateLoop(Ms1, weights, sched, tau, delay)
+    Phi = loop.monodromy(lam)
     z = np.zeros(Phi.shape[0])
     z[:6] = x0
-    for i, s in enumerate(names):
-        z[6 * q + 6 * i:6 * q + 6 * i + 6] = np.asarray(Ms1[s], float) @ x0
+    for i, s in enumerate(loop.names):
+        z[loop.nr + 6 * i:loop.nr + 6 * i + 6] = np.asarray(Ms1[s], float) @ x0
+    for k in range(loop.delay):
+        z[loop.nb + 6 * k:loop.nb + 6 * k + 6] = x0
     xs = [z[:6].copy()]
     for _ in range(periods):
         z = Phi @ z
@@ -441,10 +471,10 @@ class GainLimits:
 
 
 def gain_limits(Ms: Mapping[str, np.ndarray], combination: str, weights: Mapping[str, float], sched: Schedule,
-                tau: float, vision_period: float, delays: Sequence[int] = (0, 1)) -> GainLimits:
+                tau: float, vision_period: float, delays: Sequence[int] = (0, 1), delay: int = 0) -> GainLimits:
     """Sampled-data λ limits of one combination over a stack of samples."""
     w = {s: k for s, k in weights.items() if k != 0.0}
-    loop = MultirateLoop(Ms, w, sched, tau)
+    loop = MultirateLoop(Ms, w, sched, tau, delay)
 
     def rad(lam: float) -> float:
         return float(loop.radius(lam).max())

@@ -34,7 +34,7 @@ from .uncertainty import ErrorBox
 #: default study settings (all recorded in the design's assumptions)
 DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
                 damping_margin=2.0, normal_force_N=10.0, initial_error_px=50.0, convergence_px=1.0,
-                friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, adaptive_ratio=4.0, adaptive_half_error=0.02)
+                friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, compute_delay_steps=0, adaptive_ratio=4.0, adaptive_half_error=0.02)
 #: a positivity verdict holds when λ_min(sym M) ≥ this (never strict positivity)
 POSITIVITY_MARGIN = 1e-6
 
@@ -128,9 +128,9 @@ def _k_range(system: System, sensor: str, assumptions: dict) -> tuple[float, flo
     return float(a[0]), float(a[1])
 
 
-def force_condition(lam: float, kappa_f: float, b: np.ndarray, k_max: float, h: float, tau: float) -> dict:
+def force_condition(lam: float, kappa_f: float, b: np.ndarray, k_max: float, h: float, tau: float, delay: int = 0) -> dict:
     """The force-loop verdict: smallest force-axis damping ≥ λ κ_f k_max / a_max(T_f, τ_r)."""
-    bsafe = tu.smallest_safe_damping(lam, kappa_f, k_max, h, tau)
+    bsafe = tu.smallest_safe_damping(lam, kappa_f, k_max, h, tau, delay)
     bmin = float(np.min(np.asarray(b, float)[:3]))
     return {"condition": "min(b_force) ≥ b_safe = λ·κ_f·k_max / a_max(T_f, τ_r)  (force loop per direction, robot lag)",
             "holds": bool(bmin >= bsafe), "value": bmin, "bound": bsafe, "margin": bmin - bsafe,
@@ -170,7 +170,8 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     ``initial_error_px``, ``convergence_px``, ``kappa_tie`` (κ within this relative
     margin of the SDP optimum and closest to the system's κ), ``friction_spread`` (μ range
     ``μ·(1 ± spread)``), ``lyapunov_samples``, ``adaptive_ratio`` (λ₀/λ∞),
-    ``adaptive_half_error`` (‖e‖∞ at which λ is halfway [m, rad]).
+    ``adaptive_half_error`` (‖e‖∞ at which λ is halfway [m, rad]),
+    ``compute_delay_steps`` (ticks of T_f between a sample and its use).
     """
     unknown = set(opts) - set(DEFAULTS)
     if unknown:
@@ -183,6 +184,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     rates = system.rates
     sched = tu.schedule(system)
     tau = rates.robot_lag
+    dly = int(o["compute_delay_steps"])
     tables: dict[str, Any] = {}
     curves: dict[str, Any] = {}
 
@@ -225,7 +227,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         if not wv:
             continue
         progress(f"sampled-data limits of λ for '{c}' (vision part, multi-rate with robot lag)")
-        g = tu.gain_limits(M0, c, wv, sched, tau, rates.vision_period)
+        g = tu.gain_limits(M0, c, wv, sched, tau, rates.vision_period, delay=dly)
         tables["gain"][c] = {"vision_part": g.as_dict()}
         lam_candidates.append(min(g.lambda_fast, g.lambda_max / o["gain_margin"]))
     if not lam_candidates:
@@ -234,14 +236,14 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
 
     # 4. damping from the force loop -------------------------------------------
     damping = {n: np.asarray(v, float).copy() for n, v in base.damping.items()}
-    a_max = tu.force_gain_limit(rates.force_period, tau)
+    a_max = tu.force_gain_limit(rates.force_period, tau, dly)
     tables["damping"] = {}
     for n, f in system.force_sensors.items():
         kf = _kappa_force(weights, n)
         klo, khi = _k_range(system, n, base.assumptions)
         if kf == 0.0:
             continue
-        bsafe = tu.smallest_safe_damping(lam, kf, khi, rates.force_period, tau)
+        bsafe = tu.smallest_safe_damping(lam, kf, khi, rates.force_period, tau, dly)
         b_force = o["damping_margin"] * bsafe
         s = b_force / float(np.min(f.damping[:3]))
         damping[n] = np.asarray(f.damping, float) * s
@@ -251,16 +253,23 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     # 5. the full loop at the design (doubling B if the coupled loop needs it) ---
     dz = {n: np.asarray(v, float).copy() for n, v in base.dead_zone.items()}
     design = base.replace(gain=lam, weights=weights, damping=damping, dead_zone=dz)
-    for _ in range(12):
+    # the coupled loop must keep the gain margin too: ρ(Φ) < 1 at gain_margin·λ (the stable set
+    # in λ is an interval), else raise B by 25 % (the force mode is what limits the coupled loop)
+    lam_test = o["gain_margin"] * lam * (1 - 1e-3)
+    for _ in range(24):
         M = _ms_of(design.system, thetas)
-        bad = [c for c, w in weights.items() if tu.multirate_radius(M, w, lam, sched, tau).max() >= 1 - tu.RHO_TOL]
-        if not bad or not system.force_sensors:
+        bad = [c for c, w in weights.items()
+               if tu.MultirateLoop(M, w, sched, tau, dly).radius(lam_test).max() >= 1 - tu.RHO_TOL]
+        if not bad or not any(_force_part(system, weights[c]) for c in bad):
             break
-        progress(f"coupled loop unstable for {bad}: doubling the damping")
-        damping = {n: 2 * v for n, v in damping.items()}
+        progress(f"coupled loop of {bad} below the gain margin at {lam_test:.4g} 1/s: raising the damping by 25 %")
+        damping = {n: 1.25 * v for n, v in damping.items()}
         design = design.replace(damping=damping)
+        for n in tables["damping"]:
+            tables["damping"][n]["b_design_Ns_per_m"] = float(np.min(damping[n][:3]))
+            tables["damping"][n]["raised_for_coupled_gain_margin"] = True
     else:
-        raise TaskfnError("tune: no damping found that stabilises the coupled vision + force loop")
+        raise TaskfnError("tune: no damping found that gives the coupled vision + force loop its gain margin")
 
     # 6. dead-zone from friction -----------------------------------------------
     tables["friction"] = {}
@@ -304,10 +313,10 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         "samples": int(o["samples"]), "method": o["method"], "seed": int(o["seed"]),
         "worst_cases": int(o["worst_cases"]), "kappa_min": float(o["kappa_min"]),
         "normal_force_N": float(o["normal_force_N"]), "initial_error_px": float(o["initial_error_px"]),
-        "convergence_px": float(o["convergence_px"]), "compute_delay_steps": 0,
+        "convergence_px": float(o["convergence_px"]), "compute_delay_steps": dly,
         "notes": [
             "verdicts hold on the sampled set: nominal + samples + worst cases of the error box (not the whole box)",
-            f"multi-rate model: force tick {rates.force_period * 1e3:g} ms, cameras sampled {rates.inter_camera_delay * 1e3:g} ms apart every {rates.vision_period * 1e3:g} ms, first-order robot lag {tau * 1e3:g} ms, no computation delay",
+            f"multi-rate model: force tick {rates.force_period * 1e3:g} ms, cameras sampled {rates.inter_camera_delay * 1e3:g} ms apart every {rates.vision_period * 1e3:g} ms, first-order robot lag {tau * 1e3:g} ms, computation delay {dly} tick(s)",
             "linearised about the goal (ê_i = M_i x); the adaptive law is verified as a frozen gain (every λ in [λ∞, λ₀] is below the limit)",
             "damping convention: velocity = force / damping (C = B⁻¹, eq. 26); the paper's eq. 28 writes B|τ| for B⁻¹|τ|",
             f"gain_margin = {o['gain_margin']:g} (λ ≤ λ_max / gain_margin), damping_margin = {o['damping_margin']:g} (b = damping_margin · b_safe)",
@@ -333,7 +342,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     verdicts = rep["verdicts"]
     for c, w in (weights.items() if o["lyapunov_samples"] > 0 else ()):
         progress(f"discrete Lyapunov certificate for '{c}' (SDP on the {o['lyapunov_samples']} worst samples)")
-        loop = tu.MultirateLoop(rep["_M"], w, sched, tau)
+        loop = tu.MultirateLoop(rep["_M"], w, sched, tau, dly)
         Phi = lmi.reduce_lifted(loop.monodromy(lam))
         idx = list(np.argsort(-tu.spectral_radius(Phi))[:o["lyapunov_samples"]])
         for _round in range(2):   # cutting planes: add the samples the last P does not cover
@@ -391,6 +400,7 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     rates = design.rates
     sched = tu.schedule(system, rates)
     tau = rates.robot_lag
+    dly = int(a.get("compute_delay_steps", 0))
     lam = design.gain
     M = system.evaluate(thetas)
     verdicts: dict[str, dict] = {}
@@ -398,8 +408,8 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     lam_max = float("inf")
     for c, w in design.weights.items():
         progress(f"checking '{c}': multi-rate limit of λ over {len(thetas)} calibration errors")
-        g = tu.gain_limits(M, c, w, sched, tau, rates.vision_period)
-        loop = tu.MultirateLoop(M, w, sched, tau)
+        g = tu.gain_limits(M, c, w, sched, tau, rates.vision_period, delay=dly)
+        loop = tu.MultirateLoop(M, w, sched, tau, dly)
         rho = loop.radius(lam)
         rho_w = float(rho.max())
         limits[c] = g.as_dict()
@@ -440,7 +450,7 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
                 x0[ax] = 1.0
                 px0 = max(float(np.abs(pm[s] @ x0).max()) for s in cams)
                 x0 *= e0 / px0
-                xs = tu.history(M1, w, lam, sched, tau, x0, periods)
+                xs = tu.history(M1, w, lam, sched, tau, x0, periods, dly)
                 px = np.array([max(float(np.abs(pm[s] @ x).max()) for s in cams) for x in xs])
                 hist_all.append(px)
                 below = np.where(px <= e1)[0]
@@ -480,16 +490,16 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
             continue
         klo, khi = _k_range(system, n, a)
         lam_top = max([lam] + ([max(design.adaptive["lambda_0"], design.adaptive["lambda_inf"])] if design.adaptive else []))
-        verdicts[f"damping_{n}"] = force_condition(lam_top, kf, design.damping[n], khi, rates.force_period, tau)
+        verdicts[f"damping_{n}"] = force_condition(lam_top, kf, design.damping[n], khi, rates.force_period, tau, dly)
         if curves is not None:
             lams = np.linspace(0, 2.0 * lam_top, 161)[1:]
             b0 = float(np.min(design.damping[n][:3]))
             bs = np.linspace(0, 2.5 * b0, 161)[1:]
             curves.setdefault("force", {})[n] = {
-                "lambdas": lams, "b": bs, "rho": tu.force_stability_map(lams, bs, (klo, khi), kf, rates.force_period, tau),
+                "lambdas": lams, "b": bs, "rho": tu.force_stability_map(lams, bs, (klo, khi), kf, rates.force_period, tau, dly),
                 "rho_no_lag": tu.force_stability_map(lams, bs, (klo, khi), kf, rates.force_period, 0.0),
                 "design": (lam_top, b0), "k_range": (klo, khi), "kappa": kf,
-                "a_max": tu.force_gain_limit(rates.force_period, tau)}
+                "a_max": tu.force_gain_limit(rates.force_period, tau, dly)}
         mus = a.get("friction", [f.contact.friction, f.contact.friction])
         fn = float(a.get("normal_force_N", DEFAULTS["normal_force_N"]))
         dz = fr.smallest_dead_zone(max(mus), fn, 0.0, 1.0)

@@ -71,6 +71,8 @@ def register(app: typer.Typer) -> None:
         gain_margin: float = typer.Option(2.0, "--gain-margin", min=1.0, help="λ ≤ λ_max / gain_margin."),
         damping_margin: float = typer.Option(2.0, "--damping-margin", min=1.0, help="b = damping_margin · b_safe."),
         normal_force: float = typer.Option(10.0, "--normal-force", min=0.0, help="Normal contact force F_n while sliding [N]."),
+        delay: int = typer.Option(0, "--compute-delay", min=0,
+                                  help="Computation delay between a sample and its use [force ticks]."),
         lyapunov: int = typer.Option(8, "--lyapunov-samples", min=0,
                                      help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
     ) -> None:
@@ -81,7 +83,7 @@ def register(app: typer.Typer) -> None:
         sysobj = load_system(system)
         res = run(sysobj, progress=_progress(), samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min,
                   gain_margin=gain_margin, damping_margin=damping_margin, normal_force_N=normal_force,
-                  lyapunov_samples=lyapunov)
+                  lyapunov_samples=lyapunov, compute_delay_steps=delay)
         d = res.design
         out = Path(output)
         if out.is_dir() or output.endswith(("/", "\\")) or out.suffix.lower() != ".toml":
