@@ -23,6 +23,8 @@ from ..errors import TaskfnError
 
 #: largest number of grid points per axis used to trace the contour
 CONTOUR_MAX = 1024
+#: largest number of grid points per axis drawn in the image
+IMAGE_MAX = 2048
 
 
 def slice2d(ds: xr.Dataset, output: str, quantity: str = "lambda_min_sym", x: str | None = None,
@@ -80,7 +82,9 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
     # grid axes are evenly spaced (linspace): an image is exact and fast at any size
     dx = (X[-1] - X[0]) / max(len(X) - 1, 1) / 2 or 0.5
     dy = (Y[-1] - Y[0]) / max(len(Y) - 1, 1) / 2 or 0.5
-    pc = ax.imshow(Z, origin="lower", aspect="auto", cmap="RdYlGn", interpolation="nearest",
+    # the picture has < 1000 pixels per axis: draw every s-th grid point (nearest), at most IMAGE_MAX per axis
+    iy, ix = (max(1, -(-n // IMAGE_MAX)) for n in Z.shape)
+    pc = ax.imshow(Z[::iy, ::ix], origin="lower", aspect="auto", cmap="RdYlGn", interpolation="nearest",
                    extent=(X[0] - dx, X[-1] + dx, Y[0] - dy, Y[-1] + dy))
     cb = fig.colorbar(pc, ax=ax)
     unit = str(ds["output_units"].sel(output=output).values)
