@@ -108,3 +108,17 @@ def test_library_tune_and_check_agree(tmp_path):
     rep = check(load_design(p))
     assert rep["ok"]
     assert rep["verdicts"]["gain"]["bound"] == pytest.approx(res.design.verdicts["gain"]["bound"], rel=0.05)
+
+
+@pytest.mark.slow
+def test_check_notices_an_edited_system_section(tuned):
+    import tomllib
+
+    from toolkit.design import parse_design
+
+    doc = tomllib.loads((tuned / "design.toml").read_text())
+    assert check(parse_design(doc))["verdicts"]["provenance"]["holds"]
+    doc["system"]["cameras"]["left"]["pixel_noise_px"] = 0.5
+    rep = check(parse_design(doc))
+    assert not rep["verdicts"]["provenance"]["holds"]
+    assert rep["ok"]          # information only: the conditions are re-verified on the edited system

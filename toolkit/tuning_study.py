@@ -532,4 +532,11 @@ def check(design: Design, progress: Progress = _noop) -> dict:
     rep.pop("_M", None)
     rep["ok"] = not rep["failed"]
     rep["recorded"] = {k: v.get("holds") for k, v in design.verdicts.items()}
+    recorded = design.provenance.get("embedded_system_sha256")
+    if recorded:
+        same = recorded == embedded_hash(design.system.raw)
+        rep["verdicts"]["provenance"] = {
+            "condition": "the embedded [system] is the one the design was tuned from (embedded_system_sha256)",
+            "holds": bool(same), "kind": "information",
+            "note": "unchanged" if same else "the [system] section was edited after tuning; the conditions above are re-verified on it"}
     return rep
