@@ -272,6 +272,8 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     image_converged = False
     lm_best, lm_tick, lm_window = np.inf, 0, int(cfg.local_min_window_s / dt)
     lm_tried = False
+    lm_acc: dict = {}
+    lm_cnt = 0
     near_limits = True
     t_engaged = None
     for k in range(n_steps + 1):
@@ -313,18 +315,33 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
                     cur = max(st.pixel_error.get(n, np.inf) for n in cams_used)
                     if cur < 0.95 * lm_best:
                         lm_best, lm_tick = cur, k
-                    elif k - lm_tick > lm_window:
-                        if cfg.local_min_recovery and len(cams_used) > 1 and not lm_tried:
-                            worst = max(cams_used, key=lambda n: st.pixel_error.get(n, -1.0))
-                            neww = ctrl.reweight_cameras(worst)
-                            events.append({"t": k * dt, "what": "local_minimum: camera weights -> "
-                                           + ", ".join(f"{n}={neww[n]:.2f}" for n in cams_used)})
-                            lm_best, lm_tick, lm_tried = cur, k, True
-                        else:
-                            status, reason, t_fail = "failure", "local_minimum" if len(cams_used) > 1 else "stalled", k * dt
-                            detail = (f"image error stuck at {cur:.1f} px for {cfg.local_min_window_s:g} s "
-                                      + ", ".join(f"{n}: {st.pixel_error.get(n, np.nan):.1f} px" for n in cams_used))
-                            break
+                        lm_acc, lm_cnt = {}, 0
+                    else:  # window means of ê_i and of Σ κ_i ê_i (noise averages out)
+                        for n in cams_used:
+                            if n in st.tasks:
+                                lm_acc[n] = lm_acc.get(n, 0.0) + st.tasks[n]
+                        lm_acc["Σ"] = lm_acc.get("Σ", 0.0) + sum(
+                            st.active.get(n, 0.0) * st.tasks[n] for n in cams_used if n in st.tasks)
+                        lm_cnt += 1
+                        if k - lm_tick > lm_window:
+                            if cfg.local_min_recovery and len(cams_used) > 1 and not lm_tried:
+                                worst = max(cams_used, key=lambda n: st.pixel_error.get(n, -1.0))
+                                neww = ctrl.reweight_cameras(worst)
+                                events.append({"t": k * dt, "what": "local_minimum: camera weights -> "
+                                               + ", ".join(f"{n}={neww[n]:.2f}" for n in cams_used)})
+                                lm_best, lm_tick, lm_tried = cur, k, True
+                                lm_acc, lm_cnt = {}, 0
+                            else:
+                                # §3: ê = Σ κ_i ê_i ≈ 0 while the ê_i are not → a local minimum;
+                                # otherwise the servo is stalled at its noise floor
+                                e_max = max((float(np.linalg.norm(lm_acc[n])) for n in cams_used if n in lm_acc), default=0.0)
+                                ratio = float(np.linalg.norm(lm_acc.get("Σ", 0.0))) / e_max if e_max > 0 else 1.0
+                                lm = len(cams_used) > 1 and ratio < 0.25
+                                status, reason, t_fail = "failure", "local_minimum" if lm else "stalled", k * dt
+                                detail = (f"image error stuck at {cur:.1f} px for {cfg.local_min_window_s:g} s ("
+                                          + ", ".join(f"{n}: {st.pixel_error.get(n, np.nan):.1f} px" for n in cams_used)
+                                          + f"); window means ‖Σκê_i‖/max‖ê_i‖ = {ratio:.2f}")
+                                break
                 image_converged = image_converged or conv
                 if conv and cfg.task == "position":
                     status, reason = "success", "converged"
