@@ -122,3 +122,15 @@ def test_eq15_pure_handeye_rotation_gives_cos(system, key):
     assert np.all(lm.values <= mr.values + 1e-12)
     s = summary_of(ds)["outputs"]["left"]["min_real_eig"]
     assert s["fraction_holding"] == np.mean(np.cos(th) > 1e-9)
+
+
+def test_resume_of_a_finished_sweep_computes_nothing(system, tmp_path):
+    d = sample_design(600, "sobol", seed=1)
+    out = tmp_path / "f.nc"
+    run_sweep(system, d, out, chunk=200, backend="numpy").close()
+    mtime = out.stat().st_mtime_ns
+    ds = run_sweep(system, d, out, backend="numpy", resume=True)
+    assert out.stat().st_mtime_ns == mtime and json.loads(ds.attrs["run"])["chunks_computed"] == 3
+    ds.close()
+    with pytest.raises(TaskfnError, match="different sweep"):
+        run_sweep(system, sample_design(600, "sobol", seed=2), out, backend="numpy", resume=True)

@@ -514,8 +514,18 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
                 diff = [k for k in spec.identity() if manifest["identity"].get(k) != spec.identity()[k]]
                 raise TaskfnError(f"{partdir}: cannot resume, the sweep differs in: {', '.join(diff)}")
             done = _done_chunks(partdir, spec.n_chunks)
+        elif out.exists() and resume:
+            # already complete: nothing to compute, if it is the same sweep
+            ds = open_results(out)
+            same = (ds.attrs.get("system_sha256") == str(system.source_sha256 or "")
+                    and json.loads(ds.attrs.get("design", "{}")) == spec.design
+                    and all(q in ds.data_vars for q in quantities) and float(ds.attrs.get("margin")) == float(margin))
+            if not same:
+                ds.close()
+                raise TaskfnError(f"{out}: exists and holds a different sweep; pass --overwrite to replace it")
+            return ds
         elif out.exists() and not overwrite:
-            raise TaskfnError(f"{out}: exists; pass --overwrite to replace it")
+            raise TaskfnError(f"{out}: exists; pass --overwrite to replace it (or --resume to keep it)")
         else:
             partdir.mkdir(parents=True, exist_ok=True)
             _atomic_text(partdir / MANIFEST, json.dumps({"identity": spec.identity(), "system_source": system.source,
