@@ -12,6 +12,8 @@ from toolkit.sweeps import AGREE_TOL, evaluate_margins, get_evaluator
 
 #: exact-arithmetic agreement of the compiled eigen solvers on well-conditioned matrices
 EIG_TOL = 1e-12
+#: max |M − M_svd| of the residual model (measured 5e-11 on these points; the reference itself: 1.1e-10)
+RESIDUAL_M_TOL = 1e-10
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +34,7 @@ def reference(system):
     return th, ref
 
 
-@pytest.mark.parametrize("backend", ["compiled", "casadi", "numpy"])
+@pytest.mark.parametrize("backend", ["compiled", "compiled-exact", "casadi", "numpy"])
 def test_backend_agrees_with_reference_eq13_eq12(system, reference, backend):
     th, ref = reference
     got = evaluate_margins(system, th, backend=backend)
@@ -59,6 +61,38 @@ def test_compiled_matrices_are_the_reference_bit_for_bit(system, reference):
     ref = system.evaluate(th[:500])
     for k, n in enumerate(system.output_names):
         np.testing.assert_array_equal(Ms[:, k], ref[n])
+
+
+def test_residual_model_is_closer_to_svd_than_the_reference_eq15(system, reference):
+    """The compiled backend's model M = Ŵ⁻¹(I + L̂⁺Δ)W (eq. 15, algebraically exact) vs an SVD pseudo-inverse.
+
+    Independent evaluation: ``System.matrices`` on numbers uses numpy's SVD
+    ``pinv`` (rounding ~cond(L̂)·ε); the reference (normal equations,
+    ~cond(L̂)²·ε) and the compiled fast model (CSE, FMA) are compared to it.
+    """
+    th, _ = reference
+    th = th[:300]
+    names = system.output_names
+    svd = np.array([[np.asarray(system.matrices(t)[n], float) for n in names] for t in th])
+    ref = system.evaluate(th)
+    ref = np.stack([ref[n] for n in names], 1)
+    lib = codegen.compile_variant(system, "fast")
+    _, _, Ms = lib.evaluate(th, matrices=True)
+    err_fast = np.abs(Ms - svd).max()
+    err_ref = np.abs(ref - svd).max()
+    assert err_fast <= RESIDUAL_M_TOL, err_fast
+    assert err_fast <= err_ref, (err_fast, err_ref)
+
+
+def test_residual_function_equals_the_model_at_nominal_and_off_nominal(system):
+    """residual_function has the same outputs as system.function (to rounding) at θ = 0 and at box corners."""
+    F = codegen.residual_function(system)
+    assert [F.name_out(k) for k in range(F.n_out())] == [system.function.name_out(k) for k in range(F.n_out())]
+    pts = [system.box.nominal(), system.box.sample(1, "random", 5)[0], 1.5 * system.box.sample(1, "random", 6)[0]]
+    for t in pts:
+        a, b = F(t), system.function(t)
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=AGREE_TOL)
 
 
 def test_compiled_eigen_solvers_on_known_spectra(system):

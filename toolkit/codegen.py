@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "9"
+GENERATOR_VERSION = "10"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -1080,7 +1080,7 @@ class CompiledMargins:
 
 def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | None = None,
                     cc: str | None = None, cse: bool = False, recip: bool = False,
-                    mvec: bool = False) -> CompiledMargins | None:
+                    mvec: bool = False, model: str = "reference") -> CompiledMargins | None:
     """Generate, compile (or reuse from the cache) and load the margins library.
 
     Parameters
@@ -1102,6 +1102,9 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
         about 10⁵-fold (its normal equations), measured on the default
         system: ``M`` then differs by ~7e-11 and min Re eig by up to ~4e-9
         (see ``docs/sweeps.md``).
+    model : {"reference", "residual"}
+        ``"reference"``: ``system.function`` itself; ``"residual"``: the
+        algebraically identical, better-conditioned :func:`residual_function`.
 
     Returns
     -------
@@ -1111,7 +1114,10 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
     if cc is None:
         return None
     flags = tuple(flags or DEFAULT_FLAGS)
-    F = cse_function(system.function) if cse else system.function
+    if model not in ("reference", "residual"):
+        raise CodegenError(f"model must be 'reference' or 'residual', got {model!r}")
+    F = system.function if model == "reference" else residual_function(system)
+    F = cse_function(F) if cse else F
     src = generate_source(F, recip)
     key = hashlib.sha256("\n".join([GENERATOR_VERSION, src, _cc_version(cc), " ".join(flags), f"mvec={mvec}"]).encode()).hexdigest()[:24]
     d = Path(cache or cache_dir())
@@ -1138,3 +1144,64 @@ def cse_function(F: ca.Function) -> ca.Function:
     x = ca.SX.sym(F.name_in(0), F.sparsity_in(0))
     outs = ca.cse(F.call([x]))
     return ca.Function(F.name() + "_cse", [x], outs, [F.name_in(0)], [F.name_out(k) for k in range(F.n_out())])
+
+
+#: compiled variants: ``fast`` (the ``compiled`` backend) and ``exact`` (``compiled-exact``)
+VARIANTS: dict[str, dict] = {
+    "fast": {"model": "residual", "flags": FAST_FLAGS, "cse": True, "mvec": True},
+    "exact": {"model": "reference", "flags": DEFAULT_FLAGS, "cse": False, "mvec": False},
+}
+
+
+def compile_variant(system, variant: str = "fast", cache: Path | None = None, cc: str | None = None) -> CompiledMargins | None:
+    """:func:`compile_margins` with the options of a named variant (:data:`VARIANTS`).
+
+    ``"fast"``: :func:`residual_function` with CSE, FMA contraction
+    (``-ffp-contract=fast``) and libmvec ``sin``/``cos``; its ``M`` is closer
+    to an SVD-based evaluation than the reference's own (docs/sweeps.md).
+    ``"exact"``: ``system.function`` with exactly the CasADi virtual
+    machine's arithmetic (``M`` bit for bit equal to :meth:`System.evaluate`).
+    """
+    if variant not in VARIANTS:
+        raise CodegenError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    return compile_margins(system, cache=cache, cc=cc, **VARIANTS[variant])
+
+
+def residual_function(system) -> ca.Function:
+    """``system.function`` rewritten so that rounding is amplified less.
+
+    For a camera (eq. 15/17) ``M = Ŵ⁻¹ L̂⁺ (D_A L) W``; with ``L̂`` of full
+    column rank ``L̂⁺ L̂ = I``, so exactly
+
+        ``M = Ŵ⁻¹ (I + L̂⁺ Δ) W``,  ``Δ = D_A L − L̂``,
+
+    i.e. the normal equations ``(L̂ᵀL̂) X = L̂ᵀ Δ`` are solved for the small
+    correction ``X = L̂⁺Δ`` (zero at θ = 0) instead of for ``L̂⁺ D_A L ≈ I``.
+    The rounding of the normal equations, ``cond(L̂)²·ε`` relative to the
+    solution, is then relative to ``‖X‖`` instead of ``‖I‖``, and ``Ŵ⁻¹`` is
+    applied to ``I + X`` before ``W``. Matrices ``L̂``, ``D_A L`` and ``W``
+    come from :meth:`CameraSubsystem.matrices` (the model is not restated);
+    force sensors (eq. 26) and combinations (eq. 14) are those of
+    :meth:`System.matrices`. Same inputs, outputs and names as
+    ``system.function``.
+    """
+    from . import backend as bk
+    from .combination import closed_loop_matrix
+    from .geometry import inv_transform, twist_transform
+
+    theta = ca.SX.sym("theta", system.box.dim)
+    errs = system.split(theta)
+    Ms = {}
+    for n, c in system.cameras.items():
+        m = c.matrices(errs[n])
+        Lh = m["L_hat"]
+        X = bk.pinv_apply(Lh, m["L_true"] - Lh)
+        W_hat_inv = ca.DM(np.asarray(twist_transform(inv_transform(c.eTc)), float))
+        Ms[n] = ca.mtimes(W_hat_inv, ca.mtimes(ca.SX.eye(6) + X, m["W"]))
+    for n, f in system.force_sensors.items():
+        Ms[n] = f.M(errs[n])
+    for cname, w in system.combinations.items():
+        Ms[cname] = closed_loop_matrix([w[k] for k in w], [Ms[k] for k in w])
+    names = system.output_names
+    outs = [ca.SX(Ms[n]) for n in names]
+    return ca.Function("taskfn_M_residual", [theta], outs, ["theta"], [f"M_{n}" for n in names])

@@ -69,7 +69,7 @@ def register(app: typer.Typer) -> None:
         ranges: Optional[list[str]] = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
         output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
         chunk: Optional[int] = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
-        backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-fast, casadi, numpy or loop."),
+        backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-exact, casadi, numpy or loop."),
         quantities: str = typer.Option("lambda_min_sym,min_real_eig", "--quantities", help="lambda_min_sym and/or min_real_eig."),
         margin: float = typer.Option(1e-9, "--margin", help="A condition holds where quantity > margin (units of M)."),
         threads: int = typer.Option(0, "--threads", min=0, help="Threads per chunk (0: all cores in-process, 1 per worker on a cluster)."),
@@ -122,7 +122,7 @@ def register(app: typer.Typer) -> None:
         design.validate(sysobj.box)
         qs = _check_quantities(_split(quantities))
         if backend not in BACKENDS + ("compiled-fast",):
-            raise TaskfnError(f"backend must be one of {', '.join(BACKENDS + ('compiled-fast',))}, got {backend!r}")
+            raise TaskfnError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         console = Console(stderr=True)
         with Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("points"),
                       TextColumn("{task.fields[rate]}"), TextColumn("{task.fields[worst]}"),

@@ -43,7 +43,7 @@ def _row(backend, what, detail, m, wall, cpu):
 
 
 def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, seed: int = 0,
-              backends: Sequence[str] = ("compiled", "compiled-fast", "casadi", "numpy", "loop"),
+              backends: Sequence[str] = ("compiled", "compiled-exact", "casadi", "numpy", "loop"),
               small: int = 20_000, loop_points: int = 300) -> dict:
     """Points per second of each backend (medians of ``repeats``).
 
@@ -69,7 +69,7 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
     for b in backends:
         m = n if b.startswith("compiled") else (loop_points if b == "loop" else min(small, n))
         variants = [("margins", QUANTITIES)]
-        if b == "compiled":
+        if b.startswith("compiled"):
             variants += [("M + lambda_min_sym", ("lambda_min_sym",))]
         for what, q in variants:
             try:
@@ -78,10 +78,10 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
                 rows.append({"backend": b, "what": what, "error": str(exc)})
                 continue
             rows.append(_row(b, what, ev.detail, m, *_time(ev, th[:m], repeats)))
-        if b == "compiled":
+        if b.startswith("compiled"):
             from .. import codegen
 
-            lib = codegen.compile_margins(system)
+            lib = codegen.compile_variant(system, "exact" if b == "compiled-exact" else "fast")
             if lib is not None:
                 rows.append(_row(b, "M only", "model alone (no eigenvalues)", n,
                                  *_time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)))

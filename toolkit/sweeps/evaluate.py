@@ -12,7 +12,12 @@ Backends (``backend=``):
 
 ``compiled``
     C generated from the model, vectorised 8 points per instruction, with
-    the eigenvalue quantities in C, OpenMP threads (:mod:`toolkit.codegen`).
+    the eigenvalue quantities in C, OpenMP threads (:mod:`toolkit.codegen`);
+    the model in its better-conditioned, algebraically identical form
+    (:func:`toolkit.codegen.residual_function`) with CSE and FMA.
+``compiled-exact``
+    The same C, but for ``system.function`` itself with exactly the CasADi
+    virtual machine's arithmetic (``M`` bit for bit equal to the reference).
 ``casadi``
     The model's CasADi Function, ``map``-ped over blocks of points with
     CasADi threads and ``Function.buffer()`` (no copies), numpy eigenvalues.
@@ -44,7 +49,9 @@ from .. import conditions
 from ..errors import TaskfnError
 
 QUANTITIES = ("lambda_min_sym", "min_real_eig")
-BACKENDS = ("auto", "compiled", "casadi", "numpy", "loop")
+BACKENDS = ("auto", "compiled", "compiled-exact", "casadi", "numpy", "loop")
+#: former name of the ``compiled`` backend, still accepted
+_ALIASES = {"compiled-fast": "compiled"}
 #: agreement of every backend with the reference evaluation (absolute, on the default system)
 AGREE_TOL = 1e-9
 #: points per CasADi map / numpy block
@@ -99,13 +106,10 @@ def _check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
 # compiled
 # ---------------------------------------------------------------------------
 
-def _compiled(system, quantities, threads: int, fast: bool = False) -> Evaluator | None:
+def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evaluator | None:
     from .. import codegen
 
-    if fast:
-        lib = codegen.compile_margins(system, flags=codegen.FAST_FLAGS, cse=True, mvec=True)
-    else:
-        lib = codegen.compile_margins(system)
+    lib = codegen.compile_variant(system, variant)
     if lib is None:
         return None
     what = (1 if "lambda_min_sym" in quantities else 0) | (2 if "min_real_eig" in quantities else 0)
@@ -124,8 +128,9 @@ def _compiled(system, quantities, threads: int, fast: bool = False) -> Evaluator
             out["min_real_eig"] = mr
         return out
 
-    return Evaluator("compiled", list(system.output_names), quantities, fn,
-                     f"generated C, {codegen.LANES} points/vector, OpenMP threads={threads or 'all'}, {lib.path.name}")
+    name = "compiled" if variant == "fast" else "compiled-exact"
+    return Evaluator(name, list(system.output_names), quantities, fn,
+                     f"generated C ({variant}), {codegen.LANES} points/vector, OpenMP threads={threads or 'all'}, {lib.path.name}")
 
 
 # ---------------------------------------------------------------------------
@@ -260,10 +265,12 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUA
     Parameters
     ----------
     system : toolkit.system.System
-    backend : {"auto", "compiled", "casadi", "numpy", "loop"} or "compiled-fast"
-        ``compiled-fast`` also allows FMA contraction, CSE and libmvec
-        (faster; ``M`` then differs from the reference by ~1e-10, see
-        :func:`toolkit.codegen.compile_margins`).
+    backend : {"auto", "compiled", "compiled-exact", "casadi", "numpy", "loop"}
+        ``compiled`` is the better-conditioned model
+        (:func:`toolkit.codegen.residual_function`) with CSE, FMA and
+        libmvec; ``compiled-exact`` reproduces the reference's ``M`` bit for
+        bit (slower). ``compiled-fast`` is accepted as a former name of
+        ``compiled``.
     quantities : sequence of {"lambda_min_sym", "min_real_eig"}
     threads : int
         Threads of the compiled / casadi backends (0: all cores).
@@ -271,10 +278,11 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUA
         Receives the one-line notice when ``auto`` falls back (default: stderr).
     """
     q = _check_quantities(quantities)
-    if backend not in BACKENDS + ("compiled-fast",):
+    backend = _ALIASES.get(backend, backend)
+    if backend not in BACKENDS:
         raise TaskfnError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if backend in ("auto", "compiled", "compiled-fast"):
-        ev = _compiled(system, q, threads, fast=backend == "compiled-fast")
+    if backend in ("auto", "compiled", "compiled-exact"):
+        ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
         if ev is not None:
             return ev
         msg = "taskfn: no C compiler found; using the CasADi map backend (slower)"
