@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "10"
+GENERATOR_VERSION = "11"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -430,7 +430,12 @@ static void lmin_sym6_k(const vd *M, int nk, vd *res)
 {
     enum { n = 6, KX = 8 };
     vd d[KX][n], e2[KX][n], lo[KX], hi[KX], scale[KX];
-    for (int m = 0; m < nk; m++) tri6(M + 36 * m, d[m], e2[m], &lo[m], &hi[m], &scale[m]);
+    for (int m = 0; m < nk; m++) {
+        tri6(M + 36 * m, d[m], e2[m], &lo[m], &hi[m], &scale[m]);
+        /* lambda_min <= min_i T_ii (a Rayleigh quotient): a tighter upper end */
+        for (int i = 0; i < n; i++) hi[m] = vmin(hi[m], d[m][i]);
+        lo[m] = vmin(lo[m], hi[m]);
+    }
     for (int it = 0; it < 64; it++) {
         for (int m = 0; m < nk; m++) {
             vd x = 0.5 * (lo[m] + hi[m]);
@@ -917,7 +922,9 @@ int taskfn_eig(const double *M, long n, double *lmin, double *minre, int vector)
     for (long i = 0; i < n; i++) {{
         vd Mv[36];
         for (int q = 0; q < 36; q++) Mv[q] = vbc(M[i * 36 + q]);
-        lmin[i] = lmin_sym6(Mv)[0];
+        vd lr[1];
+        lmin_sym6_k(Mv, 1, lr);
+        lmin[i] = lr[0][0];
         minre[i] = vector ? min_re_eig6_v(Mv)[0] : min_re_eig6(M + i * 36);
     }}
     return 0;
