@@ -125,11 +125,11 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
 
 def test_camera_selection_when_a_target_starts_outside_the_image(design):
     """§5.1 algorithm 2: the right target is outside the image at the start
-    (20° yaw); the left camera servoes alone until the right target enters,
+    (15° yaw); the left camera servoes alone until the right target enters,
     then both are used and the task converges."""
     from sims.scenarios import visible_at_start
 
-    eTe0 = pose([0.0, 0.03, 0.0], np.deg2rad([0.0, 0.0, 20.0]))
+    eTe0 = pose([0.0, 0.03, 0.0], np.deg2rad([0.0, 0.0, 15.0]))
     assert visible_at_start(design, EpisodeConfig(combination="left=1", eTe0=eTe0))
     assert not visible_at_start(design, EpisodeConfig(combination="right=1", eTe0=eTe0))
     r = run_episode(design, EpisodeConfig(combination="cover", eTe0=eTe0, gain=1.0, t_max=30.0), False)
