@@ -105,3 +105,16 @@ def test_cli_usage_errors_exit_2_without_traceback(capsys):
     assert main(["no-such-command"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "No such command" in err
+
+
+def test_atomic_path_leaves_nothing_on_failure(tmp_path):
+    from toolkit.io import atomic_path, write_text_atomic
+
+    dest = tmp_path / "out.json"
+    write_text_atomic(dest, "old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(dest) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("interrupted")
+    assert dest.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
