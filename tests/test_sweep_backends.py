@@ -12,8 +12,8 @@ from toolkit.sweeps import AGREE_TOL, evaluate_margins, get_evaluator
 
 #: exact-arithmetic agreement of the compiled eigen solvers on well-conditioned matrices
 EIG_TOL = 1e-12
-#: max |M − M_svd| of the residual model (measured 5e-11 on these points; the reference itself: 1.1e-10)
-RESIDUAL_M_TOL = 1e-10
+#: max |M − M_svd| of the residual model (measured 1.8e-12 on the default system; the reference itself: 3.7e-12)
+RESIDUAL_M_TOL = 1e-11
 
 
 @pytest.fixture(scope="module")

@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "11"
+GENERATOR_VERSION = "12"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -888,7 +888,7 @@ def _emit_model(F: ca.Function, recip: bool = False) -> tuple[str, int]:
     return "\n".join(lines), F.n_out()
 
 
-def generate_source(F: ca.Function, recip: bool = False) -> str:
+def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool = False) -> str:
     """The complete C source of the margins library for Function ``F``.
 
     Exported symbol::
@@ -899,6 +899,11 @@ def generate_source(F: ca.Function, recip: bool = False) -> str:
     ``theta`` is ``(n, dim)`` row-major; ``lmin``/``minre`` are ``(n, K)``;
     ``Mout`` (may be NULL) is ``(n, K, 6, 6)``. Returns the number of points
     whose QR iteration did not converge (their ``minre`` is NaN).
+
+    ``model_fast_math``: compile the model function (never the eigenvalue
+    routines, which rely on IEEE NaN/∞ semantics) with GCC's ``fast-math``
+    (reassociation, reciprocals); only for a well-conditioned formula
+    (:func:`residual_function`).
     """
     body, K = _emit_model(F, recip)
     d = F.nnz_in(0)
@@ -909,7 +914,7 @@ def generate_source(F: ca.Function, recip: bool = False) -> str:
     src += f"""
 enum {{ DIM = {d}, K = {K} }};
 
-static void model(const vd *in, vd *out)
+static {'__attribute__((optimize("fast-math"))) ' if model_fast_math else ''}void model(const vd *in, vd *out)
 {{
 {body}
 }}
@@ -1087,7 +1092,7 @@ class CompiledMargins:
 
 def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | None = None,
                     cc: str | None = None, cse: bool = False, recip: bool = False,
-                    mvec: bool = False, model: str = "reference") -> CompiledMargins | None:
+                    mvec: bool = False, model: str = "reference", model_fast_math: bool = False) -> CompiledMargins | None:
     """Generate, compile (or reuse from the cache) and load the margins library.
 
     Parameters
@@ -1112,6 +1117,8 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
     model : {"reference", "residual"}
         ``"reference"``: ``system.function`` itself; ``"residual"``: the
         algebraically identical, better-conditioned :func:`residual_function`.
+    model_fast_math : bool
+        Compile the model (not the eigenvalue code) with ``fast-math``.
 
     Returns
     -------
@@ -1125,7 +1132,7 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
         raise CodegenError(f"model must be 'reference' or 'residual', got {model!r}")
     F = system.function if model == "reference" else residual_function(system)
     F = cse_function(F) if cse else F
-    src = generate_source(F, recip)
+    src = generate_source(F, recip, model_fast_math)
     key = hashlib.sha256("\n".join([GENERATOR_VERSION, src, _cc_version(cc), " ".join(flags), f"mvec={mvec}"]).encode()).hexdigest()[:24]
     d = Path(cache or cache_dir())
     d.mkdir(parents=True, exist_ok=True)
@@ -1155,7 +1162,7 @@ def cse_function(F: ca.Function) -> ca.Function:
 
 #: compiled variants: ``fast`` (the ``compiled`` backend) and ``exact`` (``compiled-exact``)
 VARIANTS: dict[str, dict] = {
-    "fast": {"model": "residual", "flags": FAST_FLAGS, "cse": True, "mvec": True},
+    "fast": {"model": "residual", "flags": FAST_FLAGS, "cse": True, "mvec": True, "model_fast_math": True},
     "exact": {"model": "reference", "flags": DEFAULT_FLAGS, "cse": False, "mvec": False},
 }
 
@@ -1164,7 +1171,8 @@ def compile_variant(system, variant: str = "fast", cache: Path | None = None, cc
     """:func:`compile_margins` with the options of a named variant (:data:`VARIANTS`).
 
     ``"fast"``: :func:`residual_function` with CSE, FMA contraction
-    (``-ffp-contract=fast``) and libmvec ``sin``/``cos``; its ``M`` is closer
+    (``-ffp-contract=fast``), libmvec ``sin``/``cos`` and GCC ``fast-math``
+    in the model function (reassociation, reciprocals); its ``M`` is closer
     to an SVD-based evaluation than the reference's own (docs/sweeps.md).
     ``"exact"``: ``system.function`` with exactly the CasADi virtual
     machine's arithmetic (``M`` bit for bit equal to :meth:`System.evaluate`).
