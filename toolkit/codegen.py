@@ -56,7 +56,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "12"
+GENERATOR_VERSION = "13"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -979,7 +979,8 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
             for (int k = 0; k < K; k++)
                 for (int l = 0; l < cnt; l++) {{
                     double Ml[36];
-                    for (int q = 0; q < 36; q++) Ml[q] = out[b][k * 36 + q][l];
+                    if (Mout || (what & 4))   /* one point's matrix, only when needed */
+                        for (int q = 0; q < 36; q++) Ml[q] = out[b][k * 36 + q][l];
                     double v = (what & 2) ? ((what & 4) ? min_re_eig6(Ml) : mr[b][k][l]) : NAN;
                     if ((what & 2) && v != v) bad++;
                     lmin[(i0 + l) * K + k] = lm[b][k][l];
