@@ -8,7 +8,7 @@ from toolkit.config import load_system
 from toolkit.robust.certify import CellBounder, certification_matrix, certify, certify_cells
 from toolkit.robust.worstcase import WorstCaseProblem, condition_value
 
-#: the reformulated graph agrees with the system's Function (different rounding paths, cond(L̂) ≈ 511)
+#: the reformulated graph agrees with the system's Function (different rounding paths, cond(L̂*) ≈ 103 on the default system)
 REFORM_TOL = 1e-9
 
 
