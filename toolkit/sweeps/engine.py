@@ -109,13 +109,14 @@ def _chunk_stats(res: dict[str, np.ndarray], theta: np.ndarray, start: int, marg
         finite = np.isfinite(a)
         filled = np.where(finite, a, np.inf)
         imin = np.argmin(filled, axis=0)
+        amax = np.max(np.where(finite, a, -np.inf), axis=0)
         st["q"][q] = {
             "min": [float(filled[i, k]) for k, i in enumerate(imin)],
             "argmin": [int(start + i) for i in imin],
             "theta": [theta[i].tolist() for i in imin],
             "holds": [int(c) for c in np.sum(a > margin, axis=0)],
             "nan": [int(c) for c in np.sum(~finite, axis=0)],
-            "max": [float(np.max(np.where(finite, a, -np.inf), axis=0)[k]) for k in range(a.shape[1])],
+            "max": [float(x) for x in amax],
         }
     return st
 
