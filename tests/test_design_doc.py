@@ -22,9 +22,9 @@ def _example() -> str:
 
 def test_doc_example_parses_with_the_design_values():
     d = parse_design(tomllib.loads(_example()), "docs/design-file.md")
-    assert d.gain == 10.8 and d.system.gain == 10.8
-    assert d.weights == {"insertion": {"cam": 0.94, "wrist": 0.06}}
-    np.testing.assert_array_equal(d.damping["wrist"], [884.0] * 3 + [8.84] * 3)
+    assert d.gain == 0.075 and d.system.gain == 0.075
+    assert d.weights == {"insertion": {"cam": 0.864, "wrist": 0.136}}
+    np.testing.assert_array_equal(d.damping["wrist"], [14.0] * 3 + [0.14] * 3)
     np.testing.assert_array_equal(d.system.force_sensors["wrist"].damping, d.damping["wrist"])
     assert d.system.raw["control"]["gain"] == 0.5      # the embedded system keeps its own values
 
@@ -35,9 +35,10 @@ def test_doc_example_passes_check_and_a_hand_edit_fails():
     rep = check(parse_design(doc, "docs/design-file.md"))
     assert rep["ok"], rep["failed"]
     # the bounds quoted in the example are what check recomputes (rounded by hand)
-    assert rep["verdicts"]["gain"]["bound"] == pytest.approx(19.4, rel=0.05)
-    assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(442.0, rel=0.05)
+    assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
+    assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
     assert rep["verdicts"]["dead_zone_wrist"]["bound"] == pytest.approx(3.0, rel=1e-9)
+    assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(16.0, rel=0.05)
     doc["control"]["gain"] = 25.0
     rep = check(parse_design(doc, "docs/design-file.md"))
     assert "gain" in rep["failed"]

@@ -93,7 +93,10 @@ def test_check_of_the_plain_system_file_names_the_dead_zone():
     rep = check(load_design(default_system_path()))
     assert rep["verdicts"]["gain"]["holds"]
     assert rep["verdicts"]["damping_wrist"]["holds"]
-    assert rep["failed"] == ["dead_zone_wrist"]
+    # and its λ = 0.1 with κ = 0.5/0.5, B = 500 N·s/m: the impact bound F_qs(e_a) + k_max v_a t_r exceeds 20 N
+    # (the bound is conservative: the DART insertion measured ≈ 15 N peaks, docs/tuning.md §3b)
+    assert rep["failed"] == ["dead_zone_wrist", "contact_impact_insertion"]
+    assert rep["verdicts"]["contact_static_insertion"]["holds"]
 
 
 def test_tune_rejects_unknown_options():

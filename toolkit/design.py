@@ -53,7 +53,7 @@ _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_
              "assumptions", "verdicts", "provenance", "system"}
 _ASSUMPTION_KEYS = {"error_box", "samples", "method", "seed", "worst_cases", "stiffness_N_per_m", "friction",
                     "normal_force_N", "initial_error_px", "convergence_px", "compute_delay_steps", "kappa_min",
-                    "notes"}
+                    "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "notes"}
 _VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note"}
 _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_system_sha256", "created",
                     "command", "solver"}
@@ -371,9 +371,12 @@ def _assumptions(r: _Reader, a: dict, base: System) -> dict:
     for k in ("stiffness_N_per_m", "friction"):
         if k in a:
             out[k] = _range(r, a[k], f"{p}.{k}", nonneg=True)
-    for k in ("normal_force_N", "initial_error_px", "convergence_px", "kappa_min"):
+    for k in ("normal_force_N", "initial_error_px", "convergence_px", "kappa_min", "position_mismatch_mm",
+              "approach_error_mm"):
         if k in a:
             out[k] = r.number(a, k, p, nonneg=True)
+    if "max_contact_force_N" in a:
+        out["max_contact_force_N"] = r.number(a, "max_contact_force_N", p, positive=True)
     if "notes" in a:
         if not isinstance(a["notes"], list) or not all(isinstance(s, str) for s in a["notes"]):
             raise r.fail(f"{p}.notes", "must be a list of strings")

@@ -32,6 +32,8 @@ from .errors import TaskfnError
 SOLVER_TOL = 1e-6
 #: eigenvalue floor for a certificate to count as verified (never strict positivity)
 CERT_MARGIN = 1e-9
+#: relative slack allowed when re-verifying the linear κ constraint of the solver's answer
+RATIO_RTOL = 1e-6
 #: condition-number cap of P (normalisation I ⪯ P ⪯ P_COND·I)
 P_COND = 1e4
 
@@ -95,7 +97,8 @@ def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float]) 
 
 
 def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_min: float = 0.05,
-                   baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0) -> WeightDesign:
+                   baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0,
+                   ratio_min: tuple | None = None) -> WeightDesign:
     """κ maximising the worst-case ``λ_min(sym Σ κ_i M_i(θ_j))`` (SDP).
 
     Parameters
@@ -108,6 +111,9 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         If > 0 (and ``baseline`` given), a second SDP picks, among the κ whose
         margin is within ``tie_rtol·|t*|`` of the optimum ``t*``, the one
         closest to ``baseline``; ``solver_margin`` is then that floor.
+    ratio_min : (force_sensor, [vision sensors], r) or None
+        Linear constraint ``κ_force ≥ r · Σ κ_vision`` (the quasi-static
+        contact-force bound of :mod:`toolkit.contact_force`); re-verified.
     """
     sensors = list(sensors)
     m = len(sensors)
@@ -119,6 +125,10 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     k = cp.Variable(m)
     t = cp.Variable()
     cons = [cp.sum(k) == 1, k >= kappa_min]
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
+    base_cons = list(cons)
     for j in range(N):
         A = sum(k[i] * (S[i][j] / scale) for i in range(m))
         cons.append(0.5 * (A + A.T) >> t * np.eye(6))
@@ -132,7 +142,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         # (the optimum over a finite sample set is often flat; this avoids fitting its noise)
         t_star = float(t.value)
         k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
-        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), cons[:2] + [
+        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), base_cons + [
             0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
             >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
         _solve(prob2, solver)
@@ -141,6 +151,11 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     kv = np.clip(np.asarray(k.value, float), kappa_min, None)
     kv = kv / kv.sum()
     w = {s: float(v) for s, v in zip(sensors, kv)}
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        kc = sum(w[v] for v in vs)
+        if w[fs] < r * kc * (1 - RATIO_RTOL):
+            raise TaskfnError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
     marg = combined_margin(Ms, w)
     tm = float(t.value) * scale
     tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)

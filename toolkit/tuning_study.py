@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import __version__
+from . import contact_force as cfm
 from . import friction as fr
 from . import lmi
 from . import tuning as tu
@@ -34,7 +35,8 @@ from .uncertainty import ErrorBox
 #: default study settings (all recorded in the design's assumptions)
 DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
                 damping_margin=2.0, normal_force_N=10.0, initial_error_px=50.0, convergence_px=1.0,
-                friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, compute_delay_steps=0, adaptive_ratio=4.0, adaptive_half_error=0.02)
+                friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, compute_delay_steps=0, adaptive_ratio=4.0, adaptive_half_error=0.02,
+                max_contact_force_N=20.0, position_mismatch_mm=5.0, approach_error_mm=35.0, force_margin=1.25)
 #: a positivity verdict holds when λ_min(sym M) ≥ this (never strict positivity)
 POSITIVITY_MARGIN = 1e-6
 
@@ -137,6 +139,75 @@ def force_condition(lam: float, kappa_f: float, b: np.ndarray, k_max: float, h: 
             "relative_margin": bmin / bsafe if bsafe > 0 else float("inf"), "unit": "N·s/m", "kind": "required"}
 
 
+def _normal(system: System, sensor: str) -> np.ndarray:
+    n = np.asarray(system.force_sensors[sensor].contact.points[0].normal, float)
+    return n / np.linalg.norm(n)
+
+
+def contact_inputs(system: System, w: dict, sensor: str, M: dict, damping: np.ndarray, dead_zone: np.ndarray,
+                   assumptions: dict, force_period: float, robot_lag: float, delay: int,
+                   upper_mix: bool = False) -> dict:
+    """Inputs of the contact-force bounds (:mod:`toolkit.contact_force`) for one combination (SI units).
+
+    ``m_n = max_j nᵀ M_v(θ_j) n`` over the samples (the vision part
+    ``M_v = Σ κ_i M_i / κ_c``; with ``upper_mix`` the largest over the single
+    cameras, an upper bound for any mix, used before κ is known); ``b`` and
+    the dead-zone along the nominal normal ``n``; ``k = k_max``.
+    """
+    n = _normal(system, sensor)
+    cams = [s for s in w if s in system.cameras and w[s] > 0]
+    kc = float(sum(w[s] for s in cams))
+    if upper_mix:
+        m_n = max(float(cfm.normal_gain(M[s], n).max()) for s in cams)
+    else:
+        Mv = sum(w[s] * np.asarray(M[s], float) for s in cams) / kc
+        m_n = float(cfm.normal_gain(Mv, n).max())
+    _, khi = _k_range(system, sensor, assumptions)
+    b = np.asarray(damping, float)[:3]
+    dz = np.asarray(dead_zone, float)[:3]
+    return {"kappa_c": kc, "kappa_f": float(w.get(sensor, 0.0)), "cameras": cams, "m_n": m_n,
+            "b": float(n @ np.diag(b) @ n), "dead_zone": float(np.max(np.abs(n) * dz)), "k": khi,
+            "t_r": cfm.reaction_time(force_period, robot_lag, delay),
+            "f_max": float(assumptions.get("max_contact_force_N", DEFAULTS["max_contact_force_N"])),
+            "delta": float(assumptions.get("position_mismatch_mm", DEFAULTS["position_mismatch_mm"])) * 1e-3,
+            "e_a": float(assumptions.get("approach_error_mm", DEFAULTS["approach_error_mm"])) * 1e-3}
+
+
+def contact_conditions(ci: dict, lam_top: float) -> dict:
+    """The two contact-force verdicts (quasi-static, impact) of one combination."""
+    f_qs = cfm.quasi_static_force(ci["kappa_c"], ci["kappa_f"], ci["b"], ci["m_n"], ci["delta"], ci["k"], ci["dead_zone"])
+    r_min = cfm.min_force_ratio(ci["b"], ci["m_n"], ci["delta"], ci["k"], ci["f_max"])
+    ratio = ci["kappa_f"] / ci["kappa_c"] if ci["kappa_c"] > 0 else float("inf")
+    f_imp = cfm.impact_force(lam_top, ci["kappa_c"], ci["kappa_f"], ci["b"], ci["m_n"], ci["e_a"], ci["k"], ci["t_r"],
+                             ci["dead_zone"])
+    lam_imp = cfm.max_gain_impact(ci["kappa_c"], ci["kappa_f"], ci["b"], ci["m_n"], ci["e_a"], ci["k"], ci["t_r"],
+                                  ci["f_max"], ci["dead_zone"])
+    v_a = lam_top * ci["kappa_c"] * ci["m_n"] * ci["e_a"]
+    return {
+        "static": {
+            "condition": "F_qs = max(κ_c m_n δ / (κ_c m_n/k_max + κ_f/b), min(k_max δ, δ_dz)) ≤ F_max: equilibrium force "
+                         "when the vision goal is δ beyond the contact (position_mismatch_mm)",
+            "holds": bool(f_qs <= ci["f_max"]), "value": f_qs, "bound": ci["f_max"], "margin": ci["f_max"] - f_qs,
+            "unit": "N", "kind": "required",
+            "note": f"κ_f/κ_c = {ratio:.4g} vs r_min = m_n·b·(δ − F_max/k)/F_max = {r_min:.4g} (b = {ci['b']:.4g} N·s/m, "
+                    f"m_n = {ci['m_n']:.4g}, δ = {ci['delta'] * 1e3:g} mm, k_max = {ci['k']:.3g} N/m, δ_dz = {ci['dead_zone']:.3g} N)"},
+        "impact": {
+            "condition": "F_imp = F_qs(e_a) + k_max·v_a·t_r ≤ F_max with v_a = λ κ_c m_n e_a, t_r = (1+d)T_f + τ_r: "
+                         "peak force at first contact (approach_error_mm)",
+            "holds": bool(f_imp <= ci["f_max"]), "value": f_imp, "bound": ci["f_max"], "margin": ci["f_max"] - f_imp,
+            "unit": "N", "kind": "required",
+            "note": f"λ = {lam_top:.4g} vs λ_imp = {lam_imp:.4g} 1/s; v_a = {v_a * 1e3:.3g} mm/s, e_a = {ci['e_a'] * 1e3:g} mm, "
+                    f"t_r = {ci['t_r'] * 1e3:g} ms"},
+        "lambda_impact": lam_imp, "r_min": r_min, "ratio": ratio, "v_a_m_per_s": v_a,
+    }
+
+
+def _contact_pairs(system: System, weights: dict) -> list[tuple[str, str]]:
+    """(combination, force sensor) pairs with both a camera and the force sensor weighted."""
+    return [(c, n) for c, w in weights.items() for n in system.force_sensors
+            if w.get(n, 0) > 0 and any(w.get(s, 0) > 0 for s in system.cameras)]
+
+
 def _ms_of(system: System, thetas: np.ndarray) -> dict:
     return system.evaluate(thetas)
 
@@ -187,6 +258,8 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
     dly = int(o["compute_delay_steps"])
     tables: dict[str, Any] = {}
     curves: dict[str, Any] = {}
+    o_assume = {**base.assumptions, "max_contact_force_N": float(o["max_contact_force_N"]),
+                "position_mismatch_mm": float(o["position_mismatch_mm"]), "approach_error_mm": float(o["approach_error_mm"])}
 
     # 1. samples + worst cases --------------------------------------------------
     progress(f"sampling {o['samples']} calibration errors ({o['method']}, seed {o['seed']})")
@@ -205,7 +278,18 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
             weights[c] = {s: 1.0 for s in w}
             tables["weights"][c] = {"weights": weights[c], "note": "single sensor"}
             continue
-        wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"])
+        # quasi-static contact force: κ_f ≥ r_min·κ_c with b = the system's damping along the normal
+        ratio = None
+        for cc, n in _contact_pairs(system, {c: w}):
+            ci = contact_inputs(system, w, n, M0, base.damping[n], base.dead_zone[n], o_assume, rates.force_period,
+                                tau, dly, upper_mix=True)
+            r_min = cfm.min_force_ratio(ci["b"], ci["m_n"], ci["delta"], ci["k"], ci["f_max"])
+            ratio = (n, ci["cameras"], r_min)
+            tables.setdefault("contact", {})[c] = {"r_min": r_min, "b_ref_Ns_per_m": ci["b"], "m_n_upper": ci["m_n"],
+                                                   "note": "SDP constraint κ_f ≥ r_min·κ_c, r_min = m_n·b_ref·(δ − F_max/k_max)/F_max "
+                                                           "with b_ref the system's damping along the normal; the designed b must "
+                                                           "then stay ≤ b_ref (checked by the contact_static verdict)"}
+        wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"], ratio_min=ratio)
         if o["worst_cases"] > 0:
             # second round: the worst cases of the combination with the new weights join the set
             trial = base.replace(weights={**system.combinations, c: wd.weights}).system
@@ -213,7 +297,7 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
             if len(more):
                 thetas = np.vstack([thetas, more])
                 M0 = _ms_of(system, thetas)
-                wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"])
+                wd = lmi.design_weights(M0, list(w), o["kappa_min"], w, o["kappa_tie"], ratio_min=ratio)
         if not wd.verified:
             raise TaskfnError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
         weights[c] = _round_weights(wd.weights)
@@ -232,44 +316,103 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         lam_candidates.append(min(g.lambda_fast, g.lambda_max / o["gain_margin"]))
     if not lam_candidates:
         raise TaskfnError("tune: no camera in any combination; the gain study needs a vision loop")
-    lam = float(min(lam_candidates))
-
-    # 4. damping from the force loop -------------------------------------------
-    damping = {n: np.asarray(v, float).copy() for n, v in base.damping.items()}
+    lam_vision = float(min(lam_candidates))
     a_max = tu.force_gain_limit(rates.force_period, tau, dly)
-    tables["damping"] = {}
-    for n, f in system.force_sensors.items():
-        kf = _kappa_force(weights, n)
-        klo, khi = _k_range(system, n, base.assumptions)
-        if kf == 0.0:
-            continue
-        bsafe = tu.smallest_safe_damping(lam, kf, khi, rates.force_period, tau, dly)
-        b_force = o["damping_margin"] * bsafe
-        s = b_force / float(np.min(f.damping[:3]))
-        damping[n] = np.asarray(f.damping, float) * s
-        tables["damping"][n] = {"a_max_per_s": a_max, "kappa_force": kf, "k_range_N_per_m": [klo, khi],
-                                "b_safe_Ns_per_m": bsafe, "b_design_Ns_per_m": b_force, "scale_of_system_B": s}
+    pairs = _contact_pairs(system, weights)
+    # the dead-zone depends on friction only (step 6); known now for the contact bounds
+    dz_pre = {n: fr.smallest_dead_zone(f.contact.friction * (1 + o["friction_spread"]), o["normal_force_N"],
+                                       float(f.noise[0]))["value"] for n, f in system.force_sensors.items()}
 
-    # 5. the full loop at the design (doubling B if the coupled loop needs it) ---
-    dz = {n: np.asarray(v, float).copy() for n, v in base.dead_zone.items()}
-    design = base.replace(gain=lam, weights=weights, damping=damping, dead_zone=dz)
-    # the coupled loop must keep the gain margin too: ρ(Φ) < 1 at gain_margin·λ (the stable set
-    # in λ is an interval), else raise B by 25 % (the force mode is what limits the coupled loop)
-    lam_test = o["gain_margin"] * lam * (1 - 1e-3)
-    for _ in range(24):
-        M = _ms_of(design.system, thetas)
-        bad = [c for c, w in weights.items()
-               if tu.MultirateLoop(M, w, sched, tau, dly).radius(lam_test).max() >= 1 - tu.RHO_TOL]
-        if not bad or not any(_force_part(system, weights[c]) for c in bad):
+    def _damping_for(lam: float):
+        """Steps 4-5 at gain λ: B from the force loop, raised until the coupled loop keeps its gain margin."""
+
+        # 4. damping from the force loop -------------------------------------------
+        damping = {n: np.asarray(v, float).copy() for n, v in base.damping.items()}
+        a_max = tu.force_gain_limit(rates.force_period, tau, dly)
+        tables["damping"] = {}
+        for n, f in system.force_sensors.items():
+            kf = _kappa_force(weights, n)
+            klo, khi = _k_range(system, n, base.assumptions)
+            if kf == 0.0:
+                continue
+            bsafe = tu.smallest_safe_damping(lam, kf, khi, rates.force_period, tau, dly)
+            b_force = o["damping_margin"] * bsafe
+            s = b_force / float(np.min(f.damping[:3]))
+            damping[n] = np.asarray(f.damping, float) * s
+            tables["damping"][n] = {"a_max_per_s": a_max, "kappa_force": kf, "k_range_N_per_m": [klo, khi],
+                                    "b_safe_Ns_per_m": bsafe, "b_design_Ns_per_m": b_force, "scale_of_system_B": s}
+
+        # 5. the full loop at the design (doubling B if the coupled loop needs it) ---
+        dz = {n: np.asarray(v, float).copy() for n, v in base.dead_zone.items()}
+        design = base.replace(gain=lam, weights=weights, damping=damping, dead_zone=dz)
+        # the coupled loop must keep the gain margin too: ρ(Φ) < 1 at gain_margin·λ (the stable set
+        # in λ is an interval), else raise B by 25 % (the force mode is what limits the coupled loop)
+        lam_test = o["gain_margin"] * lam * (1 - 1e-3)
+        for _ in range(24):
+            M = _ms_of(design.system, thetas)
+            bad = [c for c, w in weights.items()
+                   if tu.MultirateLoop(M, w, sched, tau, dly).radius(lam_test).max() >= 1 - tu.RHO_TOL]
+            if not bad or not any(_force_part(system, weights[c]) for c in bad):
+                break
+            progress(f"coupled loop of {bad} below the gain margin at {lam_test:.4g} 1/s: raising the damping by 25 %")
+            damping = {n: 1.25 * v for n, v in damping.items()}
+            design = design.replace(damping=damping)
+            for n in tables["damping"]:
+                tables["damping"][n]["b_design_Ns_per_m"] = float(np.min(damping[n][:3]))
+                tables["damping"][n]["raised_for_coupled_gain_margin"] = True
+        else:
+            raise TaskfnError("tune: no damping found that gives the coupled vision + force loop its gain margin")
+
+        return damping, design, M
+
+    # contact tasks: λ with F_imp(λ, b(λ)) ≤ F_max / force_margin, b(λ) = damping_margin·b_safe(λ) (b grows with λ,
+    # so F_imp is increasing in λ: bisection); after the coupled-loop raises of B, λ shrinks until it holds
+    f_target = o["max_contact_force_N"] / o["force_margin"]
+
+    def _impact_at(lam_: float, damp: dict | None, Ms: dict) -> tuple[float, dict]:
+        worst, info = -np.inf, {}
+        for c, n in pairs:
+            kf = _kappa_force(weights, n)
+            if damp is None:
+                bs = o["damping_margin"] * tu.smallest_safe_damping(lam_, kf, _k_range(system, n, base.assumptions)[1],
+                                                                    rates.force_period, tau, dly)
+                B = np.asarray(base.damping[n], float) * bs / float(np.min(base.damping[n][:3]))
+            else:
+                B = damp[n]
+            dzv = np.full(6, dz_pre[n])
+            ci = contact_inputs(system, weights[c], n, Ms, B, dzv, o_assume, rates.force_period, tau, dly)
+            f_imp = cfm.impact_force(lam_, ci["kappa_c"], ci["kappa_f"], ci["b"], ci["m_n"], ci["e_a"], ci["k"], ci["t_r"],
+                                     ci["dead_zone"])
+            if f_imp > worst:
+                worst, info = f_imp, {"combination": c, "sensor": n, **{k: v for k, v in ci.items() if k != "cameras"}}
+        return float(worst), info
+
+    lam = lam_vision
+    tables["contact_gain"] = {"lambda_vision_per_s": lam_vision, "F_target_N": f_target}
+    if pairs:
+        if _impact_at(lam, None, M0)[0] > f_target:
+            lo_, hi_ = 0.0, lam
+            while hi_ - lo_ > tu.BISECT_RTOL * hi_:
+                mid = 0.5 * (lo_ + hi_)
+                lo_, hi_ = (mid, hi_) if _impact_at(mid, None, M0)[0] <= f_target else (lo_, mid)
+            lam = lo_
+            progress(f"contact tasks: λ lowered from {lam_vision:.4g} to {lam:.4g} 1/s so the impact force stays ≤ "
+                     f"{f_target:.3g} N (F_max / force_margin)")
+        tables["contact_gain"]["lambda_impact_design_per_s"] = lam
+    if lam <= 0:
+        raise TaskfnError("tune: no gain λ > 0 keeps the contact force below max_contact_force_N "
+                          "(the dead-zone or the quasi-static force alone exceeds it)")
+    for _outer in range(20):
+        damping, design, M = _damping_for(lam)
+        f_imp, info = _impact_at(lam, damping, M) if pairs else (-np.inf, {})
+        if f_imp <= f_target * (1 + 1e-9):
             break
-        progress(f"coupled loop of {bad} below the gain margin at {lam_test:.4g} 1/s: raising the damping by 25 %")
-        damping = {n: 1.25 * v for n, v in damping.items()}
-        design = design.replace(damping=damping)
-        for n in tables["damping"]:
-            tables["damping"][n]["b_design_Ns_per_m"] = float(np.min(damping[n][:3]))
-            tables["damping"][n]["raised_for_coupled_gain_margin"] = True
+        progress(f"B raised for the coupled loop: impact force {f_imp:.3g} N > {f_target:.3g} N; λ × 0.9")
+        lam *= 0.9
     else:
-        raise TaskfnError("tune: no damping found that gives the coupled vision + force loop its gain margin")
+        raise TaskfnError("tune: no λ found that keeps the impact force below the target with the coupled-loop damping")
+    tables["contact_gain"].update({"lambda_per_s": lam, "impact_force_N": f_imp, **({"worst": info} if info else {})})
+    dz = {n: np.asarray(v, float).copy() for n, v in base.dead_zone.items()}
 
     # 6. dead-zone from friction -----------------------------------------------
     tables["friction"] = {}
@@ -314,12 +457,18 @@ def tune(system: System, progress: Progress = _noop, **opts: Any) -> TuneResult:
         "worst_cases": int(o["worst_cases"]), "kappa_min": float(o["kappa_min"]),
         "normal_force_N": float(o["normal_force_N"]), "initial_error_px": float(o["initial_error_px"]),
         "convergence_px": float(o["convergence_px"]), "compute_delay_steps": dly,
+        "max_contact_force_N": float(o["max_contact_force_N"]), "position_mismatch_mm": float(o["position_mismatch_mm"]),
+        "approach_error_mm": float(o["approach_error_mm"]),
         "notes": [
             "verdicts hold on the sampled set: nominal + samples + worst cases of the error box (not the whole box)",
             f"multi-rate model: force tick {rates.force_period * 1e3:g} ms, cameras sampled {rates.inter_camera_delay * 1e3:g} ms apart every {rates.vision_period * 1e3:g} ms, first-order robot lag {tau * 1e3:g} ms, computation delay {dly} tick(s)",
             "linearised about the goal (ê_i = M_i x); the adaptive law is verified as a frozen gain (every λ in [λ∞, λ₀] is below the limit)",
             "damping convention: velocity = force / damping (C = B⁻¹, eq. 26); the paper's eq. 28 writes B|τ| for B⁻¹|τ|",
             f"gain_margin = {o['gain_margin']:g} (λ ≤ λ_max / gain_margin), damping_margin = {o['damping_margin']:g} (b = damping_margin · b_safe)",
+            f"contact forces (toolkit.contact_force): F_max = {o['max_contact_force_N']:g} N (the robot maker's recommended maximum, ASSUMPTION); "
+            f"the vision goal may lie δ = {o['position_mismatch_mm']:g} mm beyond the true contact (ASSUMPTION: calibration-induced "
+            f"positioning error); first contact with a vision residual ≤ e_a = {o['approach_error_mm']:g} mm along the normal "
+            f"(the initial error); λ chosen so the impact force ≤ F_max / {o['force_margin']:g}",
         ],
     }
     if system.force_sensors:
@@ -461,11 +610,15 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
             if curves is not None:
                 curves.setdefault("convergence", {})[c] = {"t_s": np.arange(periods + 1) * rates.vision_period,
                                                            "px": np.array(hist_all), "sample": j}
+        conv_note = ""
+        if cams and not np.isfinite(t_sim):
+            conv_note = f"; not below {e1:g} px within the {periods} simulated periods: value = asymptotic estimate"
+            t_sim = t_asym
         verdicts[f"convergence_{c}"] = {
             "condition": f"time for the feature error to fall from {e0:g} px to {e1:g} px (worst sample, worst axis)",
             "holds": bool(np.isfinite(t_sim) or np.isfinite(t_asym)), "value": t_sim if cams else t_asym,
             "bound": t_asym, "unit": "s", "kind": "information",
-            "note": "value: simulated multi-rate loop (6 initial directions); bound: asymptotic estimate T_v ln(e0/e1)/(−ln ρ)"}
+            "note": "value: simulated multi-rate loop (6 initial directions); bound: asymptotic estimate T_v ln(e0/e1)/(−ln ρ)" + (conv_note if cams else "")}
         if curves is not None:
             lams = np.linspace(0, 1.2 * g.lambda_max if np.isfinite(g.lambda_max) else 10 * lam, 121)[1:]
             curves.setdefault("radius", {})[c] = {"lambdas": lams, "rho": np.array([loop.radius(x).max() for x in lams]),
@@ -509,6 +662,17 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
             "holds": bool(val >= dz["bound"]), "value": val, "bound": dz["bound"], "margin": val - dz["bound"],
             "unit": "N", "kind": "required",
             "note": f"residual contact force allowed: up to {val:.3g} N per axis (≈ {val / klo * 1e3:.3g} mm at k_min)"}
+    # contact forces (combinations weighting a camera and a force sensor)
+    lam_top = max([lam] + ([design.adaptive["lambda_0"], design.adaptive["lambda_inf"]] if design.adaptive else []))
+    for c, n in _contact_pairs(system, design.weights):
+        ci = contact_inputs(system, design.weights[c], n, M, design.damping[n], design.dead_zone[n], a,
+                            rates.force_period, tau, dly)
+        cc = contact_conditions(ci, lam_top)
+        verdicts[f"contact_static_{c}"] = cc["static"]
+        verdicts[f"contact_impact_{c}"] = cc["impact"]
+        limits.setdefault("contact", {})[c] = {"lambda_impact_per_s": cc["lambda_impact"], "r_min": cc["r_min"],
+                                               "kappa_ratio": cc["ratio"], "approach_speed_m_per_s": cc["v_a_m_per_s"],
+                                               **{k: v for k, v in ci.items() if k != "cameras"}}
     failed = [k for k, v in verdicts.items() if v.get("kind") == "required" and not v["holds"]]
     return {"verdicts": verdicts, "limits": limits, "failed": failed, "samples": int(len(thetas)), "_M": M}
 

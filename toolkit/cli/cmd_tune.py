@@ -73,6 +73,13 @@ def register(app: typer.Typer) -> None:
         normal_force: float = typer.Option(10.0, "--normal-force", min=0.0, help="Normal contact force F_n while sliding [N]."),
         delay: int = typer.Option(0, "--compute-delay", min=0,
                                   help="Computation delay between a sample and its use [force ticks]."),
+        f_max: float = typer.Option(20.0, "--max-contact-force", min=0.0,
+                                    help="Largest contact force allowed F_max [N] (quasi-static and impact)."),
+        mismatch: float = typer.Option(5.0, "--position-mismatch", min=0.0,
+                                       help="Vision goal beyond the true contact δ (calibration positioning error) [mm]."),
+        approach: float = typer.Option(35.0, "--approach-error", min=0.0,
+                                       help="Vision residual along the contact normal at first contact (≤ initial error) [mm]."),
+        force_margin: float = typer.Option(1.25, "--force-margin", min=1.0, help="Impact force ≤ F_max / force_margin."),
         lyapunov: int = typer.Option(8, "--lyapunov-samples", min=0,
                                      help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
     ) -> None:
@@ -83,7 +90,8 @@ def register(app: typer.Typer) -> None:
         sysobj = load_system(system)
         res = run(sysobj, progress=_progress(), samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min,
                   gain_margin=gain_margin, damping_margin=damping_margin, normal_force_N=normal_force,
-                  lyapunov_samples=lyapunov, compute_delay_steps=delay)
+                  lyapunov_samples=lyapunov, compute_delay_steps=delay, max_contact_force_N=f_max,
+                  position_mismatch_mm=mismatch, approach_error_mm=approach, force_margin=force_margin)
         d = res.design
         out = Path(output)
         if out.is_dir() or output.endswith(("/", "\\")) or out.suffix.lower() != ".toml":
@@ -109,6 +117,11 @@ def register(app: typer.Typer) -> None:
                           _fmt(v[f"damping_{n}"]["margin"]))
                 t.add_row(f"dead-zone {n} [N]", _fmt(v[f"dead_zone_{n}"]["value"]), f"μF_n = {_fmt(v[f'dead_zone_{n}']['bound'])}",
                           _fmt(v[f"dead_zone_{n}"]["margin"]))
+        for c in d.weights:
+            for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
+                vv = v.get(f"contact_{kind}_{c}")
+                if vv:
+                    t.add_row(f"{label} {c} [N]", _fmt(vv["value"]), f"F_max = {_fmt(vv['bound'])}", _fmt(vv["margin"]))
         console.print(t)
         console.print(verdict_table(d.verdicts, "Verdicts (design sample set; conditions in the design file)"))
         for n, f in tb.get("friction", {}).items():
