@@ -11,8 +11,14 @@ at once. The eigenvalue quantities are computed in the same library:
   tridiagonal (``T − xI`` is positive definite iff all its leading principal
   minors are positive), vectorised across the 8 lanes, no branches per lane;
 * ``min_real_eig`` = min Re eig(M): Householder reduction to Hessenberg
-  form and the Francis double-shift QR iteration (EISPACK ``hqr``), one
-  point at a time.
+  form and the Francis double-shift QR iteration (EISPACK ``hqr``), in
+  lock-step on the 8 lanes (each lane with its own active block).
+
+Two variants (:data:`VARIANTS`, :func:`compile_variant`): ``"fast"`` (the
+``compiled`` backend) compiles :func:`residual_function`, an algebraically
+identical, better-conditioned form of the model, with CSE, FMA and
+fast-math in the model function; ``"exact"`` (``compiled-exact``) compiles
+``system.function`` with exactly the CasADi virtual machine's arithmetic.
 
 Blocks of 8 points are distributed over threads with OpenMP. The library
 is compiled with the system C compiler (``$CC`` or ``cc``), and cached on
