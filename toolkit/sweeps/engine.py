@@ -22,9 +22,7 @@ quantities, threads) so that Dask workers compile or load the library once.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +33,7 @@ import xarray as xr
 
 from .. import __version__
 from ..errors import TaskfnError
+from ..io import atomic_path, write_text_atomic
 from .designs import SweepDesign
 from .evaluate import QUANTITIES, get_evaluator
 
@@ -141,10 +140,9 @@ def compute_chunk(spec: SweepSpec, index: int, partdir: str | None, system=None)
         st["arrays"] = res
         return st
     path = Path(partdir) / f"chunk_{index:07d}.npz"
-    fd, tmp = tempfile.mkstemp(dir=partdir, prefix=".tmp_", suffix=".npz")
-    with os.fdopen(fd, "wb") as fh:
-        np.savez(fh, stats=np.array(json.dumps(st)), **res)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, stats=np.array(json.dumps(st)), **res)
     return st
 
 
@@ -320,9 +318,7 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
     names = list(system.output_names)
     K = len(names)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(out) as tmp:
         with netCDF4.Dataset(tmp, "w", format="NETCDF4") as f:
             for d, n in zip(dims, shape):
                 f.createDimension(d, n)
@@ -366,11 +362,6 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
             at = _attrs(system, spec, summary, backends, run)
             at["fixed"] = json.dumps({k: fixed.get(k, 0.0) for k in system.box.keys if k not in design.varied(system.box)})
             f.setncatts(at)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _nc_chunks(shape):
@@ -600,10 +591,7 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def summary_of(ds: xr.Dataset) -> dict:

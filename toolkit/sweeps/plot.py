@@ -11,8 +11,6 @@ at most :data:`CONTOUR_MAX` grid points per axis.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Mapping
 
@@ -20,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import TaskfnError
+from ..io import atomic_path
 
 #: largest number of grid points per axis used to trace the contour
 CONTOUR_MAX = 1024
@@ -99,12 +98,11 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
     held = {d: float(sl.coords[d].values) for d in sl.coords if d not in (xk, yk, "output", "output_units") and sl.coords[d].ndim == 0}
     ax.set_title(f"{ds.attrs.get('system_name', '')}: {quantity}(M_{output})" + (f"\nheld: {json.dumps(held)}" if held else ""), fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp_", suffix=path.suffix)
-    os.close(fd)
-    fig.savefig(tmp, format=path.suffix[1:].lower())
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=path.suffix[1:].lower())
+    finally:
+        plt.close(fig)
     return {"path": str(path), "output": output, "quantity": quantity, "x": xk, "y": yk, "held": held,
             "min": float(np.nanmin(Z)), "max": float(np.nanmax(Z)), "margin": m,
             "fraction_holding": float(np.mean(Z > m)), "units": unit}
