@@ -478,12 +478,10 @@ _VEC_QR = r"""
    masks. Lanes that need more than MAXITS sweeps for one eigenvalue get
    NAN (the caller recomputes them with LAPACK). */
 #define MAXITS 60
-static vd min_re_eig6_v(const vd *M)
+/* Householder reduction of 8 matrices (one per lane) to upper Hessenberg form. */
+static void hess6(vd a[6][6])
 {
     enum { n = 6 };
-    vd a[n][n];
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) a[i][j] = M[i * n + j];
     for (int k = 0; k < n - 2; k++) {
         vd sig = vbc(0.0);
         for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
@@ -511,6 +509,15 @@ static vd min_re_eig6_v(const vd *M)
         a[k + 1][k] = vsel(ok, alpha, x0);
         for (int i = k + 2; i < n; i++) a[i][k] = vbc(0.0);
     }
+}
+
+static vd min_re_eig6_v(const vd *M)
+{
+    enum { n = 6 };
+    vd a[n][n];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) a[i][j] = M[i * n + j];
+    hess6(a);  /* Householder reduction to Hessenberg form */
     vd anorm = vbc(0.0);
     for (int i = 0; i < n; i++)
         for (int j = (i > 0 ? i - 1 : 0); j < n; j++) anorm += vabs(a[i][j]);
@@ -652,37 +659,6 @@ _VEC_QR2 = r"""
    at once: every step is done for all NP blocks before the next, so that
    their (long, serial) dependency chains overlap in the out-of-order core. */
 #define NP 2
-static void hess6(vd a[6][6])
-{
-    enum { n = 6 };
-    for (int k = 0; k < n - 2; k++) {
-        vd sig = vbc(0.0);
-        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
-        vl ok = sig > 0.0;
-        vd x0 = a[k + 1][k];
-        vd nrm = vsqrt(x0 * x0 + sig);
-        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
-        vd v[n];
-        v[k + 1] = x0 - alpha;
-        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
-        vd vtv = v[k + 1] * v[k + 1] + sig;
-        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
-        for (int j = k + 1; j < n; j++) {
-            vd s = vbc(0.0);
-            for (int i = k + 1; i < n; i++) s += v[i] * a[i][j];
-            s *= beta;
-            for (int i = k + 1; i < n; i++) a[i][j] -= s * v[i];
-        }
-        for (int i = 0; i < n; i++) {
-            vd s = vbc(0.0);
-            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
-            s *= beta;
-            for (int j = k + 1; j < n; j++) a[i][j] -= s * v[j];
-        }
-        a[k + 1][k] = vsel(ok, alpha, x0);
-        for (int i = k + 2; i < n; i++) a[i][k] = vbc(0.0);
-    }
-}
 
 static void min_re_eig6_np(const vd *const *Ms, vd *res)
 {
