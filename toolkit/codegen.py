@@ -62,7 +62,7 @@ FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math
 #: the error of lambda_min is at most half of it)
 BISECT_RTOL = 2.0 ** -46
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "13"
+GENERATOR_VERSION = "14"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -127,6 +127,17 @@ static inline vd vrcp(vd x) {
     r = r + r * (1.0 - x * r);
     return r;
 }
+/* ~2^-28 relative: for iteration steps only, whose precision does not
+   limit the result's (the root is where p vanishes, evaluated exactly) */
+static inline vd vrcp1(vd x) {
+    vd r = (vd)_mm512_rcp14_pd((__m512d)x);
+    return r + r * (1.0 - x * r);
+}
+static inline vd vsqrt1(vd x) {
+    vd r = (vd)_mm512_rsqrt14_pd((__m512d)x);
+    r = r * (1.5 - 0.5 * x * r * r);
+    return vsel(x > 0.0, x * r, vbc(0.0));
+}
 static inline vd vsqrtf(vd x) {
     vd r = (vd)_mm512_rsqrt14_pd((__m512d)x);
     r = r * (1.5 - 0.5 * x * r * r);
@@ -139,6 +150,8 @@ static inline vd vsqrtf(vd x) {
 static inline vd vsqrt(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = sqrt(a[l]); return r; }
 static inline vd vrcp(vd x) { return 1.0 / x; }
 static inline vd vsqrtf(vd x) { return vsqrt(x); }
+static inline vd vrcp1(vd x) { return 1.0 / x; }
+static inline vd vsqrt1(vd x) { return vsqrt(x); }
 #endif
 static inline vd vtan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = tan(a[l]); return r; }
 static inline vd vatan2(vd a, vd b) { vd r; for (int l = 0; l < W; l++) r[l] = atan2(a[l], b[l]); return r; }
@@ -149,6 +162,10 @@ static inline vd vasin(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = asin(a[l
 static inline vd vacos(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = acos(a[l]); return r; }
 static inline vd vatan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = atan(a[l]); return r; }
 static inline vd vfabs(vd a) { return vabs(a); }
+
+/* any lane of a mask set */
+static inline int anyl(vl m) { int a = 0; for (int l = 0; l < W; l++) a |= m[l] != 0; return a; }
+#define LM_MAXIT 40
 
 /* min Re eig of a general 6x6 (row-major, one point): Householder
    Hessenberg reduction, then the Francis double-shift QR of EISPACK hqr
@@ -301,95 +318,129 @@ _LMIN = r"""
 /* lambda_min for nk matrices at once (nk <= 8): one tridiagonalisation each,
    then ONE bisection loop advancing all nk brackets per step, so that the
    nk dependency chains of the Sturm recurrence overlap in the pipeline. */
-static void tri6(const vd *M, vd *d, vd *e2, vd *lo_, vd *hi_, vd *scale_)
+static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, vd *hi_, vd *scale_)
 {
-    enum { n = 6 };
-    vd a[n][n];
+    enum { n = 6, KX = 8 };
+    /* upper triangle of sym M = (M + M^T)/2 (a[i][j], j >= i), nk matrices interleaved */
+    vd a[n][n][KX];
     for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++)
-            a[i][j] = 0.5 * (M[i * n + j] + M[j * n + i]);
-    vd e[n];
+        for (int j = i; j < n; j++)
+            for (int m = 0; m < nk; m++) a[i][j][m] = 0.5 * (Ms[m][i * n + j] + Ms[m][j * n + i]);
+    vd e[n][KX];
+#define AU(i, j) a[(i) < (j) ? (i) : (j)][(i) < (j) ? (j) : (i)]
     for (int k = 0; k < n - 2; k++) {
-        vd sig = vbc(0.0);
-        for (int i = k + 2; i < n; i++) sig += a[i][k] * a[i][k];
-        vd x0 = a[k + 1][k];
-        vd nrm = vsqrt(x0 * x0 + sig);
-        vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
-        vd v[n];
-        v[k + 1] = x0 - alpha;
-        for (int i = k + 2; i < n; i++) v[i] = a[i][k];
-        vd vtv = v[k + 1] * v[k + 1] + sig;
-        vl ok = vtv > 0.0;
-        vd beta = vsel(ok, 2.0 / vsel(ok, vtv, vbc(1.0)), vbc(0.0));
-        vd p[n];
-        for (int i = k + 1; i < n; i++) {
-            vd s = vbc(0.0);
-            for (int j = k + 1; j < n; j++) s += a[i][j] * v[j];
-            p[i] = beta * s;
+        vd v[n][KX], p[n][KX], beta[KX];
+        for (int m = 0; m < nk; m++) {
+            vd sig = vbc(0.0);
+            for (int i = k + 2; i < n; i++) sig += AU(k, i)[m] * AU(k, i)[m];
+            vd x0 = AU(k, k + 1)[m];
+            vd nrm = vsqrt(x0 * x0 + sig);
+            vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
+            v[k + 1][m] = x0 - alpha;
+            for (int i = k + 2; i < n; i++) v[i][m] = AU(k, i)[m];
+            vd vtv = v[k + 1][m] * v[k + 1][m] + sig;
+            vl ok = vtv > 0.0;
+            beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
+            e[k][m] = vsel(ok, alpha, x0);
         }
-        vd K = vbc(0.0);
-        for (int i = k + 1; i < n; i++) K += p[i] * v[i];
-        K = 0.5 * beta * K;
-        for (int i = k + 1; i < n; i++) p[i] -= K * v[i];
         for (int i = k + 1; i < n; i++)
-            for (int j = i; j < n; j++) {
-                a[i][j] -= v[i] * p[j] + p[i] * v[j];
-                a[j][i] = a[i][j];
+            for (int m = 0; m < nk; m++) {
+                vd s = vbc(0.0);
+                for (int j = k + 1; j < n; j++) s += AU(i, j)[m] * v[j][m];
+                p[i][m] = beta[m] * s;
             }
-        e[k] = vsel(ok, alpha, x0);
+        for (int m = 0; m < nk; m++) {
+            vd K = vbc(0.0);
+            for (int i = k + 1; i < n; i++) K += p[i][m] * v[i][m];
+            K = 0.5 * beta[m] * K;
+            for (int i = k + 1; i < n; i++) p[i][m] -= K * v[i][m];
+        }
+        for (int i = k + 1; i < n; i++)
+            for (int j = i; j < n; j++)
+                for (int m = 0; m < nk; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
     }
-    e[n - 2] = a[n - 1][n - 2];
-    for (int i = 0; i < n; i++) d[i] = a[i][i];
-    vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
-    for (int i = 0; i < n; i++) {
-        vd r = vbc(0.0);
-        if (i > 0) r += vabs(e[i - 1]);
-        if (i < n - 1) r += vabs(e[i]);
-        lo = vmin(lo, d[i] - r);
-        hi = vmax(hi, d[i] + r);
+#undef AU
+    for (int m = 0; m < nk; m++) {
+        e[n - 2][m] = a[n - 2][n - 1][m];
+        for (int i = 0; i < n; i++) d[m][i] = a[i][i][m];
+        vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
+        for (int i = 0; i < n; i++) {
+            vd r = vbc(0.0);
+            if (i > 0) r += vabs(e[i - 1][m]);
+            if (i < n - 1) r += vabs(e[i][m]);
+            lo = vmin(lo, d[m][i] - r);
+            hi = vmax(hi, d[m][i] + r);
+        }
+        vd scale = vmax(vabs(lo), vabs(hi));
+        vl nz = scale > 0.0;
+        vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
+        for (int i = 0; i < n; i++) d[m][i] *= inv;
+        for (int i = 0; i < n - 1; i++) e2[m][i] = (e[i][m] * inv) * (e[i][m] * inv);
+        e2[m][n - 1] = vbc(0.0);
+        lo_[m] = lo * inv; hi_[m] = hi * inv; scale_[m] = scale;
     }
-    vd scale = vmax(vabs(lo), vabs(hi));
-    vl nz = scale > 0.0;
-    vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
-    for (int i = 0; i < n; i++) d[i] *= inv;
-    for (int i = 0; i < n - 1; i++) e2[i] = (e[i] * inv) * (e[i] * inv);
-    *lo_ = lo * inv; *hi_ = hi * inv; *scale_ = scale;
 }
 
-static void lmin_sym6_k(const vd *M, int nk, vd *res)
+static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
 {
     enum { n = 6, KX = 8 };
     vd d[KX][n], e2[KX][n], lo[KX], hi[KX], scale[KX];
+    tri6_k(Ms, nk, d, e2, lo, hi, scale);
     for (int m = 0; m < nk; m++) {
-        tri6(M + 36 * m, d[m], e2[m], &lo[m], &hi[m], &scale[m]);
         /* lambda_min <= min_i T_ii (a Rayleigh quotient): a tighter upper end */
         for (int i = 0; i < n; i++) hi[m] = vmin(hi[m], d[m][i]);
         lo[m] = vmin(lo[m], hi[m]);
     }
-    for (int it = 0; it < 64; it++) {
+    /* Laguerre's method on f(x) = det(T - xI) from the Gershgorin lower
+       bound: for a polynomial with real roots it increases monotonically to
+       the smallest root, cubically for a simple one. f, f', f'' by the
+       three-term recurrence; f <= 0 means the root is reached (or passed
+       by rounding). */
+    vd x[KX];
+    vl done[KX];
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    for (int m = 0; m < nk; m++) { x[m] = lo[m]; done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]); }
+    for (int it = 0; it < LM_MAXIT; it++) {
+        int act = 0;
         for (int m = 0; m < nk; m++) {
-            vd x = 0.5 * (lo[m] + hi[m]);
-            vd pm2 = vbc(1.0);
-            vd pm1 = d[m][0] - x;
-            vl pd = pm1 > 0.0;
+            if (!anyl(~done[m])) continue;
+            act = 1;
+            vd p0 = one, p1 = d[m][0] - x[m], q0 = zero, q1 = -one, r0 = zero, r1 = zero;
             for (int i = 1; i < n; i++) {
-                vd pk = (d[m][i] - x) * pm1 - e2[m][i - 1] * pm2;
-                pd &= pk > 0.0;
-                pm2 = pm1; pm1 = pk;
+                vd t = d[m][i] - x[m], e = e2[m][i - 1];
+                vd p2 = t * p1 - e * p0;
+                vd q2 = t * q1 - p1 - e * q0;
+                vd r2 = t * r1 - 2.0 * q1 - e * r0;
+                p0 = p1; p1 = p2; q0 = q1; q1 = q2; r0 = r1; r1 = r2;
             }
-            lo[m] = vsel(pd, x, lo[m]);
-            hi[m] = vsel(pd, hi[m], x);
+            vl pz = ~(p1 > 0.0);
+            vd ip = vrcp1(vsel(pz, one, p1));
+            vd G = q1 * ip, H = G * G - r1 * ip;
+            vd rad = vmax(5.0 * (6.0 * H - G * G), zero);
+            vd den = G - vsqrt1(rad);          /* G < 0 left of every root */
+            vl dz = ~(den < 0.0);
+            vd step = -6.0 * vrcp1(vsel(dz, vbc(-1.0), den));
+            vl live = ~done[m] & ~pz & ~dz;
+            vd xn = vmin(x[m] + vsel(live, step, zero), hi[m]);
+            done[m] |= pz | dz | (vabs(xn - x[m]) <= 1e-15);   /* T is scaled to norm <= 1 */
+            x[m] = xn;
         }
-        if ((it & 3) == 3) {
-            int done = 1;
-            for (int m = 0; m < nk; m++) {
-                vd w = hi[m] - lo[m];
-                for (int l = 0; l < W; l++) done &= !(w[l] > %(rtol)r);
-            }
-            if (done) break;
-        }
+        if (!act) break;
     }
-    for (int m = 0; m < nk; m++) res[m] = 0.5 * (lo[m] + hi[m]) * scale[m];
+    for (int m = 0; m < nk; m++) {
+        if (anyl(~done[m])) {   /* not converged (never seen): bisection in those lanes */
+            vd a_ = lo[m], b_ = hi[m];
+            for (int it = 0; it < 64; it++) {
+                vd xm = 0.5 * (a_ + b_);
+                vd pm2 = one, pm1 = d[m][0] - xm;
+                vl pd = pm1 > 0.0;
+                for (int i = 1; i < n; i++) { vd pk = (d[m][i] - xm) * pm1 - e2[m][i - 1] * pm2; pd &= pk > 0.0; pm2 = pm1; pm1 = pk; }
+                a_ = vsel(pd, xm, a_); b_ = vsel(pd, b_, xm);
+            }
+            x[m] = vsel(done[m], x[m], 0.5 * (a_ + b_));
+        }
+        res[m] = x[m] * scale[m];
+    }
 }
 """
 
@@ -726,6 +777,417 @@ static void min_re_eig6_np(const vd *const *Ms, vd *res)
 }
 """
 
+_VEC_CP = r"""
+/* min Re eig of nk general 6x6 matrices at once (nk <= 8 matrices, 8 lanes
+   each), from the characteristic polynomial: A = (M - L I)/s with L =
+   lambda_min(sym M) <= min Re eig (field of values), so every root of
+   det(zI - A) has Re z >= 0 and they are O(1); Householder Hessenberg
+   form of A, its characteristic polynomial by the Hessenberg recurrence,
+   all roots by Laguerre's method from z = 0 with forward deflation (linear
+   for a real root, quadratic for a complex pair; each lane has its own
+   degree), min Re. The result is verified by a Routh-Hurwitz test on
+   p(alpha - s), alpha = best - CP_TAU: no root of p left of alpha. Lanes that
+   do not converge or fail the test are recomputed with the one-point QR
+   (min_re_eig6). The nk matrices' iterations are interleaved. */
+#define CP_MAXIT 12
+#define CP_TOL 1e-12
+#define CP_NEAR 1e-2
+#define CP_BETA 1.0
+#define CP_TINY 1e-13
+#define CP_TAU 1e-12
+long taskfn_cp_fallbacks_ = 0;
+#ifdef TASKFN_CP_STATS
+long taskfn_cp_stats_[12];   /* matrices, lock-step iterations, lane iterations, stages */
+long taskfn_cp_stat(int i) { return taskfn_cp_stats_[i]; }
+#define CP_STAT(i, x) __atomic_fetch_add(&taskfn_cp_stats_[i], (x), __ATOMIC_RELAXED)
+#else
+#define CP_STAT(i, x) ((void)0)
+#endif
+#ifdef TASKFN_CP_TIMERS
+#include <x86intrin.h>
+unsigned long long cp_t_[8];
+#define CP_T0() unsigned long long cp_t0_ = __rdtsc()
+#define CP_T(i) do { unsigned long long t_ = __rdtsc(); cp_t_[i] += t_ - cp_t0_; cp_t0_ = t_; } while (0)
+#else
+#define CP_T0() ((void)0)
+#define CP_T(i) ((void)0)
+#endif
+
+/* hess6 for nk matrices at once, every step done for all nk before the
+   next, so that their dependency chains overlap */
+static void hess6_k(vd a[][6][6], int nk)
+{
+    enum { n = 6, KX = 8 };
+    for (int k = 0; k < n - 2; k++) {
+        vd v[KX][n], beta[KX], alpha[KX], x0s[KX];
+        vl oks[KX];
+        for (int m = 0; m < nk; m++) {
+            vd sig = vbc(0.0);
+            for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
+            vl ok = sig > 0.0;
+            vd x0 = a[m][k + 1][k];
+            vd nrm = vsqrt(x0 * x0 + sig);
+            vd al = vsel(x0 >= 0.0, -nrm, nrm);
+            v[m][k + 1] = x0 - al;
+            for (int i = k + 2; i < n; i++) v[m][i] = a[m][i][k];
+            vd vtv = v[m][k + 1] * v[m][k + 1] + sig;
+            beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
+            alpha[m] = al; x0s[m] = x0; oks[m] = ok;
+        }
+        for (int j = k + 1; j < n; j++)
+            for (int m = 0; m < nk; m++) {
+                vd s = vbc(0.0);
+                for (int i = k + 1; i < n; i++) s += v[m][i] * a[m][i][j];
+                s *= beta[m];
+                for (int i = k + 1; i < n; i++) a[m][i][j] -= s * v[m][i];
+            }
+        for (int i = 0; i < n; i++)
+            for (int m = 0; m < nk; m++) {
+                vd s = vbc(0.0);
+                for (int j = k + 1; j < n; j++) s += a[m][i][j] * v[m][j];
+                s *= beta[m];
+                for (int j = k + 1; j < n; j++) a[m][i][j] -= s * v[m][j];
+            }
+        for (int m = 0; m < nk; m++) {
+            a[m][k + 1][k] = vsel(oks[m], alpha[m], x0s[m]);
+            for (int i = k + 2; i < n; i++) a[m][i][k] = vbc(0.0);
+        }
+    }
+}
+
+
+/* charpoly6 for nk matrices, interleaved */
+static void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
+{
+    enum { KX = 8 };
+    vd P[7][7][KX];
+    for (int m = 0; m < nk; m++) P[0][0][m] = vbc(1.0);
+    for (int k = 1; k <= 6; k++) {
+        for (int j = 0; j <= k; j++)
+            for (int m = 0; m < nk; m++) P[k][j][m] = vbc(0.0);
+        for (int j = 0; j < k; j++)
+            for (int m = 0; m < nk; m++) {
+                P[k][j + 1][m] += P[k - 1][j][m];
+                P[k][j][m] -= a[m][k - 1][k - 1] * P[k - 1][j][m];
+            }
+        vd prod[KX];
+        for (int m = 0; m < nk; m++) prod[m] = vbc(1.0);
+        for (int i = k - 1; i >= 1; i--)
+            for (int m = 0; m < nk; m++) {
+                prod[m] *= a[m][i][i - 1];
+                vd f = prod[m] * a[m][i - 1][k - 1];
+                for (int j = 0; j < i; j++) P[k][j][m] -= f * P[i - 1][j][m];
+            }
+    }
+    for (int m = 0; m < nk; m++)
+        for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
+}
+
+/* Hurwitz test of q(s) = p(alpha - s) (p ascending, degree 6, monic):
+   all roots of p have Re > alpha. */
+static inline __attribute__((always_inline)) vl right_of6(const vd c[7], vd alpha)
+{
+    vd t[7];
+    for (int k = 0; k < 7; k++) t[k] = c[k];
+    for (int i = 0; i < 6; i++)
+        for (int k = 5; k >= i; k--) t[k] += alpha * t[k + 1];
+    /* t: p(alpha + s); descending coefficients of p(alpha - s) */
+    vd a[7];
+    for (int k = 0; k < 7; k++) a[6 - k] = (k & 1) ? -t[k] : t[k];
+    vl ok = a[0] > 0.0;
+    for (int k = 1; k < 7; k++) ok &= a[k] > 0.0;
+    vd r0[4] = {a[0], a[2], a[4], a[6]}, r1[4] = {a[1], a[3], a[5], vbc(0.0)};
+    for (int row = 2; row < 7; row++) {
+        vl pos = r1[0] > 0.0;
+        ok &= pos;
+        vd f = r0[0] * vrcp(vsel(pos, r1[0], vbc(1.0)));
+        vd r2[4];
+        for (int j = 0; j < 3; j++) r2[j] = r0[j + 1] - f * r1[j + 1];
+        r2[3] = vbc(0.0);
+        for (int j = 0; j < 4; j++) { r0[j] = r1[j]; r1[j] = r2[j]; }
+    }
+    ok &= r1[0] > 0.0;
+    return ok;
+}
+
+
+/* Laguerre stages stage0..stage1-1 of minre_cp_k on nk vectors of polynomials:
+   find a root per lane, deflate it, stop the lanes whose smallest root found
+   is certified to be the leftmost */
+static void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, vd *zmag, int nk, int stage0, int stage1)
+{
+    enum { KX = 8 };
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    for (int stage = stage0; stage < stage1; stage++) {
+        int any = 0;
+        for (int m = 0; m < nk; m++) any |= anyl(deg[m] > 2.0);
+        if (!any) break;
+        CP_STAT(3, nk);
+        vd zr[KX], zi[KX];
+        vl done[KX];
+        vl near[KX];
+        /* start at 0 (the shift L, left of every root); after the first stage
+           off the real axis, at the scale of the last root found, where a
+           leftmost complex pair is reached first */
+        for (int m = 0; m < nk; m++) {
+            zr[m] = zero; zi[m] = stage ? CP_BETA * vmax(zmag[m], vbc(1e-3)) : zero;
+            done[m] = ~(deg[m] > 2.0); near[m] = done[m] & ~done[m];
+        }
+        for (int it = 0; it < CP_MAXIT; it++) {
+            int act = 0;
+            for (int m = 0; m < nk; m++) {
+                if (!anyl(~done[m])) continue;
+                act = 1;
+                CP_STAT(1, 1);
+                CP_STAT(4 + (stage < 3 ? stage : 3), 1);
+                for (int l = 0; l < W; l++) CP_STAT(2, !done[m][l]);
+                vd u = 2.0 * zr[m], v = -(zr[m] * zr[m] + zi[m] * zi[m]);
+                vd stepr, stepi;
+                vl dz;
+                if (!anyl(~done[m] & ~near[m])) {
+                    /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
+                    vd b0 = zero, b1 = zero, b2 = zero;
+                    vd d1 = zero, d2 = zero, d0 = zero;
+                    for (int k = 6; k >= 0; k--) {
+                        vd bk = c[m][k] + u * b1 + v * b2;
+                        if (k >= 2) { d0 = bk + u * d1 + v * d2; d2 = d1; d1 = d0; }
+                        b2 = b1; b1 = bk; b0 = bk;
+                    }
+                    /* b0 = b_0, b2 = b_1 after the loop; d1 = d_0, d2 = d_1 */
+                    vd B1 = b2, D0 = d1, D1 = d2;
+                    vd pr = b0 - B1 * zr[m], pi = B1 * zi[m];
+                    vd qr = D0 - D1 * zr[m], qi = D1 * zi[m];
+                    vd tz = 2.0 * zi[m];
+                    vd dpr = B1 - tz * qi, dpi = tz * qr;
+                    vd dd = dpr * dpr + dpi * dpi;
+                    dz = ~(dd > 0.0) | ~(dd < INFINITY);
+                    vd idd = vrcp1(vsel(dz, one, dd));
+                    stepr = (pr * dpr + pi * dpi) * idd;
+                    stepi = (pi * dpr - pr * dpi) * idd;
+                    vl pz = (pr == 0.0) & (pi == 0.0);
+                    vd az = vabs(zr[m]) + vabs(zi[m]);
+                    stepr = vsel(dz, -(0.5 + az), stepr);
+                    stepi = vsel(dz, 0.25 * (0.5 + az), stepi);
+                    vl live = ~done[m] & ~pz;
+                    stepr = vsel(live, stepr, zero); stepi = vsel(live, stepi, zero);
+                    zr[m] -= stepr; zi[m] -= stepi;
+                    vd zz = zr[m] * zr[m] + zi[m] * zi[m];
+                    vd ss = stepr * stepr + stepi * stepi;
+                    done[m] |= pz | ((ss <= (CP_TOL * CP_TOL) * vmax(zz, vbc(1e-6))) & ~dz);
+                    near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
+                    continue;
+                }
+                /* p, p', p'' at z by division by x^2 - u x - v (real) */
+                vd b[7], d[5];
+                vd b1 = zero, b2 = zero;
+                for (int k = 6; k >= 0; k--) { vd bk = c[m][k] + u * b1 + v * b2; b[k] = bk; b2 = b1; b1 = bk; }
+                vd d1 = zero, d2 = zero;
+                for (int k = 4; k >= 0; k--) { vd dk = b[k + 2] + u * d1 + v * d2; d[k] = dk; d2 = d1; d1 = dk; }
+                vd e1 = zero, e2 = zero, e0;
+                for (int k = 2; k >= 0; k--) { vd ek = d[k + 2] + u * e1 + v * e2; e2 = e1; e1 = ek; }
+                e0 = e1; e1 = e2;  /* e0: Q2 coefficient recurrence end, e1 next */
+                vd pr = b[0] - b[1] * zr[m], pi = b[1] * zi[m];
+                vd qr = d[0] - d[1] * zr[m], qi = d[1] * zi[m];
+                vd q2r = e0 - e1 * zr[m], q2i = e1 * zi[m];
+                vd tz = 2.0 * zi[m];                 /* 2z - u = i tz */
+                vd dpr = b[1] - tz * qi, dpi = tz * qr;          /* p' = i tz Q + b1 */
+                vd qpr = d[1] - tz * q2i, qpi = tz * q2r;        /* Q' = i tz Q2 + d1 */
+                vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
+                vd pp = pr * pr + pi * pi;
+                vl pz = pp == 0.0;
+                vd ipp = vrcp1(vsel(pz, one, pp));
+                vd Gr = (dpr * pr + dpi * pi) * ipp, Gi = (dpi * pr - dpr * pi) * ipp;
+                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;  /* p''/p */
+                vd n = deg[m], n1 = n - 1.0;
+                vd GGr = Gr * Gr - Gi * Gi, GGi = 2.0 * Gr * Gi;
+                vd Wr = n1 * (n1 * GGr - n * Fr), Wi = n1 * (n1 * GGi - n * Fi);
+                /* complex sqrt of W */
+                vd rw = vsqrt1(Wr * Wr + Wi * Wi);
+                vd t = vsqrt1(0.5 * (rw + vabs(Wr)));
+                vl tz0 = t == 0.0;
+                vd h = Wi * 0.5 * vrcp1(vsel(tz0, one, t));
+                vd sr = vsel(Wr >= 0.0, t, vabs(h)), si = vsel(Wr >= 0.0, h, vsel(Wi >= 0.0, t, -t));
+                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
+                vd ar = Gr + sr, ai = Gi + si, br = Gr - sr, bi = Gi - si;
+                vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
+                vl usea = na >= nb;
+                vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
+                dz = ~(DD > 0.0) | ~(DD < INFINITY);
+                vd iD = n * vrcp1(vsel(dz, one, DD));
+                stepr = Dr * iD; stepi = -Di * iD;
+                /* degenerate: a jump away from the stationary point */
+                vd az = vabs(zr[m]) + vabs(zi[m]);
+                stepr = vsel(dz, -(0.5 + az), stepr);
+                stepi = vsel(dz, 0.25 * (0.5 + az), stepi);
+                vl live = ~done[m] & ~pz;
+                stepr = vsel(live, stepr, zero); stepi = vsel(live, stepi, zero);
+                zr[m] -= stepr; zi[m] -= stepi;
+                vd zz = zr[m] * zr[m] + zi[m] * zi[m];
+                vd ss = stepr * stepr + stepi * stepi;
+                done[m] |= pz | ((ss <= (CP_TOL * CP_TOL) * vmax(zz, vbc(1e-6))) & ~dz);
+                near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
+            }
+            if (!act) break;
+        }
+        for (int m = 0; m < nk; m++) {
+            vl act = deg[m] > 2.0;
+            bad[m] |= act & ~done[m];
+            vd az2 = zr[m] * zr[m] + zi[m] * zi[m];
+            zmag[m] = vsel(act, vsqrt(az2), zmag[m]);
+            vl real = zi[m] * zi[m] <= 1e-18 * vmax(az2, vbc(1e-6));
+            best[m] = vsel(act, vmin(best[m], zr[m]), best[m]);
+            /* linear deflation by x - zr */
+            vd ql[7], qq[7];
+            vd b = zero;
+            for (int k = 6; k >= 1; k--) { b = c[m][k] + zr[m] * b; ql[k - 1] = b; }
+            ql[6] = zero;
+            vd u = 2.0 * zr[m], v = -az2, b1 = zero, b2 = zero;
+            for (int k = 6; k >= 2; k--) { vd bk = c[m][k] + u * b1 + v * b2; qq[k - 2] = bk; b2 = b1; b1 = bk; }
+            qq[5] = zero; qq[6] = zero;
+            vl lin = act & real, quad = act & ~real;
+            for (int k = 0; k < 7; k++) c[m][k] = vsel(lin, ql[k], vsel(quad, qq[k], c[m][k]));
+            deg[m] = deg[m] - vsel(lin, one, zero) - vsel(quad, vbc(2.0), zero);
+            /* done as soon as no root of p lies left of the smallest found */
+            vl ok = act & ~bad[m] & right_of6(c0[m], best[m] - CP_TAU) & ~right_of6(c0[m], best[m] + CP_TAU);
+            cert[m] |= ok;
+            deg[m] = vsel(ok | bad[m], zero, deg[m]);
+        }
+    }
+}
+
+/* the last linear or quadratic factor, and the certificate of the result */
+static void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, int nk)
+{
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    for (int m = 0; m < nk; m++) {
+        vd c0_ = c[m][0], c1 = c[m][1];
+        vd disc = c1 * c1 - 4.0 * c0_;
+        vd sq = vsqrt(vabs(disc));
+        vd q = -0.5 * (c1 + vsel(c1 >= 0.0, sq, -sq));
+        vl qz = q == 0.0;
+        vd r1 = q, r2 = vsel(qz, zero, c0_ / vsel(qz, one, q));
+        vd m2 = vsel(disc >= 0.0, vmin(r1, r2), -0.5 * c1);
+        vd m1 = -c0_;
+        vl fin2 = (deg[m] == 2.0) | (deg[m] == 1.0);
+        best[m] = vsel(fin2, vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
+        cert[m] |= fin2 & ~bad[m] & right_of6(c0[m], best[m] - CP_TAU) & ~right_of6(c0[m], best[m] + CP_TAU);
+        deg[m] = vsel(fin2, zero, deg[m]);
+    }
+}
+
+static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
+{
+    enum { KX = 8 };
+    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX], zmag[KX];
+    vl bad[KX], cert[KX];
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    CP_T0();
+    vd a[KX][6][6];
+    vl zA[KX], fin[KX];
+    for (int m = 0; m < nk; m++) {
+        vd s = zero;
+        for (int i = 0; i < 6; i++)
+            for (int j = 0; j < 6; j++) {
+                a[m][i][j] = Ms[m][6 * i + j] - (i == j ? Lm[m] : zero);
+                s += vabs(a[m][i][j]);
+            }
+        s *= 1.0 / 6.0;
+        fin[m] = s == s;
+        /* |lambda - L| <= |M - L I|_2 <= 6 s for every eigenvalue lambda of M:
+           when that is below rounding, min Re eig = L (e.g. M = I at zero error) */
+        zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
+        s = vsel((s > 0.0) & (s < INFINITY), s, one);
+        vd is = vrcp(s);
+        for (int i = 0; i < 6; i++)
+            for (int j = 0; j < 6; j++) a[m][i][j] = vsel(fin[m], a[m][i][j] * is, zero);
+        sc[m] = s;
+    }
+    CP_T(0);
+    hess6_k(a, nk);
+    CP_T(1);
+    charpoly6_k(a, c, nk);
+    for (int m = 0; m < nk; m++) {
+        for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
+        best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
+        cert[m] = zA[m];
+        CP_STAT(0, 1);
+    }
+    CP_T(2);
+    /* stage 1 on every lane: the root found from z = 0 is the leftmost in most lanes */
+    for (int m = 0; m < nk; m++) zmag[m] = one;
+    cp_stages(c, c0, best, deg, bad, cert, zmag, nk, 0, 1);
+    CP_T(3);
+    /* the other lanes, packed into as few vectors as they fill */
+    int src_m[KX * W], src_l[KX * W], nq = 0;
+    for (int m = 0; m < nk; m++)
+        for (int l = 0; l < W; l++)
+            if (deg[m][l] > 0.0 && !bad[m][l]) { src_m[nq] = m; src_l[nq] = l; nq++; }
+    if (nq) {
+        int nv = (nq + W - 1) / W;
+        vd pc[KX][7], pc0[KX][7], pbest[KX], pdeg[KX], pz[KX];
+        vl pbad[KX], pcert[KX];
+        for (int v = 0; v < nv; v++) {
+            for (int k = 0; k < 7; k++) { pc[v][k] = zero; pc0[v][k] = zero; }
+            pbest[v] = vbc(INFINITY); pdeg[v] = zero; pbad[v] = zero > one; pcert[v] = zero > one; pz[v] = one;
+        }
+        for (int q = 0; q < nq; q++) {
+            int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
+            for (int k = 0; k < 7; k++) { pc[v][k][l] = c[m][k][sl]; pc0[v][k][l] = c0[m][k][sl]; }
+            pbest[v][l] = best[m][sl]; pdeg[v][l] = deg[m][sl]; pz[v][l] = zmag[m][sl];
+        }
+        cp_stages(pc, pc0, pbest, pdeg, pbad, pcert, pz, nv, 1, 4);
+        cp_finish(pc, pc0, pbest, pdeg, pbad, pcert, nv);
+        for (int q = 0; q < nq; q++) {
+            int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
+            best[m][sl] = pbest[v][l]; bad[m][sl] = pbad[v][l]; cert[m][sl] = pcert[v][l];
+        }
+    }
+    CP_T(4);
+    /* lanes without a certified result (clustered or multiple eigenvalues,
+       where the roots of the characteristic polynomial are ill-conditioned):
+       the QR algorithm on the matrix, packed 8 per vector when there are
+       several, else one point at a time */
+    int fm[KX * W], fl[KX * W], nf = 0;
+    for (int m = 0; m < nk; m++) {
+        vl ok = cert[m] & ~bad[m];
+#ifdef TASKFN_CP_STATS
+        for (int l = 0; l < W; l++) { if (bad[m][l]) CP_STAT(8, 1); else if (!ok[l]) CP_STAT(9, 1); }
+#endif
+        res[m] = vsel(ok, Lm[m] + sc[m] * best[m], vbc(NAN));
+        for (int l = 0; l < W; l++)
+            if (!ok[l]) { fm[nf] = m; fl[nf] = l; nf++; }
+    }
+    if (nf) __atomic_fetch_add(&taskfn_cp_fallbacks_, nf, __ATOMIC_RELAXED);
+    if (nf <= 2) {
+        for (int q = 0; q < nf; q++) {
+            double Ml[36];
+            for (int q2 = 0; q2 < 36; q2++) Ml[q2] = Ms[fm[q]][q2][fl[q]];
+            res[fm[q]][fl[q]] = min_re_eig6(Ml);
+        }
+    } else {
+        for (int q0 = 0; q0 < nf; q0 += W) {
+            vd Mp[36];
+            int cnt = nf - q0 < W ? nf - q0 : W;
+            for (int l = 0; l < W; l++) {
+                int q = q0 + (l < cnt ? l : 0);
+                for (int q2 = 0; q2 < 36; q2++) Mp[q2][l] = Ms[fm[q]][q2][fl[q]];
+            }
+            vd r = min_re_eig6_v(Mp);
+            for (int l = 0; l < cnt; l++) {
+                int q = q0 + l;
+                double v = r[l];
+                if (v != v) {   /* the lane QR did not converge: the one-point QR */
+                    double Ml[36];
+                    for (int q2 = 0; q2 < 36; q2++) Ml[q2] = Ms[fm[q]][q2][fl[q]];
+                    v = min_re_eig6(Ml);
+                }
+                res[fm[q]][fl[q]] = v;
+            }
+        }
+    }
+}
+"""
+
 _BINOPS = {"OP_ADD": "+", "OP_SUB": "-", "OP_MUL": "*", "OP_DIV": "/"}
 _UNOPS = {
     "OP_NEG": "-({a})", "OP_SQ": "({a})*({a})", "OP_INV": "1.0/({a})", "OP_SQRT": "vsqrt({a})",
@@ -794,7 +1256,8 @@ def _emit_model(F: ca.Function, recip: bool = False) -> tuple[str, int]:
     return "\n".join(lines), F.n_out()
 
 
-def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool = False) -> str:
+def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool = False,
+                    rank1: tuple[int, ...] = ()) -> str:
     """The complete C source of the margins library for Function ``F``.
 
     Exported symbol::
@@ -813,12 +1276,18 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     """
     body, K = _emit_model(F, recip)
     d = F.nnz_in(0)
-    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR + _VEC_QR2
+    r1 = sorted(set(int(k) for k in rank1))
+    gen = [k for k in range(K) if k not in r1]
+    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR + _VEC_QR2 + _VEC_CP
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
     src = _PRELUDE + eig
     src += f"""
-enum {{ DIM = {d}, K = {K} }};
+enum {{ DIM = {d}, K = {K}, NGEN = {len(gen)}, NR1 = {len(r1)} }};
+/* outputs whose M is rank 1 by construction (min Re eig in closed form), and the others */
+static const int R1[{max(len(r1), 1)}] = {{{', '.join(map(str, r1)) or '0'}}};
+static const int GEN[{max(len(gen), 1)}] = {{{', '.join(map(str, gen)) or '0'}}};
+long taskfn_fallbacks(void) {{ return __atomic_load_n(&taskfn_cp_fallbacks_, __ATOMIC_RELAXED); }}
 
 static {'__attribute__((optimize("fast-math"))) ' if model_fast_math else ''}void model(const vd *in, vd *out)
 {{
@@ -834,9 +1303,16 @@ int taskfn_eig(const double *M, long n, double *lmin, double *minre, int vector)
         vd Mv[36];
         for (int q = 0; q < 36; q++) Mv[q] = vbc(M[i * 36 + q]);
         vd lr[1];
-        lmin_sym6_k(Mv, 1, lr);
+        const vd *mv[1] = {{Mv}};
+        lmin_sym6_k(mv, 1, lr);
         lmin[i] = lr[0][0];
-        minre[i] = vector ? min_re_eig6_v(Mv)[0] : min_re_eig6(M + i * 36);
+        if (vector == 2) {{
+            const vd *mp[1] = {{Mv}};
+            vd r[1];
+            minre_cp_k(mp, 1, lr, r);
+            minre[i] = r[0][0];
+        }} else
+            minre[i] = vector ? min_re_eig6_v(Mv)[0] : min_re_eig6(M + i * 36);
     }}
     return 0;
 }}
@@ -865,12 +1341,49 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                 for (int l = 0; l < W; l++)
                     in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
             model(in, out[b]);
-            for (int k0 = 0; k0 < K; k0 += 8)
-                if (what & 1) lmin_sym6_k(out[b] + 36 * k0, K - k0 < 8 ? K - k0 : 8, lm[b] + k0);
-                else for (int k = k0; k < K && k < k0 + 8; k++) lm[b][k] = vbc(NAN);
+            int fast = !(what & 12);                 /* the default path (not the QR references) */
+            int cp = (what & 2) && fast;             /* the characteristic-polynomial path needs lambda_min */
+            if ((what & 1) || cp) {{
+                int nl = fast ? NGEN : K;
+                for (int g0 = 0; g0 < nl; g0 += 8) {{
+                    int ng = nl - g0 < 8 ? nl - g0 : 8;
+                    const vd *mp[8];
+                    vd rg[8];
+                    for (int j = 0; j < ng; j++) mp[j] = out[b] + 36 * (fast ? GEN[g0 + j] : g0 + j);
+                    lmin_sym6_k(mp, ng, rg);
+                    for (int j = 0; j < ng; j++) lm[b][fast ? GEN[g0 + j] : g0 + j] = rg[j];
+                }}
+                /* rank-1 M = u v^T (a point contact, eq. 25-26): sym M has the eigenvalues
+                   (u.v -+ |u||v|)/2 and four zeros, i.e. lambda_min = (tr M - |M|_F)/2 */
+                for (int j = 0; fast && j < NR1; j++) {{
+                    const vd *Mk = out[b] + 36 * R1[j];
+                    vd tr = Mk[0] + Mk[7] + Mk[14] + Mk[21] + Mk[28] + Mk[35], f2 = vbc(0.0);
+                    for (int q = 0; q < 36; q++) f2 += Mk[q] * Mk[q];
+                    lm[b][R1[j]] = 0.5 * (tr - vsqrt(f2));
+                }}
+            }} else
+                for (int k = 0; k < K; k++) lm[b][k] = vbc(NAN);
+            if (cp) {{
+                for (int g0 = 0; g0 < NGEN; g0 += 8) {{
+                    int ng = NGEN - g0 < 8 ? NGEN - g0 : 8;
+                    const vd *mp[8];
+                    vd lg[8], rg[8];
+                    for (int j = 0; j < ng; j++) {{ mp[j] = out[b] + 36 * GEN[g0 + j]; lg[j] = lm[b][GEN[g0 + j]]; }}
+                    minre_cp_k(mp, ng, lg, rg);
+                    for (int j = 0; j < ng; j++) mr[b][GEN[g0 + j]] = rg[j];
+                }}
+                /* rank-1 M = u v^T (a point contact, eq. 25-26): its eigenvalues are tr M and five zeros */
+                for (int j = 0; j < NR1; j++) {{
+                    const vd *Mk = out[b] + 36 * R1[j];
+                    vd tr = Mk[0] + Mk[7] + Mk[14] + Mk[21] + Mk[28] + Mk[35];
+                    mr[b][R1[j]] = vmin(tr, vbc(0.0));
+                }}
+            }}
         }}
         for (int k = 0; k < K; k++) {{
-            if ((what & 2) && !(what & 4)) {{
+            if ((what & 2) && !(what & 4) && !(what & 8)) {{
+                /* computed above (characteristic polynomial) */
+            }} else if ((what & 2) && !(what & 4)) {{
                 const vd *Ms[NP];
                 vd r[NP];
                 for (int b = 0; b < NP; b++) Ms[b] = out[b] + k * 36;
@@ -953,16 +1466,18 @@ class CompiledMargins:
         if self._lib.taskfn_dim() != self.dim or self._lib.taskfn_nout() != len(self.names):
             raise CodegenError(f"{self.path}: library does not match the model")
 
-    def eig(self, Ms: np.ndarray, vector: bool = True):
+    def eig(self, Ms: np.ndarray, vector: bool | str = True):
         """The compiled eigenvalue quantities of given matrices ``(N, 6, 6)`` → (lmin, minre).
 
-        ``vector``: the lane (8 points) QR, else the one-point QR.
+        ``vector``: ``"charpoly"`` the characteristic-polynomial path of the
+        sweeps, ``True`` the lane (8 points) QR, ``False`` the one-point QR.
         """
         M = np.ascontiguousarray(np.asarray(Ms, float).reshape(-1, 6, 6))
         lmin = np.empty(M.shape[0])
         minre = np.empty(M.shape[0])
         dp = ctypes.POINTER(ctypes.c_double)
-        self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp), int(vector))
+        mode = 2 if vector == "charpoly" else int(bool(vector))
+        self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp), mode)
         return lmin, minre
 
     def evaluate(self, thetas: np.ndarray, threads: int = 0, matrices: bool = False, what: int = 3):
@@ -1039,7 +1554,7 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
         raise CodegenError(f"model must be 'reference' or 'residual', got {model!r}")
     F = system.function if model == "reference" else residual_function(system)
     F = cse_function(F) if cse else F
-    src = generate_source(F, recip, model_fast_math)
+    src = generate_source(F, recip, model_fast_math, rank1=rank_one_outputs(system, F))
     key = hashlib.sha256("\n".join([GENERATOR_VERSION, src, _cc_version(cc), " ".join(flags), f"mvec={mvec}"]).encode()).hexdigest()[:24]
     d = Path(cache or cache_dir())
     d.mkdir(parents=True, exist_ok=True)
@@ -1058,6 +1573,40 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
                 raise CodegenError(f"compiling the margins library failed: {err.strip().splitlines()[-1] if err.strip() else 'no message'}")
             os.replace(out, lib)
     return CompiledMargins(lib, list(system.output_names), system.box.dim, flags)
+
+
+def rank_one_outputs(system, F: ca.Function | None = None, samples: int = 16) -> tuple[int, ...]:
+    """Indices of the outputs whose ``M`` is rank 1 by construction.
+
+    A force sensor with a single frictionless point contact has
+    ``K = k n nᵀ`` (eq. 25), so ``M_f = Ŵ_f⁻¹ B⁻¹ K W_f`` (eq. 26) is
+    ``u vᵀ``: its eigenvalues are ``tr M`` and five zeros, and the compiled
+    code takes ``min Re eig = min(tr M, 0)`` in closed form. The structure is
+    taken from the system (contact kind ``"point"``) and confirmed on
+    ``samples`` points of the error box (σ₂ ≤ 1e-12 σ₁); an output that fails
+    the check is treated as a general matrix.
+    """
+    F = F or system.function
+    names = list(system.output_names)
+    cand = [k for k, n in enumerate(names)
+            if n in system.force_sensors and system.force_sensors[n].contact.kind == "point"]
+    if not cand:
+        return ()
+    rng = np.random.default_rng(0)
+    lo, hi = system.box.lo, system.box.hi
+    th = lo + (hi - lo) * rng.random((samples, system.box.dim))
+    keep = []
+    for k in cand:
+        ok = True
+        for t in th:
+            Mk = np.asarray(F(t)[k] if F.n_out() > 1 else F(t), float)
+            sv = np.linalg.svd(Mk, compute_uv=False)
+            if not (np.isfinite(sv).all() and sv[1] <= 1e-12 * sv[0]):
+                ok = False
+                break
+        if ok:
+            keep.append(k)
+    return tuple(keep)
 
 
 def cse_function(F: ca.Function) -> ca.Function:
