@@ -123,6 +123,79 @@ def test_compiled_eigen_solvers_on_known_spectra(system):
     np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
 
 
+def _known_spectra(rng, n=300, repeated=False):
+    """V D V⁻¹ with D in real block-diagonal form (2 complex pairs + 2 reals), V well conditioned.
+
+    ``repeated``: the two real eigenvalues are equal and the two complex pairs
+    share their real part (exact multiplicities, as at structured grid points).
+    """
+    mats, want = [], []
+    for _ in range(n):
+        a = rng.uniform(-2, 3, 4)
+        b = rng.uniform(0.01, 2, 2)
+        if repeated:
+            a[3] = a[2]
+            a[1] = a[0]
+        D = np.zeros((6, 6))
+        D[0:2, 0:2] = [[a[0], b[0]], [-b[0], a[0]]]
+        D[2:4, 2:4] = [[a[1], b[1]], [-b[1], a[1]]]
+        D[4, 4], D[5, 5] = a[2], a[3]
+        V = ortho_group.rvs(6, random_state=rng) @ np.diag(rng.uniform(0.5, 2, 6)) @ ortho_group.rvs(6, random_state=rng)
+        mats.append(V @ D @ np.linalg.inv(V))
+        want.append(min(a))
+    return np.array(mats), np.array(want)
+
+
+@pytest.mark.parametrize("repeated", [False, True])
+def test_charpoly_min_re_eig_on_known_spectra_eq12(system, repeated):
+    """The sweeps' min Re eig (characteristic polynomial, Laguerre, Routh-Hurwitz
+    certificate, QR for what it cannot certify) against chosen spectra."""
+    lib = codegen.compile_margins(system)
+    rng = np.random.default_rng(5 + repeated)
+    mats, want = _known_spectra(rng, repeated=repeated)
+    lm, mr = lib.eig(mats, vector="charpoly")
+    np.testing.assert_allclose(mr, want, atol=1e-10)
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
+    u, v = rng.normal(size=6), rng.normal(size=6)
+    special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6)),
+                        np.diag([1.0, 1.0, 2.0, 2.0, 3.0, 3.0])])
+    lm, mr = lib.eig(special, vector="charpoly")
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
+    np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
+
+
+def test_point_contact_outputs_are_rank_one_eq25_eq26(system):
+    """A point contact makes M_f = u vᵀ: eig = {tr M, 0 ×5}, λ_min(sym) = (tr M − ‖M‖_F)/2."""
+    k = system.output_names.index("wrist")
+    assert codegen.rank_one_outputs(system) == (k,)
+    th = system.box.sample(400, "random", 21)
+    M = system.evaluate(th)["wrist"]
+    tr = np.trace(M, axis1=1, axis2=2)
+    fro = np.linalg.norm(M, axis=(1, 2))
+    np.testing.assert_allclose(conditions.lambda_min_sym(M), 0.5 * (tr - fro), atol=1e-10)
+    np.testing.assert_allclose(conditions.min_real_eig(M), np.minimum(tr, 0.0), atol=1e-10)
+    lm, mr = codegen.compile_variant(system, "fast").evaluate(th)
+    np.testing.assert_allclose(lm[:, k], 0.5 * (tr - fro), atol=1e-10)
+    np.testing.assert_allclose(mr[:, k], np.minimum(tr, 0.0), atol=1e-10)
+
+
+def test_structured_grid_with_repeated_eigenvalues_agrees(system):
+    """A hand-eye rotation grid (other errors 0) gives camera matrices with exactly
+    repeated eigenvalues, where the characteristic polynomial is ill-conditioned:
+    the certificate rejects those lanes and the QR computes them."""
+    from toolkit.sweeps.designs import grid_design
+
+    th = grid_design(["left.handeye_yaw_deg", "left.handeye_pitch_deg"], [23, 19]).points(system.box)
+    Ms = system.evaluate(th)
+    got = evaluate_margins(system, th, backend="compiled")
+    qr = codegen.compile_variant(system, "fast").evaluate(th, what=3 | 8)[1]
+    for k, n in enumerate(system.output_names):
+        ref = conditions.min_real_eig(Ms[n])
+        assert np.abs(got[n]["min_real_eig"] - ref).max() <= AGREE_TOL, n
+        assert np.abs(qr[:, k] - ref).max() <= AGREE_TOL, n
+        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+
+
 def test_compiled_library_is_cached(system, tmp_path):
     lib1 = codegen.compile_margins(system, cache=tmp_path)
     st = lib1.path.stat()

@@ -323,47 +323,66 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
     enum { n = 6, KX = 8 };
     /* upper triangle of sym M = (M + M^T)/2 (a[i][j], j >= i), nk matrices interleaved */
     vd a[n][n][KX];
+    #pragma GCC unroll 8
     for (int i = 0; i < n; i++)
+        #pragma GCC unroll 8
         for (int j = i; j < n; j++)
-            for (int m = 0; m < nk; m++) a[i][j][m] = 0.5 * (Ms[m][i * n + j] + Ms[m][j * n + i]);
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) a[i][j][m] = 0.5 * (Ms[m][i * n + j] + Ms[m][j * n + i]);
     vd e[n][KX];
 #define AU(i, j) a[(i) < (j) ? (i) : (j)][(i) < (j) ? (j) : (i)]
+    #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
         vd v[n][KX], p[n][KX], beta[KX];
-        for (int m = 0; m < nk; m++) {
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
             vd sig = vbc(0.0);
+            #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += AU(k, i)[m] * AU(k, i)[m];
             vd x0 = AU(k, k + 1)[m];
-            vd nrm = vsqrt(x0 * x0 + sig);
+            vd nrm = vsqrtf(x0 * x0 + sig);
             vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
             v[k + 1][m] = x0 - alpha;
+            #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[i][m] = AU(k, i)[m];
             vd vtv = v[k + 1][m] * v[k + 1][m] + sig;
             vl ok = vtv > 0.0;
             beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
             e[k][m] = vsel(ok, alpha, x0);
         }
+        #pragma GCC unroll 8
         for (int i = k + 1; i < n; i++)
-            for (int m = 0; m < nk; m++) {
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) {
                 vd s = vbc(0.0);
+                #pragma GCC unroll 8
                 for (int j = k + 1; j < n; j++) s += AU(i, j)[m] * v[j][m];
                 p[i][m] = beta[m] * s;
             }
-        for (int m = 0; m < nk; m++) {
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
             vd K = vbc(0.0);
+            #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++) K += p[i][m] * v[i][m];
             K = 0.5 * beta[m] * K;
+            #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++) p[i][m] -= K * v[i][m];
         }
+        #pragma GCC unroll 8
         for (int i = k + 1; i < n; i++)
+            #pragma GCC unroll 8
             for (int j = i; j < n; j++)
-                for (int m = 0; m < nk; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
+                #pragma GCC unroll 8
+                for (int m = 0; m < CPK; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
     }
 #undef AU
-    for (int m = 0; m < nk; m++) {
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
         e[n - 2][m] = a[n - 2][n - 1][m];
+        #pragma GCC unroll 8
         for (int i = 0; i < n; i++) d[m][i] = a[i][i][m];
         vd lo = vbc(INFINITY), hi = vbc(-INFINITY);
+        #pragma GCC unroll 8
         for (int i = 0; i < n; i++) {
             vd r = vbc(0.0);
             if (i > 0) r += vabs(e[i - 1][m]);
@@ -373,8 +392,10 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
         }
         vd scale = vmax(vabs(lo), vabs(hi));
         vl nz = scale > 0.0;
-        vd inv = vsel(nz, 1.0 / vsel(nz, scale, vbc(1.0)), vbc(1.0));
+        vd inv = vsel(nz, vrcp(vsel(nz, scale, vbc(1.0))), vbc(1.0));
+        #pragma GCC unroll 8
         for (int i = 0; i < n; i++) d[m][i] *= inv;
+        #pragma GCC unroll 8
         for (int i = 0; i < n - 1; i++) e2[m][i] = (e[i][m] * inv) * (e[i][m] * inv);
         e2[m][n - 1] = vbc(0.0);
         lo_[m] = lo * inv; hi_[m] = hi * inv; scale_[m] = scale;
@@ -385,9 +406,11 @@ static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
 {
     enum { n = 6, KX = 8 };
     vd d[KX][n], e2[KX][n], lo[KX], hi[KX], scale[KX];
-    tri6_k(Ms, nk, d, e2, lo, hi, scale);
-    for (int m = 0; m < nk; m++) {
+    tri6_k(Ms, CPK, d, e2, lo, hi, scale);
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
         /* lambda_min <= min_i T_ii (a Rayleigh quotient): a tighter upper end */
+        #pragma GCC unroll 8
         for (int i = 0; i < n; i++) hi[m] = vmin(hi[m], d[m][i]);
         lo[m] = vmin(lo[m], hi[m]);
     }
@@ -399,13 +422,16 @@ static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
     vd x[KX];
     vl done[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
-    for (int m = 0; m < nk; m++) { x[m] = lo[m]; done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]); }
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) { x[m] = lo[m]; done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]); }
     for (int it = 0; it < LM_MAXIT; it++) {
         int act = 0;
-        for (int m = 0; m < nk; m++) {
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
             if (!anyl(~done[m])) continue;
             act = 1;
             vd p0 = one, p1 = d[m][0] - x[m], q0 = zero, q1 = -one, r0 = zero, r1 = zero;
+            #pragma GCC unroll 8
             for (int i = 1; i < n; i++) {
                 vd t = d[m][i] - x[m], e = e2[m][i - 1];
                 vd p2 = t * p1 - e * p0;
@@ -427,13 +453,15 @@ static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
         }
         if (!act) break;
     }
-    for (int m = 0; m < nk; m++) {
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
         if (anyl(~done[m])) {   /* not converged (never seen): bisection in those lanes */
             vd a_ = lo[m], b_ = hi[m];
             for (int it = 0; it < 64; it++) {
                 vd xm = 0.5 * (a_ + b_);
                 vd pm2 = one, pm1 = d[m][0] - xm;
                 vl pd = pm1 > 0.0;
+                #pragma GCC unroll 8
                 for (int i = 1; i < n; i++) { vd pk = (d[m][i] - xm) * pm1 - e2[m][i - 1] * pm2; pd &= pk > 0.0; pm2 = pm1; pm1 = pk; }
                 a_ = vsel(pd, xm, a_); b_ = vsel(pd, b_, xm);
             }
@@ -790,7 +818,8 @@ _VEC_CP = r"""
    do not converge or fail the test are recomputed with the one-point QR
    (min_re_eig6). The nk matrices' iterations are interleaved. */
 #define CP_MAXIT 12
-#define CP_TOL 1e-12
+#define CP_TOLL 1e-10   /* Laguerre step (cubic) */
+#define CP_TOLN 1e-10   /* Newton step (quadratic) */
 #define CP_NEAR 1e-2
 #define CP_BETA 1.0
 #define CP_TINY 1e-13
@@ -817,40 +846,63 @@ unsigned long long cp_t_[8];
    next, so that their dependency chains overlap */
 static void hess6_k(vd a[][6][6], int nk)
 {
+    /* A <- P A P with P = I - beta v v^T applied as one rank-2 update,
+       a_ij -= v_i r'_j + w_i v_j (r = beta v^T A, w = beta A v,
+       r' = r - (beta v^T w) v), each element written once per step; the
+       zeros below the subdiagonal are not stored (only the Hessenberg part
+       is read afterwards) */
     enum { n = 6, KX = 8 };
+    #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
         vd v[KX][n], beta[KX], alpha[KX], x0s[KX];
         vl oks[KX];
-        for (int m = 0; m < nk; m++) {
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
             vd sig = vbc(0.0);
+            #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
             vl ok = sig > 0.0;
             vd x0 = a[m][k + 1][k];
-            vd nrm = vsqrt(x0 * x0 + sig);
+            vd nrm = vsqrtf(x0 * x0 + sig);
             vd al = vsel(x0 >= 0.0, -nrm, nrm);
             v[m][k + 1] = x0 - al;
+            #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[m][i] = a[m][i][k];
             vd vtv = v[m][k + 1] * v[m][k + 1] + sig;
             beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
             alpha[m] = al; x0s[m] = x0; oks[m] = ok;
         }
-        for (int j = k + 1; j < n; j++)
-            for (int m = 0; m < nk; m++) {
-                vd s = vbc(0.0);
-                for (int i = k + 1; i < n; i++) s += v[m][i] * a[m][i][j];
-                s *= beta[m];
-                for (int i = k + 1; i < n; i++) a[m][i][j] -= s * v[m][i];
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
+            vd r[n], w[n], g = vbc(0.0);
+            #pragma GCC unroll 8
+            for (int j = k + 1; j < n; j++) {
+                vd t = vbc(0.0);
+                #pragma GCC unroll 8
+                for (int i = k + 1; i < n; i++) t += v[m][i] * a[m][i][j];
+                r[j] = beta[m] * t;
             }
-        for (int i = 0; i < n; i++)
-            for (int m = 0; m < nk; m++) {
-                vd s = vbc(0.0);
-                for (int j = k + 1; j < n; j++) s += a[m][i][j] * v[m][j];
-                s *= beta[m];
-                for (int j = k + 1; j < n; j++) a[m][i][j] -= s * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = 0; i < n; i++) {
+                vd t = vbc(0.0);
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) t += a[m][i][j] * v[m][j];
+                w[i] = beta[m] * t;
             }
-        for (int m = 0; m < nk; m++) {
+            #pragma GCC unroll 8
+            for (int i = k + 1; i < n; i++) g += v[m][i] * w[i];
+            g *= beta[m];
+            #pragma GCC unroll 8
+            for (int j = k + 1; j < n; j++) r[j] -= g * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = 0; i <= k; i++)
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) a[m][i][j] -= w[i] * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = k + 1; i < n; i++)
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) a[m][i][j] -= v[m][i] * r[j] + w[i] * v[m][j];
             a[m][k + 1][k] = vsel(oks[m], alpha[m], x0s[m]);
-            for (int i = k + 2; i < n; i++) a[m][i][k] = vbc(0.0);
         }
     }
 }
@@ -861,25 +913,37 @@ static void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
 {
     enum { KX = 8 };
     vd P[7][7][KX];
-    for (int m = 0; m < nk; m++) P[0][0][m] = vbc(1.0);
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) P[0][0][m] = vbc(1.0);
+    #pragma GCC unroll 8
     for (int k = 1; k <= 6; k++) {
+        #pragma GCC unroll 8
         for (int j = 0; j <= k; j++)
-            for (int m = 0; m < nk; m++) P[k][j][m] = vbc(0.0);
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) P[k][j][m] = vbc(0.0);
+        #pragma GCC unroll 8
         for (int j = 0; j < k; j++)
-            for (int m = 0; m < nk; m++) {
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) {
                 P[k][j + 1][m] += P[k - 1][j][m];
                 P[k][j][m] -= a[m][k - 1][k - 1] * P[k - 1][j][m];
             }
         vd prod[KX];
-        for (int m = 0; m < nk; m++) prod[m] = vbc(1.0);
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) prod[m] = vbc(1.0);
+        #pragma GCC unroll 8
         for (int i = k - 1; i >= 1; i--)
-            for (int m = 0; m < nk; m++) {
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) {
                 prod[m] *= a[m][i][i - 1];
                 vd f = prod[m] * a[m][i - 1][k - 1];
+                #pragma GCC unroll 8
                 for (int j = 0; j < i; j++) P[k][j][m] -= f * P[i - 1][j][m];
             }
     }
-    for (int m = 0; m < nk; m++)
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++)
+        #pragma GCC unroll 8
         for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
 }
 
@@ -914,7 +978,7 @@ static inline __attribute__((always_inline)) vl right_of6(const vd c[7], vd alph
 /* Laguerre stages stage0..stage1-1 of minre_cp_k on nk vectors of polynomials:
    find a root per lane, deflate it, stop the lanes whose smallest root found
    is certified to be the leftmost */
-static void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, vd *zmag, int nk, int stage0, int stage1)
+static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, vd *zmag, int nk, int stage0, int stage1)
 {
     enum { KX = 8 };
     const vd zero = vbc(0.0), one = vbc(1.0);
@@ -973,7 +1037,7 @@ static void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cer
                     zr[m] -= stepr; zi[m] -= stepi;
                     vd zz = zr[m] * zr[m] + zi[m] * zi[m];
                     vd ss = stepr * stepr + stepi * stepi;
-                    done[m] |= pz | ((ss <= (CP_TOL * CP_TOL) * vmax(zz, vbc(1e-6))) & ~dz);
+                    done[m] |= pz | ((ss <= (CP_TOLN * CP_TOLN) * vmax(zz, vbc(1e-6))) & ~dz);
                     near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
                     continue;
                 }
@@ -1024,7 +1088,7 @@ static void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cer
                 zr[m] -= stepr; zi[m] -= stepi;
                 vd zz = zr[m] * zr[m] + zi[m] * zi[m];
                 vd ss = stepr * stepr + stepi * stepi;
-                done[m] |= pz | ((ss <= (CP_TOL * CP_TOL) * vmax(zz, vbc(1e-6))) & ~dz);
+                done[m] |= pz | ((ss <= (CP_TOLL * CP_TOLL) * vmax(zz, vbc(1e-6))) & ~dz);
                 near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
             }
             if (!act) break;
@@ -1084,9 +1148,12 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
     CP_T0();
     vd a[KX][6][6];
     vl zA[KX], fin[KX];
-    for (int m = 0; m < nk; m++) {
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
         vd s = zero;
+        #pragma GCC unroll 8
         for (int i = 0; i < 6; i++)
+            #pragma GCC unroll 8
             for (int j = 0; j < 6; j++) {
                 a[m][i][j] = Ms[m][6 * i + j] - (i == j ? Lm[m] : zero);
                 s += vabs(a[m][i][j]);
@@ -1098,15 +1165,19 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
         zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
         s = vsel((s > 0.0) & (s < INFINITY), s, one);
         vd is = vrcp(s);
+        #pragma GCC unroll 8
         for (int i = 0; i < 6; i++)
+            #pragma GCC unroll 8
             for (int j = 0; j < 6; j++) a[m][i][j] = vsel(fin[m], a[m][i][j] * is, zero);
         sc[m] = s;
     }
     CP_T(0);
-    hess6_k(a, nk);
+    hess6_k(a, CPK);
     CP_T(1);
-    charpoly6_k(a, c, nk);
-    for (int m = 0; m < nk; m++) {
+    charpoly6_k(a, c, CPK);
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
+        #pragma GCC unroll 8
         for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
         best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
         cert[m] = zA[m];
@@ -1114,12 +1185,12 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
     }
     CP_T(2);
     /* stage 1 on every lane: the root found from z = 0 is the leftmost in most lanes */
-    for (int m = 0; m < nk; m++) zmag[m] = one;
-    cp_stages(c, c0, best, deg, bad, cert, zmag, nk, 0, 1);
+    for (int m = 0; m < CPK; m++) zmag[m] = one;
+    cp_stages(c, c0, best, deg, bad, cert, zmag, CPK, 0, 1);
     CP_T(3);
     /* the other lanes, packed into as few vectors as they fill */
     int src_m[KX * W], src_l[KX * W], nq = 0;
-    for (int m = 0; m < nk; m++)
+    for (int m = 0; m < CPK; m++)
         for (int l = 0; l < W; l++)
             if (deg[m][l] > 0.0 && !bad[m][l]) { src_m[nq] = m; src_l[nq] = l; nq++; }
     if (nq) {
@@ -1148,7 +1219,7 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
        the QR algorithm on the matrix, packed 8 per vector when there are
        several, else one point at a time */
     int fm[KX * W], fl[KX * W], nf = 0;
-    for (int m = 0; m < nk; m++) {
+    for (int m = 0; m < CPK; m++) {
         vl ok = cert[m] & ~bad[m];
 #ifdef TASKFN_CP_STATS
         for (int l = 0; l < W; l++) { if (bad[m][l]) CP_STAT(8, 1); else if (!ok[l]) CP_STAT(9, 1); }
@@ -1281,7 +1352,7 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR + _VEC_QR2 + _VEC_CP
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
-    src = _PRELUDE + eig
+    src = f"#define CPK {min(max(len(gen), 1), 8)}   /* matrices per eigenvalue call (compile-time, for unrolling) */\n" + _PRELUDE + eig
     src += f"""
 enum {{ DIM = {d}, K = {K}, NGEN = {len(gen)}, NR1 = {len(r1)} }};
 /* outputs whose M is rank 1 by construction (min Re eig in closed form), and the others */
@@ -1303,13 +1374,16 @@ int taskfn_eig(const double *M, long n, double *lmin, double *minre, int vector)
         vd Mv[36];
         for (int q = 0; q < 36; q++) Mv[q] = vbc(M[i * 36 + q]);
         vd lr[1];
-        const vd *mv[1] = {{Mv}};
-        lmin_sym6_k(mv, 1, lr);
+        const vd *mv[8] = {{Mv, Mv, Mv, Mv, Mv, Mv, Mv, Mv}};
+        vd lr8[8];
+        lmin_sym6_k(mv, 1, lr8);
+        lr[0] = lr8[0];
         lmin[i] = lr[0][0];
         if (vector == 2) {{
-            const vd *mp[1] = {{Mv}};
-            vd r[1];
-            minre_cp_k(mp, 1, lr, r);
+            const vd *mp[8] = {{Mv, Mv, Mv, Mv, Mv, Mv, Mv, Mv}};
+            vd r[8], l8[8];
+            for (int j = 0; j < 8; j++) l8[j] = lr[0];
+            minre_cp_k(mp, 1, l8, r);
             minre[i] = r[0][0];
         }} else
             minre[i] = vector ? min_re_eig6_v(Mv)[0] : min_re_eig6(M + i * 36);
@@ -1349,7 +1423,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                     int ng = nl - g0 < 8 ? nl - g0 : 8;
                     const vd *mp[8];
                     vd rg[8];
-                    for (int j = 0; j < ng; j++) mp[j] = out[b] + 36 * (fast ? GEN[g0 + j] : g0 + j);
+                    for (int j = 0; j < 8; j++) mp[j] = out[b] + 36 * (fast ? GEN[g0 + (j < ng ? j : 0)] : g0 + (j < ng ? j : 0));
                     lmin_sym6_k(mp, ng, rg);
                     for (int j = 0; j < ng; j++) lm[b][fast ? GEN[g0 + j] : g0 + j] = rg[j];
                 }}
@@ -1368,7 +1442,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                     int ng = NGEN - g0 < 8 ? NGEN - g0 : 8;
                     const vd *mp[8];
                     vd lg[8], rg[8];
-                    for (int j = 0; j < ng; j++) {{ mp[j] = out[b] + 36 * GEN[g0 + j]; lg[j] = lm[b][GEN[g0 + j]]; }}
+                    for (int j = 0; j < 8; j++) {{ int jj = j < ng ? j : 0; mp[j] = out[b] + 36 * GEN[g0 + jj]; lg[j] = lm[b][GEN[g0 + jj]]; }}
                     minre_cp_k(mp, ng, lg, rg);
                     for (int j = 0; j < ng; j++) mr[b][GEN[g0 + j]] = rg[j];
                 }}
@@ -1480,7 +1554,8 @@ class CompiledMargins:
         self._g(M.ctypes.data_as(dp), M.shape[0], lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp), mode)
         return lmin, minre
 
-    def evaluate(self, thetas: np.ndarray, threads: int = 0, matrices: bool = False, what: int = 3):
+    def evaluate(self, thetas: np.ndarray, threads: int = 0, matrices: bool = False, what: int = 3,
+                 count: bool = False):
         """Margins at many points.
 
         Parameters
@@ -1490,12 +1565,22 @@ class CompiledMargins:
             OpenMP threads (0: the OpenMP default, i.e. all cores).
         matrices : bool
             Also return the matrices ``(N, K, 6, 6)``.
+        what : int
+            Bits: 1 λ_min(sym M), 2 min Re eig(M) (the characteristic-
+            polynomial path, which also computes λ_min); with 2, 8 selects the
+            lane QR instead and 4 the one-point QR (references for tests and
+            benchmarks; rank-1 outputs then take the general path too).
+        count : bool
+            Also return ``nbad``.
 
         Returns
         -------
         lmin, minre : (N, K) arrays (K = len(names))
             λ_min(sym M) and min Re eig(M) per point and output.
         Ms : (N, K, 6, 6), only if ``matrices``.
+        nbad : int, only if ``count``
+            Points with a NaN ``min Re eig`` (an eigenvalue iteration that did
+            not converge, or a NaN in ``M``).
         """
         th = np.ascontiguousarray(np.atleast_2d(thetas), dtype=float)
         if th.ndim != 2 or th.shape[1] != self.dim:
@@ -1507,8 +1592,12 @@ class CompiledMargins:
         Ms = np.empty((N, K, 6, 6)) if matrices else None
         if N:
             dp = ctypes.POINTER(ctypes.c_double)
-            self._f(th.ctypes.data_as(dp), N, lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp),
-                    Ms.ctypes.data_as(dp) if matrices else None, int(threads), int(what))
+            nbad = self._f(th.ctypes.data_as(dp), N, lmin.ctypes.data_as(dp), minre.ctypes.data_as(dp),
+                           Ms.ctypes.data_as(dp) if matrices else None, int(threads), int(what))
+        else:
+            nbad = 0
+        if count:
+            return (lmin, minre, Ms, nbad) if matrices else (lmin, minre, nbad)
         return (lmin, minre, Ms) if matrices else (lmin, minre)
 
 

@@ -115,16 +115,17 @@ def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evalua
     what = (1 if "lambda_min_sym" in quantities else 0) | (2 if "min_real_eig" in quantities else 0)
 
     def fn(th):
-        lm, mr = lib.evaluate(th, threads=threads, what=what)
+        lm, mr, nbad = lib.evaluate(th, threads=threads, what=what, count=True)
         out = {}
         if what & 1:
             out["lambda_min_sym"] = lm
-        if what & 2:
+        if what & 2 and nbad:
             bad = ~np.isfinite(mr) & np.isfinite(lm if what & 1 else mr * 0)
             if bad.any():  # QR did not converge (never seen): recompute with LAPACK
                 rows = np.nonzero(bad.any(axis=1))[0]
                 _, _, Ms = lib.evaluate(th[rows], threads=threads, what=0, matrices=True)
                 mr[rows] = conditions.min_real_eig(Ms)
+        if what & 2:
             out["min_real_eig"] = mr
         return out
 
