@@ -7,12 +7,26 @@ register holds 8 doubles), so one instruction advances 8 calibration errors
 at once. The eigenvalue quantities are computed in the same library:
 
 * ``lambda_min_sym`` = λ_min((M + Mᵀ)/2) (eq. 13, 17, 27): Householder
-  tridiagonalisation, then bisection on the Sturm sequence of the
-  tridiagonal (``T − xI`` is positive definite iff all its leading principal
-  minors are positive), vectorised across the 8 lanes, no branches per lane;
-* ``min_real_eig`` = min Re eig(M): Householder reduction to Hessenberg
-  form and the Francis double-shift QR iteration (EISPACK ``hqr``), in
-  lock-step on the 8 lanes (each lane with its own active block).
+  tridiagonalisation ``T``, then Laguerre's method on ``det(T − xI)`` from
+  the Gershgorin lower bound (monotone and cubically convergent for a
+  polynomial with real roots; Sturm bisection for a lane that does not
+  converge);
+* ``min_real_eig`` = min Re eig(M) (eq. 12): ``A = (M − L·I)/s`` with
+  ``L = λ_min(sym M)`` (every eigenvalue of ``M`` has real part ≥ ``L``,
+  the field of values), its Hessenberg form and characteristic polynomial
+  (Hessenberg recurrence), roots by Laguerre's method from 0 with forward
+  deflation, stopped as soon as a Routh–Hurwitz test certifies that no root
+  lies more than ``1e-12·s`` left or right of the smallest real part found.
+  Lanes the test cannot certify (repeated or clustered eigenvalues, where
+  polynomial roots are ill-conditioned) are computed by the Francis
+  double-shift QR iteration (EISPACK ``hqr``) on ``M``, 8 lanes per vector;
+* an output whose ``M`` is rank 1 by construction (a force sensor with a
+  point contact, eq. 25–26) takes the closed forms ``min Re eig =
+  min(tr M, 0)`` and ``λ_min = (tr M − ‖M‖_F)/2`` (:func:`rank_one_outputs`).
+
+``evaluate(..., what=3 | 8)`` computes min Re eig of every output by the
+lane QR instead (the previous algorithm), a reference for tests and
+benchmarks.
 
 Two variants (:data:`VARIANTS`, :func:`compile_variant`): ``"fast"`` (the
 ``compiled`` backend) compiles :func:`residual_function`, an algebraically
@@ -57,12 +71,10 @@ LANES = 8
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi")
 #: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
-FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast", "-Wno-psabi")
-#: bisection stops when the bracket is below this fraction of the matrix scale (1.4e-14;
-#: the error of lambda_min is at most half of it)
-BISECT_RTOL = 2.0 ** -46
+FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
+              "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "14"
+GENERATOR_VERSION = "15"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -312,12 +324,10 @@ static double min_re_eig6(const double *M)
 
 
 _LMIN = r"""
-/* lambda_min of a symmetric 6x6 (row-major, lanes), eq. 13/17: Householder
-   tridiagonalisation, then bisection on the leading principal minors of
-   T - xI (all > 0 iff x < lambda_min). */
-/* lambda_min for nk matrices at once (nk <= 8): one tridiagonalisation each,
-   then ONE bisection loop advancing all nk brackets per step, so that the
-   nk dependency chains of the Sturm recurrence overlap in the pipeline. */
+/* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for CPK matrices of 8 lanes
+   at once: Householder tridiagonalisation T of all of them interleaved, then
+   Laguerre's method on det(T - xI) (lmin_sym6_k), every step done for all
+   matrices so that their dependency chains overlap in the pipeline. */
 static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, vd *hi_, vd *scale_)
 {
     enum { n = 6, KX = 8 };
@@ -418,7 +428,10 @@ static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
        bound: for a polynomial with real roots it increases monotonically to
        the smallest root, cubically for a simple one. f, f', f'' by the
        three-term recurrence; f <= 0 means the root is reached (or passed
-       by rounding). */
+       by rounding). The step is computed to ~2^-28: a step that passes the
+       root by that fraction of itself is the last one, and the last steps of
+       a cubically converging iteration are tiny (a root reached in one long
+       step needs T = cI, where the Gershgorin bound is already the root). */
     vd x[KX];
     vl done[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
@@ -975,6 +988,7 @@ static inline __attribute__((always_inline)) vl right_of6(const vd c[7], vd alph
 }
 
 
+
 /* Laguerre stages stage0..stage1-1 of minre_cp_k on nk vectors of polynomials:
    find a root per lane, deflate it, stop the lanes whose smallest root found
    is certified to be the leftmost */
@@ -1349,7 +1363,7 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     d = F.nnz_in(0)
     r1 = sorted(set(int(k) for k in rank1))
     gen = [k for k in range(K) if k not in r1]
-    eig = _LMIN % {"rtol": BISECT_RTOL} + _VEC_QR + _VEC_QR2 + _VEC_CP
+    eig = _LMIN + _VEC_QR + _VEC_QR2 + _VEC_CP
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
     src = f"#define CPK {min(max(len(gen), 1), 8)}   /* matrices per eigenvalue call (compile-time, for unrolling) */\n" + _PRELUDE + eig

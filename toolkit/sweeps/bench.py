@@ -5,7 +5,9 @@ median of ``repeats`` timings of ``evaluator(θ)`` (θ in, both quantities of
 every output out: "end to end"; wall-clock, and process CPU time, which
 measures the work per core when other jobs share the machine). Baselines: (a) the per-point numpy loop
 (``loop``) and (b) the batched numpy implementation (``numpy``). Extra
-compiled rows isolate where the time goes (M only, M + λ_min).
+compiled rows isolate where the time goes (M only, M + λ_min) and compare
+the characteristic-polynomial min Re eig with the lane QR it replaced
+("margins, lane QR").
 The machine may be shared: compare ratios within one run, not across runs.
 """
 
@@ -85,6 +87,9 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
             if lib is not None:
                 rows.append(_row(b, "M only", "model alone (no eigenvalues)", n,
                                  *_time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)))
+                rows.append(_row(b, "margins, lane QR", "min Re eig of every output by the lane QR (the previous "
+                                 "algorithm), λ_min as in 'margins'", n,
+                                 *_time(lambda x: lib.evaluate(x, threads=threads, what=3 | 8), th[:n], repeats)))
     ref = {r["what"] + "|" + r["backend"]: r.get("points_per_second") for r in rows}
     loop = ref.get("margins|loop")
     npy = ref.get("margins|numpy")
