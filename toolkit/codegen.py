@@ -830,7 +830,7 @@ _VEC_CP = r"""
    p(alpha - s), alpha = best - CP_TAU: no root of p left of alpha. Lanes that
    do not converge or fail the test are recomputed with the one-point QR
    (min_re_eig6). The nk matrices' iterations are interleaved. */
-#define CP_MAXIT 12
+#define CP_MAXIT 8
 #define CP_TOLL 1e-10   /* Laguerre step (cubic) */
 #define CP_TOLN 1e-10   /* Newton step (quadratic) */
 #define CP_NEAR 1e-2
@@ -1483,6 +1483,18 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         for (int b = 0; b < nb; b++) {{
             long i0 = (b0 + b) * W;
             int cnt = (n - i0) < W ? (int)(n - i0) : W;
+#ifdef __AVX512F__
+            if (cnt == W && !Mout && !(what & 4)) {{   /* a full block: one scatter per output and quantity */
+                const __m512i idx = _mm512_set_epi64(7 * K, 6 * K, 5 * K, 4 * K, 3 * K, 2 * K, K, 0);
+                for (int k = 0; k < K; k++) {{
+                    _mm512_i64scatter_pd(lmin + i0 * K + k, idx, (__m512d)lm[b][k], 8);
+                    vd v = (what & 2) ? mr[b][k] : vbc(NAN);
+                    if (what & 2) bad += __builtin_popcount(_mm512_cmp_pd_mask((__m512d)v, (__m512d)v, _CMP_UNORD_Q));
+                    _mm512_i64scatter_pd(minre + i0 * K + k, idx, (__m512d)v, 8);
+                }}
+                continue;
+            }}
+#endif
             for (int k = 0; k < K; k++)
                 for (int l = 0; l < cnt; l++) {{
                     double Ml[36];
