@@ -156,7 +156,8 @@ class SweepDesign:
         m = stop - start
         keys = self.varied(box)
         idx = [box.index(k) for k in keys]
-        out = np.tile(self.base(box), (m, 1))
+        full = self.kind != "grid" and idx == list(range(box.dim))
+        out = np.empty((m, box.dim)) if full else np.tile(self.base(box), (m, 1))
         lo, hi = self.bounds(box)
         if m == 0:
             return out
@@ -178,6 +179,8 @@ class SweepDesign:
                 blk = np.random.default_rng([self.seed, b]).random((RANDOM_BLOCK, d))
                 lo_i, hi_i = max(start, b * RANDOM_BLOCK), min(stop, (b + 1) * RANDOM_BLOCK)
                 u[lo_i - start:hi_i - start] = blk[lo_i - b * RANDOM_BLOCK:hi_i - b * RANDOM_BLOCK]
+        if idx == list(range(out.shape[1])):   # every parameter varied, in order: no scatter
+            return lo + u * (hi - lo)
         out[:, idx] = lo + u * (hi - lo)
         return out
 

@@ -105,16 +105,21 @@ def _chunk_stats(res: dict[str, np.ndarray], theta: np.ndarray, start: int, marg
     """Summary of one chunk: per quantity, per output column."""
     st: dict[str, Any] = {"start": int(start), "n": int(theta.shape[0]), "q": {}}
     for q, a in res.items():
-        finite = np.isfinite(a)
-        filled = np.where(finite, a, np.inf)
-        imin = np.argmin(filled, axis=0)
-        amax = np.max(np.where(finite, a, -np.inf), axis=0)
+        aT = np.ascontiguousarray(np.asarray(a).T)   # (K, N): reductions along contiguous rows
+        finite = np.isfinite(aT)
+        nan = aT.shape[1] - np.count_nonzero(finite, axis=1)
+        if nan.any():
+            lo_, hi_ = np.where(finite, aT, np.inf), np.where(finite, aT, -np.inf)
+        else:
+            lo_ = hi_ = aT
+        imin = np.argmin(lo_, axis=1)
+        amax = np.max(hi_, axis=1)
         st["q"][q] = {
-            "min": [float(filled[i, k]) for k, i in enumerate(imin)],
+            "min": [float(lo_[k, i]) for k, i in enumerate(imin)],
             "argmin": [int(start + i) for i in imin],
             "theta": [theta[i].tolist() for i in imin],
-            "holds": [int(c) for c in np.sum(a > margin, axis=0)],
-            "nan": [int(c) for c in np.sum(~finite, axis=0)],
+            "holds": [int(c) for c in np.count_nonzero(aT > margin, axis=1)],
+            "nan": [int(c) for c in nan],
             "max": [float(x) for x in amax],
         }
     return st
