@@ -95,34 +95,6 @@ def test_residual_function_equals_the_model_at_nominal_and_off_nominal(system):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=AGREE_TOL)
 
 
-def test_compiled_eigen_solvers_on_known_spectra(system):
-    """λ_min(sym) vs LAPACK eigvalsh; min Re eig of V diag V⁻¹ with chosen (complex) eigenvalues."""
-    lib = codegen.compile_margins(system)
-    rng = np.random.default_rng(3)
-    mats, want = [], []
-    for i in range(300):
-        # real block-diagonal form with 2 complex pairs + 2 real eigenvalues, similarity by a well-conditioned V
-        a = rng.uniform(-2, 3, 4)
-        b = rng.uniform(0.01, 2, 2)
-        D = np.zeros((6, 6))
-        D[0:2, 0:2] = [[a[0], b[0]], [-b[0], a[0]]]
-        D[2:4, 2:4] = [[a[1], b[1]], [-b[1], a[1]]]
-        D[4, 4], D[5, 5] = a[2], a[3]
-        V = ortho_group.rvs(6, random_state=rng) @ np.diag(rng.uniform(0.5, 2, 6)) @ ortho_group.rvs(6, random_state=rng)
-        mats.append(V @ D @ np.linalg.inv(V))
-        want.append(min(a[0], a[1], a[2], a[3]))
-    mats = np.array(mats)
-    lm, mr = lib.eig(mats)
-    np.testing.assert_allclose(mr, want, atol=1e-10)
-    np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
-    # clustered / repeated eigenvalues: identity, rank-1, scaled identity + tiny perturbation
-    u, v = rng.normal(size=6), rng.normal(size=6)
-    special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6))])
-    lm, mr = lib.eig(special)
-    np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
-    np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
-
-
 def _known_spectra(rng, n=300, repeated=False):
     """V D V⁻¹ with D in real block-diagonal form (2 complex pairs + 2 reals), V well conditioned.
 
@@ -144,6 +116,22 @@ def _known_spectra(rng, n=300, repeated=False):
         mats.append(V @ D @ np.linalg.inv(V))
         want.append(min(a))
     return np.array(mats), np.array(want)
+
+
+def test_compiled_eigen_solvers_on_known_spectra(system):
+    """λ_min(sym) vs LAPACK eigvalsh; min Re eig of V diag V⁻¹ with chosen (complex) eigenvalues."""
+    lib = codegen.compile_margins(system)
+    rng = np.random.default_rng(3)
+    mats, want = _known_spectra(rng)
+    lm, mr = lib.eig(mats)
+    np.testing.assert_allclose(mr, want, atol=1e-10)
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
+    # clustered / repeated eigenvalues: identity, rank-1, scaled identity + tiny perturbation
+    u, v = rng.normal(size=6), rng.normal(size=6)
+    special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6))])
+    lm, mr = lib.eig(special)
+    np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
+    np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
 
 
 @pytest.mark.parametrize("repeated", [False, True])

@@ -1020,8 +1020,8 @@ static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7
                 CP_STAT(4 + (stage < 3 ? stage : 3), 1);
                 for (int l = 0; l < W; l++) CP_STAT(2, !done[m][l]);
                 vd u = 2.0 * zr[m], v = -(zr[m] * zr[m] + zi[m] * zi[m]);
-                vd stepr, stepi;
-                vl dz;
+                vd stepr, stepi, tol;
+                vl dz, pz;
                 if (!anyl(~done[m] & ~near[m])) {
                     /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
                     vd b0 = zero, b1 = zero, b2 = zero;
@@ -1042,57 +1042,49 @@ static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7
                     vd idd = vrcp1(vsel(dz, one, dd));
                     stepr = (pr * dpr + pi * dpi) * idd;
                     stepi = (pi * dpr - pr * dpi) * idd;
-                    vl pz = (pr == 0.0) & (pi == 0.0);
-                    vd az = vabs(zr[m]) + vabs(zi[m]);
-                    stepr = vsel(dz, -(0.5 + az), stepr);
-                    stepi = vsel(dz, 0.25 * (0.5 + az), stepi);
-                    vl live = ~done[m] & ~pz;
-                    stepr = vsel(live, stepr, zero); stepi = vsel(live, stepi, zero);
-                    zr[m] -= stepr; zi[m] -= stepi;
-                    vd zz = zr[m] * zr[m] + zi[m] * zi[m];
-                    vd ss = stepr * stepr + stepi * stepi;
-                    done[m] |= pz | ((ss <= (CP_TOLN * CP_TOLN) * vmax(zz, vbc(1e-6))) & ~dz);
-                    near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
-                    continue;
+                    pz = (pr == 0.0) & (pi == 0.0);
+                    tol = vbc(CP_TOLN * CP_TOLN);
+                } else {
+                    /* p, p', p'' at z by division by x^2 - u x - v (real) */
+                    vd b[7], d[5];
+                    vd b1 = zero, b2 = zero;
+                    for (int k = 6; k >= 0; k--) { vd bk = c[m][k] + u * b1 + v * b2; b[k] = bk; b2 = b1; b1 = bk; }
+                    vd d1 = zero, d2 = zero;
+                    for (int k = 4; k >= 0; k--) { vd dk = b[k + 2] + u * d1 + v * d2; d[k] = dk; d2 = d1; d1 = dk; }
+                    vd e1 = zero, e2 = zero, e0;
+                    for (int k = 2; k >= 0; k--) { vd ek = d[k + 2] + u * e1 + v * e2; e2 = e1; e1 = ek; }
+                    e0 = e1; e1 = e2;  /* e0: Q2 coefficient recurrence end, e1 next */
+                    vd pr = b[0] - b[1] * zr[m], pi = b[1] * zi[m];
+                    vd qr = d[0] - d[1] * zr[m], qi = d[1] * zi[m];
+                    vd q2r = e0 - e1 * zr[m], q2i = e1 * zi[m];
+                    vd tz = 2.0 * zi[m];                 /* 2z - u = i tz */
+                    vd dpr = b[1] - tz * qi, dpi = tz * qr;          /* p' = i tz Q + b1 */
+                    vd qpr = d[1] - tz * q2i, qpi = tz * q2r;        /* Q' = i tz Q2 + d1 */
+                    vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
+                    vd pp = pr * pr + pi * pi;
+                    pz = pp == 0.0;
+                    vd ipp = vrcp1(vsel(pz, one, pp));
+                    vd Gr = (dpr * pr + dpi * pi) * ipp, Gi = (dpi * pr - dpr * pi) * ipp;
+                    vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;  /* p''/p */
+                    vd n = deg[m], n1 = n - 1.0;
+                    vd GGr = Gr * Gr - Gi * Gi, GGi = 2.0 * Gr * Gi;
+                    vd Wr = n1 * (n1 * GGr - n * Fr), Wi = n1 * (n1 * GGi - n * Fi);
+                    /* complex sqrt of W */
+                    vd rw = vsqrt1(Wr * Wr + Wi * Wi);
+                    vd t = vsqrt1(0.5 * (rw + vabs(Wr)));
+                    vl tz0 = t == 0.0;
+                    vd h = Wi * 0.5 * vrcp1(vsel(tz0, one, t));
+                    vd sr = vsel(Wr >= 0.0, t, vabs(h)), si = vsel(Wr >= 0.0, h, vsel(Wi >= 0.0, t, -t));
+                    sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
+                    vd ar = Gr + sr, ai = Gi + si, br = Gr - sr, bi = Gi - si;
+                    vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
+                    vl usea = na >= nb;
+                    vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
+                    dz = ~(DD > 0.0) | ~(DD < INFINITY);
+                    vd iD = n * vrcp1(vsel(dz, one, DD));
+                    stepr = Dr * iD; stepi = -Di * iD;
+                    tol = vbc(CP_TOLL * CP_TOLL);
                 }
-                /* p, p', p'' at z by division by x^2 - u x - v (real) */
-                vd b[7], d[5];
-                vd b1 = zero, b2 = zero;
-                for (int k = 6; k >= 0; k--) { vd bk = c[m][k] + u * b1 + v * b2; b[k] = bk; b2 = b1; b1 = bk; }
-                vd d1 = zero, d2 = zero;
-                for (int k = 4; k >= 0; k--) { vd dk = b[k + 2] + u * d1 + v * d2; d[k] = dk; d2 = d1; d1 = dk; }
-                vd e1 = zero, e2 = zero, e0;
-                for (int k = 2; k >= 0; k--) { vd ek = d[k + 2] + u * e1 + v * e2; e2 = e1; e1 = ek; }
-                e0 = e1; e1 = e2;  /* e0: Q2 coefficient recurrence end, e1 next */
-                vd pr = b[0] - b[1] * zr[m], pi = b[1] * zi[m];
-                vd qr = d[0] - d[1] * zr[m], qi = d[1] * zi[m];
-                vd q2r = e0 - e1 * zr[m], q2i = e1 * zi[m];
-                vd tz = 2.0 * zi[m];                 /* 2z - u = i tz */
-                vd dpr = b[1] - tz * qi, dpi = tz * qr;          /* p' = i tz Q + b1 */
-                vd qpr = d[1] - tz * q2i, qpi = tz * q2r;        /* Q' = i tz Q2 + d1 */
-                vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
-                vd pp = pr * pr + pi * pi;
-                vl pz = pp == 0.0;
-                vd ipp = vrcp1(vsel(pz, one, pp));
-                vd Gr = (dpr * pr + dpi * pi) * ipp, Gi = (dpi * pr - dpr * pi) * ipp;
-                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;  /* p''/p */
-                vd n = deg[m], n1 = n - 1.0;
-                vd GGr = Gr * Gr - Gi * Gi, GGi = 2.0 * Gr * Gi;
-                vd Wr = n1 * (n1 * GGr - n * Fr), Wi = n1 * (n1 * GGi - n * Fi);
-                /* complex sqrt of W */
-                vd rw = vsqrt1(Wr * Wr + Wi * Wi);
-                vd t = vsqrt1(0.5 * (rw + vabs(Wr)));
-                vl tz0 = t == 0.0;
-                vd h = Wi * 0.5 * vrcp1(vsel(tz0, one, t));
-                vd sr = vsel(Wr >= 0.0, t, vabs(h)), si = vsel(Wr >= 0.0, h, vsel(Wi >= 0.0, t, -t));
-                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
-                vd ar = Gr + sr, ai = Gi + si, br = Gr - sr, bi = Gi - si;
-                vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
-                vl usea = na >= nb;
-                vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
-                dz = ~(DD > 0.0) | ~(DD < INFINITY);
-                vd iD = n * vrcp1(vsel(dz, one, DD));
-                stepr = Dr * iD; stepi = -Di * iD;
                 /* degenerate: a jump away from the stationary point */
                 vd az = vabs(zr[m]) + vabs(zi[m]);
                 stepr = vsel(dz, -(0.5 + az), stepr);
@@ -1102,7 +1094,7 @@ static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7
                 zr[m] -= stepr; zi[m] -= stepi;
                 vd zz = zr[m] * zr[m] + zi[m] * zi[m];
                 vd ss = stepr * stepr + stepi * stepi;
-                done[m] |= pz | ((ss <= (CP_TOLL * CP_TOLL) * vmax(zz, vbc(1e-6))) & ~dz);
+                done[m] |= pz | ((ss <= tol * vmax(zz, vbc(1e-6))) & ~dz);
                 near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
             }
             if (!act) break;
