@@ -834,7 +834,6 @@ _VEC_CP = r"""
 #define CP_TOLL 1e-10   /* Laguerre step (cubic) */
 #define CP_TOLN 1e-10   /* Newton step (quadratic) */
 #define CP_NEAR 1e-2
-#define CP_BETA 1.0
 #define CP_TINY 1e-13
 #define CP_TAU 1e-12
 long taskfn_cp_fallbacks_ = 0;
@@ -992,7 +991,7 @@ static inline __attribute__((always_inline)) vl right_of6(const vd c[7], vd alph
 /* Laguerre stages stage0..stage1-1 of minre_cp_k on nk vectors of polynomials:
    find a root per lane, deflate it, stop the lanes whose smallest root found
    is certified to be the leftmost */
-static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, vd *zmag, int nk, int stage0, int stage1)
+static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, int nk, int stage0, int stage1)
 {
     enum { KX = 8 };
     const vd zero = vbc(0.0), one = vbc(1.0);
@@ -1004,21 +1003,17 @@ static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7
         vd zr[KX], zi[KX];
         vl done[KX];
         vl near[KX];
-        /* the first stage starts left of every root (Re z >= 0 after the shift
-           L), the later ones off the real axis at the scale of the last root
-           found, where a leftmost complex pair is reached first */
         for (int m = 0; m < nk; m++) {
-            if (stage) {
-                zr[m] = zero; zi[m] = CP_BETA * vmax(zmag[m], vbc(1e-3));
-            } else {
-                /* r (-1 + i), r = |c0 / c1| (Newton's estimate of the distance to the
-                   nearest root): the leftmost root is reached first more often
-                   than from 0 (measured: 85-89 % of lanes instead of 79-84 %) */
-                vd c1 = vabs(c[m][1]);
-                vd r = vabs(c[m][0]) * vrcp(vsel(c1 > 0.0, c1, one));
-                r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
-                zr[m] = -r; zi[m] = r;
-            }
+            /* r = |c0 / c1|, Newton's estimate of the distance to the nearest
+               root. First stage from r (-1 + i): the leftmost root is reached
+               first on 85-89 % of lanes (79-84 % from 0); later stages, on the
+               deflated polynomial, from 2 i r: 93-98 % of the remaining lanes
+               (89-90 % from i |z1|) (numpy prototype, default system) */
+            vd c1 = vabs(c[m][1]);
+            vd r = vabs(c[m][0]) * vrcp(vsel(c1 > 0.0, c1, one));
+            r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
+            zr[m] = stage ? zero : -r;
+            zi[m] = stage ? 2.0 * r : r;
             done[m] = ~(deg[m] > 2.0); near[m] = done[m] & ~done[m];
         }
         for (int it = 0; it < CP_MAXIT; it++) {
@@ -1113,7 +1108,6 @@ static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7
             vl act = deg[m] > 2.0;
             bad[m] |= act & ~done[m];
             vd az2 = zr[m] * zr[m] + zi[m] * zi[m];
-            zmag[m] = vsel(act, vsqrt(az2), zmag[m]);
             vl real = zi[m] * zi[m] <= 1e-18 * vmax(az2, vbc(1e-6));
             best[m] = vsel(act, vmin(best[m], zr[m]), best[m]);
             /* linear deflation by x - zr */
@@ -1158,7 +1152,7 @@ static void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cer
 static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
 {
     enum { KX = 8 };
-    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX], zmag[KX];
+    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX];
     vl bad[KX], cert[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
     CP_T0();
@@ -1201,8 +1195,7 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
     }
     CP_T(2);
     /* stage 1 on every lane: the root found from z = 0 is the leftmost in most lanes */
-    for (int m = 0; m < CPK; m++) zmag[m] = one;
-    cp_stages(c, c0, best, deg, bad, cert, zmag, CPK, 0, 1);
+    cp_stages(c, c0, best, deg, bad, cert, CPK, 0, 1);
     CP_T(3);
     /* the other lanes, packed into as few vectors as they fill */
     int src_m[KX * W], src_l[KX * W], nq = 0;
@@ -1211,18 +1204,18 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
             if (deg[m][l] > 0.0 && !bad[m][l]) { src_m[nq] = m; src_l[nq] = l; nq++; }
     if (nq) {
         int nv = (nq + W - 1) / W;
-        vd pc[KX][7], pc0[KX][7], pbest[KX], pdeg[KX], pz[KX];
+        vd pc[KX][7], pc0[KX][7], pbest[KX], pdeg[KX];
         vl pbad[KX], pcert[KX];
         for (int v = 0; v < nv; v++) {
             for (int k = 0; k < 7; k++) { pc[v][k] = zero; pc0[v][k] = zero; }
-            pbest[v] = vbc(INFINITY); pdeg[v] = zero; pbad[v] = zero > one; pcert[v] = zero > one; pz[v] = one;
+            pbest[v] = vbc(INFINITY); pdeg[v] = zero; pbad[v] = zero > one; pcert[v] = zero > one;
         }
         for (int q = 0; q < nq; q++) {
             int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
             for (int k = 0; k < 7; k++) { pc[v][k][l] = c[m][k][sl]; pc0[v][k][l] = c0[m][k][sl]; }
-            pbest[v][l] = best[m][sl]; pdeg[v][l] = deg[m][sl]; pz[v][l] = zmag[m][sl];
+            pbest[v][l] = best[m][sl]; pdeg[v][l] = deg[m][sl];
         }
-        cp_stages(pc, pc0, pbest, pdeg, pbad, pcert, pz, nv, 1, 4);
+        cp_stages(pc, pc0, pbest, pdeg, pbad, pcert, nv, 1, 4);
         cp_finish(pc, pc0, pbest, pdeg, pbad, pcert, nv);
         for (int q = 0; q < nq; q++) {
             int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
