@@ -14,9 +14,10 @@ at once. The eigenvalue quantities are computed in the same library:
 * ``min_real_eig`` = min Re eig(M) (eq. 12): ``A = (M − L·I)/s`` with
   ``L = λ_min(sym M)`` (every eigenvalue of ``M`` has real part ≥ ``L``,
   the field of values), its Hessenberg form and characteristic polynomial
-  (Hessenberg recurrence), roots by Laguerre's method from 0 with forward
-  deflation, stopped as soon as a Routh–Hurwitz test certifies that no root
-  lies more than ``1e-12·s`` left or right of the smallest real part found.
+  (Hessenberg recurrence), roots by Laguerre's method (started near the
+  nearest root) with forward deflation, stopped as soon as a Routh–Hurwitz
+  test certifies that no root lies left of the smallest real part found
+  minus ``1e-12·s`` and some root lies left of it plus ``1e-12·s``.
   Lanes the test cannot certify (repeated or clustered eigenvalues, where
   polynomial roots are ill-conditioned) are computed by the Francis
   double-shift QR iteration (EISPACK ``hqr``) on ``M``, 8 lanes per vector;
@@ -824,18 +825,19 @@ _VEC_CP = r"""
    lambda_min(sym M) <= min Re eig (field of values), so every root of
    det(zI - A) has Re z >= 0 and they are O(1); Householder Hessenberg
    form of A, its characteristic polynomial by the Hessenberg recurrence,
-   all roots by Laguerre's method from z = 0 with forward deflation (linear
-   for a real root, quadratic for a complex pair; each lane has its own
-   degree), min Re. The result is verified by a Routh-Hurwitz test on
-   p(alpha - s), alpha = best - CP_TAU: no root of p left of alpha. Lanes that
-   do not converge or fail the test are recomputed with the one-point QR
-   (min_re_eig6). The nk matrices' iterations are interleaved. */
-#define CP_MAXIT 8
+   roots by Laguerre's method (see cp_stages for the starts) with forward
+   deflation (linear for a real root, quadratic for a complex pair; each
+   lane has its own degree), min Re. The result is certified by
+   Routh-Hurwitz tests on p(alpha - s): no root left of best - CP_TAU, some
+   root left of best + CP_TAU. Lanes that do not converge or fail the test
+   are recomputed by the QR iteration (min_re_eig6_v on packed lanes, or
+   min_re_eig6 for one or two). The matrices' iterations are interleaved. */
+#define CP_MAXIT 8      /* Laguerre iterations per stage */
 #define CP_TOLL 1e-10   /* Laguerre step (cubic) */
 #define CP_TOLN 1e-10   /* Newton step (quadratic) */
-#define CP_NEAR 1e-2
-#define CP_TINY 1e-13
-#define CP_TAU 1e-12
+#define CP_NEAR 1e-2    /* switch to Newton when every live lane's step is below this (relative) */
+#define CP_TINY 1e-13   /* |M - L I| below this (relative to 1 + |L|): min Re eig = L */
+#define CP_TAU 1e-12    /* certificate tolerance, units of s */
 long taskfn_cp_fallbacks_ = 0;
 #ifdef TASKFN_CP_STATS
 long taskfn_cp_stats_[12];   /* matrices, lock-step iterations, lane iterations, stages */
@@ -1194,7 +1196,7 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
         CP_STAT(0, 1);
     }
     CP_T(2);
-    /* stage 1 on every lane: the root found from z = 0 is the leftmost in most lanes */
+    /* stage 1 on every lane: the first root found is the leftmost on most lanes */
     cp_stages(c, c0, best, deg, bad, cert, CPK, 0, 1);
     CP_T(3);
     /* the other lanes, packed into as few vectors as they fill */
