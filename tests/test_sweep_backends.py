@@ -216,3 +216,25 @@ def test_unknown_backend_and_quantity_are_user_errors(system):
         get_evaluator(system, "numpy", ["trace"])
     with pytest.raises(TaskfnError, match="thetas"):
         evaluate_margins(system, np.zeros((3, 2)), backend="numpy")
+
+
+def test_multi_point_contact_takes_the_general_path(tmp_path):
+    """Three contact points (K of rank 3, eq. 24): no rank-1 shortcut; the wrist's
+    threefold zero eigenvalue is rejected by the certificate and computed by the QR."""
+    import tomllib
+
+    from toolkit.config import default_system_path, parse_system
+
+    doc = tomllib.loads(default_system_path().read_text())
+    doc["force_sensors"]["wrist"]["contact"] = {"model": "multi-point", "friction": 0.3, "points": [
+        {"position_mm": [10.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0], "stiffness_N_per_m": 1e5},
+        {"position_mm": [-5.0, 8.66, 0.0], "normal": [0.0, 0.0, 1.0], "stiffness_N_per_m": 1e5},
+        {"position_mm": [-5.0, -8.66, 0.0], "normal": [0.0, 0.0, 1.0], "stiffness_N_per_m": 1e5}]}
+    system = parse_system(doc, "multi-point.toml")
+    assert codegen.rank_one_outputs(system) == ()
+    th = np.vstack([system.box.sample(300, "random", 3), system.box.scaled(1.5).sample(100, "random", 4)])
+    Ms = system.evaluate(th)
+    got = evaluate_margins(system, th, backend="compiled")
+    for n in system.output_names:
+        assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
+        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
