@@ -75,7 +75,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "15"
+GENERATOR_VERSION = "16"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -671,154 +671,6 @@ static vd min_re_eig6_v(const vd *M)
 }
 """
 
-_VEC_QR2 = r"""
-/* The lock-step QR of min_re_eig6_v on NP independent blocks of 8 matrices
-   at once: every step is done for all NP blocks before the next, so that
-   their (long, serial) dependency chains overlap in the out-of-order core. */
-#define NP 2
-
-static void min_re_eig6_np(const vd *const *Ms, vd *res)
-{
-    enum { n = 6 };
-    vd a[NP][n][n];
-    vd anorm[NP], nn[NP], t[NP], its[NP], best[NP];
-    const vd zero = vbc(0.0);
-    for (int b = 0; b < NP; b++) {
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) a[b][i][j] = Ms[b][i * n + j];
-        hess6(a[b]);
-        anorm[b] = zero;
-        for (int i = 0; i < n; i++)
-            for (int j = (i > 0 ? i - 1 : 0); j < n; j++) anorm[b] += vabs(a[b][i][j]);
-        nn[b] = vbc(n - 1); t[b] = zero; its[b] = zero; best[b] = vbc(INFINITY);
-    }
-    for (int iter = 0; iter < 40 * n; iter++) {
-        int any = 0;
-        for (int b = 0; b < NP; b++)
-            for (int q = 0; q < W; q++) any |= nn[b][q] >= 0.0;
-        if (!any) break;
-        vd l[NP], x[NP], y[NP], w[NP];
-        vl qr[NP];
-        int anyqr = 0;
-        for (int b = 0; b < NP; b++) {
-            vl active = nn[b] >= 0.0;
-            l[b] = zero;
-            for (int i = 1; i < n; i++) {
-                vd s = vabs(a[b][i - 1][i - 1]) + vabs(a[b][i][i]);
-                s = vsel(s == 0.0, anorm[b], s);
-                vl neg = ((vabs(a[b][i][i - 1]) + s) == s) & (vbc(i) <= nn[b]);
-                a[b][i][i - 1] = vsel(neg, zero, a[b][i][i - 1]);
-                l[b] = vsel(neg, vbc(i), l[b]);
-            }
-            x[b] = zero; y[b] = zero; w[b] = zero;
-            for (int i = 0; i < n; i++) {
-                vl m = nn[b] == (double)i;
-                x[b] = vsel(m, a[b][i][i], x[b]);
-                if (i > 0) {
-                    y[b] = vsel(m, a[b][i - 1][i - 1], y[b]);
-                    w[b] = vsel(m, a[b][i][i - 1] * a[b][i - 1][i], w[b]);
-                }
-            }
-            vl one = active & (l[b] == nn[b]);
-            vl two = active & (l[b] == nn[b] - 1.0);
-            best[b] = vsel(one, vmin(best[b], x[b] + t[b]), best[b]);
-            {
-                vd p = 0.5 * (y[b] - x[b]), q = p * p + w[b], z = vsqrt(vabs(q)), xr = x[b] + t[b];
-                vd z2 = p + vsel(p >= 0.0, z, -z);
-                vl zn = z2 != 0.0;
-                vd r1 = xr + z2, r2 = vsel(zn, xr - w[b] / vsel(zn, z2, vbc(1.0)), r1);
-                vd ev = vsel(q >= 0.0, vmin(r1, r2), xr + p);
-                best[b] = vsel(two, vmin(best[b], ev), best[b]);
-            }
-            nn[b] = vsel(one, nn[b] - 1.0, vsel(two, nn[b] - 2.0, nn[b]));
-            its[b] = vsel(one | two, zero, its[b]);
-            qr[b] = active & ~one & ~two;
-            vl fail = qr[b] & (its[b] >= MAXITS);
-            best[b] = vsel(fail, vbc(NAN), best[b]);
-            nn[b] = vsel(fail, vbc(-1.0), nn[b]);
-            qr[b] &= ~fail;
-            for (int q = 0; q < W; q++) anyqr |= qr[b][q] != 0;
-        }
-        if (!anyqr) continue;
-        int jmax = 0, kmin = n;
-        for (int b = 0; b < NP; b++) {
-            vl exc = qr[b] & ((its[b] == 10.0) | (its[b] == 20.0) | (its[b] == 40.0));
-            for (int i = 0; i < n; i++) a[b][i][i] -= vsel(exc & (vbc(i) <= nn[b]), x[b], zero);
-            t[b] += vsel(exc, x[b], zero);
-            vd s = zero;
-            for (int i = 2; i < n; i++)
-                s = vsel(nn[b] == (double)i, vabs(a[b][i][i - 1]) + vabs(a[b][i - 1][i - 2]), s);
-            x[b] = vsel(exc, 0.75 * s, x[b]);
-            y[b] = vsel(exc, 0.75 * s, y[b]);
-            w[b] = vsel(exc, -0.4375 * s * s, w[b]);
-            its[b] += vsel(qr[b], vbc(1.0), zero);
-            for (int i = 2; i < n; i++) {
-                a[b][i][i - 2] = zero;
-                if (i >= 3) a[b][i][i - 3] = zero;
-            }
-            for (int q = 0; q < W; q++)
-                if (qr[b][q]) {
-                    if ((int)nn[b][q] > jmax) jmax = (int)nn[b][q];
-                    if ((int)l[b][q] < kmin) kmin = (int)l[b][q];
-                }
-        }
-        for (int k = kmin; k < jmax; k++) {
-            vd kk = vbc(k);
-            for (int b = 0; b < NP; b++) {
-                vl in = qr[b] & (kk >= l[b]) & (kk <= nn[b] - 1.0);
-                vl start = in & (kk == l[b]);
-                vl mid = in & (kk > l[b]);
-                vl last = kk == nn[b] - 1.0;
-                vd p, q, r, xx;
-                {
-                    vd z0 = a[b][k][k], rr = x[b] - z0, ss = y[b] - z0;
-                    vd sub = vsel(start, a[b][k + 1][k], vbc(1.0));
-                    vd ps = (rr * ss - w[b]) * vrcp(sub) + a[b][k][k + 1];
-                    vd qs = a[b][k + 1][k + 1] - z0 - rr - ss;
-                    vd rs = (k + 2 < n) ? a[b][k + 2][k + 1] : zero;
-                    vd pm = zero, qm = zero, rm = zero;
-                    if (k > 0) {
-                        pm = a[b][k][k - 1];
-                        qm = a[b][k + 1][k - 1];
-                        rm = (k + 2 < n) ? vsel(last, zero, a[b][k + 2][k - 1]) : zero;
-                    }
-                    p = vsel(start, ps, pm);
-                    q = vsel(start, qs, qm);
-                    r = vsel(start, rs, rm);
-                    xx = vabs(p) + vabs(q) + vabs(r);
-                    vd ix = vrcp(vsel(xx != 0.0, xx, vbc(1.0)));
-                    p *= ix; q *= ix; r *= ix;
-                }
-                vd s = vsqrtf(p * p + q * q + r * r);
-                s = vsel(p < 0.0, -s, s);
-                vl doit = in & (s != 0.0);
-                if (k > 0) a[b][k][k - 1] = vsel(doit & mid, -s * xx, a[b][k][k - 1]);
-                vd is = vrcp(vsel(doit, s, vbc(1.0)));
-                p += s;
-                vd ip = vrcp(vsel(doit, p, vbc(1.0)));
-                vd X = vsel(doit, p * is, zero), Y = vsel(doit, q * is, zero), Z = vsel(doit, r * is, zero);
-                q = vsel(doit, q * ip, zero);
-                r = vsel(doit, r * ip, zero);
-                for (int j = k; j <= jmax; j++) {
-                    vd pp = a[b][k][j] + q * a[b][k + 1][j];
-                    if (k + 2 < n) { pp += r * a[b][k + 2][j]; a[b][k + 2][j] -= pp * Z; }
-                    a[b][k + 1][j] -= pp * Y;
-                    a[b][k][j] -= pp * X;
-                }
-                int imax = k + 3 < jmax ? k + 3 : jmax;
-                for (int i = kmin; i <= imax; i++) {
-                    vd pp = X * a[b][i][k] + Y * a[b][i][k + 1];
-                    if (k + 2 < n) { pp += Z * a[b][i][k + 2]; a[b][i][k + 2] -= pp * r; }
-                    a[b][i][k + 1] -= pp * q;
-                    a[b][i][k] -= pp;
-                }
-            }
-        }
-    }
-    for (int b = 0; b < NP; b++) res[b] = vsel(nn[b] >= 0.0, vbc(NAN), best[b]);
-}
-"""
-
 _VEC_CP = r"""
 /* min Re eig of nk general 6x6 matrices at once (nk <= 8 matrices, 8 lanes
    each), from the characteristic polynomial: A = (M - L I)/s with L =
@@ -1360,12 +1212,13 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     d = F.nnz_in(0)
     r1 = sorted(set(int(k) for k in rank1))
     gen = [k for k in range(K) if k not in r1]
-    eig = _LMIN + _VEC_QR + _VEC_QR2 + _VEC_CP
+    eig = _LMIN + _VEC_QR + _VEC_CP
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
     src = f"#define CPK {min(max(len(gen), 1), 8)}   /* matrices per eigenvalue call (compile-time, for unrolling) */\n" + _PRELUDE + eig
     src += f"""
 enum {{ DIM = {d}, K = {K}, NGEN = {len(gen)}, NR1 = {len(r1)} }};
+#define NP 2   /* blocks of 8 points per OpenMP work item */
 /* outputs whose M is rank 1 by construction (min Re eig in closed form), and the others */
 static const int R1[{max(len(r1), 1)}] = {{{', '.join(map(str, r1)) or '0'}}};
 static const int GEN[{max(len(gen), 1)}] = {{{', '.join(map(str, gen)) or '0'}}};
@@ -1469,11 +1322,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
             if ((what & 2) && !(what & 4) && !(what & 8)) {{
                 /* computed above (characteristic polynomial) */
             }} else if ((what & 2) && !(what & 4)) {{
-                const vd *Ms[NP];
-                vd r[NP];
-                for (int b = 0; b < NP; b++) Ms[b] = out[b] + k * 36;
-                min_re_eig6_np(Ms, r);
-                for (int b = 0; b < NP; b++) mr[b][k] = r[b];
+                for (int b = 0; b < NP; b++) mr[b][k] = min_re_eig6_v(out[b] + k * 36);
             }} else
                 for (int b = 0; b < NP; b++) mr[b][k] = vbc(NAN);
         }}
