@@ -75,7 +75,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "16"
+GENERATOR_VERSION = "17"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -325,7 +325,7 @@ static double min_re_eig6(const double *M)
 
 
 _LMIN = r"""
-/* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for CPK matrices of 8 lanes
+/* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for LMK matrices of 8 lanes
    at once: Householder tridiagonalisation T of all of them interleaved, then
    Laguerre's method on det(T - xI) (lmin_sym6_k), every step done for all
    matrices so that their dependency chains overlap in the pipeline. */
@@ -339,14 +339,14 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
         #pragma GCC unroll 8
         for (int j = i; j < n; j++)
             #pragma GCC unroll 8
-            for (int m = 0; m < CPK; m++) a[i][j][m] = 0.5 * (Ms[m][i * n + j] + Ms[m][j * n + i]);
+            for (int m = 0; m < LMK; m++) a[i][j][m] = 0.5 * (Ms[m][i * n + j] + Ms[m][j * n + i]);
     vd e[n][KX];
 #define AU(i, j) a[(i) < (j) ? (i) : (j)][(i) < (j) ? (j) : (i)]
     #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
         vd v[n][KX], p[n][KX], beta[KX];
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) {
+        for (int m = 0; m < LMK; m++) {
             vd sig = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += AU(k, i)[m] * AU(k, i)[m];
@@ -364,14 +364,14 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
         #pragma GCC unroll 8
         for (int i = k + 1; i < n; i++)
             #pragma GCC unroll 8
-            for (int m = 0; m < CPK; m++) {
+            for (int m = 0; m < LMK; m++) {
                 vd s = vbc(0.0);
                 #pragma GCC unroll 8
                 for (int j = k + 1; j < n; j++) s += AU(i, j)[m] * v[j][m];
                 p[i][m] = beta[m] * s;
             }
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) {
+        for (int m = 0; m < LMK; m++) {
             vd K = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++) K += p[i][m] * v[i][m];
@@ -384,11 +384,11 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
             #pragma GCC unroll 8
             for (int j = i; j < n; j++)
                 #pragma GCC unroll 8
-                for (int m = 0; m < CPK; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
+                for (int m = 0; m < LMK; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
     }
 #undef AU
     #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++) {
+    for (int m = 0; m < LMK; m++) {
         e[n - 2][m] = a[n - 2][n - 1][m];
         #pragma GCC unroll 8
         for (int i = 0; i < n; i++) d[m][i] = a[i][i][m];
@@ -413,13 +413,16 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
     }
 }
 
-static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
+/* start (may be NULL): known lower bounds of lambda_min (e.g. Weyl's for a
+   combination, sum kappa_i lambda_min(sym M_i)); the iteration starts from
+   the larger of it (less 1e-12 of the scale, for rounding) and Gershgorin's */
+static void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd *res)
 {
     enum { n = 6, KX = 8 };
     vd d[KX][n], e2[KX][n], lo[KX], hi[KX], scale[KX];
-    tri6_k(Ms, CPK, d, e2, lo, hi, scale);
+    tri6_k(Ms, LMK, d, e2, lo, hi, scale);
     #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++) {
+    for (int m = 0; m < LMK; m++) {
         /* lambda_min <= min_i T_ii (a Rayleigh quotient): a tighter upper end */
         #pragma GCC unroll 8
         for (int i = 0; i < n; i++) hi[m] = vmin(hi[m], d[m][i]);
@@ -437,38 +440,60 @@ static void lmin_sym6_k(const vd *const *Ms, int nk, vd *res)
     vl done[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
     #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++) { x[m] = lo[m]; done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]); }
+    for (int m = 0; m < LMK; m++) {
+        x[m] = lo[m];
+        if (start) {
+            vl nz = scale[m] > 0.0;
+            vd st = start[m] * vrcp(vsel(nz, scale[m], one)) - 1e-12;
+            x[m] = vsel(nz & (st > lo[m]), vmin(st, hi[m]), lo[m]);   /* a NaN start is not used */
+        }
+        done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]);
+    }
     for (int it = 0; it < LM_MAXIT; it++) {
-        int act = 0;
+        /* every matrix steps until all have converged, each statement for
+           all LMK before the next, so that their dependency chains overlap */
+        vl alive = done[0] & ~done[0];
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) {
-            if (!anyl(~done[m])) continue;
-            act = 1;
-            vd p0 = one, p1 = d[m][0] - x[m], q0 = zero, q1 = -one, r0 = zero, r1 = zero;
+        for (int m = 0; m < LMK; m++) alive |= ~done[m];
+        if (!anyl(alive)) break;
+        vd p0[KX], p1[KX], q0[KX], q1[KX], r0[KX], r1[KX];
+        #pragma GCC unroll 8
+        for (int m = 0; m < LMK; m++) { p0[m] = one; p1[m] = d[m][0] - x[m]; q0[m] = zero; q1[m] = -one; r0[m] = zero; r1[m] = zero; }
+        #pragma GCC unroll 8
+        for (int i = 1; i < n; i++)
             #pragma GCC unroll 8
-            for (int i = 1; i < n; i++) {
+            for (int m = 0; m < LMK; m++) {
                 vd t = d[m][i] - x[m], e = e2[m][i - 1];
-                vd p2 = t * p1 - e * p0;
-                vd q2 = t * q1 - p1 - e * q0;
-                vd r2 = t * r1 - 2.0 * q1 - e * r0;
-                p0 = p1; p1 = p2; q0 = q1; q1 = q2; r0 = r1; r1 = r2;
+                vd p2 = t * p1[m] - e * p0[m];
+                vd q2 = t * q1[m] - p1[m] - e * q0[m];
+                vd r2 = t * r1[m] - 2.0 * q1[m] - e * r0[m];
+                p0[m] = p1[m]; p1[m] = p2; q0[m] = q1[m]; q1[m] = q2; r0[m] = r1[m]; r1[m] = r2;
             }
-            vl pz = ~(p1 > 0.0);
-            vd ip = vrcp1(vsel(pz, one, p1));
-            vd G = q1 * ip, H = G * G - r1 * ip;
-            vd rad = vmax(5.0 * (6.0 * H - G * G), zero);
-            vd den = G - vsqrt1(rad);          /* G < 0 left of every root */
+        vd G[KX], rad[KX], sq[KX];
+        vl pz[KX];
+        #pragma GCC unroll 8
+        for (int m = 0; m < LMK; m++) {
+            pz[m] = ~(p1[m] > 0.0);
+            vd ip = vrcp1(vsel(pz[m], one, p1[m]));
+            G[m] = q1[m] * ip;
+            vd H = G[m] * G[m] - r1[m] * ip;
+            rad[m] = vmax(5.0 * (6.0 * H - G[m] * G[m]), zero);
+        }
+        #pragma GCC unroll 8
+        for (int m = 0; m < LMK; m++) sq[m] = vsqrt1(rad[m]);
+        #pragma GCC unroll 8
+        for (int m = 0; m < LMK; m++) {
+            vd den = G[m] - sq[m];          /* G < 0 left of every root */
             vl dz = ~(den < 0.0);
             vd step = -6.0 * vrcp1(vsel(dz, vbc(-1.0), den));
-            vl live = ~done[m] & ~pz & ~dz;
+            vl live = ~done[m] & ~pz[m] & ~dz;
             vd xn = vmin(x[m] + vsel(live, step, zero), hi[m]);
-            done[m] |= pz | dz | (vabs(xn - x[m]) <= 1e-15);   /* T is scaled to norm <= 1 */
+            done[m] |= pz[m] | dz | (vabs(xn - x[m]) <= 1e-15);   /* T is scaled to norm <= 1 */
             x[m] = xn;
         }
-        if (!act) break;
     }
     #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++) {
+    for (int m = 0; m < LMK; m++) {
         if (anyl(~done[m])) {   /* not converged (never seen): bisection in those lanes */
             vd a_ = lo[m], b_ = hi[m];
             for (int it = 0; it < 64; it++) {
@@ -685,11 +710,15 @@ _VEC_CP = r"""
    are recomputed by the QR iteration (min_re_eig6_v on packed lanes, or
    min_re_eig6 for one or two). The matrices' iterations are interleaved. */
 #define CP_MAXIT 8      /* Laguerre iterations per stage */
-#define CP_TOLL 1e-10   /* Laguerre step (cubic) */
-#define CP_TOLN 1e-10   /* Newton step (quadratic) */
+#define CP_TOLL 1e-5    /* last Laguerre step (relative): cubic, so the error after it is ~1e-15 */
+#define CP_TOLN 1e-7    /* last Newton step: quadratic, error after it ~1e-14 (the certificate checks) */
 #define CP_NEAR 1e-2    /* switch to Newton when every live lane's step is below this (relative) */
 #define CP_TINY 1e-13   /* |M - L I| below this (relative to 1 + |L|): min Re eig = L */
 #define CP_TAU 1e-12    /* certificate tolerance, units of s */
+#define CP_K1 6         /* iterations of the first search in the block pass (the slower lanes go on in the pool) */
+#define CP_G 4          /* pool vectors whose searches are interleaved */
+#define CP_KX (CPK > CP_G ? CPK : CP_G)
+#define CP_PV (4 * CP_KX)   /* pool capacity, vectors */
 long taskfn_cp_fallbacks_ = 0;
 #ifdef TASKFN_CP_STATS
 long taskfn_cp_stats_[12];   /* matrices, lock-step iterations, lane iterations, stages */
@@ -813,181 +842,234 @@ static void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
         for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
 }
 
-/* Hurwitz test of q(s) = p(alpha - s) (p ascending, degree 6, monic):
-   all roots of p have Re > alpha. */
-static inline __attribute__((always_inline)) vl right_of6(const vd c[7], vd alpha)
+/* Hurwitz tests of q(s) = p(alpha - s) for nt (polynomial, shift) pairs at
+   once, the polynomial of test t being c[t >> 1] (p ascending, degree 6,
+   monic): ok_[t] = all roots of p have Re > alpha[t]. The nt dependency
+   chains (Taylor shift, Routh array) are interleaved. */
+static inline __attribute__((always_inline)) void right_of6_k(vd c[][7], const vd *alpha, vl *ok_, const int nt)
 {
-    vd t[7];
-    for (int k = 0; k < 7; k++) t[k] = c[k];
+    enum { TX = 2 * CP_KX };
+    vd t[TX][7], r0[TX][4], r1[TX][4];
+    vl ok[TX];
+    #pragma GCC unroll 16
+    for (int m = 0; m < nt; m++)
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) t[m][k] = c[m >> 1][k];
+    #pragma GCC unroll 6
     for (int i = 0; i < 6; i++)
-        for (int k = 5; k >= i; k--) t[k] += alpha * t[k + 1];
+        #pragma GCC unroll 6
+        for (int k = 5; k >= i; k--)
+            #pragma GCC unroll 16
+            for (int m = 0; m < nt; m++) t[m][k] += alpha[m] * t[m][k + 1];
     /* t: p(alpha + s); descending coefficients of p(alpha - s) */
-    vd a[7];
-    for (int k = 0; k < 7; k++) a[6 - k] = (k & 1) ? -t[k] : t[k];
-    vl ok = a[0] > 0.0;
-    for (int k = 1; k < 7; k++) ok &= a[k] > 0.0;
-    vd r0[4] = {a[0], a[2], a[4], a[6]}, r1[4] = {a[1], a[3], a[5], vbc(0.0)};
-    for (int row = 2; row < 7; row++) {
-        vl pos = r1[0] > 0.0;
-        ok &= pos;
-        vd f = r0[0] * vrcp(vsel(pos, r1[0], vbc(1.0)));
-        vd r2[4];
-        for (int j = 0; j < 3; j++) r2[j] = r0[j + 1] - f * r1[j + 1];
-        r2[3] = vbc(0.0);
-        for (int j = 0; j < 4; j++) { r0[j] = r1[j]; r1[j] = r2[j]; }
+    #pragma GCC unroll 16
+    for (int m = 0; m < nt; m++) {
+        vd a[7];
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) a[6 - k] = (k & 1) ? -t[m][k] : t[m][k];
+        vl o = a[0] > 0.0;
+        #pragma GCC unroll 7
+        for (int k = 1; k < 7; k++) o &= a[k] > 0.0;
+        ok[m] = o;
+        r0[m][0] = a[0]; r0[m][1] = a[2]; r0[m][2] = a[4]; r0[m][3] = a[6];
+        r1[m][0] = a[1]; r1[m][1] = a[3]; r1[m][2] = a[5]; r1[m][3] = vbc(0.0);
     }
-    ok &= r1[0] > 0.0;
-    return ok;
+    #pragma GCC unroll 5
+    for (int row = 2; row < 7; row++)
+        #pragma GCC unroll 16
+        for (int m = 0; m < nt; m++) {
+            vl pos = r1[m][0] > 0.0;
+            ok[m] &= pos;
+            vd f = r0[m][0] * vrcp(vsel(pos, r1[m][0], vbc(1.0)));
+            vd r2[4];
+            #pragma GCC unroll 3
+            for (int j = 0; j < 3; j++) r2[j] = r0[m][j + 1] - f * r1[m][j + 1];
+            r2[3] = vbc(0.0);
+            #pragma GCC unroll 4
+            for (int j = 0; j < 4; j++) { r0[m][j] = r1[m][j]; r1[m][j] = r2[j]; }
+        }
+    #pragma GCC unroll 16
+    for (int m = 0; m < nt; m++) ok_[m] = ok[m] & (r1[m][0] > 0.0);
 }
 
-
-
-/* Laguerre stages stage0..stage1-1 of minre_cp_k on nk vectors of polynomials:
-   find a root per lane, deflate it, stop the lanes whose smallest root found
-   is certified to be the leftmost */
-static inline __attribute__((always_inline)) void cp_stages(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, int nk, int stage0, int stage1)
+/* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
+   of the distance to the nearest root. A polynomial's first search starts
+   from r (-1 + i): the leftmost root is reached first on 85-89 % of lanes
+   (79-84 % from 0); later searches, on the deflated polynomial, from 2 i r:
+   93-98 % of the remaining lanes (89-90 % from i |z1|) (numpy prototype,
+   default system) */
+static inline __attribute__((always_inline)) void cp_start(const vd c[7], int first, vl fresh, vd *zr, vd *zi)
 {
-    enum { KX = 8 };
+    const vd one = vbc(1.0);
+    vd c1 = vabs(c[1]);
+    vd r = vabs(c[0]) * vrcp(vsel(c1 > 0.0, c1, one));
+    r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
+    *zr = vsel(fresh, first ? -r : vbc(0.0), *zr);
+    *zi = vsel(fresh, first ? r : 2.0 * r, *zi);
+}
+
+#define CP_FOR _Pragma("GCC unroll 8") for (int m = 0; m < NK; m++)
+/* One root search by Laguerre's method on NK vectors of polynomials, from
+   (zr, zi), in the lanes of degree > 2, at most maxit iterations, the NK
+   vectors' iterations interleaved (branch-free: every vector steps until
+   all have converged). A lane whose step has converged deflates its root
+   (linearly for a real root, quadratically for a complex pair), updates its
+   smallest root found and stops (cert) if no root of the original
+   polynomial c0 lies left of it (two Routh-Hurwitz tests, +-CP_TAU). A lane
+   still moving after maxit is a failure (bad) unless `keep`, in which case
+   it keeps its polynomial and its iterate for a later call (moving). */
+static inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert,
+                                                           vd *zr, vd *zi, vl *moving, const int NK, const int maxit, const int keep)
+{
+    enum { KX = CP_KX };
     const vd zero = vbc(0.0), one = vbc(1.0);
-    for (int stage = stage0; stage < stage1; stage++) {
-        int any = 0;
-        for (int m = 0; m < nk; m++) any |= anyl(deg[m] > 2.0);
-        if (!any) break;
-        CP_STAT(3, nk);
-        vd zr[KX], zi[KX];
-        vl done[KX];
-        vl near[KX];
-        for (int m = 0; m < nk; m++) {
-            /* r = |c0 / c1|, Newton's estimate of the distance to the nearest
-               root. First stage from r (-1 + i): the leftmost root is reached
-               first on 85-89 % of lanes (79-84 % from 0); later stages, on the
-               deflated polynomial, from 2 i r: 93-98 % of the remaining lanes
-               (89-90 % from i |z1|) (numpy prototype, default system) */
-            vd c1 = vabs(c[m][1]);
-            vd r = vabs(c[m][0]) * vrcp(vsel(c1 > 0.0, c1, one));
-            r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
-            zr[m] = stage ? zero : -r;
-            zi[m] = stage ? 2.0 * r : r;
-            done[m] = ~(deg[m] > 2.0); near[m] = done[m] & ~done[m];
-        }
-        for (int it = 0; it < CP_MAXIT; it++) {
-            int act = 0;
-            for (int m = 0; m < nk; m++) {
-                if (!anyl(~done[m])) continue;
-                act = 1;
-                CP_STAT(1, 1);
-                CP_STAT(4 + (stage < 3 ? stage : 3), 1);
-                for (int l = 0; l < W; l++) CP_STAT(2, !done[m][l]);
-                vd u = 2.0 * zr[m], v = -(zr[m] * zr[m] + zi[m] * zi[m]);
-                vd stepr, stepi, tol;
-                vl dz, pz;
-                if (!anyl(~done[m] & ~near[m])) {
-                    /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
-                    vd b0 = zero, b1 = zero, b2 = zero;
-                    vd d1 = zero, d2 = zero, d0 = zero;
-                    for (int k = 6; k >= 0; k--) {
-                        vd bk = c[m][k] + u * b1 + v * b2;
-                        if (k >= 2) { d0 = bk + u * d1 + v * d2; d2 = d1; d1 = d0; }
-                        b2 = b1; b1 = bk; b0 = bk;
-                    }
-                    /* b0 = b_0, b2 = b_1 after the loop; d1 = d_0, d2 = d_1 */
-                    vd B1 = b2, D0 = d1, D1 = d2;
-                    vd pr = b0 - B1 * zr[m], pi = B1 * zi[m];
-                    vd qr = D0 - D1 * zr[m], qi = D1 * zi[m];
-                    vd tz = 2.0 * zi[m];
-                    vd dpr = B1 - tz * qi, dpi = tz * qr;
-                    vd dd = dpr * dpr + dpi * dpi;
-                    dz = ~(dd > 0.0) | ~(dd < INFINITY);
-                    vd idd = vrcp1(vsel(dz, one, dd));
-                    stepr = (pr * dpr + pi * dpi) * idd;
-                    stepi = (pi * dpr - pr * dpi) * idd;
-                    pz = (pr == 0.0) & (pi == 0.0);
-                    tol = vbc(CP_TOLN * CP_TOLN);
-                } else {
-                    /* p, p', p'' at z by division by x^2 - u x - v (real) */
-                    vd b[7], d[5];
-                    vd b1 = zero, b2 = zero;
-                    for (int k = 6; k >= 0; k--) { vd bk = c[m][k] + u * b1 + v * b2; b[k] = bk; b2 = b1; b1 = bk; }
-                    vd d1 = zero, d2 = zero;
-                    for (int k = 4; k >= 0; k--) { vd dk = b[k + 2] + u * d1 + v * d2; d[k] = dk; d2 = d1; d1 = dk; }
-                    vd e1 = zero, e2 = zero, e0;
-                    for (int k = 2; k >= 0; k--) { vd ek = d[k + 2] + u * e1 + v * e2; e2 = e1; e1 = ek; }
-                    e0 = e1; e1 = e2;  /* e0: Q2 coefficient recurrence end, e1 next */
-                    vd pr = b[0] - b[1] * zr[m], pi = b[1] * zi[m];
-                    vd qr = d[0] - d[1] * zr[m], qi = d[1] * zi[m];
-                    vd q2r = e0 - e1 * zr[m], q2i = e1 * zi[m];
-                    vd tz = 2.0 * zi[m];                 /* 2z - u = i tz */
-                    vd dpr = b[1] - tz * qi, dpi = tz * qr;          /* p' = i tz Q + b1 */
-                    vd qpr = d[1] - tz * q2i, qpi = tz * q2r;        /* Q' = i tz Q2 + d1 */
-                    vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
-                    vd pp = pr * pr + pi * pi;
-                    pz = pp == 0.0;
-                    vd ipp = vrcp1(vsel(pz, one, pp));
-                    vd Gr = (dpr * pr + dpi * pi) * ipp, Gi = (dpi * pr - dpr * pi) * ipp;
-                    vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;  /* p''/p */
-                    vd n = deg[m], n1 = n - 1.0;
-                    vd GGr = Gr * Gr - Gi * Gi, GGi = 2.0 * Gr * Gi;
-                    vd Wr = n1 * (n1 * GGr - n * Fr), Wi = n1 * (n1 * GGi - n * Fi);
-                    /* complex sqrt of W */
-                    vd rw = vsqrt1(Wr * Wr + Wi * Wi);
-                    vd t = vsqrt1(0.5 * (rw + vabs(Wr)));
-                    vl tz0 = t == 0.0;
-                    vd h = Wi * 0.5 * vrcp1(vsel(tz0, one, t));
-                    vd sr = vsel(Wr >= 0.0, t, vabs(h)), si = vsel(Wr >= 0.0, h, vsel(Wi >= 0.0, t, -t));
-                    sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
-                    vd ar = Gr + sr, ai = Gi + si, br = Gr - sr, bi = Gi - si;
-                    vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
-                    vl usea = na >= nb;
-                    vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
-                    dz = ~(DD > 0.0) | ~(DD < INFINITY);
-                    vd iD = n * vrcp1(vsel(dz, one, DD));
-                    stepr = Dr * iD; stepi = -Di * iD;
-                    tol = vbc(CP_TOLL * CP_TOLL);
+    vl done[KX], near[KX], act[KX];
+    CP_FOR { act[m] = deg[m] > 2.0; done[m] = ~act[m]; near[m] = done[m] & ~done[m]; }
+    CP_STAT(3, NK);
+    for (int it = 0; it < maxit; it++) {
+        vl alive = zero > one, far = zero > one;
+        CP_FOR { alive |= ~done[m]; far |= ~done[m] & ~near[m]; }
+        if (!anyl(alive)) break;
+        CP_STAT(1, NK);
+#ifdef TASKFN_CP_STATS
+        CP_FOR for (int l = 0; l < W; l++) CP_STAT(2, !done[m][l]);
+#endif
+        vd u[KX], v[KX], stepr[KX], stepi[KX], tol;
+        vl dz[KX], pz[KX];
+        CP_FOR { u[m] = 2.0 * zr[m]; v[m] = -(zr[m] * zr[m] + zi[m] * zi[m]); }
+        if (!anyl(far)) {
+            /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
+            vd b0[KX], b1[KX], b2[KX], d1[KX], d2[KX];
+            CP_FOR { b1[m] = zero; b2[m] = zero; d1[m] = zero; d2[m] = zero; }
+            #pragma GCC unroll 7
+            for (int k = 6; k >= 0; k--)
+                CP_FOR {
+                    vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m];
+                    if (k >= 2) { vd d0 = bk + u[m] * d1[m] + v[m] * d2[m]; d2[m] = d1[m]; d1[m] = d0; }
+                    b2[m] = b1[m]; b1[m] = bk; b0[m] = bk;
                 }
-                /* degenerate: a jump away from the stationary point */
-                vd az = vabs(zr[m]) + vabs(zi[m]);
-                stepr = vsel(dz, -(0.5 + az), stepr);
-                stepi = vsel(dz, 0.25 * (0.5 + az), stepi);
-                vl live = ~done[m] & ~pz;
-                stepr = vsel(live, stepr, zero); stepi = vsel(live, stepi, zero);
-                zr[m] -= stepr; zi[m] -= stepi;
-                vd zz = zr[m] * zr[m] + zi[m] * zi[m];
-                vd ss = stepr * stepr + stepi * stepi;
-                done[m] |= pz | ((ss <= tol * vmax(zz, vbc(1e-6))) & ~dz);
-                near[m] = ss <= (CP_NEAR * CP_NEAR) * vmax(zz, vbc(1e-6));
+            /* p(z) = b_0 - b_1 zbar... with B1 = b_1 (b2 after the loop), Q(z) from d */
+            CP_FOR {
+                vd B1 = b2[m], D0 = d1[m], D1 = d2[m];
+                vd pr = b0[m] - B1 * zr[m], pi = B1 * zi[m];
+                vd qr = D0 - D1 * zr[m], qi = D1 * zi[m];
+                vd tz = 2.0 * zi[m];
+                vd dpr = B1 - tz * qi, dpi = tz * qr;
+                vd dd = dpr * dpr + dpi * dpi;
+                dz[m] = ~(dd > 0.0) | ~(dd < INFINITY);
+                vd idd = vrcp1(vsel(dz[m], one, dd));
+                stepr[m] = (pr * dpr + pi * dpi) * idd;
+                stepi[m] = (pi * dpr - pr * dpi) * idd;
+                pz[m] = (pr == 0.0) & (pi == 0.0);
             }
-            if (!act) break;
+            tol = vbc(CP_TOLN * CP_TOLN);
+        } else {
+            /* p, p', p'' at z by repeated division by x^2 - u x - v (real) */
+            vd b[KX][7], d[KX][5], b1[KX], b2[KX], e1[KX], e2[KX];
+            CP_FOR { b1[m] = zero; b2[m] = zero; }
+            #pragma GCC unroll 7
+            for (int k = 6; k >= 0; k--)
+                CP_FOR { vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m]; b[m][k] = bk; b2[m] = b1[m]; b1[m] = bk; }
+            CP_FOR { b1[m] = zero; b2[m] = zero; }
+            #pragma GCC unroll 5
+            for (int k = 4; k >= 0; k--)
+                CP_FOR { vd dk = b[m][k + 2] + u[m] * b1[m] + v[m] * b2[m]; d[m][k] = dk; b2[m] = b1[m]; b1[m] = dk; }
+            CP_FOR { e1[m] = zero; e2[m] = zero; }
+            #pragma GCC unroll 3
+            for (int k = 2; k >= 0; k--)
+                CP_FOR { vd ek = d[m][k + 2] + u[m] * e1[m] + v[m] * e2[m]; e2[m] = e1[m]; e1[m] = ek; }
+            vd Gr[KX], Gi[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
+            CP_FOR {
+                vd E0 = e1[m], E1 = e2[m];
+                vd pr = b[m][0] - b[m][1] * zr[m], pi = b[m][1] * zi[m];
+                vd qr = d[m][0] - d[m][1] * zr[m], qi = d[m][1] * zi[m];
+                vd q2r = E0 - E1 * zr[m], q2i = E1 * zi[m];
+                vd tz = 2.0 * zi[m];                              /* 2z - u = i tz */
+                vd dpr = b[m][1] - tz * qi, dpi = tz * qr;        /* p' = i tz Q + b1 */
+                vd qpr = d[m][1] - tz * q2i, qpi = tz * q2r;      /* Q' = i tz Q2 + d1 */
+                vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
+                vd pp = pr * pr + pi * pi;
+                pz[m] = pp == 0.0;
+                vd ipp = vrcp1(vsel(pz[m], one, pp));
+                Gr[m] = (dpr * pr + dpi * pi) * ipp; Gi[m] = (dpi * pr - dpr * pi) * ipp;      /* p'/p */
+                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;        /* p''/p */
+                vd n = deg[m], n1 = n - 1.0;
+                vd GGr = Gr[m] * Gr[m] - Gi[m] * Gi[m], GGi = 2.0 * Gr[m] * Gi[m];
+                Wr[m] = n1 * (n1 * GGr - n * Fr); Wi[m] = n1 * (n1 * GGi - n * Fi);
+            }
+            /* complex sqrt of W */
+            CP_FOR rw[m] = vsqrt1(Wr[m] * Wr[m] + Wi[m] * Wi[m]);
+            CP_FOR t[m] = vsqrt1(0.5 * (rw[m] + vabs(Wr[m])));
+            CP_FOR {
+                vl tz0 = t[m] == 0.0;
+                vd h = Wi[m] * 0.5 * vrcp1(vsel(tz0, one, t[m]));
+                vd sr = vsel(Wr[m] >= 0.0, t[m], vabs(h)), si = vsel(Wr[m] >= 0.0, h, vsel(Wi[m] >= 0.0, t[m], -t[m]));
+                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
+                vd ar = Gr[m] + sr, ai = Gi[m] + si, br = Gr[m] - sr, bi = Gi[m] - si;
+                vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
+                vl usea = na >= nb;
+                vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
+                dz[m] = ~(DD > 0.0) | ~(DD < INFINITY);
+                vd iD = deg[m] * vrcp1(vsel(dz[m], one, DD));
+                stepr[m] = Dr * iD; stepi[m] = -Di * iD;
+            }
+            tol = vbc(CP_TOLL * CP_TOLL);
         }
-        for (int m = 0; m < nk; m++) {
-            vl act = deg[m] > 2.0;
-            bad[m] |= act & ~done[m];
-            vd az2 = zr[m] * zr[m] + zi[m] * zi[m];
-            vl real = zi[m] * zi[m] <= 1e-18 * vmax(az2, vbc(1e-6));
-            best[m] = vsel(act, vmin(best[m], zr[m]), best[m]);
-            /* linear deflation by x - zr */
-            vd ql[7], qq[7];
-            vd b = zero;
-            for (int k = 6; k >= 1; k--) { b = c[m][k] + zr[m] * b; ql[k - 1] = b; }
-            ql[6] = zero;
-            vd u = 2.0 * zr[m], v = -az2, b1 = zero, b2 = zero;
-            for (int k = 6; k >= 2; k--) { vd bk = c[m][k] + u * b1 + v * b2; qq[k - 2] = bk; b2 = b1; b1 = bk; }
-            qq[5] = zero; qq[6] = zero;
-            vl lin = act & real, quad = act & ~real;
-            for (int k = 0; k < 7; k++) c[m][k] = vsel(lin, ql[k], vsel(quad, qq[k], c[m][k]));
-            deg[m] = deg[m] - vsel(lin, one, zero) - vsel(quad, vbc(2.0), zero);
-            /* done as soon as no root of p lies left of the smallest found */
-            vl ok = act & ~bad[m] & right_of6(c0[m], best[m] - CP_TAU) & ~right_of6(c0[m], best[m] + CP_TAU);
-            cert[m] |= ok;
-            deg[m] = vsel(ok | bad[m], zero, deg[m]);
+        CP_FOR {
+            /* degenerate: a jump away from the stationary point */
+            vd az = vabs(zr[m]) + vabs(zi[m]);
+            vd sr = vsel(dz[m], -(0.5 + az), stepr[m]), si = vsel(dz[m], 0.25 * (0.5 + az), stepi[m]);
+            vl live = ~done[m] & ~pz[m];
+            sr = vsel(live, sr, zero); si = vsel(live, si, zero);
+            zr[m] -= sr; zi[m] -= si;
+            vd zz = vmax(zr[m] * zr[m] + zi[m] * zi[m], vbc(1e-6));
+            vd ss = sr * sr + si * si;
+            done[m] |= pz[m] | ((ss <= tol * zz) & ~dz[m]);
+            near[m] = ss <= (CP_NEAR * CP_NEAR) * zz;
         }
+    }
+    vd al[2 * KX];
+    vl fin[KX];
+    CP_FOR {
+        fin[m] = act[m] & done[m];
+        moving[m] = act[m] & ~done[m];
+        if (!keep) bad[m] |= moving[m];
+        vd az2 = zr[m] * zr[m] + zi[m] * zi[m];
+        vl real = zi[m] * zi[m] <= 1e-18 * vmax(az2, vbc(1e-6));
+        best[m] = vsel(fin[m], vmin(best[m], zr[m]), best[m]);
+        vd ql[7], qq[7];
+        vd b = zero;
+        #pragma GCC unroll 6
+        for (int k = 6; k >= 1; k--) { b = c[m][k] + zr[m] * b; ql[k - 1] = b; }
+        ql[6] = zero;
+        vd u = 2.0 * zr[m], v = -az2, b1 = zero, b2 = zero;
+        #pragma GCC unroll 5
+        for (int k = 6; k >= 2; k--) { vd bk = c[m][k] + u * b1 + v * b2; qq[k - 2] = bk; b2 = b1; b1 = bk; }
+        qq[5] = zero; qq[6] = zero;
+        vl lin = fin[m] & real, quad = fin[m] & ~real;
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) c[m][k] = vsel(lin, ql[k], vsel(quad, qq[k], c[m][k]));
+        deg[m] = deg[m] - vsel(lin, one, zero) - vsel(quad, vbc(2.0), zero);
+        al[2 * m] = best[m] - CP_TAU; al[2 * m + 1] = best[m] + CP_TAU;
+    }
+    /* done as soon as no root of p lies left of the smallest found */
+    vl rok[2 * KX];
+    right_of6_k(c0, al, rok, 2 * NK);
+    CP_FOR {
+        vl ok = fin[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
+        cert[m] |= ok;
+        deg[m] = vsel(ok | bad[m], zero, deg[m]);
     }
 }
 
 /* the last linear or quadratic factor, and the certificate of the result */
-static void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, int nk)
+static inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, const int NK)
 {
+    enum { KX = CP_KX };
     const vd zero = vbc(0.0), one = vbc(1.0);
-    for (int m = 0; m < nk; m++) {
+    vd al[2 * KX];
+    vl fin2[KX], rok[2 * KX];
+    CP_FOR {
         vd c0_ = c[m][0], c1 = c[m][1];
         vd disc = c1 * c1 - 4.0 * c0_;
         vd sq = vsqrt(vabs(disc));
@@ -996,19 +1078,131 @@ static void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cer
         vd r1 = q, r2 = vsel(qz, zero, c0_ / vsel(qz, one, q));
         vd m2 = vsel(disc >= 0.0, vmin(r1, r2), -0.5 * c1);
         vd m1 = -c0_;
-        vl fin2 = (deg[m] == 2.0) | (deg[m] == 1.0);
-        best[m] = vsel(fin2, vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
-        cert[m] |= fin2 & ~bad[m] & right_of6(c0[m], best[m] - CP_TAU) & ~right_of6(c0[m], best[m] + CP_TAU);
-        deg[m] = vsel(fin2, zero, deg[m]);
+        fin2[m] = (deg[m] == 2.0) | (deg[m] == 1.0);
+        best[m] = vsel(fin2[m], vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
+        al[2 * m] = best[m] - CP_TAU; al[2 * m + 1] = best[m] + CP_TAU;
+    }
+    right_of6_k(c0, al, rok, 2 * NK);
+    CP_FOR {
+        cert[m] |= fin2[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
+        deg[m] = vsel(fin2[m], zero, deg[m]);
     }
 }
 
-static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
+/* Lanes whose search goes on after the block pass (their first search did
+   not converge within CP_K1 iterations, or the root it found is not the
+   leftmost), gathered over several blocks so that their vectors are full
+   and several are interleaved; and the lanes for the QR (fallback). A lane
+   is (vector slot, lane) of the arrays; its result goes to (*dst)[dl]. */
+typedef struct {
+    int n, nf;
+    vd c[CP_PV][7], c0[CP_PV][7], best[CP_PV], deg[CP_PV], zr[CP_PV], zi[CP_PV], L[CP_PV], s[CP_PV];
+    vl fresh[CP_PV];
+    vd *dst[CP_PV * W]; int dl[CP_PV * W];
+    const vd *fM[CP_PV * W]; int fl[CP_PV * W]; vd *fdst[CP_PV * W]; int fdl[CP_PV * W];
+    const vd *pM[CP_PV * W]; int pl[CP_PV * W];
+} cp_pool;
+
+static inline void cp_pool_fallback(cp_pool *P, const vd *M, int l, vd *dst, int dl)
 {
-    enum { KX = 8 };
-    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX];
-    vl bad[KX], cert[KX];
+    int q = P->nf++;
+    P->fM[q] = M; P->fl[q] = l; P->fdst[q] = dst; P->fdl[q] = dl;
+}
+
+/* the pool's searches for vectors v0 .. v0+NK-1 */
+static inline __attribute__((always_inline)) void cp_pool_group(cp_pool *P, int v0, const int NK)
+{
+    enum { KX = CP_G };
+    vd (*c)[7] = P->c + v0, (*c0)[7] = P->c0 + v0;
+    vd *best = P->best + v0, *deg = P->deg + v0, *zr = P->zr + v0, *zi = P->zi + v0;
     const vd zero = vbc(0.0), one = vbc(1.0);
+    const vl all = zero == zero;
+    vl bad[KX], cert[KX], moving[KX];
+    CP_FOR { bad[m] = zero > one; cert[m] = bad[m]; }
+    for (int stage = 0; stage < 4; stage++) {
+        int any = 0;
+        CP_FOR any |= anyl(deg[m] > 2.0);
+        if (!any) break;
+        CP_FOR cp_start(c[m], 0, stage ? all : P->fresh[v0 + m], zr + m, zi + m);
+        cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, NK, CP_MAXIT, 0);
+    }
+    cp_finish(c, c0, best, deg, bad, cert, NK);
+    for (int m = 0; m < NK; m++)
+        for (int l = 0; l < W; l++) {
+            int q = (v0 + m) * W + l;
+            if (q >= P->n) break;
+            if (cert[m][l] && !bad[m][l]) (*P->dst[q])[P->dl[q]] = P->L[v0 + m][l] + P->s[v0 + m][l] * best[m][l];
+            else cp_pool_fallback(P, P->pM[q], P->pl[q], P->dst[q], P->dl[q]);
+        }
+}
+
+/* finish every lane of the pool and empty it */
+static void cp_flush(cp_pool *P)
+{
+    CP_T0();
+    int nv = (P->n + W - 1) / W;
+    for (int q = P->n; q < nv * W; q++) P->deg[q / W][q % W] = 0.0;   /* unused lanes of the last vector */
+    for (int v0 = 0; v0 < nv; v0 += CP_G) {
+        int g = nv - v0 < CP_G ? nv - v0 : CP_G;
+        switch (g) {   /* compile-time vector counts (unrolled, interleaved) */
+        case 1: cp_pool_group(P, v0, 1); break;
+        case 2: cp_pool_group(P, v0, 2); break;
+        case 3: cp_pool_group(P, v0, 3); break;
+        default: cp_pool_group(P, v0, CP_G); break;
+        }
+    }
+    P->n = 0;
+    CP_T(4);
+    /* lanes without a certified result (clustered or multiple eigenvalues,
+       where the roots of the characteristic polynomial are ill-conditioned):
+       the QR algorithm on the matrix, packed 8 per vector when there are
+       several, else one point at a time */
+    int nf = P->nf;
+    if (nf) __atomic_fetch_add(&taskfn_cp_fallbacks_, nf, __ATOMIC_RELAXED);
+    if (nf <= 2) {
+        for (int q = 0; q < nf; q++) {
+            double Ml[36];
+            for (int q2 = 0; q2 < 36; q2++) Ml[q2] = P->fM[q][q2][P->fl[q]];
+            (*P->fdst[q])[P->fdl[q]] = min_re_eig6(Ml);
+        }
+    } else {
+        for (int q0 = 0; q0 < nf; q0 += W) {
+            vd Mp[36];
+            int cnt = nf - q0 < W ? nf - q0 : W;
+            for (int l = 0; l < W; l++) {
+                int q = q0 + (l < cnt ? l : 0);
+                for (int q2 = 0; q2 < 36; q2++) Mp[q2][l] = P->fM[q][q2][P->fl[q]];
+            }
+            vd r = min_re_eig6_v(Mp);
+            for (int l = 0; l < cnt; l++) {
+                int q = q0 + l;
+                double v = r[l];
+                if (v != v) {   /* the lane QR did not converge: the one-point QR */
+                    double Ml[36];
+                    for (int q2 = 0; q2 < 36; q2++) Ml[q2] = P->fM[q][q2][P->fl[q]];
+                    v = min_re_eig6(Ml);
+                }
+                (*P->fdst[q])[P->fdl[q]] = v;
+            }
+        }
+    }
+    P->nf = 0;
+    CP_T(5);
+}
+
+/* min Re eig of the nk <= CPK matrices Ms (8 lanes each; Ms[nk..CPK-1] are
+   read but not used) with Lm = lambda_min(sym M): the block pass
+   (reduction, characteristic polynomial, first search); the results it
+   certifies go to *res[m], the other lanes to the pool P, whose cp_flush
+   writes theirs. P is flushed here when it could overflow, so the matrices
+   and the res vectors must stay valid until the caller's last cp_flush. */
+static void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
+{
+    enum { KX = CPK };
+    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX], zr[KX], zi[KX];
+    vl bad[KX], cert[KX], moving[KX];
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
     CP_T0();
     vd a[KX][6][6];
     vl zA[KX], fin[KX];
@@ -1045,80 +1239,41 @@ static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
         for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
         best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
         cert[m] = zA[m];
+        cp_start(c[m], 1, zero == zero, zr + m, zi + m);
         CP_STAT(0, 1);
     }
     CP_T(2);
-    /* stage 1 on every lane: the first root found is the leftmost on most lanes */
-    cp_stages(c, c0, best, deg, bad, cert, CPK, 0, 1);
+    /* the first search, capped at CP_K1 iterations: most lanes converge in
+       4-5, and the slow ones would hold up all CPK x 8 */
+    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
     CP_T(3);
-    /* the other lanes, packed into as few vectors as they fill */
-    int src_m[KX * W], src_l[KX * W], nq = 0;
-    for (int m = 0; m < CPK; m++)
-        for (int l = 0; l < W; l++)
-            if (deg[m][l] > 0.0 && !bad[m][l]) { src_m[nq] = m; src_l[nq] = l; nq++; }
-    if (nq) {
-        int nv = (nq + W - 1) / W;
-        vd pc[KX][7], pc0[KX][7], pbest[KX], pdeg[KX];
-        vl pbad[KX], pcert[KX];
-        for (int v = 0; v < nv; v++) {
-            for (int k = 0; k < 7; k++) { pc[v][k] = zero; pc0[v][k] = zero; }
-            pbest[v] = vbc(INFINITY); pdeg[v] = zero; pbad[v] = zero > one; pcert[v] = zero > one;
-        }
-        for (int q = 0; q < nq; q++) {
-            int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
-            for (int k = 0; k < 7; k++) { pc[v][k][l] = c[m][k][sl]; pc0[v][k][l] = c0[m][k][sl]; }
-            pbest[v][l] = best[m][sl]; pdeg[v][l] = deg[m][sl];
-        }
-        cp_stages(pc, pc0, pbest, pdeg, pbad, pcert, nv, 1, 4);
-        cp_finish(pc, pc0, pbest, pdeg, pbad, pcert, nv);
-        for (int q = 0; q < nq; q++) {
-            int v = q / W, l = q % W, m = src_m[q], sl = src_l[q];
-            best[m][sl] = pbest[v][l]; bad[m][sl] = pbad[v][l]; cert[m][sl] = pcert[v][l];
-        }
-    }
-    CP_T(4);
-    /* lanes without a certified result (clustered or multiple eigenvalues,
-       where the roots of the characteristic polynomial are ill-conditioned):
-       the QR algorithm on the matrix, packed 8 per vector when there are
-       several, else one point at a time */
-    int fm[KX * W], fl[KX * W], nf = 0;
-    for (int m = 0; m < CPK; m++) {
+    for (int m = 0; m < nk; m++) {
         vl ok = cert[m] & ~bad[m];
-#ifdef TASKFN_CP_STATS
-        for (int l = 0; l < W; l++) { if (bad[m][l]) CP_STAT(8, 1); else if (!ok[l]) CP_STAT(9, 1); }
-#endif
-        res[m] = vsel(ok, Lm[m] + sc[m] * best[m], vbc(NAN));
-        for (int l = 0; l < W; l++)
-            if (!ok[l]) { fm[nf] = m; fl[nf] = l; nf++; }
-    }
-    if (nf) __atomic_fetch_add(&taskfn_cp_fallbacks_, nf, __ATOMIC_RELAXED);
-    if (nf <= 2) {
-        for (int q = 0; q < nf; q++) {
-            double Ml[36];
-            for (int q2 = 0; q2 < 36; q2++) Ml[q2] = Ms[fm[q]][q2][fl[q]];
-            res[fm[q]][fl[q]] = min_re_eig6(Ml);
-        }
-    } else {
-        for (int q0 = 0; q0 < nf; q0 += W) {
-            vd Mp[36];
-            int cnt = nf - q0 < W ? nf - q0 : W;
-            for (int l = 0; l < W; l++) {
-                int q = q0 + (l < cnt ? l : 0);
-                for (int q2 = 0; q2 < 36; q2++) Mp[q2][l] = Ms[fm[q]][q2][fl[q]];
-            }
-            vd r = min_re_eig6_v(Mp);
-            for (int l = 0; l < cnt; l++) {
-                int q = q0 + l;
-                double v = r[l];
-                if (v != v) {   /* the lane QR did not converge: the one-point QR */
-                    double Ml[36];
-                    for (int q2 = 0; q2 < 36; q2++) Ml[q2] = Ms[fm[q]][q2][fl[q]];
-                    v = min_re_eig6(Ml);
-                }
-                res[fm[q]][fl[q]] = v;
-            }
+        *res[m] = vsel(ok, Lm[m] + sc[m] * best[m], vbc(NAN));
+        if (!anyl(~ok)) continue;
+        for (int l = 0; l < W; l++) {
+            if (ok[l]) continue;
+            if (bad[m][l] || !(deg[m][l] > 0.0)) { cp_pool_fallback(P, Ms[m], l, res[m], l); continue; }
+            int q = P->n++, v = q / W, pl = q % W;
+            for (int k = 0; k < 7; k++) { P->c[v][k][pl] = c[m][k][l]; P->c0[v][k][pl] = c0[m][k][l]; }
+            P->best[v][pl] = best[m][l]; P->deg[v][pl] = deg[m][l];
+            P->zr[v][pl] = zr[m][l]; P->zi[v][pl] = zi[m][l];
+            P->fresh[v][pl] = moving[m][l] ? 0 : -1;
+            P->L[v][pl] = Lm[m][l]; P->s[v][pl] = sc[m][l];
+            P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = Ms[m]; P->pl[q] = l;
         }
     }
+}
+
+/* min Re eig of nk matrices, every lane finished on return */
+static void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
+{
+    cp_pool P;
+    P.n = 0; P.nf = 0;
+    vd *rp[CPK];
+    for (int m = 0; m < CPK; m++) rp[m] = res + m;
+    minre_cp_a(Ms, nk, Lm, rp, &P);
+    cp_flush(&P);
 }
 """
 
@@ -1191,7 +1346,7 @@ def _emit_model(F: ca.Function, recip: bool = False) -> tuple[str, int]:
 
 
 def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool = False,
-                    rank1: tuple[int, ...] = ()) -> str:
+                    rank1: tuple[int, ...] = (), combos=()) -> str:
     """The complete C source of the margins library for Function ``F``.
 
     Exported symbol::
@@ -1203,6 +1358,11 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     ``Mout`` (may be NULL) is ``(n, K, 6, 6)``. Returns the number of points
     whose QR iteration did not converge (their ``minre`` is NaN).
 
+    ``rank1``: outputs of rank 1 by construction (closed forms, see
+    :func:`rank_one_outputs`); ``combos``: combinations ``Σ κ_i M_i`` (see
+    :func:`combination_outputs`), whose λ_min starts from Weyl's bound
+    ``Σ κ_i λ_min(sym M_i)``.
+
     ``model_fast_math``: compile the model function (never the eigenvalue
     routines, which rely on IEEE NaN/∞ semantics) with GCC's ``fast-math``
     (reassociation, reciprocals); only for a well-conditioned formula
@@ -1212,17 +1372,51 @@ def generate_source(F: ca.Function, recip: bool = False, model_fast_math: bool =
     d = F.nnz_in(0)
     r1 = sorted(set(int(k) for k in rank1))
     gen = [k for k in range(K) if k not in r1]
+    # combinations among the general outputs whose parts are not combinations
+    cmb = {int(k): tuple((int(i), float(w)) for i, w in parts) for k, parts in combos}
+    gb = [(k, cmb[k]) for k in gen if k in cmb and all(i not in cmb and w >= 0 for i, w in cmb[k])]
+    ga = [k for k in gen if k not in dict(gb)]
+    npart = max([len(p) for _, p in gb] or [1])
     eig = _LMIN + _VEC_QR + _VEC_CP
     # FMA contraction is allowed in the eigenvalue routines (not in the model)
     eig = re.sub(r"^static ", 'static __attribute__((optimize("fp-contract=fast"))) ', eig, flags=re.M)
-    src = f"#define CPK {min(max(len(gen), 1), 8)}   /* matrices per eigenvalue call (compile-time, for unrolling) */\n" + _PRELUDE + eig
+    src = (f"#define CPK {min(max(len(gen), 1), 8)}   /* matrices per min Re eig call (compile-time, for unrolling) */\n"
+           "#define LMK 4   /* matrices per lambda_min call */\n" + _PRELUDE + eig)
     src += f"""
 enum {{ DIM = {d}, K = {K}, NGEN = {len(gen)}, NR1 = {len(r1)} }};
-#define NP 2   /* blocks of 8 points per OpenMP work item */
+#define NP 4   /* blocks of 8 points per OpenMP work item */
 /* outputs whose M is rank 1 by construction (min Re eig in closed form), and the others */
 static const int R1[{max(len(r1), 1)}] = {{{', '.join(map(str, r1)) or '0'}}};
 static const int GEN[{max(len(gen), 1)}] = {{{', '.join(map(str, gen)) or '0'}}};
 long taskfn_fallbacks(void) {{ return __atomic_load_n(&taskfn_cp_fallbacks_, __ATOMIC_RELAXED); }}
+/* lambda_min: the general outputs that are not combinations (GA), then the
+   combinations (GB), each from Weyl's bound over its parts CBP with weights CBW */
+static const int GA[{max(len(ga), 1)}] = {{{', '.join(map(str, ga)) or '0'}}};
+static const int GB[{max(len(gb), 1)}] = {{{', '.join(str(k) for k, _ in gb) or '0'}}};
+static const int ALLK[{K}] = {{{', '.join(map(str, range(K)))}}};
+static const int CBN[{max(len(gb), 1)}] = {{{', '.join(str(len(p)) for _, p in gb) or '0'}}};
+static const int CBP[{max(len(gb), 1)}][{npart}] = {{{', '.join('{' + ', '.join(str(i) for i, _ in p) + '}' for _, p in gb) or '{0}'}}};
+static const double CBW[{max(len(gb), 1)}][{npart}] = {{{', '.join('{' + ', '.join(repr(float(w)) for _, w in p) + '}' for _, p in gb) or '{0.0}'}}};
+enum {{ NGA = {len(ga)}, NGB = {len(gb)} }};
+
+/* lambda_min of the outputs ks[0..nks-1] of the NP blocks, LMK matrices per
+   call (from the starts st when given) */
+static void lmin_list(vd out[][K * 36], vd lm[][K], const int *ks, int nks, vd st[][K])
+{{
+    int tot = NP * nks;
+    for (int q0 = 0; q0 < tot; q0 += LMK) {{
+        const vd *mp[8];
+        vd s8[8], rg[8];
+        int cnt = tot - q0 < LMK ? tot - q0 : LMK;
+        for (int j = 0; j < LMK; j++) {{
+            int q = q0 + (j < cnt ? j : 0), b = q / nks, k = ks[q % nks];
+            mp[j] = out[b] + 36 * k;
+            s8[j] = st ? st[b][k] : vbc(0.0);
+        }}
+        lmin_sym6_k(mp, cnt, st ? s8 : NULL, rg);
+        for (int j = 0; j < cnt; j++) {{ int q = q0 + j; lm[q / nks][ks[q % nks]] = rg[j]; }}
+    }}
+}}
 
 static {'__attribute__((optimize("fast-math"))) ' if model_fast_math else ''}void model(const vd *in, vd *out)
 {{
@@ -1240,7 +1434,7 @@ int taskfn_eig(const double *M, long n, double *lmin, double *minre, int vector)
         vd lr[1];
         const vd *mv[8] = {{Mv, Mv, Mv, Mv, Mv, Mv, Mv, Mv}};
         vd lr8[8];
-        lmin_sym6_k(mv, 1, lr8);
+        lmin_sym6_k(mv, 1, NULL, lr8);
         lr[0] = lr8[0];
         lmin[i] = lr[0][0];
         if (vector == 2) {{
@@ -1269,8 +1463,12 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
     for (long g = 0; g < npair; g++) {{
         vd out[NP][K * 36];
         vd lm[NP][K], mr[NP][K];
+        cp_pool pool;   /* the lanes whose min Re eig search goes on after the block pass, over the NP blocks */
+        pool.n = 0; pool.nf = 0;
         long b0 = g * NP;
         int nb = nblk - b0 < NP ? (int)(nblk - b0) : NP;
+        int fast = !(what & 12);                 /* the default path (not the QR references) */
+        int cp = (what & 2) && fast;             /* the characteristic-polynomial path needs lambda_min */
         for (int b = 0; b < NP; b++) {{
             long i0 = (b0 + (b < nb ? b : 0)) * W;
             int cnt = (n - i0) < W ? (int)(n - i0) : W;
@@ -1279,36 +1477,47 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                 for (int l = 0; l < W; l++)
                     in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
             model(in, out[b]);
-            int fast = !(what & 12);                 /* the default path (not the QR references) */
-            int cp = (what & 2) && fast;             /* the characteristic-polynomial path needs lambda_min */
-            if ((what & 1) || cp) {{
-                int nl = fast ? NGEN : K;
-                for (int g0 = 0; g0 < nl; g0 += 8) {{
-                    int ng = nl - g0 < 8 ? nl - g0 : 8;
-                    const vd *mp[8];
-                    vd rg[8];
-                    for (int j = 0; j < 8; j++) mp[j] = out[b] + 36 * (fast ? GEN[g0 + (j < ng ? j : 0)] : g0 + (j < ng ? j : 0));
-                    lmin_sym6_k(mp, ng, rg);
-                    for (int j = 0; j < ng; j++) lm[b][fast ? GEN[g0 + j] : g0 + j] = rg[j];
-                }}
+        }}
+        if ((what & 1) || cp) {{
+            if (fast) {{
+                lmin_list(out, lm, GA, NGA, NULL);
                 /* rank-1 M = u v^T (a point contact, eq. 25-26): sym M has the eigenvalues
                    (u.v -+ |u||v|)/2 and four zeros, i.e. lambda_min = (tr M - |M|_F)/2 */
-                for (int j = 0; fast && j < NR1; j++) {{
-                    const vd *Mk = out[b] + 36 * R1[j];
-                    vd tr = Mk[0] + Mk[7] + Mk[14] + Mk[21] + Mk[28] + Mk[35], f2 = vbc(0.0);
-                    for (int q = 0; q < 36; q++) f2 += Mk[q] * Mk[q];
-                    lm[b][R1[j]] = 0.5 * (tr - vsqrt(f2));
+                for (int b = 0; b < NP; b++)
+                    for (int j = 0; j < NR1; j++) {{
+                        const vd *Mk = out[b] + 36 * R1[j];
+                        vd tr = Mk[0] + Mk[7] + Mk[14] + Mk[21] + Mk[28] + Mk[35], f2 = vbc(0.0);
+                        for (int q = 0; q < 36; q++) f2 += Mk[q] * Mk[q];
+                        lm[b][R1[j]] = 0.5 * (tr - vsqrt(f2));
+                    }}
+                if (NGB) {{
+                    /* a combination M = sum kappa_i M_i (eq. 14), kappa_i >= 0: by Weyl's
+                       inequality lambda_min(sym M) >= sum kappa_i lambda_min(sym M_i),
+                       a start much closer than Gershgorin's bound (2-4 Laguerre
+                       steps instead of 9-13 for the insertion of the default system) */
+                    vd st[NP][K];
+                    for (int b = 0; b < NP; b++)
+                        for (int j = 0; j < NGB; j++) {{
+                            vd w = vbc(0.0);
+                            for (int p = 0; p < CBN[j]; p++) w += CBW[j][p] * lm[b][CBP[j][p]];
+                            st[b][GB[j]] = w;
+                        }}
+                    lmin_list(out, lm, GB, NGB, st);
                 }}
             }} else
+                lmin_list(out, lm, ALLK, K, NULL);
+        }} else
+            for (int b = 0; b < NP; b++)
                 for (int k = 0; k < K; k++) lm[b][k] = vbc(NAN);
-            if (cp) {{
+        if (cp)
+            for (int b = 0; b < NP; b++) {{
                 for (int g0 = 0; g0 < NGEN; g0 += 8) {{
                     int ng = NGEN - g0 < 8 ? NGEN - g0 : 8;
                     const vd *mp[8];
-                    vd lg[8], rg[8];
-                    for (int j = 0; j < 8; j++) {{ int jj = j < ng ? j : 0; mp[j] = out[b] + 36 * GEN[g0 + jj]; lg[j] = lm[b][GEN[g0 + jj]]; }}
-                    minre_cp_k(mp, ng, lg, rg);
-                    for (int j = 0; j < ng; j++) mr[b][GEN[g0 + j]] = rg[j];
+                    vd lg[8];
+                    vd *rp[8];
+                    for (int j = 0; j < 8; j++) {{ int jj = j < ng ? j : 0; mp[j] = out[b] + 36 * GEN[g0 + jj]; lg[j] = lm[b][GEN[g0 + jj]]; rp[j] = &mr[b][GEN[g0 + jj]]; }}
+                    minre_cp_a(mp, ng, lg, rp, &pool);   /* the lanes it leaves are finished by cp_flush below */
                 }}
                 /* rank-1 M = u v^T (a point contact, eq. 25-26): its eigenvalues are tr M and five zeros */
                 for (int j = 0; j < NR1; j++) {{
@@ -1317,7 +1526,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                     mr[b][R1[j]] = vmin(tr, vbc(0.0));
                 }}
             }}
-        }}
+        if (cp) cp_flush(&pool);
         for (int k = 0; k < K; k++) {{
             if ((what & 2) && !(what & 4) && !(what & 8)) {{
                 /* computed above (characteristic polynomial) */
@@ -1515,7 +1724,7 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
         raise CodegenError(f"model must be 'reference' or 'residual', got {model!r}")
     F = system.function if model == "reference" else residual_function(system)
     F = cse_function(F) if cse else F
-    src = generate_source(F, recip, model_fast_math, rank1=rank_one_outputs(system, F))
+    src = generate_source(F, recip, model_fast_math, rank1=rank_one_outputs(system, F), combos=combination_outputs(system))
     key = hashlib.sha256("\n".join([GENERATOR_VERSION, src, _cc_version(cc), " ".join(flags), f"mvec={mvec}"]).encode()).hexdigest()[:24]
     d = Path(cache or cache_dir())
     d.mkdir(parents=True, exist_ok=True)
@@ -1534,6 +1743,14 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
                 raise CodegenError(f"compiling the margins library failed: {err.strip().splitlines()[-1] if err.strip() else 'no message'}")
             os.replace(out, lib)
     return CompiledMargins(lib, list(system.output_names), system.box.dim, flags)
+
+
+def combination_outputs(system) -> tuple:
+    """``((k, ((i, κ_i), …)), …)``: output ``k`` is the combination ``Σ κ_i M_i``
+    of outputs ``i`` (eq. 14), indices in ``system.output_names``."""
+    names = list(system.output_names)
+    return tuple((names.index(c), tuple((names.index(i), float(w)) for i, w in ws.items()))
+                 for c, ws in system.combinations.items())
 
 
 def rank_one_outputs(system, F: ca.Function | None = None, samples: int = 16) -> tuple[int, ...]:
