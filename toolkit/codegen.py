@@ -842,54 +842,62 @@ static void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
         for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
 }
 
-/* Hurwitz tests of q(s) = p(alpha - s) for nt (polynomial, shift) pairs at
-   once, the polynomial of test t being c[t >> 1] (p ascending, degree 6,
-   monic): ok_[t] = all roots of p have Re > alpha[t]. The nt dependency
-   chains (Taylor shift, Routh array) are interleaved. */
-static inline __attribute__((always_inline)) void right_of6_k(vd c[][7], const vd *alpha, vl *ok_, const int nt)
+/* Hurwitz tests of q(s) = p(alpha - s) (p ascending, degree 6, monic) at
+   alpha = best[m] -+ CP_TAU for the NK polynomials c[m]: ok_[2m] (minus) and
+   ok_[2m+1] (plus) = all roots of p have Re > alpha. One Taylor shift to
+   best (t_k = p^(k)(best)/k!), then each side to first order in CP_TAU
+   (t_k + (k+1) t_(k+1) (-+CP_TAU); the second-order term, ~CP_TAU^2, is far
+   below rounding); the Routh array division-free (each new row scaled by
+   the previous pivot, which is positive whenever the test can still pass,
+   so that the signs are those of the classical array; the magnitudes stay
+   far from overflow for O(1) roots). The 2 NK chains are interleaved. */
+static inline __attribute__((always_inline)) void right_of6_pm(vd c[][7], const vd *best, vl *ok_, const int NK)
 {
-    enum { TX = 2 * CP_KX };
-    vd t[TX][7], r0[TX][4], r1[TX][4];
+    enum { KX = CP_KX, TX = 2 * CP_KX };
+    vd t[KX][7], r0[TX][4], r1[TX][4];
     vl ok[TX];
-    #pragma GCC unroll 16
-    for (int m = 0; m < nt; m++)
+    #pragma GCC unroll 8
+    for (int m = 0; m < NK; m++)
         #pragma GCC unroll 7
-        for (int k = 0; k < 7; k++) t[m][k] = c[m >> 1][k];
+        for (int k = 0; k < 7; k++) t[m][k] = c[m][k];
     #pragma GCC unroll 6
     for (int i = 0; i < 6; i++)
         #pragma GCC unroll 6
         for (int k = 5; k >= i; k--)
-            #pragma GCC unroll 16
-            for (int m = 0; m < nt; m++) t[m][k] += alpha[m] * t[m][k + 1];
-    /* t: p(alpha + s); descending coefficients of p(alpha - s) */
+            #pragma GCC unroll 8
+            for (int m = 0; m < NK; m++) t[m][k] += best[m] * t[m][k + 1];
+    /* t: p(best + s); descending coefficients of p(best -+ tau - s) */
     #pragma GCC unroll 16
-    for (int m = 0; m < nt; m++) {
+    for (int q = 0; q < 2 * NK; q++) {
+        int m = q >> 1;
+        vd d = vbc((q & 1) ? CP_TAU : -CP_TAU);
         vd a[7];
         #pragma GCC unroll 7
-        for (int k = 0; k < 7; k++) a[6 - k] = (k & 1) ? -t[m][k] : t[m][k];
+        for (int k = 0; k < 7; k++) {
+            vd tk = k < 6 ? t[m][k] + (double)(k + 1) * t[m][k + 1] * d : t[m][6];
+            a[6 - k] = (k & 1) ? -tk : tk;
+        }
         vl o = a[0] > 0.0;
         #pragma GCC unroll 7
         for (int k = 1; k < 7; k++) o &= a[k] > 0.0;
-        ok[m] = o;
-        r0[m][0] = a[0]; r0[m][1] = a[2]; r0[m][2] = a[4]; r0[m][3] = a[6];
-        r1[m][0] = a[1]; r1[m][1] = a[3]; r1[m][2] = a[5]; r1[m][3] = vbc(0.0);
+        ok[q] = o;
+        r0[q][0] = a[0]; r0[q][1] = a[2]; r0[q][2] = a[4]; r0[q][3] = a[6];
+        r1[q][0] = a[1]; r1[q][1] = a[3]; r1[q][2] = a[5]; r1[q][3] = vbc(0.0);
     }
     #pragma GCC unroll 5
     for (int row = 2; row < 7; row++)
         #pragma GCC unroll 16
-        for (int m = 0; m < nt; m++) {
-            vl pos = r1[m][0] > 0.0;
-            ok[m] &= pos;
-            vd f = r0[m][0] * vrcp(vsel(pos, r1[m][0], vbc(1.0)));
+        for (int q = 0; q < 2 * NK; q++) {
+            ok[q] &= r1[q][0] > 0.0;
             vd r2[4];
             #pragma GCC unroll 3
-            for (int j = 0; j < 3; j++) r2[j] = r0[m][j + 1] - f * r1[m][j + 1];
+            for (int j = 0; j < 3; j++) r2[j] = r1[q][0] * r0[q][j + 1] - r0[q][0] * r1[q][j + 1];
             r2[3] = vbc(0.0);
             #pragma GCC unroll 4
-            for (int j = 0; j < 4; j++) { r0[m][j] = r1[m][j]; r1[m][j] = r2[j]; }
+            for (int j = 0; j < 4; j++) { r0[q][j] = r1[q][j]; r1[q][j] = r2[j]; }
         }
     #pragma GCC unroll 16
-    for (int m = 0; m < nt; m++) ok_[m] = ok[m] & (r1[m][0] > 0.0);
+    for (int q = 0; q < 2 * NK; q++) ok_[q] = ok[q] & (r1[q][0] > 0.0);
 }
 
 /* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
@@ -1028,7 +1036,6 @@ static inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd c0[][7]
             near[m] = ss <= (CP_NEAR * CP_NEAR) * zz;
         }
     }
-    vd al[2 * KX];
     vl fin[KX];
     CP_FOR {
         fin[m] = act[m] & done[m];
@@ -1050,11 +1057,10 @@ static inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd c0[][7]
         #pragma GCC unroll 7
         for (int k = 0; k < 7; k++) c[m][k] = vsel(lin, ql[k], vsel(quad, qq[k], c[m][k]));
         deg[m] = deg[m] - vsel(lin, one, zero) - vsel(quad, vbc(2.0), zero);
-        al[2 * m] = best[m] - CP_TAU; al[2 * m + 1] = best[m] + CP_TAU;
     }
     /* done as soon as no root of p lies left of the smallest found */
     vl rok[2 * KX];
-    right_of6_k(c0, al, rok, 2 * NK);
+    right_of6_pm(c0, best, rok, NK);
     CP_FOR {
         vl ok = fin[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
         cert[m] |= ok;
@@ -1067,7 +1073,6 @@ static inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd c0[][7
 {
     enum { KX = CP_KX };
     const vd zero = vbc(0.0), one = vbc(1.0);
-    vd al[2 * KX];
     vl fin2[KX], rok[2 * KX];
     CP_FOR {
         vd c0_ = c[m][0], c1 = c[m][1];
@@ -1080,9 +1085,8 @@ static inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd c0[][7
         vd m1 = -c0_;
         fin2[m] = (deg[m] == 2.0) | (deg[m] == 1.0);
         best[m] = vsel(fin2[m], vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
-        al[2 * m] = best[m] - CP_TAU; al[2 * m + 1] = best[m] + CP_TAU;
     }
-    right_of6_k(c0, al, rok, 2 * NK);
+    right_of6_pm(c0, best, rok, NK);
     CP_FOR {
         cert[m] |= fin2[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
         deg[m] = vsel(fin2[m], zero, deg[m]);
@@ -1473,6 +1477,12 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
             long i0 = (b0 + (b < nb ? b : 0)) * W;
             int cnt = (n - i0) < W ? (int)(n - i0) : W;
             vd in[DIM > 0 ? DIM : 1];
+#ifdef __AVX512F__
+            if (cnt == W) {{   /* a full block: one gather per parameter */
+                const __m512i gi = _mm512_set_epi64(7 * DIM, 6 * DIM, 5 * DIM, 4 * DIM, 3 * DIM, 2 * DIM, DIM, 0);
+                for (int j = 0; j < DIM; j++) in[j] = (vd)_mm512_i64gather_pd(gi, theta + i0 * DIM + j, 8);
+            }} else
+#endif
             for (int j = 0; j < DIM; j++)
                 for (int l = 0; l < W; l++)
                     in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
