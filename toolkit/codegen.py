@@ -75,7 +75,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "17"
+GENERATOR_VERSION = "18"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -384,7 +384,7 @@ static void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, 
             #pragma GCC unroll 8
             for (int j = i; j < n; j++)
                 #pragma GCC unroll 8
-                for (int m = 0; m < LMK; m++) a[i][j][m] -= v[i][m] * p[j][m] + p[i][m] * v[j][m];
+                for (int m = 0; m < LMK; m++) a[i][j][m] = (a[i][j][m] - v[i][m] * p[j][m]) - p[i][m] * v[j][m];
     }
 #undef AU
     #pragma GCC unroll 8
@@ -796,7 +796,7 @@ static void hess6_k(vd a[][6][6], int nk)
             #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++)
                 #pragma GCC unroll 8
-                for (int j = k + 1; j < n; j++) a[m][i][j] -= v[m][i] * r[j] + w[i] * v[m][j];
+                for (int j = k + 1; j < n; j++) a[m][i][j] = (a[m][i][j] - v[m][i] * r[j]) - w[i] * v[m][j];   /* two fused multiply-subtracts */
             a[m][k + 1][k] = vsel(oks[m], alpha[m], x0s[m]);
         }
     }
@@ -1101,7 +1101,7 @@ static inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd c0[][7
 typedef struct {
     int n, nf;
     vd c[CP_PV][7], c0[CP_PV][7], best[CP_PV], deg[CP_PV], zr[CP_PV], zi[CP_PV], L[CP_PV], s[CP_PV];
-    vl fresh[CP_PV];
+    vl fresh[CP_PV], bad[CP_PV], cert[CP_PV];
     vd *dst[CP_PV * W]; int dl[CP_PV * W];
     const vd *fM[CP_PV * W]; int fl[CP_PV * W]; vd *fdst[CP_PV * W]; int fdl[CP_PV * W];
     const vd *pM[CP_PV * W]; int pl[CP_PV * W];
@@ -1113,49 +1113,62 @@ static inline void cp_pool_fallback(cp_pool *P, const vd *M, int l, vd *dst, int
     P->fM[q] = M; P->fl[q] = l; P->fdst[q] = dst; P->fdl[q] = dl;
 }
 
-/* the pool's searches for vectors v0 .. v0+NK-1 */
-static inline __attribute__((always_inline)) void cp_pool_group(cp_pool *P, int v0, const int NK)
+/* one search (one stage) for the pool's vectors v0 .. v0+NK-1, and the last
+   factor of the lanes it leaves at degree 1 or 2 */
+static inline __attribute__((always_inline)) void cp_pool_pass(cp_pool *P, int v0, const int NK)
 {
     enum { KX = CP_G };
     vd (*c)[7] = P->c + v0, (*c0)[7] = P->c0 + v0;
     vd *best = P->best + v0, *deg = P->deg + v0, *zr = P->zr + v0, *zi = P->zi + v0;
-    const vd zero = vbc(0.0), one = vbc(1.0);
-    const vl all = zero == zero;
-    vl bad[KX], cert[KX], moving[KX];
-    CP_FOR { bad[m] = zero > one; cert[m] = bad[m]; }
-    for (int stage = 0; stage < 4; stage++) {
-        int any = 0;
-        CP_FOR any |= anyl(deg[m] > 2.0);
-        if (!any) break;
-        CP_FOR cp_start(c[m], 0, stage ? all : P->fresh[v0 + m], zr + m, zi + m);
-        cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, NK, CP_MAXIT, 0);
-    }
-    cp_finish(c, c0, best, deg, bad, cert, NK);
-    for (int m = 0; m < NK; m++)
-        for (int l = 0; l < W; l++) {
-            int q = (v0 + m) * W + l;
-            if (q >= P->n) break;
-            if (cert[m][l] && !bad[m][l]) (*P->dst[q])[P->dl[q]] = P->L[v0 + m][l] + P->s[v0 + m][l] * best[m][l];
-            else cp_pool_fallback(P, P->pM[q], P->pl[q], P->dst[q], P->dl[q]);
-        }
+    vl *bad = P->bad + v0, *cert = P->cert + v0, moving[KX];
+    CP_FOR cp_start(c[m], 0, P->fresh[v0 + m], zr + m, zi + m);
+    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, NK, CP_MAXIT, 0);
+    vl fin2 = P->fresh[v0] & ~P->fresh[v0];
+    CP_FOR fin2 |= (deg[m] == 1.0) | (deg[m] == 2.0);
+    if (anyl(fin2)) cp_finish(c, c0, best, deg, bad, cert, NK);
 }
 
-/* finish every lane of the pool and empty it */
+/* finish every lane of the pool and empty it: passes of one search over all
+   its vectors, after each of which the finished lanes leave (their result,
+   or the QR list) and the others are packed to the front, so that the
+   vectors stay full */
 static void cp_flush(cp_pool *P)
 {
     CP_T0();
-    int nv = (P->n + W - 1) / W;
-    for (int q = P->n; q < nv * W; q++) P->deg[q / W][q % W] = 0.0;   /* unused lanes of the last vector */
-    for (int v0 = 0; v0 < nv; v0 += CP_G) {
-        int g = nv - v0 < CP_G ? nv - v0 : CP_G;
-        switch (g) {   /* compile-time vector counts (unrolled, interleaved) */
-        case 1: cp_pool_group(P, v0, 1); break;
-        case 2: cp_pool_group(P, v0, 2); break;
-        case 3: cp_pool_group(P, v0, 3); break;
-        default: cp_pool_group(P, v0, CP_G); break;
+    const vd zero = vbc(0.0);
+    while (P->n > 0) {
+        int nv = (P->n + W - 1) / W;
+        for (int q = P->n; q < nv * W; q++) P->deg[q / W][q % W] = 0.0;   /* unused lanes of the last vector */
+        for (int v0 = 0; v0 < nv; v0 += CP_G) {
+            int g = nv - v0 < CP_G ? nv - v0 : CP_G;
+            switch (g) {   /* compile-time vector counts (unrolled, interleaved) */
+            case 1: cp_pool_pass(P, v0, 1); break;
+            case 2: cp_pool_pass(P, v0, 2); break;
+            case 3: cp_pool_pass(P, v0, 3); break;
+            default: cp_pool_pass(P, v0, CP_G); break;
+            }
         }
+        int n2 = 0;
+        for (int q = 0; q < P->n; q++) {
+            int v = q / W, l = q % W;
+            if (P->bad[v][l] || P->cert[v][l] || !(P->deg[v][l] > 2.0)) {
+                if (P->cert[v][l] && !P->bad[v][l]) (*P->dst[q])[P->dl[q]] = P->L[v][l] + P->s[v][l] * P->best[v][l];
+                else cp_pool_fallback(P, P->pM[q], P->pl[q], P->dst[q], P->dl[q]);
+                continue;
+            }
+            if (q != n2) {
+                int v2 = n2 / W, l2 = n2 % W;
+                for (int k = 0; k < 7; k++) { P->c[v2][k][l2] = P->c[v][k][l]; P->c0[v2][k][l2] = P->c0[v][k][l]; }
+                P->best[v2][l2] = P->best[v][l]; P->deg[v2][l2] = P->deg[v][l];
+                P->L[v2][l2] = P->L[v][l]; P->s[v2][l2] = P->s[v][l];
+                P->dst[n2] = P->dst[q]; P->dl[n2] = P->dl[q]; P->pM[n2] = P->pM[q]; P->pl[n2] = P->pl[q];
+            }
+            n2++;
+        }
+        P->n = n2;
+        /* every lane left has deflated its last root: fresh starts */
+        for (int v = 0; v < (n2 + W - 1) / W; v++) { P->fresh[v] = zero == zero; P->bad[v] = zero > zero; P->cert[v] = P->bad[v]; }
     }
-    P->n = 0;
     CP_T(4);
     /* lanes without a certified result (clustered or multiple eigenvalues,
        where the roots of the characteristic polynomial are ill-conditioned):
@@ -1263,6 +1276,7 @@ static void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res
             P->best[v][pl] = best[m][l]; P->deg[v][pl] = deg[m][l];
             P->zr[v][pl] = zr[m][l]; P->zi[v][pl] = zi[m][l];
             P->fresh[v][pl] = moving[m][l] ? 0 : -1;
+            P->bad[v][pl] = 0; P->cert[v][pl] = 0;
             P->L[v][pl] = Lm[m][l]; P->s[v][pl] = sc[m][l];
             P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = Ms[m]; P->pl[q] = l;
         }
