@@ -238,3 +238,56 @@ def test_multi_point_contact_takes_the_general_path(tmp_path):
     for n in system.output_names:
         assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
         assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+
+
+def test_combinations_start_from_weyls_bound_eq14(system):
+    """λ_min of a combination M = Σ κ_i M_i (eq. 14) starts from Weyl's bound
+    Σ κ_i λ_min(sym M_i): it is a lower bound (checked here independently with
+    numpy's eigvalsh), and the default system's combinations are recognised."""
+    names = system.output_names
+    combos = dict(codegen.combination_outputs(system))
+    assert set(combos) == {names.index("cover"), names.index("insertion")}
+    th = system.box.sample(400, "random", 21)
+    Ms = system.evaluate(th)
+    lam = {n: conditions.lambda_min_sym(Ms[n]) for n in names}
+    for k, parts in combos.items():
+        bound = sum(w * lam[names[i]] for i, w in parts)
+        assert np.all(bound <= lam[names[k]] + 1e-12), names[k]
+        np.testing.assert_allclose(sum(w * Ms[names[i]] for i, w in parts), Ms[names[k]], atol=1e-12)
+
+
+def test_many_combinations_and_extreme_weights_agree(tmp_path):
+    """Seven combinations (nine general outputs: two min Re eig calls per block, 8
+    matrices interleaved, more lanes in the pool), with weights 1/0 and 0.99/0.01
+    where Weyl's start is exact or nearly so. Random points against the
+    reference; a grid over both cameras' hand-eye errors (nearly coincident
+    complex pairs, the pool and the QR lanes) against numpy's eigenvalues of
+    the compiled matrices themselves: there a rounding difference of ~1e-13
+    between the compiled and the reference M moves min Re eig by up to ~1e-7
+    (the square root of the perturbation near a double eigenvalue), which is
+    the model's conditioning, not the solver's."""
+    import tomllib
+
+    from toolkit.config import default_system_path, parse_system
+    from toolkit.sweeps.designs import grid_design
+
+    doc = tomllib.loads(default_system_path().read_text())
+    doc["combinations"].update({
+        "left_only": {"left": 1.0, "right": 0.0},
+        "mostly_right": {"left": 0.01, "right": 0.99},
+        "three": {"left": 0.3, "right": 0.3, "wrist": 0.4},
+        "force_heavy": {"right": 0.1, "wrist": 0.9},
+        "tilted": {"left": 0.7, "wrist": 0.3}})
+    system = parse_system(doc, "many-combinations.toml")
+    assert len(system.output_names) == 10 and len(codegen.combination_outputs(system)) == 7
+    th = np.vstack([system.box.sample(400, "random", 8), system.box.scaled(1.5).sample(100, "random", 9)])
+    Ms = system.evaluate(th)
+    got = evaluate_margins(system, th, backend="compiled")
+    for n in system.output_names:
+        assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
+        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+    grid = grid_design(["left.handeye_yaw_deg", "right.handeye_pitch_deg"], [11, 9]).points(system.box)
+    lm, mr, Mc = codegen.compile_variant(system, "fast").evaluate(np.vstack([grid, th[:100]]), matrices=True)
+    for k, n in enumerate(system.output_names):
+        assert np.abs(mr[:, k] - conditions.min_real_eig(Mc[:, k])).max() <= AGREE_TOL, n
+        assert np.abs(lm[:, k] - conditions.lambda_min_sym(Mc[:, k])).max() <= AGREE_TOL, n
