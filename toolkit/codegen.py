@@ -75,7 +75,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "18"
+GENERATOR_VERSION = "19"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -1484,6 +1484,11 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         cp_pool pool;   /* the lanes whose min Re eig search goes on after the block pass, over the NP blocks */
         pool.n = 0; pool.nf = 0;
         long b0 = g * NP;
+        {{   /* the next work item's theta (most often this thread's next): prefetched a whole item ahead */
+            long q0 = (b0 + NP) * W * DIM, q1 = q0 + NP * W * DIM;
+            if (q1 > n * DIM) q1 = n * DIM;
+            for (long q = q0; q < q1; q += 8) __builtin_prefetch(theta + q, 0, 3);   /* one per 64-byte line */
+        }}
         int nb = nblk - b0 < NP ? (int)(nblk - b0) : NP;
         int fast = !(what & 12);                 /* the default path (not the QR references) */
         int cp = (what & 2) && fast;             /* the characteristic-polynomial path needs lambda_min */
