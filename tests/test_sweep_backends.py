@@ -291,3 +291,15 @@ def test_many_combinations_and_extreme_weights_agree(tmp_path):
     for k, n in enumerate(system.output_names):
         assert np.abs(mr[:, k] - conditions.min_real_eig(Mc[:, k])).max() <= AGREE_TOL, n
         assert np.abs(lm[:, k] - conditions.lambda_min_sym(Mc[:, k])).max() <= AGREE_TOL, n
+
+
+def test_reference_paths_return_lambda_min_of_every_output_eq13(system, reference):
+    """The QR reference paths (what = 3|8 lane QR, 3|4 one-point QR) compute λ_min of
+    all K outputs in chunks (an earlier version left the fifth output's λ_min
+    unset when K exceeded the matrices per call)."""
+    th, ref = reference
+    lib = codegen.compile_variant(system, "fast")
+    for what in (3 | 8, 3 | 4):
+        lm, _ = lib.evaluate(th[:300], what=what)
+        for k, n in enumerate(system.output_names):
+            assert np.abs(lm[:, k] - ref[n]["lambda_min_sym"][:300]).max() <= AGREE_TOL, (what, n)

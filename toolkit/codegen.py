@@ -702,13 +702,16 @@ _VEC_CP = r"""
    lambda_min(sym M) <= min Re eig (field of values), so every root of
    det(zI - A) has Re z >= 0 and they are O(1); Householder Hessenberg
    form of A, its characteristic polynomial by the Hessenberg recurrence,
-   roots by Laguerre's method (see cp_stages for the starts) with forward
-   deflation (linear for a real root, quadratic for a complex pair; each
-   lane has its own degree), min Re. The result is certified by
-   Routh-Hurwitz tests on p(alpha - s): no root left of best - CP_TAU, some
-   root left of best + CP_TAU. Lanes that do not converge or fail the test
-   are recomputed by the QR iteration (min_re_eig6_v on packed lanes, or
-   min_re_eig6 for one or two). The matrices' iterations are interleaved. */
+   roots by Laguerre's method (starts: cp_start) with forward deflation
+   (linear for a real root, quadratic for a complex pair; each lane has its
+   own degree), min Re. The result is certified by Routh-Hurwitz tests on
+   p(alpha - s): no root left of best - CP_TAU, some root left of best +
+   CP_TAU. minre_cp_a does the first search of a call's matrices (their
+   iterations interleaved, capped at CP_K1); the lanes it leaves go to a
+   pool (cp_pool) that cp_flush finishes in passes over full vectors. Lanes
+   that do not converge or fail the test are recomputed by the QR
+   iteration (min_re_eig6_v on packed lanes, or min_re_eig6 for one or
+   two). */
 #define CP_MAXIT 8      /* Laguerre iterations per stage */
 #define CP_TOLL 1e-5    /* last Laguerre step (relative): cubic, so the error after it is ~1e-15 */
 #define CP_TOLN 1e-7    /* last Newton step: quadratic, error after it ~1e-14 (the certificate checks) */

@@ -177,7 +177,7 @@ def register(app: typer.Typer) -> None:
     def bench(
         system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
         points: int = typer.Option(1_000_000, "--points", min=1000, help="Points for the compiled backends."),
-        repeats: int = typer.Option(5, "--repeats", min=1, help="Timings per backend (the median is reported)."),
+        repeats: int = typer.Option(9, "--repeats", min=1, help="Timings per backend (the median is reported; the compiled rows round-robin)."),
         threads: int = typer.Option(0, "--threads", min=0, help="Threads (0: all cores)."),
         json_out: bool = typer.Option(False, "--json", help="Print the results as JSON."),
         output: Optional[Path] = typer.Option(None, "-o", "--output", help="Also write the JSON to this file."),

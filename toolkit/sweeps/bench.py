@@ -1,7 +1,9 @@
 """Benchmark of the margin backends against numpy baselines, in one run.
 
 Every entry is measured in the same process, on the same random θ, as the
-median of ``repeats`` timings of ``evaluator(θ)`` (θ in, both quantities of
+median of ``repeats`` timings of ``evaluator(θ)`` (the compiled rows'
+repetitions interleaved round-robin, so that they share the machine's
+phases) (θ in, both quantities of
 every output out: "end to end"; wall-clock, and process CPU time, which
 measures the work per core when other jobs share the machine). Baselines: (a) the per-point numpy loop
 (``loop``) and (b) the batched numpy implementation (``numpy``). Extra
@@ -68,6 +70,10 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
     """
     th = system.box.sample(n, "random", seed)
     rows = []
+    # the compiled rows: their repetitions interleaved round-robin (one call of
+    # each row in turn), so that every row sees the same phases of a shared
+    # machine whose speed drifts over seconds; the others: one row at a time
+    timed = []   # (row template, callable, points)
     for b in backends:
         m = n if b.startswith("compiled") else (loop_points if b == "loop" else min(small, n))
         variants = [("margins", QUANTITIES)]
@@ -79,17 +85,31 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
             except Exception as exc:  # e.g. no compiler
                 rows.append({"backend": b, "what": what, "error": str(exc)})
                 continue
-            rows.append(_row(b, what, ev.detail, m, *_time(ev, th[:m], repeats)))
+            timed.append(((b, what, ev.detail), ev, m))
         if b.startswith("compiled"):
             from .. import codegen
 
             lib = codegen.compile_variant(system, "exact" if b == "compiled-exact" else "fast")
             if lib is not None:
-                rows.append(_row(b, "M only", "model alone (no eigenvalues)", n,
-                                 *_time(lambda x: lib.evaluate(x, threads=threads, what=0), th[:n], repeats)))
-                rows.append(_row(b, "margins, lane QR", "min Re eig of every output by the lane QR (the previous "
-                                 "algorithm), λ_min as in 'margins'", n,
-                                 *_time(lambda x: lib.evaluate(x, threads=threads, what=3 | 8), th[:n], repeats)))
+                timed.append(((b, "M only", "model alone (no eigenvalues)"),
+                              lambda x, lib=lib: lib.evaluate(x, threads=threads, what=0), n))
+                timed.append(((b, "margins, lane QR", "min Re eig of every output by the lane QR (the previous "
+                               "algorithm), λ_min as in 'margins'"),
+                              lambda x, lib=lib: lib.evaluate(x, threads=threads, what=3 | 8), n))
+    rr = [t for t in timed if t[0][0].startswith("compiled")]
+    walls = {id(t): ([], []) for t in rr}
+    for _, fn, m in rr:
+        fn(th[: min(m, 64)])  # warm-up
+    for _ in range(repeats):
+        for t in rr:
+            c = time.process_time()
+            w = time.perf_counter()
+            t[1](th[: t[2]])
+            walls[id(t)][0].append(time.perf_counter() - w)
+            walls[id(t)][1].append(time.process_time() - c)
+    for t in timed:
+        (b, what, detail), fn, m = t
+        rows.append(_row(b, what, detail, m, *(walls[id(t)] if id(t) in walls else _time(fn, th[:m], repeats))))
     ref = {r["what"] + "|" + r["backend"]: r.get("points_per_second") for r in rows}
     loop = ref.get("margins|loop")
     npy = ref.get("margins|numpy")
