@@ -218,6 +218,15 @@ def test_unknown_backend_and_quantity_are_user_errors(system):
         evaluate_margins(system, np.zeros((3, 2)), backend="numpy")
 
 
+def _assert_compiled_agrees(system, th):
+    """The compiled backend's margins of every output agree with the reference at θ."""
+    Ms = system.evaluate(th)
+    got = evaluate_margins(system, th, backend="compiled")
+    for n in system.output_names:
+        assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
+        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+
+
 def test_multi_point_contact_takes_the_general_path(tmp_path):
     """Three contact points (K of rank 3, eq. 24): no rank-1 shortcut; the wrist's
     threefold zero eigenvalue is rejected by the certificate and computed by the QR."""
@@ -232,12 +241,8 @@ def test_multi_point_contact_takes_the_general_path(tmp_path):
         {"position_mm": [-5.0, -8.66, 0.0], "normal": [0.0, 0.0, 1.0], "stiffness_N_per_m": 1e5}]}
     system = parse_system(doc, "multi-point.toml")
     assert codegen.rank_one_outputs(system) == ()
-    th = np.vstack([system.box.sample(300, "random", 3), system.box.scaled(1.5).sample(100, "random", 4)])
-    Ms = system.evaluate(th)
-    got = evaluate_margins(system, th, backend="compiled")
-    for n in system.output_names:
-        assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
-        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+    _assert_compiled_agrees(system, np.vstack([system.box.sample(300, "random", 3),
+                                               system.box.scaled(1.5).sample(100, "random", 4)]))
 
 
 def test_combinations_start_from_weyls_bound_eq14(system):
@@ -281,11 +286,7 @@ def test_many_combinations_and_extreme_weights_agree(tmp_path):
     system = parse_system(doc, "many-combinations.toml")
     assert len(system.output_names) == 10 and len(codegen.combination_outputs(system)) == 7
     th = np.vstack([system.box.sample(400, "random", 8), system.box.scaled(1.5).sample(100, "random", 9)])
-    Ms = system.evaluate(th)
-    got = evaluate_margins(system, th, backend="compiled")
-    for n in system.output_names:
-        assert np.abs(got[n]["min_real_eig"] - conditions.min_real_eig(Ms[n])).max() <= AGREE_TOL, n
-        assert np.abs(got[n]["lambda_min_sym"] - conditions.lambda_min_sym(Ms[n])).max() <= AGREE_TOL, n
+    _assert_compiled_agrees(system, th)
     grid = grid_design(["left.handeye_yaw_deg", "right.handeye_pitch_deg"], [11, 9]).points(system.box)
     lm, mr, Mc = codegen.compile_variant(system, "fast").evaluate(np.vstack([grid, th[:100]]), matrices=True)
     for k, n in enumerate(system.output_names):
