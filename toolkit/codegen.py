@@ -75,7 +75,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "19"
+GENERATOR_VERSION = "20"
 
 _OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -1241,20 +1241,20 @@ static void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res
         /* |lambda - L| <= |M - L I|_2 <= 6 s for every eigenvalue lambda of M:
            when that is below rounding, min Re eig = L (e.g. M = I at zero error) */
         zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
-        s = vsel((s > 0.0) & (s < INFINITY), s, one);
-        vd is = vrcp(s);
-        #pragma GCC unroll 8
-        for (int i = 0; i < 6; i++)
-            #pragma GCC unroll 8
-            for (int j = 0; j < 6; j++) a[m][i][j] = vsel(fin[m], a[m][i][j] * is, zero);
-        sc[m] = s;
+        sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
     }
     CP_T(0);
+    /* the reduction and the characteristic polynomial of M - L I, whose
+       coefficients are then scaled to those of A = (M - L I)/s:
+       c_k(A) = c_k(M - L I) s^(k-6) (both are homogeneous in the matrix) */
     hess6_k(a, CPK);
     CP_T(1);
     charpoly6_k(a, c, CPK);
     #pragma GCC unroll 8
     for (int m = 0; m < CPK; m++) {
+        vd is = vrcp(sc[m]), f = is;
+        #pragma GCC unroll 6
+        for (int k = 5; k >= 0; k--) { c[m][k] = vsel(fin[m], c[m][k] * f, zero); f *= is; }
         #pragma GCC unroll 8
         for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
         best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
