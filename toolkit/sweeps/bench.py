@@ -96,20 +96,20 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
                 timed.append(((b, "margins, lane QR", "min Re eig of every output by the lane QR (the previous "
                                "algorithm), λ_min as in 'margins'"),
                               lambda x, lib=lib: lib.evaluate(x, threads=threads, what=3 | 8), n))
-    rr = [t for t in timed if t[0][0].startswith("compiled")]
-    walls = {id(t): ([], []) for t in rr}
-    for _, fn, m in rr:
-        fn(th[: min(m, 64)])  # warm-up
+    rr = [i for i, t in enumerate(timed) if t[0][0].startswith("compiled")]
+    walls = {i: ([], []) for i in rr}
+    for i in rr:
+        timed[i][1](th[: min(timed[i][2], 64)])  # warm-up
     for _ in range(repeats):
-        for t in rr:
+        for i in rr:
+            _, fn, m = timed[i]
             c = time.process_time()
             w = time.perf_counter()
-            t[1](th[: t[2]])
-            walls[id(t)][0].append(time.perf_counter() - w)
-            walls[id(t)][1].append(time.process_time() - c)
-    for t in timed:
-        (b, what, detail), fn, m = t
-        rows.append(_row(b, what, detail, m, *(walls[id(t)] if id(t) in walls else _time(fn, th[:m], repeats))))
+            fn(th[:m])
+            walls[i][0].append(time.perf_counter() - w)
+            walls[i][1].append(time.process_time() - c)
+    for i, ((b, what, detail), fn, m) in enumerate(timed):
+        rows.append(_row(b, what, detail, m, *(walls[i] if i in walls else _time(fn, th[:m], repeats))))
     ref = {r["what"] + "|" + r["backend"]: r.get("points_per_second") for r in rows}
     loop = ref.get("margins|loop")
     npy = ref.get("margins|numpy")
