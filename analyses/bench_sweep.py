@@ -2,7 +2,7 @@
 
 1. Points/s of every margin backend against (a) a per-point numpy loop and
    (b) a batched numpy implementation, in the same run, medians of several
-   runs (toolkit.sweeps.bench.benchmark).
+   runs (toolkit.analysis.sweeps.bench.benchmark).
 2. A 10^7-point grid sweep of the default system (3163 × 3163 over the
    yaw and pitch hand-eye errors of the left camera, widened to ±120° so
    that the boundary of eq. 17 is inside the map), written to NetCDF with
@@ -29,9 +29,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from toolkit.config import load_system  # noqa: E402
-from toolkit.sweeps import grid_design, plot_slice, run_sweep, summary_of  # noqa: E402
-from toolkit.sweeps.bench import benchmark  # noqa: E402
+from toolkit.analysis.sweeps import grid_design, run_sweep, summary_of
+from toolkit.analysis.sweeps.bench import benchmark
+from toolkit.present.sweep_plots import plot_slice
+from toolkit.spec.system_file import load_system
 
 
 def sweep_1e7(system, side: int, workdir: Path, quantities) -> dict:

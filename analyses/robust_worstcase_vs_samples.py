@@ -7,8 +7,8 @@ output and condition: NLP value, time, best sample, and whether the NLP is not a
 import sys
 import time
 
-from toolkit.config import load_system
-from toolkit.robust.worstcase import WorstCaseProblem, sampled_minimum, worst_case
+from toolkit.analysis.robust.worstcase import WorstCaseProblem, sampled_minimum, worst_case
+from toolkit.spec.system_file import load_system
 
 
 def main(n: int = 1_000_000) -> int:

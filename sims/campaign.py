@@ -8,8 +8,8 @@ given their seed, so the result does not depend on the number of workers.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Callable
 
 from .design import SimDesign, load_sim_design
 from .loop import EpisodeConfig, run_episode

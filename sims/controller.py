@@ -3,8 +3,8 @@
 It sees only measured pixels and wrenches and the design's estimates:
 
 * per camera ``ê_i = Ŵ_i⁻¹ L̂_i*⁺ (ŝ_i − ŝ_i*)`` with ``ŝ = Â⁻¹ (u, v, 1)``
-  and ``ŝ*`` taught by showing (:class:`toolkit.control.CameraLaw`);
-* the force task ``ê_f = Ŵ_f⁻¹ B⁻¹ dz(τ)`` (:class:`toolkit.control.ForceLaw`);
+  and ``ŝ*`` taught by showing (:class:`toolkit.paper.law.CameraLaw`);
+* the force task ``ê_f = Ŵ_f⁻¹ B⁻¹ dz(τ)`` (:class:`toolkit.paper.law.ForceLaw`);
 * ``v_r = −λ Σ κ_i ê_i`` with the design's κ, multi-rate: camera tasks are
   refreshed after each vision cycle, the force task every force period, and
   the sum is held in between (zero-order hold);
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolkit.control import CameraLaw, ForceLaw, adaptive_gain
+from toolkit.paper.law import CameraLaw, ForceLaw, adaptive_gain
 
 SELECTION_MODES = ("fov", "sequential", "all")
 
@@ -80,7 +80,7 @@ class Controller:
         + the one nearest to convergence), or every visible camera.
     adaptive : dict or None
         ``{"lambda_0", "lambda_inf", "slope_0"}``: the design's adaptive gain
-        λ(‖ê‖∞) (:func:`toolkit.control.adaptive_gain`) replaces ``gain``.
+        λ(‖ê‖∞) (:func:`toolkit.paper.law.adaptive_gain`) replaces ``gain``.
     """
 
     def __init__(self, cameras: dict, force: dict, weights: dict, gain: float,

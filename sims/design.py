@@ -4,20 +4,21 @@ The design file is the contract between analysis and confirmation: the
 simulation reads the *estimated* model, the gains, weights, damping,
 dead-zones and rates from it, and builds the *truth* of its world by
 applying an explicit calibration error to the estimates (the error model
-of :mod:`toolkit.subsystem`). ``toolkit.design.load_design`` is used when it
-exists; until then a system file is read with ``toolkit.config.load_system``.
+of :mod:`toolkit.paper.subsystem`). ``toolkit.spec.design_file.load_design`` is used when it
+exists; until then a system file is read with ``toolkit.spec.system_file.load_system``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from toolkit.errors import ConfigError
-from toolkit.system import Rates, System
+from toolkit.paper.system import Rates, System
 
 #: Calibration error: ``{sensor: {parameter: value}}`` in file units.
 Errors = Mapping[str, Mapping[str, float]]
@@ -50,7 +51,7 @@ class SimDesign:
     raw: Any = field(default=None, repr=False)
     adaptive: dict | None = None
 
-    def with_gain(self, gain: float) -> "SimDesign":
+    def with_gain(self, gain: float) -> SimDesign:
         """The same design with another λ (scenario 4)."""
         return SimDesign(self.system, float(gain), self.combinations, self.damping, self.dead_zone,
                          self.rates, self.source, self.raw, None)
@@ -92,7 +93,7 @@ def load_sim_design(path: str | Path | None = None) -> SimDesign:
     ConfigError, FileNotFoundError
     """
     try:
-        from toolkit.design import load_design  # issue 5
+        from toolkit.spec.design_file import load_design  # issue 5
     except ImportError:  # pragma: no cover - until the design module lands
         load_design = None
     if load_design is not None:
@@ -105,7 +106,7 @@ def load_sim_design(path: str | Path | None = None) -> SimDesign:
         return SimDesign(system, float(getattr(d, "gain", system.gain)), dict(combos), damping, dead,
                          getattr(d, "rates", system.rates), str(path or _default()), d,
                          getattr(d, "adaptive", None))
-    from toolkit.config import load_system
+    from toolkit.spec.system_file import load_system
 
     system = load_system(path)
     forces = system.force_sensors
@@ -116,7 +117,7 @@ def load_sim_design(path: str | Path | None = None) -> SimDesign:
 
 
 def _default() -> Path:
-    from toolkit.config import default_system_path
+    from toolkit.spec.system_file import default_system_path
 
     return default_system_path()
 

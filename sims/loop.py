@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from toolkit.control import CameraLaw
-from toolkit.geometry import inv_transform, r2thetau
+from toolkit.models.geometry import inv_transform, r2thetau
+from toolkit.paper.law import CameraLaw
 
 from .controller import CameraChannel, Controller, make_force_law
 from .design import SimDesign

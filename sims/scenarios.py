@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.errors import TaskfnError
-from toolkit.geometry import pose
+from toolkit.models.geometry import pose
 
 from .design import SimDesign
 from .loop import EpisodeConfig
@@ -192,12 +192,12 @@ def sampled_data_stable(M: np.ndarray, gain: float, period: float, delay_periods
 def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
     """What the analysis says about an episode's design and calibration error.
 
-    Uses the foundation's ``M_i`` (eq. 15/17, :mod:`toolkit.subsystem`) at the
+    Uses the foundation's ``M_i`` (eq. 15/17, :mod:`toolkit.paper.subsystem`) at the
     episode's calibration error, ``Σ κ_i M_i`` (eq. 14), the paper's
     sufficient condition ``λ_min(sym M) > 0``, the continuous-time
     ``min Re eig M > 0`` and the sampled-data check at the vision period.
     """
-    from toolkit.conditions import lambda_min_sym, min_real_eig
+    from toolkit.paper.positivity import lambda_min_sym, min_real_eig
 
     from .loop import parse_weights
 

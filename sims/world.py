@@ -227,7 +227,7 @@ def ik(arm, flange, wTe_goal: np.ndarray, q0: np.ndarray, n_arm: int = 7, iters:
     controller's ``q̇ = J⁺ v_r``); starts at ``q0`` so the solution stays on
     ``q0``'s branch.
     """
-    from toolkit.geometry import r2thetau
+    from toolkit.models.geometry import r2thetau
 
     q = np.array(q0, float)
     full = arm.getPositions()

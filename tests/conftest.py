@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from toolkit.camera import Intrinsics
-from toolkit.geometry import pose, skew
-from toolkit.subsystem import CameraSubsystem
+from toolkit.models.camera import Intrinsics
+from toolkit.models.geometry import pose, skew
+from toolkit.paper.subsystem import CameraSubsystem
 
 
 def _twist_hat(xi: np.ndarray) -> np.ndarray:

@@ -1,10 +1,46 @@
 """Exception family of taskfn.
 
-All user-facing errors derive from :class:`TaskfnError` (a ``ValueError``),
-so the command line can print them on one line without a traceback.
+Every error taskfn reports to a user derives from :class:`TaskfnError` (a
+``ValueError``), so the command line prints it on one line without a
+traceback and exits with code 2 (invalid input) — or, for the failures of
+a computation, with the code the command documents. Raise the most specific
+class that applies:
+
+=====================  ==========================================================
+class                  raised when
+=====================  ==========================================================
+:class:`ConfigError`   a system or design file (or an in-memory document) is
+                       invalid: names the file, the key path and the expectation
+:class:`InputError`    an argument of a library call or a command is invalid
+                       (unknown output name, bad range, wrong shape)
+:class:`NumericsError` a computation cannot give a trustworthy number
+                       (non-finite values, a singular model, no bracket)
+:class:`SolverError`   an optimisation solver (cvxpy, IPOPT) failed
+:class:`CodegenError`  generating or compiling C failed (callers fall back)
+:class:`SimulationError` the DART simulation cannot run a scenario as asked
+=====================  ==========================================================
+
+Examples
+--------
+>>> from toolkit.errors import ConfigError, TaskfnError
+>>> err = ConfigError("sys.toml", "control.gain", "must be > 0, got -1")
+>>> str(err)
+'sys.toml: control.gain: must be > 0, got -1'
+>>> isinstance(err, TaskfnError) and isinstance(err, ValueError)
+True
 """
 
 from __future__ import annotations
+
+__all__ = [
+    "CodegenError",
+    "ConfigError",
+    "InputError",
+    "NumericsError",
+    "SimulationError",
+    "SolverError",
+    "TaskfnError",
+]
 
 
 class TaskfnError(ValueError):
@@ -33,9 +69,21 @@ class ConfigError(TaskfnError):
         super().__init__(f"{where}{keypart}{message}")
 
 
-class ShapeError(TaskfnError):
-    """An array argument has the wrong shape."""
+class InputError(TaskfnError):
+    """An argument of a library call or a command is invalid."""
 
 
-class DesignError(TaskfnError):
-    """A design does not satisfy a condition it claims to satisfy."""
+class NumericsError(TaskfnError):
+    """A computation cannot produce a trustworthy number."""
+
+
+class SolverError(TaskfnError):
+    """An optimisation solver failed (the message names the solver and the problem)."""
+
+
+class CodegenError(TaskfnError):
+    """Generating or compiling the C back end failed; callers fall back to CasADi."""
+
+
+class SimulationError(TaskfnError):
+    """The simulation cannot run a scenario as asked."""

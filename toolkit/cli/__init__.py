@@ -13,7 +13,7 @@ import sys
 
 import typer
 
-from ..errors import TaskfnError
+from toolkit.errors import TaskfnError
 
 app = typer.Typer(
     name="taskfn",

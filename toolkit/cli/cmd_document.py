@@ -3,25 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 
-from ..document import build_document, write_document
+from toolkit.present.document import build_document, write_document
 
 
 def register(app: typer.Typer) -> None:
     @app.command("document")
     def document(
-        source: Optional[Path] = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
+        source: Path | None = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
         output: Path = typer.Option(Path("design-document"), "-o", "--output", help="Output folder."),
-        sim: List[Path] = typer.Option([], "--sim", help="Metrics JSON from `taskfn simulate` (repeatable)."),
+        sim: list[Path] = typer.Option([], "--sim", help="Metrics JSON from `taskfn simulate` (repeatable)."),
         samples: int = typer.Option(4096, "--samples", min=1, help="Calibration-error samples for the margins."),
         seed: int = typer.Option(0, "--seed"),
     ) -> None:
         """Write the design document: equations, assumptions, margins, maps, gains, simulation."""
-        from ..config import load_system
-        from ..design import load_design
+        from toolkit.spec.design_file import load_design
+        from toolkit.spec.system_file import load_system
 
         if source is None:
             system, design = load_system(None), None

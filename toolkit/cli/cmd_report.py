@@ -4,23 +4,22 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from ..config import load_system
-from ..io import write_text_atomic
-from ..report import build_report, render_report
+from toolkit.io import write_text_atomic
+from toolkit.present.report import build_report, render_report
+from toolkit.spec.system_file import load_system
 
 
 def register(app: typer.Typer) -> None:
     @app.command("report")
     def report(
-        system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+        system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
         json_out: bool = typer.Option(False, "--json", help="Print the report as JSON (documented in docs/report.md)."),
         samples: int = typer.Option(4096, "--samples", min=1, help="Calibration-error samples (scrambled Sobol)."),
         seed: int = typer.Option(0, "--seed", help="Sampling seed."),
-        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Also write the JSON report to this file."),
+        output: Path | None = typer.Option(None, "-o", "--output", help="Also write the JSON report to this file."),
         robust: bool = typer.Option(True, "--robust/--no-robust", help="Include the worst case and the robustness radius (docs/robustness.md)."),
     ) -> None:
         """Stability report: nominal conditions (eq. 9, 14-17, 26) and a sampled look at the error box."""
@@ -34,6 +33,6 @@ def register(app: typer.Typer) -> None:
         else:
             render_report(rep)
             if "robustness" in rep:
-                from ..robust.reports import render_robustness
+                from toolkit.present.robust_reports import render_robustness
 
                 render_robustness(rep["robustness"])

@@ -1,20 +1,18 @@
 """`taskfn worst-case | radius | certify | domain`: robustness to calibration errors.
 
-Thin: parse, call :mod:`toolkit.robust.reports`, print with rich (or JSON).
+Thin: parse, call :mod:`toolkit.present.robust_reports`, print with rich (or JSON).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import List, Optional
 
-import numpy as np
 import typer
 
-from ..config import load_system
-from ..errors import TaskfnError
-from ..io import write_text_atomic
+from toolkit.errors import TaskfnError
+from toolkit.io import write_text_atomic
+from toolkit.spec.system_file import load_system
 
 SYSTEM_ARG = typer.Argument(None, help="System TOML file (default: the shipped paper set-up).")
 
@@ -25,7 +23,7 @@ def _console():
     return Console()
 
 
-def _emit(rep: dict, json_out: bool, output: Optional[Path]) -> bool:
+def _emit(rep: dict, json_out: bool, output: Path | None) -> bool:
     text = json.dumps(rep, indent=2, default=float)
     if output is not None:
         write_text_atomic(output, text + "\n")
@@ -42,26 +40,26 @@ def _fmt(x) -> str:
     return str(x)
 
 
-def _keys(s: Optional[str]) -> Optional[list[str]]:
+def _keys(s: str | None) -> list[str] | None:
     return [k.strip() for k in s.split(",") if k.strip()] if s else None
 
 
 def register(app: typer.Typer) -> None:
     @app.command("worst-case")
     def worst_case_cmd(
-        system: Optional[Path] = SYSTEM_ARG,
-        outputs: Optional[List[str]] = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
+        system: Path | None = SYSTEM_ARG,
+        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
         condition: str = typer.Option("sym", "--condition", help="sym (λ_min(sym M)), eig (min Re eig M) or both."),
         scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
         samples: int = typer.Option(2048, "--samples", min=1, help="Sobol seed points (plus box vertices)."),
         starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
         seed: int = typer.Option(0, "--seed"),
         json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
-        out_file: Optional[Path] = typer.Option(None, "-o", "--json-file", help="Also write the JSON to this file."),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
+        out_file: Path | None = typer.Option(None, "-o", "--json-file", help="Also write the JSON to this file."),
+        plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
     ) -> None:
         """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy."""
-        from ..robust.reports import worst_case_report
+        from toolkit.present.robust_reports import worst_case_report
 
         sysobj = load_system(system)
         rep = worst_case_report(sysobj, outputs, condition, scale=scale, n_samples=samples, n_starts=starts, seed=seed)
@@ -88,18 +86,18 @@ def register(app: typer.Typer) -> None:
 
     @app.command("radius")
     def radius_cmd(
-        system: Optional[Path] = SYSTEM_ARG,
-        outputs: Optional[List[str]] = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
+        system: Path | None = SYSTEM_ARG,
+        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
         condition: str = typer.Option("sym", "--condition", help="sym, eig or both."),
         margin: float = typer.Option(0.0, "--margin", help="The condition is value > margin."),
         max_scale: float = typer.Option(20.0, "--max-scale", min=0.0, help="Search up to this multiple of the box."),
         weakest: int = typer.Option(5, "--weakest", min=0, help="Parameters listed per output."),
         json_out: bool = typer.Option(False, "--json"),
-        out_file: Optional[Path] = typer.Option(None, "-o", "--json-file"),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Margin map of the two weakest parameters of the first output, box at the radius dashed."),
+        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
+        plot: Path | None = typer.Option(None, "--plot", help="Margin map of the two weakest parameters of the first output, box at the radius dashed."),
     ) -> None:
         """How much calibration error the design tolerates: box scale and each parameter alone, in physical units."""
-        from ..robust.reports import radius_report
+        from toolkit.present.robust_reports import radius_report
 
         sysobj = load_system(system)
         rep = radius_report(sysobj, outputs, condition, margin=margin, max_scale=max_scale)
@@ -126,19 +124,19 @@ def register(app: typer.Typer) -> None:
 
     @app.command("certify")
     def certify_cmd(
-        system: Optional[Path] = SYSTEM_ARG,
-        outputs: Optional[List[str]] = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
-        params: Optional[str] = typer.Option(None, "--params", help="Comma-separated sensor.param to vary (a slice; others at 0). Default: all."),
+        system: Path | None = SYSTEM_ARG,
+        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
+        params: str | None = typer.Option(None, "--params", help="Comma-separated sensor.param to vary (a slice; others at 0). Default: all."),
         scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
         margin: float = typer.Option(0.0, "--margin"),
         max_cells: int = typer.Option(1000, "--max-cells", min=1, help="Budget of cells per output."),
         cells: bool = typer.Option(False, "--cells", help="Include every cell in the JSON."),
         json_out: bool = typer.Option(False, "--json"),
-        out_file: Optional[Path] = typer.Option(None, "-o", "--json-file"),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
+        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
+        plot: Path | None = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
     ) -> None:
         """Prove λ_min(sym M) > margin over whole cells (affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
-        from ..robust.reports import certify_report
+        from toolkit.present.robust_reports import certify_report
 
         sysobj = load_system(system)
         keys = _keys(params)
@@ -146,7 +144,7 @@ def register(app: typer.Typer) -> None:
             raise TaskfnError("certify --plot needs exactly two --params (e.g. --params left.handeye_roll_deg,left.handeye_yaw_deg)")
         rep, certs = certify_report(sysobj, outputs, params=keys, scale=scale, margin=margin, max_cells=max_cells, cells=cells)
         if plot is not None:
-            from ..robust.plots import margin_map
+            from toolkit.present.robust_plots import margin_map
 
             c = certs[0]
             margin_map(sysobj, c.output, list(c.keys), c.lo, c.hi, plot, fixed=c.fixed, cells=c.cells,
@@ -172,24 +170,24 @@ def register(app: typer.Typer) -> None:
 
     @app.command("domain")
     def domain_cmd(
-        system: Optional[Path] = SYSTEM_ARG,
-        outputs: Optional[List[str]] = typer.Option(None, "--output", help="Camera or camera combination (repeatable; default: all)."),
+        system: Path | None = SYSTEM_ARG,
+        outputs: list[str] | None = typer.Option(None, "--output", help="Camera or camera combination (repeatable; default: all)."),
         with_errors: bool = typer.Option(True, "--with-errors/--nominal-only", help="Also at the worst calibration error of the box."),
         t_range: float = typer.Option(250.0, "--t-range", min=1e-6, help="Translation half-range [mm]."),
         r_range: float = typer.Option(60.0, "--r-range", min=1e-6, help="Rotation half-range [deg]."),
         grid: int = typer.Option(61, "--grid", min=5, help="Points per axis of each slice."),
         margin: float = typer.Option(0.0, "--margin"),
         json_out: bool = typer.Option(False, "--json"),
-        out_file: Optional[Path] = typer.Option(None, "-o", "--json-file"),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Slices of the first domain (PNG/SVG); one file per result with a suffix -<n>."),
+        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
+        plot: Path | None = typer.Option(None, "--plot", help="Slices of the first domain (PNG/SVG); one file per result with a suffix -<n>."),
     ) -> None:
         """2-D visual servoing convergence domain (§4.1.1) in mm and degrees, with and without calibration errors."""
-        from ..robust.reports import domain_report
+        from toolkit.present.robust_reports import domain_report
 
         sysobj = load_system(system)
         rep, doms = domain_report(sysobj, outputs, with_errors=with_errors, t_range_mm=t_range, r_range_deg=r_range, n_grid=grid, margin=margin)
         if plot is not None:
-            from ..robust.plots import plot_domain
+            from toolkit.present.robust_plots import plot_domain
 
             for i, (d, r) in enumerate(zip(doms, rep["results"])):
                 p = plot if i == 0 else plot.with_name(f"{plot.stem}-{i}{plot.suffix}")
@@ -223,7 +221,7 @@ def register(app: typer.Typer) -> None:
 
 
 def _plot_worst(sysobj, rep, path, scale) -> None:
-    from ..robust.plots import margin_map
+    from toolkit.present.robust_plots import margin_map
 
     r = rep["results"][0]
     th = r["theta"]
@@ -238,8 +236,8 @@ def _plot_worst(sysobj, rep, path, scale) -> None:
 
 
 def _plot_radius(sysobj, rep, path) -> None:
-    from ..robust.plots import margin_map
-    from ..robust.radius import PHYSICAL_SCALE_MIN
+    from toolkit.analysis.robust.radius import PHYSICAL_SCALE_MIN
+    from toolkit.present.robust_plots import margin_map
 
     r = next((x for x in rep["results"] if x["status"] != "fails_at_nominal"), None)
     if r is None:

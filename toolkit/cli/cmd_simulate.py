@@ -7,17 +7,16 @@ Thin: parse, call :mod:`sims`, print. Metrics, traces and figures go to
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from ..errors import TaskfnError
+from toolkit.errors import TaskfnError
 
 
 def register(app: typer.Typer) -> None:
     @app.command("simulate")
     def simulate(
-        design: Optional[Path] = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
+        design: Path | None = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
         scenario: str = typer.Option(..., "--scenario", "-s", help="cover | insertion | large-error | refute"),
         seeds: int = typer.Option(3, "--seeds", help="Noise/calibration seeds per variant."),
         workers: int = typer.Option(1, "--workers", help="Parallel processes."),

@@ -1,6 +1,6 @@
 """`taskfn sweep`, `taskfn bench`, `taskfn plot`: sweeps of the calibration-error space.
 
-Thin: parse, call :mod:`toolkit.sweeps`, print with rich. Everything printed
+Thin: parse, call :mod:`toolkit.analysis.sweeps`, print with rich. Everything printed
 is in the results (``summary`` attribute of the NetCDF file) or in the JSON
 of ``--json``.
 """
@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from ..errors import TaskfnError
+from toolkit.errors import TaskfnError
 
 
 def _split(s: str | None) -> list[str]:
@@ -59,35 +58,43 @@ def _summary_table(summary: dict, title: str, varied: list[str]):
 def register(app: typer.Typer) -> None:
     @app.command("sweep")
     def sweep(
-        system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
-        params: Optional[str] = typer.Option(None, "--params", help="Comma-separated parameters to vary (sensor.name); samples: default all."),
-        grid: Optional[str] = typer.Option(None, "--grid", help="Full-factorial grid: points per parameter, e.g. 200,200 (or one count for all)."),
-        samples: Optional[int] = typer.Option(None, "--samples", min=1, help="Number of quasi-random samples."),
+        system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+        params: str | None = typer.Option(None, "--params", help="Comma-separated parameters to vary (sensor.name); samples: default all."),
+        grid: str | None = typer.Option(None, "--grid", help="Full-factorial grid: points per parameter, e.g. 200,200 (or one count for all)."),
+        samples: int | None = typer.Option(None, "--samples", min=1, help="Number of quasi-random samples."),
         method: str = typer.Option("sobol", "--method", help="Sampler: sobol, lhs or random (scipy.stats.qmc)."),
         seed: int = typer.Option(0, "--seed", help="Sampler seed."),
-        fix: Optional[list[str]] = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
-        ranges: Optional[list[str]] = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
+        fix: list[str] | None = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
+        ranges: list[str] | None = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
         output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
-        chunk: Optional[int] = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
+        chunk: int | None = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
         backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-exact, casadi, numpy or loop."),
         quantities: str = typer.Option("lambda_min_sym,min_real_eig", "--quantities", help="lambda_min_sym and/or min_real_eig."),
         margin: float = typer.Option(1e-9, "--margin", help="A condition holds where quantity > margin (units of M)."),
         threads: int = typer.Option(0, "--threads", min=0, help="Threads per chunk (0: all cores in-process, 1 per worker on a cluster)."),
-        workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Start a local Dask cluster with N workers."),
-        scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing Dask scheduler."),
+        workers: int | None = typer.Option(None, "--workers", min=1, help="Start a local Dask cluster with N workers."),
+        scheduler: str | None = typer.Option(None, "--scheduler", help="Address of an existing Dask scheduler."),
         resume: bool = typer.Option(False, "--resume", help="Continue an interrupted sweep from its checkpoints."),
         overwrite: bool = typer.Option(False, "--overwrite", help="Discard an existing result / checkpoints."),
-        map_out: Optional[Path] = typer.Option(None, "--map", help="Also write a map (PNG/SVG) of a 2-D grid slice."),
-        map_output: Optional[str] = typer.Option(None, "--map-output", help="Output shown by --map (default: the first combination)."),
+        map_out: Path | None = typer.Option(None, "--map", help="Also write a map (PNG/SVG) of a 2-D grid slice."),
+        map_output: str | None = typer.Option(None, "--map-output", help="Output shown by --map (default: the first combination)."),
         json_out: bool = typer.Option(False, "--json", help="Print the summary and run statistics as JSON."),
         quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
     ) -> None:
         """Evaluate λ_min(sym M) and min Re eig(M) of every subsystem and combination over a grid or samples."""
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
-        from ..config import load_system
-        from ..sweeps import grid_design, open_results, plot_slice, run_sweep, sample_design, summary_of
+        from toolkit.analysis.sweeps import grid_design, run_sweep, sample_design, summary_of
+        from toolkit.present.sweep_plots import plot_slice
+        from toolkit.spec.system_file import load_system
 
         if (grid is None) == (samples is None):
             raise TaskfnError("give exactly one of --grid COUNTS or --samples N")
@@ -117,7 +124,7 @@ def register(app: typer.Typer) -> None:
             if ranges:
                 raise TaskfnError("--range applies to --grid only")
             design = sample_design(samples, method, seed, keys, fixed)
-        from ..sweeps.evaluate import BACKENDS, _check_quantities
+        from toolkit.native.evaluate import BACKENDS, _check_quantities
 
         design.validate(sysobj.box)
         qs = _check_quantities(_split(quantities))
@@ -175,20 +182,20 @@ def register(app: typer.Typer) -> None:
 
     @app.command("bench")
     def bench(
-        system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+        system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
         points: int = typer.Option(1_000_000, "--points", min=1000, help="Points for the compiled backends."),
         repeats: int = typer.Option(9, "--repeats", min=1, help="Timings per backend (the median is reported; the compiled rows round-robin)."),
         threads: int = typer.Option(0, "--threads", min=0, help="Threads (0: all cores)."),
         json_out: bool = typer.Option(False, "--json", help="Print the results as JSON."),
-        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Also write the JSON to this file."),
+        output: Path | None = typer.Option(None, "-o", "--output", help="Also write the JSON to this file."),
     ) -> None:
         """Points/s of each backend vs a per-point and a batched numpy loop (same run, medians)."""
         from rich.console import Console
         from rich.table import Table
 
-        from ..config import load_system
-        from ..io import write_text_atomic
-        from ..sweeps.bench import benchmark
+        from toolkit.analysis.sweeps.bench import benchmark
+        from toolkit.io import write_text_atomic
+        from toolkit.spec.system_file import load_system
 
         res = benchmark(load_system(system), n=points, repeats=repeats, threads=threads)
         text = json.dumps(res, indent=2)
@@ -215,18 +222,19 @@ def register(app: typer.Typer) -> None:
     def plot(
         results: Path = typer.Argument(..., help="Sweep results (NetCDF) from `taskfn sweep --grid`."),
         output: Path = typer.Option(..., "-o", "--output", help="Map file (.png, .svg or .pdf)."),
-        which: Optional[str] = typer.Option(None, "--of", help="Subsystem or combination (default: the first combination)."),
+        which: str | None = typer.Option(None, "--of", help="Subsystem or combination (default: the first combination)."),
         quantity: str = typer.Option("lambda_min_sym", "--quantity", help="lambda_min_sym or min_real_eig."),
-        x: Optional[str] = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
-        y: Optional[str] = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
-        at: Optional[list[str]] = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),
-        margin: Optional[float] = typer.Option(None, "--margin", help="Contour level (default: the sweep's margin)."),
+        x: str | None = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
+        y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
+        at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),
+        margin: float | None = typer.Option(None, "--margin", help="Contour level (default: the sweep's margin)."),
         json_out: bool = typer.Option(False, "--json", help="Print what was drawn as JSON."),
     ) -> None:
         """A 2-D slice of a margin over two parameters with its zero contour."""
         from rich.console import Console
 
-        from ..sweeps import open_results, plot_slice
+        from toolkit.analysis.sweeps import open_results
+        from toolkit.present.sweep_plots import plot_slice
 
         ds = open_results(results)
         outs = [str(o) for o in ds["output"].values]

@@ -5,15 +5,14 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Optional
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from ..config import load_system
-from ..design import load_design, save_design
-from ..io import write_text_atomic
+from toolkit.io import write_text_atomic
+from toolkit.spec.design_file import load_design, save_design
+from toolkit.spec.system_file import load_system
 
 console = Console(width=None if Console().is_terminal else 140)
 
@@ -59,11 +58,11 @@ def _json_default(o):
 def register(app: typer.Typer) -> None:
     @app.command("tune")
     def tune(
-        system: Optional[Path] = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+        system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
         output: str = typer.Option("design.toml", "-o", "--output",
                                     help="Design file to write; if a directory, design.toml and the plots go into it."),
-        plots: Optional[Path] = typer.Option(None, "--plots", help="Directory for the PNG figures."),
-        json_out: Optional[Path] = typer.Option(None, "--json", help="Also write all tables as JSON to this file."),
+        plots: Path | None = typer.Option(None, "--plots", help="Directory for the PNG figures."),
+        json_out: Path | None = typer.Option(None, "--json", help="Also write all tables as JSON to this file."),
         samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
         seed: int = typer.Option(0, "--seed", help="Sampling seed (validation uses seed + 1)."),
         worst: int = typer.Option(8, "--worst-cases", min=0, help="Local worst-case searches per combination."),
@@ -84,8 +83,8 @@ def register(app: typer.Typer) -> None:
                                      help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
     ) -> None:
         """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file."""
-        from ..tuning_plots import all_plots
-        from ..tuning_study import tune as run
+        from toolkit.present.tuning_plots import all_plots
+        from toolkit.study.tune import tune as run
 
         sysobj = load_system(system)
         res = run(sysobj, progress=_progress(), samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min,
@@ -142,7 +141,7 @@ def register(app: typer.Typer) -> None:
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     ) -> None:
         """Re-verify a design (also a hand-edited one); exit 1 naming the failing conditions."""
-        from ..tuning_study import check as run
+        from toolkit.study.tune import check as run
 
         d = load_design(design)
         rep = run(d, progress=(lambda m: None) if json_out else _progress())

@@ -1,0 +1,90 @@
+"""κ design and Lyapunov certificates (toolkit.analysis.lmi), re-verified independently."""
+
+import numpy as np
+import pytest
+
+from toolkit.analysis import lmi
+from toolkit.spec.system_file import load_system
+
+#: solver answers vs brute force / NumPy
+SOLVER_TOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def samples():
+    s = load_system()
+    th = np.vstack([s.box.nominal(), s.box.sample(64, seed=5)])
+    return s, s.evaluate(th)
+
+
+def test_kappa_sdp_matches_brute_force_grid(samples):
+    s, M = samples
+    wd = lmi.design_weights(M, ["left", "right"], kappa_min=0.05, baseline={"left": 0.5, "right": 0.5})
+    assert wd.verified
+    assert sum(wd.weights.values()) == pytest.approx(1.0, abs=1e-12)
+    assert min(wd.weights.values()) >= 0.05 - 1e-9
+    grid = np.linspace(0.05, 0.95, 1801)
+    brute = np.array([lmi.combined_margin(M, {"left": k, "right": 1 - k}).min() for k in grid])
+    # the SDP optimum is at least the best grid point and no better than the true max (grid step bound)
+    assert wd.margin >= brute.max() - SOLVER_TOL
+    assert wd.margin <= brute.max() + 1e-3
+    assert wd.margin >= wd.baseline_margin - SOLVER_TOL
+
+
+def test_kappa_min_infeasible_is_an_error(samples):
+    _, M = samples
+    with pytest.raises(ValueError):
+        lmi.design_weights(M, ["left", "right"], kappa_min=0.6)
+
+
+def _jordan(a):
+    M = np.eye(6)
+    M[0, 1] = a
+    return M
+
+
+def test_common_lyapunov_when_p_equals_identity_fails():
+    # M = [[1, a], [0, 1]]: λ_min(sym M) = 1 − a/2 < 0 for a > 2, yet P = diag(1, p), p > a²/4, works
+    Ms = np.array([_jordan(a) for a in (5.0, 7.5, 10.0)])
+    assert lmi.verify_continuous(np.eye(6), Ms) < 0
+    cert = lmi.common_lyapunov(Ms)
+    assert cert.verified and not cert.trivial
+    assert "sampled set" in cert.label
+    # independent NumPy re-check
+    Q = np.swapaxes(Ms, 1, 2) @ cert.P + cert.P @ Ms
+    assert np.linalg.eigvalsh(Q)[:, 0].min() >= lmi.CERT_MARGIN
+    assert np.linalg.eigvalsh(cert.P)[0] >= 1 - SOLVER_TOL
+
+
+def test_common_lyapunov_trivial_when_paper_test_holds():
+    cert = lmi.common_lyapunov(np.array([np.eye(6) * 2.0]))
+    # ė = −λ·2e: √V = ‖e‖ decays at rate 2 per unit λ
+    assert cert.trivial and cert.margin == pytest.approx(2.0)
+
+
+def test_discrete_lyapunov_non_normal_contraction():
+    # ρ(Φ) = 0.5 but ‖Φ‖ > 1: P = I fails, a weighted P works
+    Phis = np.array([[[0.5, a], [0.0, 0.5]] for a in (1.5, 2.0)])
+    assert lmi.verify_discrete(np.eye(2), Phis) > 1
+    cert = lmi.discrete_lyapunov(Phis)
+    assert cert.verified and not cert.trivial
+    r = lmi.verify_discrete(cert.P, Phis)
+    for F in Phis:   # Φᵀ P Φ ⪯ r² P, checked again with NumPy
+        assert np.linalg.eigvalsh(r * r * cert.P - F.T @ cert.P @ F)[0] >= -1e-8
+    assert r < 1
+
+
+def test_discrete_lyapunov_rejects_an_unstable_sample():
+    cert = lmi.discrete_lyapunov(np.array([[[1.1, 0.0], [0.0, 0.2]]]))
+    assert not cert.verified
+
+
+def test_reduce_lifted_keeps_the_spectrum():
+    rng = np.random.default_rng(0)
+    A = 0.3 * rng.standard_normal((2, 4, 4))
+    A[:, :, 3] = 0.0
+    R = lmi.reduce_lifted(A)
+    assert R.shape == (2, 3, 3)
+    for a, r in zip(A, R):
+        e1 = np.sort(np.abs(np.linalg.eigvals(a)))[1:]
+        np.testing.assert_allclose(e1, np.sort(np.abs(np.linalg.eigvals(r))), atol=1e-12)

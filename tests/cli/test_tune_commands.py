@@ -1,0 +1,125 @@
+"""`taskfn tune` and `taskfn check` end to end on the default system (small sample sets)."""
+
+import json
+import re
+
+import pytest
+
+from toolkit.cli import main
+from toolkit.spec.design_file import load_design, save_design
+from toolkit.spec.system_file import default_system_path, load_system
+from toolkit.study.tune import check, tune
+
+SMALL = dict(samples=32, worst_cases=1, lyapunov_samples=0)
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tune")
+    rc = main(["tune", "-o", str(d) + "/", "--samples", "32", "--worst-cases", "1", "--lyapunov-samples", "0",
+               "--json", str(d / "tables.json")])
+    assert rc == 0
+    return d
+
+
+@pytest.mark.slow
+def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
+    d = load_design(tuned / "design.toml")
+    v = d.verdicts
+    # λ, κ, B and dead-zone each with the bound it satisfies and the margin it leaves
+    assert v["gain"]["value"] == d.gain and v["gain"]["bound"] > d.gain
+    assert v["gain"]["margin"] == pytest.approx(v["gain"]["bound"] - d.gain)
+    for c in d.weights:
+        assert sum(d.weights[c].values()) == pytest.approx(1.0, abs=1e-9)
+        assert v[f"positivity_{c}"]["holds"] and v[f"positivity_{c}"]["margin"] >= 0.0
+        assert v[f"sampled_{c}"]["value"] < 1.0
+    assert v["damping_wrist"]["value"] == pytest.approx(d.damping["wrist"][:3].min())
+    assert v["damping_wrist"]["margin"] >= 0.0
+    assert v["dead_zone_wrist"]["value"] == pytest.approx(d.dead_zone["wrist"][:3].min())
+    assert v["dead_zone_wrist"]["margin"] >= 0.0
+    assert d.adaptive["lambda_0"] < v["gain"]["bound"] and d.adaptive["lambda_inf"] < d.adaptive["lambda_0"]
+    assert d.provenance["system_sha256"] == load_system().source_sha256
+    for png in ("spectral_radius", "convergence", "force_region_wrist", "friction_wrist"):
+        assert (tuned / f"{png}.png").stat().st_size > 10_000
+    tables = json.loads((tuned / "tables.json").read_text())
+    assert all(x["holds"] for x in tables["validation"].values() if "holds" in x)
+
+
+@pytest.mark.slow
+def test_check_accepts_the_tuned_design(tuned):
+    assert main(["check", str(tuned / "design.toml")]) == 0
+
+
+def _edit(path, out, pattern, repl):
+    t = path.read_text()
+    t2, n = re.subn(pattern, repl, t, count=1, flags=re.S)
+    assert n == 1
+    out.write_text(t2)
+    return out
+
+
+@pytest.mark.slow
+def test_check_rejects_gain_above_the_sampled_data_limit(tuned, capsys):
+    lam_max = load_design(tuned / "design.toml").verdicts["gain"]["bound"]
+    p = _edit(tuned / "design.toml", tuned / "unsafe_gain.toml", r"\[control\]\ngain = [0-9.e+-]+",
+              f"[control]\ngain = {1.2 * lam_max}")
+    assert main(["check", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "FAILED gain" in err
+
+
+@pytest.mark.slow
+def test_check_rejects_damping_below_the_safe_damping(tuned, capsys):
+    d = load_design(tuned / "design.toml")
+    b = 0.5 * d.verdicts["damping_wrist"]["bound"]
+    p = _edit(tuned / "design.toml", tuned / "unsafe_b.toml", r"damping = \[[^\]]*\]",
+              f"damping = [{b}, {b}, {b}, 1.0, 1.0, 1.0]")
+    assert main(["check", str(p)]) == 1
+    assert "FAILED damping_wrist" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_check_rejects_kappa_not_summing_to_one(tuned, capsys):
+    p = _edit(tuned / "design.toml", tuned / "bad_kappa.toml", r"(\[combinations\.cover\]\nleft = )[0-9.e+-]+", r"\g<1>0.05")
+    assert main(["check", str(p)]) == 2
+    assert "combinations.cover" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_check_of_the_plain_system_file_names_the_dead_zone():
+    # the shipped system: 2 N dead-zone < μ F_n = 0.3 · 10 N (friction can block); λ = 0.1 is far below the limit
+    rep = check(load_design(default_system_path()))
+    assert rep["verdicts"]["gain"]["holds"]
+    assert rep["verdicts"]["damping_wrist"]["holds"]
+    # and its λ = 0.1 with κ = 0.5/0.5, B = 500 N·s/m: the impact bound F_qs(e_a) + k_max v_a t_r exceeds 20 N
+    # (the bound is conservative: the DART insertion measured ≈ 15 N peaks, docs/tuning.md §3b)
+    assert rep["failed"] == ["dead_zone_wrist", "contact_impact_insertion"]
+    assert rep["verdicts"]["contact_static_insertion"]["holds"]
+
+
+def test_tune_rejects_unknown_options():
+    with pytest.raises(ValueError):
+        tune(load_system(), bogus=1)
+
+
+@pytest.mark.slow
+def test_library_tune_and_check_agree(tmp_path):
+    res = tune(load_system(), **SMALL)
+    p = save_design(res.design, tmp_path / "d.toml")
+    rep = check(load_design(p))
+    assert rep["ok"]
+    assert rep["verdicts"]["gain"]["bound"] == pytest.approx(res.design.verdicts["gain"]["bound"], rel=0.05)
+
+
+@pytest.mark.slow
+def test_check_notices_an_edited_system_section(tuned):
+    import tomllib
+
+    from toolkit.spec.design_file import parse_design
+
+    doc = tomllib.loads((tuned / "design.toml").read_text())
+    assert check(parse_design(doc))["verdicts"]["provenance"]["holds"]
+    doc["system"]["cameras"]["left"]["pixel_noise_px"] = 0.5
+    rep = check(parse_design(doc))
+    assert not rep["verdicts"]["provenance"]["holds"]
+    assert rep["ok"]          # information only: the conditions are re-verified on the edited system

@@ -1,0 +1,137 @@
+"""Short versions of the four simulation scenarios (issue 6).
+
+Reference values: the paper's qualitative claims (§5.1, §5.2) and independent
+derivations (sampled-data limit λ < 2/T for M = I, eq. 9).
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sims.campaign import run_campaign
+from sims.design import load_sim_design
+from sims.loop import EpisodeConfig, run_episode
+from sims.scenarios import analysis_verdict, build_jobs, sampled_data_stable, summarize
+from toolkit.models.geometry import pose
+
+
+@pytest.fixture(scope="module")
+def design():
+    return load_sim_design()
+
+
+def test_sampled_data_limit_matches_two_over_T():
+    """e_{k+1} = (1 − λT) e_k is stable iff λ < 2/T (M = I, T = 80 ms → 25 s⁻¹)."""
+    T = 0.08
+    assert sampled_data_stable(np.eye(6), 24.9, T)
+    assert not sampled_data_stable(np.eye(6), 25.1, T)
+    # one period of delay: z² − z + λT = 0 is stable iff λT < 1
+    assert sampled_data_stable(np.eye(6), 12.4, T, 1)
+    assert not sampled_data_stable(np.eye(6), 12.6, T, 1)
+
+
+def test_scenario1_short_one_camera_converges_within_1px(design):
+    jobs = build_jobs("cover", design, 1, short=True, calib_scale=0.0)
+    label, cfg, _ = jobs[0]
+    assert label == "D1/one"
+    r = run_episode(design, cfg, keep_traces=True)
+    assert r["status"] == "success"
+    assert max(r["final_pixel_error"].values()) <= 1.0
+    # independent check: the true final pose error δr, mapped through the true
+    # camera Jacobian (eq. 16, L W in px), is at most the 1 px stop + 3σ noise
+    cam = design.system.cameras["right"]
+    m = cam.matrices()
+    LW = np.asarray(m["L_true"]) @ np.asarray(m["W"]) * cam.intrinsics.fx
+    dr = r["traces"]["pose"][-1]
+    assert np.abs(LW @ dr).max() <= 1.0 + 3 * cam.pixel_noise + 0.2
+    assert r["joint_limits_respected"]
+
+
+def test_scenario2_short_force_feedback_reduces_forces(design):
+    """§5.2.2: combined vision + force gives much smaller contact forces than
+    pure vision on the same world (same calibration error and seed)."""
+    jobs = build_jobs("insertion", design, 1, short=True)
+    labels = [j[0] for j in jobs]
+    assert labels == ["vision", "combined"]
+    res = run_campaign(None, jobs, 1, design=design)
+    vis, comb = res
+    assert vis["peak_force_10ms_N"] > 3.0 * comb["peak_force_10ms_N"]
+    assert comb["peak_force_10ms_N"] < 100.0
+    s = summarize("insertion", design, jobs, res)
+    assert s["force_ratio_vision_over_combined"]["peak_force_10ms_N"] > 3.0
+    assert s["clearance_mm"] <= 0.1
+
+
+def test_scenario3_short_large_error_is_an_outcome(design):
+    """A large 6-DOF initial error (Fig. 9) ends in a reported outcome, never a crash."""
+    jobs = build_jobs("large-error", design, 1, short=True)
+    label, cfg, _ = jobs[0]
+    cfg = EpisodeConfig(**{**cfg.__dict__, "t_max": 5.0})
+    r = run_episode(design, cfg, keep_traces=True)
+    assert r["status"] in ("success", "failure")
+    assert r["initial_translation_mm"] > 50.0 and r["initial_rotation_deg"] > 5.0
+    assert r["traces"]["tip"].shape[1] == 3
+
+
+def test_scenario4_gain_above_sampled_limit_fails_and_design_converges(design):
+    """λ = 40 s⁻¹ > 2/T = 25 s⁻¹ must fail; λ = 5 s⁻¹ must converge."""
+    start = pose([0.005, -0.003, -0.005], np.deg2rad([1.0, -1.0, 1.0]))
+    good = EpisodeConfig(combination="cover", eTe0=start, gain=5.0, t_max=15.0)
+    bad = EpisodeConfig(combination="cover", eTe0=start, gain=40.0, t_max=15.0)
+    rg, rb = run_episode(design, good, False), run_episode(design, bad, False)
+    assert rg["status"] == "success"
+    assert rb["status"] == "failure" and rb["reason"] in ("diverged", "lost_target", "timeout")
+    assert analysis_verdict(design, good)["stable_eig"]
+    assert not analysis_verdict(design, bad)["stable_eig"]
+
+
+def test_scenario4_handeye_yaw_100deg_is_refuted(design):
+    """A hand-eye rotation of 100° about the optical axis makes M indefinite
+    (analysis: unstable) and the simulated servo fails."""
+    start = pose([0.005, -0.003, -0.005], np.deg2rad([1.0, -1.0, 1.0]))
+    err = {"left": {"handeye_yaw_deg": 100.0}, "right": {"handeye_yaw_deg": 100.0}}
+    cfg = EpisodeConfig(combination="cover", eTe0=start, gain=1.0, errors=err, t_max=20.0)
+    a = analysis_verdict(design, cfg)
+    assert a["min_real_eig"] < 0
+    r = run_episode(design, cfg, False)
+    assert r["status"] == "failure"
+    assert r["t_fail"] is not None
+
+
+def test_sensor_failure_renormalises_and_still_converges(design):
+    """§2: the left camera fails at 2 s; κ_right becomes 1 and the task converges."""
+    cfg = EpisodeConfig(combination="cover", eTe0=pose([0.005, 0.0, -0.005], [0, 0, 0]), gain=1.0,
+                        t_max=20.0, fail_at={"left": 2.0})
+    r = run_episode(design, cfg, False)
+    assert any(e["what"] == "sensor_failed:left" for e in r["events"])
+    assert r["status"] == "success"
+
+
+def test_cli_bad_input_one_line_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('schema = "taskfn.system/1"\nname = 3\n')
+    p = subprocess.run([sys.executable, "-m", "toolkit", "simulate", str(bad), "--scenario", "cover"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    p = subprocess.run([sys.executable, "-m", "toolkit", "simulate", "--scenario", "nope"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "nope" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_camera_selection_when_a_target_starts_outside_the_image(design):
+    """§5.1 algorithm 2: the right target is outside the image at the start
+    (15° yaw); the left camera servoes alone until the right target enters,
+    then both are used and the task converges."""
+    from sims.scenarios import visible_at_start
+
+    eTe0 = pose([0.0, 0.03, 0.0], np.deg2rad([0.0, 0.0, 15.0]))
+    assert visible_at_start(design, EpisodeConfig(combination="left=1", eTe0=eTe0))
+    assert not visible_at_start(design, EpisodeConfig(combination="right=1", eTe0=eTe0))
+    r = run_episode(design, EpisodeConfig(combination="cover", eTe0=eTe0, gain=1.0, t_max=30.0), False)
+    what = [e["what"] for e in r["events"]]
+    assert what[0] == "target_lost:right" and "target_seen:right" in what
+    assert r["status"] == "success"

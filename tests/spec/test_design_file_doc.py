@@ -1,0 +1,44 @@
+"""The complete example of docs/design-file.md loads and passes `taskfn check`."""
+
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from toolkit.spec.design_file import parse_design
+from toolkit.study.tune import check
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "design-file.md"
+
+
+def _example() -> str:
+    text = DOC.read_text(encoding="utf-8")
+    m = re.search(r"<!-- design-example -->\s*```toml\n(.*?)```", text, re.S)
+    assert m, "example block missing"
+    return m.group(1)
+
+
+def test_doc_example_parses_with_the_design_values():
+    d = parse_design(tomllib.loads(_example()), "docs/design-file.md")
+    assert d.gain == 0.075 and d.system.gain == 0.075
+    assert d.weights == {"insertion": {"cam": 0.864, "wrist": 0.136}}
+    np.testing.assert_array_equal(d.damping["wrist"], [14.0] * 3 + [0.14] * 3)
+    np.testing.assert_array_equal(d.system.force_sensors["wrist"].damping, d.damping["wrist"])
+    assert d.system.raw["control"]["gain"] == 0.5      # the embedded system keeps its own values
+
+
+@pytest.mark.slow
+def test_doc_example_passes_check_and_a_hand_edit_fails():
+    doc = tomllib.loads(_example())
+    rep = check(parse_design(doc, "docs/design-file.md"))
+    assert rep["ok"], rep["failed"]
+    # the bounds quoted in the example are what check recomputes (rounded by hand)
+    assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
+    assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
+    assert rep["verdicts"]["dead_zone_wrist"]["bound"] == pytest.approx(3.0, rel=1e-9)
+    assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(16.0, rel=0.05)
+    doc["control"]["gain"] = 25.0
+    rep = check(parse_design(doc, "docs/design-file.md"))
+    assert "gain" in rep["failed"]

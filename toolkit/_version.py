@@ -1,0 +1,3 @@
+"""Version of taskfn (one place; pyproject reads it)."""
+
+__version__ = "0.1.0"

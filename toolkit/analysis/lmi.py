@@ -1,0 +1,299 @@
+"""Weights κ_i and Lyapunov certificates as semidefinite programs (cvxpy).
+
+* :func:`design_weights` — the κ of one combination that maximises the
+  worst-case margin ``t = min_j λ_min(sym Σ_i κ_i M_i(θ_j))`` over a set of
+  calibration errors θ_j (eq. 13-14: ``Σ κ_i M_i > 0`` is the paper's
+  sufficient condition), subject to ``Σ κ_i = 1`` and ``κ_i ≥ κ_min``:
+  maximise ``t`` s.t. ``sym(Σ κ_i M_i(θ_j)) ⪰ t I`` for every j — an SDP.
+* :func:`common_lyapunov` — when the paper's test (``P = I``) fails: a
+  common ``P ≻ 0`` with ``M_jᵀ P + P M_j ⪰ 2α I`` on the set (continuous
+  time, ``ė = −λ M e``).
+* :func:`discrete_lyapunov` — the sampled-data counterpart for a chosen λ:
+  ``Φ_jᵀ P Φ_j ⪯ r² P`` for the monodromy matrices Φ_j of
+  :mod:`toolkit.analysis.sampled` (Schur complement form).
+
+Every solver answer is re-verified with NumPy eigenvalues before it is
+returned as verified (STYLE.md, 7). A certificate holds **on the sampled
+set** θ_j, not on the whole box; results say so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from toolkit.errors import TaskfnError
+from toolkit.paper.positivity import lambda_min_sym, sym
+
+#: solver-output tolerance when comparing the SDP optimum with NumPy (relative to the matrix scale)
+SOLVER_TOL = 1e-6
+#: eigenvalue floor for a certificate to count as verified (never strict positivity)
+CERT_MARGIN = 1e-9
+#: relative slack allowed when re-verifying the linear κ constraint of the solver's answer
+RATIO_RTOL = 1e-6
+#: condition-number cap of P (normalisation I ⪯ P ⪯ P_COND·I)
+P_COND = 1e4
+
+
+def _solve(prob: cp.Problem, solver: str) -> None:
+    """Solve; cvxpy's "may be inaccurate" warning is dropped because every
+    answer is re-verified with NumPy (the status is kept in the result)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+        prob.solve(solver=solver)
+
+
+def _solver() -> str:
+    inst = cp.installed_solvers()
+    for s in ("CLARABEL", "SCS"):
+        if s in inst:
+            return s
+    raise TaskfnError(f"no SDP solver among {inst}; cvxpy ships Clarabel and SCS")
+
+
+@dataclass(frozen=True)
+class WeightDesign:
+    """Result of :func:`design_weights`.
+
+    Attributes
+    ----------
+    weights : dict sensor → κ (sums to 1)
+    margin : float
+        ``min_j λ_min(sym Σ κ_i M_i(θ_j))`` recomputed with NumPy.
+    solver_margin : float
+        ``t`` reported by the solver.
+    baseline_margin : float
+        The same margin for the weights given as ``baseline`` (e.g. the system's).
+    verified : bool
+        NumPy agrees with the solver within :data:`SOLVER_TOL`.
+    worst_index : int
+    """
+
+    weights: dict
+    margin: float
+    solver_margin: float
+    baseline_margin: float
+    verified: bool
+    worst_index: int
+    solver: str
+    status: str
+
+    def as_dict(self) -> dict:
+        return {"weights": self.weights, "margin": self.margin, "solver_margin": self.solver_margin,
+                "baseline_margin": self.baseline_margin, "verified": self.verified,
+                "worst_index": self.worst_index, "solver": self.solver, "status": self.status,
+                "holds_on": "sampled set"}
+
+
+def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float]) -> np.ndarray:
+    """``λ_min(sym Σ κ_i M_i)`` per sample (NumPy)."""
+    Mc = sum(k * np.asarray(Ms[s], float) for s, k in weights.items())
+    return lambda_min_sym(Mc)
+
+
+def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_min: float = 0.05,
+                   baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0,
+                   ratio_min: tuple | None = None) -> WeightDesign:
+    """κ maximising the worst-case ``λ_min(sym Σ κ_i M_i(θ_j))`` (SDP).
+
+    Parameters
+    ----------
+    Ms : dict sensor → (N, 6, 6) stacks at the samples θ_j
+    sensors : the sensors of the combination
+    kappa_min : lower bound of every κ_i (``m·κ_min ≤ 1``)
+    baseline : weights to compare with (margin reported)
+    tie_rtol : float
+        If > 0 (and ``baseline`` given), a second SDP picks, among the κ whose
+        margin is within ``tie_rtol·|t*|`` of the optimum ``t*``, the one
+        closest to ``baseline``; ``solver_margin`` is then that floor.
+    ratio_min : (force_sensor, [vision sensors], r) or None
+        Linear constraint ``κ_force ≥ r · Σ κ_vision`` (the quasi-static
+        contact-force bound of :mod:`toolkit.analysis.contact_force`); re-verified.
+    """
+    sensors = list(sensors)
+    m = len(sensors)
+    if m * kappa_min > 1.0 + 1e-12:
+        raise TaskfnError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
+    S = [sym(np.asarray(Ms[s], float)) for s in sensors]
+    N = S[0].shape[0]
+    scale = max(float(np.abs(x).max()) for x in S)
+    k = cp.Variable(m)
+    t = cp.Variable()
+    cons = [cp.sum(k) == 1, k >= kappa_min]
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
+    base_cons = list(cons)
+    for j in range(N):
+        A = sum(k[i] * (S[i][j] / scale) for i in range(m))
+        cons.append(0.5 * (A + A.T) >> t * np.eye(6))
+    prob = cp.Problem(cp.Maximize(t), cons)
+    solver = _solver()
+    _solve(prob, solver)
+    if k.value is None:
+        raise TaskfnError(f"κ design: solver {solver} returned {prob.status}")
+    if baseline and tie_rtol > 0:
+        # second stage: within tie_rtol of the optimum, the weights closest to the baseline
+        # (the optimum over a finite sample set is often flat; this avoids fitting its noise)
+        t_star = float(t.value)
+        k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
+        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), base_cons + [
+            0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
+            >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
+        _solve(prob2, solver)
+        if k.value is not None and prob2.status.startswith("optimal"):
+            t.value = t_star - tie_rtol * abs(t_star)
+    kv = np.clip(np.asarray(k.value, float), kappa_min, None)
+    kv = kv / kv.sum()
+    w = {s: float(v) for s, v in zip(sensors, kv)}
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        kc = sum(w[v] for v in vs)
+        if w[fs] < r * kc * (1 - RATIO_RTOL):
+            raise TaskfnError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
+    marg = combined_margin(Ms, w)
+    tm = float(t.value) * scale
+    tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
+    verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
+    base = float(combined_margin(Ms, baseline).min()) if baseline else float("nan")
+    return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A quadratic Lyapunov certificate ``V = eᵀ P e`` on a sampled set.
+
+    Attributes
+    ----------
+    kind : {"continuous", "discrete"}
+    P : (n, n) ndarray or None
+    margin : float
+        Continuous: ``min_j λ_min(M_jᵀP + PM_j) / (2 λ_max(P))`` (decay rate of √V per unit λ).
+        Discrete: ``1 − r`` with ``r² = max_j λ_max(P^{-1/2} Φ_jᵀ P Φ_j P^{-1/2})``.
+    verified : bool
+        NumPy eigenvalues confirm it (≥ :data:`CERT_MARGIN`).
+    trivial : bool
+        ``P = I`` already works (the paper's test).
+    """
+
+    kind: str
+    P: np.ndarray | None
+    margin: float
+    verified: bool
+    trivial: bool
+    samples: int
+    solver: str
+    status: str
+    condition_number: float
+
+    @property
+    def label(self) -> str:
+        return f"holds on the sampled set ({self.samples} calibration errors)" if self.verified else "not found"
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "margin": self.margin, "verified": self.verified, "trivial": self.trivial,
+                "samples": self.samples, "solver": self.solver, "status": self.status,
+                "condition_number": self.condition_number, "label": self.label}
+
+
+def verify_continuous(P: np.ndarray, Ms: np.ndarray) -> float:
+    """``min_j λ_min(M_jᵀP + PM_j) / (2 λ_max(P))`` with NumPy."""
+    Ms = np.asarray(Ms, float)
+    Q = np.swapaxes(Ms, -1, -2) @ P + P @ Ms
+    return float(np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, -1, -2)))[:, 0].min() / (2 * np.linalg.eigvalsh(P)[-1]))
+
+
+def verify_discrete(P: np.ndarray, Phis: np.ndarray) -> float:
+    """``r = max_j sqrt(λ_max(P^{-1/2} Φ_jᵀ P Φ_j P^{-1/2}))`` with NumPy (``V`` shrinks by r² per period)."""
+    w, U = np.linalg.eigh(P)
+    if w[0] <= 0:
+        return float("inf")
+    Pih = U @ np.diag(w ** -0.5) @ U.T
+    Ph = U @ np.diag(w ** 0.5) @ U.T
+    X = Ph @ np.asarray(Phis, float) @ Pih          # P^{1/2} Φ P^{-1/2}
+    return float(np.sqrt(np.linalg.eigvalsh(np.swapaxes(X, -1, -2) @ X)[:, -1].max()))
+
+
+def common_lyapunov(Ms: np.ndarray) -> Certificate:
+    """Common ``P ≻ 0`` with ``M_jᵀP + PM_j ≻ 0`` for every sample (``ė = −λ M e``).
+
+    Tries ``P = I`` (the paper's test, eq. 13) first; otherwise maximises α
+    subject to ``M_jᵀP + PM_j ⪰ 2α I``, ``I ⪯ P ⪯ P_COND·I``.
+    """
+    Ms = np.asarray(Ms, float)
+    N, n, _ = Ms.shape
+    m0 = verify_continuous(np.eye(n), Ms)
+    if m0 >= CERT_MARGIN:
+        return Certificate("continuous", np.eye(n), m0, True, True, N, "none", "P = I", 1.0)
+    scale = float(np.abs(Ms).max())
+    P = cp.Variable((n, n), symmetric=True)
+    a = cp.Variable()
+    cons = [P >> np.eye(n), P << P_COND * np.eye(n)]
+    for j in range(N):
+        Mj = Ms[j] / scale
+        Q = Mj.T @ P + P @ Mj
+        cons.append(0.5 * (Q + Q.T) >> 2 * a * np.eye(n))
+    prob = cp.Problem(cp.Maximize(a), cons)
+    solver = _solver()
+    _solve(prob, solver)
+    if P.value is None:
+        return Certificate("continuous", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
+    Pv = 0.5 * (P.value + P.value.T)
+    marg = verify_continuous(Pv, Ms)
+    ev = np.linalg.eigvalsh(Pv)
+    return Certificate("continuous", Pv, marg, bool(marg >= CERT_MARGIN and ev[0] > 0), False, N, solver,
+                       prob.status, float(ev[-1] / ev[0]))
+
+
+def reduce_lifted(Phis: np.ndarray) -> np.ndarray:
+    """Drop the coordinates no sample's Φ reads (all-zero columns).
+
+    A held task that is resampled at the first tick of the period is
+    overwritten before it is used, so its column of Φ is zero. With those
+    coordinates last, ``Φ = [[A, 0], [C, 0]]``: the spectrum is that of ``A``
+    plus zeros, and a certificate for ``A`` is one for the loop. Removing
+    them keeps the LMI strictly feasible (and ~15× faster to solve).
+    """
+    keep = np.where(np.abs(Phis).sum(axis=(0, 1)) > 0)[0]
+    return Phis[:, keep][:, :, keep]
+
+
+def discrete_lyapunov(Phis: np.ndarray, r: float | None = None) -> Certificate:
+    """Common ``P ≻ 0`` with ``Φ_jᵀ P Φ_j ⪯ r² P`` (sampled-data loop at a chosen λ).
+
+    ``r`` defaults to halfway between the worst spectral radius and 1.
+    ``P = I`` is tried first (``‖Φ_j‖₂ ≤ r``). Coordinates Φ never reads
+    are removed first (:func:`reduce_lifted`); ``P`` is for the rest. The
+    SDP grows fast with the number of samples: pass the worst few and check
+    the returned ``P`` on all of them with :func:`verify_discrete`.
+    """
+    Phis = reduce_lifted(np.asarray(Phis, float))
+    N, n, _ = Phis.shape
+    rho = float(np.abs(np.linalg.eigvals(Phis)).max())
+    if rho >= 1.0:
+        return Certificate("discrete", None, 1.0 - rho, False, False, N, "none", "unstable sample", float("nan"))
+    r = 0.5 * (1.0 + rho) if r is None else r
+    rI = verify_discrete(np.eye(n), Phis)
+    if rI < 1.0 - CERT_MARGIN:
+        return Certificate("discrete", np.eye(n), 1.0 - rI, True, True, N, "none", "P = I", 1.0)
+    P = cp.Variable((n, n), symmetric=True)
+    cons = [P >> np.eye(n), P << P_COND * np.eye(n)]
+    for j in range(N):
+        F = Phis[j]
+        blk = cp.bmat([[r * r * P, F.T @ P], [P @ F, P]])
+        cons.append(0.5 * (blk + blk.T) >> 0)
+    prob = cp.Problem(cp.Minimize(cp.trace(P) / n), cons)
+    solver = _solver()
+    _solve(prob, solver)
+    if P.value is None:
+        return Certificate("discrete", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
+    Pv = 0.5 * (P.value + P.value.T)
+    rv = verify_discrete(Pv, Phis)
+    ev = np.linalg.eigvalsh(Pv)
+    return Certificate("discrete", Pv, 1.0 - rv, bool(rv < 1.0 - CERT_MARGIN and ev[0] > 0), False, N, solver,
+                       prob.status, float(ev[-1] / ev[0]))

@@ -1,0 +1,549 @@
+"""Certified cells: proofs that ``λ_min(sym M(θ)) > margin`` over whole boxes of errors.
+
+A verdict from samples (``toolkit.analysis.robust.worstcase``, sweeps) is *sampled*:
+it says nothing between the points. Here a cell ``C`` of the error box is
+*certified* when a rigorous lower bound of ``λ_min(sym M(θ))`` over all of
+``C`` exceeds the margin (:class:`CellBounder`): affine arithmetic over the
+CasADi expression graph of ``M`` (:mod:`.affine`, rounding accounted for)
+encloses ``sym M`` on the cell as ``S_0 + Σ ε_k A_k + E``; concavity of
+``λ_min`` and Weyl's inequality turn that into a bound.
+
+Cells that are not certified are split (the dimension with the largest
+``‖A_k‖₂``, largest cells first) up to a budget: the refinement
+concentrates near the boundary ``λ_min = margin``. A cell whose centre
+violates the condition (re-verified through the numpy backend) is
+*refuted*; the others are *undecided*. The result lists every leaf cell
+with its status and the certified / refuted / undecided volume fractions.
+
+Limitation measured on the default system (docs/robustness.md): ``M``
+contains the pseudo-inverse of an interaction matrix with condition number
+≈ 511, so affine enclosures are tight only on small cells, in particular
+along ``depth_scale``; full 11-D boxes stay undecided within a few thousand
+cells, while 2-D slices certify most of their area.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from toolkit.errors import TaskfnError
+from toolkit.models import backend as bk
+from toolkit.models.geometry import inv_transform, twist_transform
+from toolkit.native.affine import AffineFunction
+from toolkit.paper.positivity import sym as sym_part
+from toolkit.paper.system import System
+
+from .worstcase import WorstCaseProblem
+
+#: relative allowance for the rounding of numpy's symmetric eigenvalues (≫ n·eps for 6×6)
+EIG_ROUND_RTOL = 1e-12
+#: default budget of leaf cells
+DEFAULT_MAX_CELLS = 2000
+#: a cell is not split more than this many times
+DEFAULT_MAX_DEPTH = 60
+#: cells bounded per affine batch
+BATCH = 128
+#: dimensions whose vertices are enumerated in the concave bound (2**VERTEX_DIMS matrices per cell)
+VERTEX_DIMS = 6
+
+STATUSES = ("certified", "refuted", "undecided")
+
+
+class CellBounder:
+    """Rigorous lower bound of ``λ_min(sym M(u))`` over boxes of ``u``.
+
+    Affine arithmetic (:mod:`.affine`) over the graph of ``M`` gives, on a
+    cell ``u = c + r ⊙ ε`` (``ε ∈ [-1, 1]^d``),
+
+    .. math:: \\operatorname{sym} M(u) = S_0 + \\sum_k ε_k A_k + E(u), \\qquad |E_{ij}| ≤ e_{ij},
+
+    with symmetric ``A_k``. Since ``λ_min`` is concave, the minimum of
+    ``λ_min(S_0 + Σ_{k ∈ T} ε_k A_k)`` over the cube is attained at a vertex:
+    it is enumerated for the ``T`` = :data:`VERTEX_DIMS` dimensions with the
+    largest ``‖A_k‖₂``; the other dimensions and ``E`` are bounded by Weyl's
+    inequality (``λ_min(X + Y) ≥ λ_min(X) − ‖Y‖₂``; ``‖E‖₂ ≤ ‖E‖_F``):
+
+    .. math:: λ_{min}(\\operatorname{sym} M(u)) ≥ \\min_{v ∈ \\{±1\\}^T} λ_{min}(S_0 + Σ_T v_k A_k)
+              − Σ_{k ∉ T} ‖A_k‖₂ − ‖e‖_F − ε_{eig}.
+
+    Parameters
+    ----------
+    M_fun : casadi.Function
+        SX Function ``u (d) → M (n×n)``.
+    """
+
+    def __init__(self, M_fun: ca.Function, extra_symbols: int = 0):
+        if not M_fun.is_a("SXFunction"):
+            M_fun = M_fun.expand()
+        self.M_fun = M_fun
+        self.A_M = AffineFunction(M_fun, extra_symbols)
+        self.n = M_fun.size1_out(0)
+        self.d = M_fun.nnz_in(0)
+        if M_fun.size2_out(0) != self.n or M_fun.nnz_out(0) != self.n * self.n:
+            raise TaskfnError("certify: M must be a dense square matrix")
+        self._maps: dict = {}
+
+    def point(self, U: np.ndarray) -> np.ndarray:
+        """``λ_min(sym M)`` at points ``U`` (B × d), floating point (not a bound)."""
+        B = U.shape[0]
+        if B not in self._maps:
+            self._maps[B] = self.M_fun.map(B)
+        Ms = np.asarray(self._maps[B](U.T).full()).reshape(self.n, B, self.n).transpose(1, 0, 2)
+        return np.linalg.eigvalsh(sym_part(Ms))[:, 0]
+
+    def bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds over cells ``[lo_b, hi_b]`` (B × d each), and split scores ``‖A_k‖₂`` (B × d)."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        B, d = lo.shape
+        c = 0.5 * (lo + hi)
+        r = np.nextafter(np.maximum(hi - c, c - lo), np.inf)
+        n = self.n
+        with np.errstate(all="ignore"):
+            (x0, xa, xe), = self.A_M(c, r)
+            # column-major vec: entry i + j n → [b, i, j]
+            C = x0.T.reshape(B, n, n).transpose(0, 2, 1)
+            D = xa.shape[1]
+            A = xa.transpose(2, 1, 0).reshape(B, D, n, n).transpose(0, 1, 3, 2)
+            E = xe.T.reshape(B, n, n).transpose(0, 2, 1)
+            S0 = 0.5 * (C + np.swapaxes(C, -1, -2))
+            A = 0.5 * (A + np.swapaxes(A, -1, -2))
+            E = 0.5 * (E + np.swapaxes(E, -1, -2))
+            e = np.nextafter(np.sqrt((E * E).sum(axis=(1, 2))) * (1.0 + 4.0 * np.finfo(float).eps), np.inf)
+            e = np.where(np.isnan(e), np.inf, e)
+            ok = np.isfinite(S0).all(axis=(1, 2)) & np.isfinite(A).all(axis=(1, 2, 3)) & np.isfinite(e)
+            S0 = np.where(ok[:, None, None], S0, 0.0)
+            A = np.where(ok[:, None, None, None], A, 0.0)
+            normA = np.abs(np.linalg.eigvalsh(A)).max(axis=-1) * (1.0 + EIG_ROUND_RTOL)  # (B, d)
+            T = min(VERTEX_DIMS, D)
+            top = np.argsort(-normA, axis=1)[:, :T]
+            rest = np.ones((B, D), bool)
+            np.put_along_axis(rest, top, False, axis=1)
+            tail = (normA * rest).sum(axis=1)
+            V = np.array(np.meshgrid(*[[-1.0, 1.0]] * T, indexing="ij")).reshape(T, -1).T if T else np.zeros((1, 0))
+            At = np.take_along_axis(A, top[:, :, None, None], axis=1)
+            Xv = S0[:, None] + np.einsum("vt,btij->bvij", V, At, optimize=True)
+            lam = np.linalg.eigvalsh(Xv)[..., 0].min(axis=1)
+            scale = np.linalg.norm(S0, axis=(1, 2)) + normA.sum(axis=1)
+            lb = lam - tail - np.where(ok, e, 0.0) - EIG_ROUND_RTOL * np.maximum(scale, 1.0)
+            lb = np.where(ok, lb, -np.inf)
+        # split score: the linear part of each dimension, plus the nonlinear error attributed to the widest ones
+        rn = r / np.maximum(r.max(axis=1, keepdims=True), 1e-300)
+        extra = normA[:, d:].sum(axis=1) if normA.shape[1] > d else 0.0
+        score = np.where(ok[:, None], normA[:, :d] + (np.where(ok, e, 0.0) + extra)[:, None] * rn, r)
+        return lb, score
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A leaf cell of the refinement (θ in file units).
+
+    Attributes
+    ----------
+    lo, hi : tuple of float
+        Bounds of the varying parameters (ordered like ``Certificate.keys``).
+    status : {"certified", "refuted", "undecided"}
+    lower_bound : float
+        Rigorous lower bound of ``λ_min(sym M)`` over the cell.
+    center_value : float
+        ``λ_min(sym M)`` at the centre (floating point).
+    depth : int
+        Number of splits from the initial box.
+    """
+
+    lo: tuple
+    hi: tuple
+    status: str
+    lower_bound: float
+    center_value: float
+    depth: int
+
+    def as_dict(self) -> dict:
+        return {"lo": list(self.lo), "hi": list(self.hi), "status": self.status, "lower_bound": self.lower_bound, "center_value": self.center_value, "depth": self.depth}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Certified, refuted and undecided cells of a (sub-)box of errors.
+
+    Attributes
+    ----------
+    output : str
+    margin : float
+    keys, units : tuple of str
+        The parameters that vary over the certified region (the others are fixed).
+    fixed : dict key → value
+        Values of the other parameters the output depends on (file units).
+    lo, hi : tuple of float
+        The region (file units).
+    cells : tuple of Cell
+    fractions : dict status → volume fraction
+    n_bounded : int
+        Cells bounded in total (including the split ones).
+    complete : bool
+        The whole region is certified.
+    time_s : float
+    """
+
+    output: str
+    margin: float
+    keys: tuple
+    units: tuple
+    fixed: dict
+    lo: tuple
+    hi: tuple
+    cells: tuple
+    fractions: dict
+    n_bounded: int
+    complete: bool
+    time_s: float
+    method: str = "direct"
+    members: tuple = ()
+
+    def by_status(self, status: str) -> list[Cell]:
+        return [c for c in self.cells if c.status == status]
+
+    def as_dict(self, cells: bool = True) -> dict:
+        d = {
+            "output": self.output,
+            "condition": "lambda_min(sym M) > margin",
+            "margin": self.margin,
+            "label": "certified cells are proofs (affine arithmetic over the CasADi graph with rounding allowances, "
+            "concavity of lambda_min and Weyl bound); refuted cells contain a re-verified counterexample; undecided cells neither",
+            "keys": list(self.keys),
+            "units": list(self.units),
+            "fixed": self.fixed,
+            "lo": list(self.lo),
+            "hi": list(self.hi),
+            "fractions": self.fractions,
+            "n_cells": len(self.cells),
+            "n_bounded": self.n_bounded,
+            "complete": self.complete,
+            "time_s": self.time_s,
+            "method": self.method,
+            "members": [m.as_dict(cells=False) for m in self.members],
+            "uncertified": [c.as_dict() for c in self.cells if c.status != "certified"],
+        }
+        if cells:
+            d["cells"] = [c.as_dict() for c in self.cells]
+        return d
+
+
+def certify_cells(
+    bounder: CellBounder,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    *,
+    margin: float = 0.0,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    max_depth: int = DEFAULT_MAX_DEPTH,
+    verify=None,
+) -> tuple[list[tuple[np.ndarray, np.ndarray, str, float, float, int]], int]:
+    """Adaptive certification of ``λ_min(sym M(u)) > margin`` over the box ``[lo, hi]`` of ``u``.
+
+    Parameters
+    ----------
+    bounder : CellBounder
+    lo, hi : (d,) arrays
+        Dimensions with ``lo == hi`` are held fixed and never split.
+    margin : float
+    max_cells : int
+        Budget of leaf cells; when reached, remaining cells stay undecided.
+    max_depth : int
+    verify : callable u → float, optional
+        Independent recomputation used to confirm a refuting centre.
+
+    Returns
+    -------
+    leaves : list of (lo, hi, status, lower_bound, center_value, depth)
+    n_bounded : int
+    """
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    if lo.shape != hi.shape or np.any(hi < lo):
+        raise TaskfnError("certify: the region needs lo ≤ hi in every parameter")
+    free = hi > lo
+    vol0 = float(np.prod((hi - lo)[free])) if free.any() else 1.0
+    leaves: list = []
+    pending = [(lo, hi, 0)]
+    heap: list = []  # (refuted?, -volume, counter, lo, hi, depth, score, status, bound, centre): undecided first, largest first
+    counter = 0
+    n_bounded = 0
+    while pending:
+        L = np.array([p[0] for p in pending])
+        H = np.array([p[1] for p in pending])
+        D = [p[2] for p in pending]
+        pending = []
+        lbs, scores = [], []
+        for s in range(0, L.shape[0], BATCH):
+            lb, sc = bounder.bound(L[s:s + BATCH], H[s:s + BATCH])
+            lbs.append(lb)
+            scores.append(sc)
+        lb = np.concatenate(lbs)
+        sc = np.concatenate(scores)
+        cv = bounder.point(0.5 * (L + H))
+        n_bounded += L.shape[0]
+        for b in range(L.shape[0]):
+            if lb[b] > margin:
+                leaves.append((L[b], H[b], "certified", float(lb[b]), float(cv[b]), D[b]))
+                continue
+            if not cv[b] > margin:
+                v = verify(0.5 * (L[b] + H[b])) if verify is not None else cv[b]
+                if not v > margin:
+                    status = "refuted"
+                else:
+                    status = "undecided"
+            else:
+                status = "undecided"
+            vol = float(np.prod((H[b] - L[b])[free])) / vol0 if free.any() else 1.0
+            counter += 1
+            heapq.heappush(heap, (status == "refuted", -vol, counter, L[b], H[b], D[b], sc[b], status, float(lb[b]), float(cv[b])))
+        # split the largest open cells while the budget allows (each split adds one leaf)
+        while heap and len(leaves) + len(heap) + len(pending) < max_cells and len(pending) < BATCH:
+            _, negvol, _, l, h, dep, score, status, lbv, cvv = heapq.heappop(heap)
+            if dep >= max_depth or not free.any():
+                leaves.append((l, h, status, lbv, cvv, dep))
+                continue
+            sc_free = np.where(free, score, -1.0)
+            k = int(np.argmax(sc_free))
+            if not np.isfinite(sc_free[k]) or sc_free[k] <= 0:
+                k = int(np.argmax(np.where(free, h - l, -1.0)))
+            m = 0.5 * (l[k] + h[k])
+            h1 = h.copy()
+            h1[k] = m
+            l2 = l.copy()
+            l2[k] = m
+            pending.append((l, h1, dep + 1))
+            pending.append((l2, h, dep + 1))
+        if not pending:
+            break
+    for item in heap:
+        _, _, _, l, h, dep, _, status, lbv, cvv = item
+        leaves.append((l, h, status, lbv, cvv, dep))
+    return leaves, n_bounded
+
+
+def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
+    """``M_output(θ)`` rewritten for tight enclosures (same values as ``system.function``).
+
+    For a camera with the desired interaction matrix (eq. 15, 17), with
+    ``L̂ = L̂₁ D`` (``L̂₁`` at ``depth_scale = 0``; the translational columns
+    of eq. 16 scale with ``1/ẑ``, so ``D = diag(I₃/(1+δ_z), I₃)``),
+    ``Δ₁ = L W − L̂₁ Ŵ`` and a constant ``R₀`` (QR of the nominal ``L̂``):
+
+    .. math:: M = Ŵ^{-1} L̂^+ L W = Ŵ^{-1} D^{-1} (Ŵ + R_0^{-1} \\tilde L^+ Δ_1),
+              \\qquad \\tilde L = L̂_1 R_0^{-1},
+
+    since ``(L̂₁ D)⁺ = D⁻¹ L̂₁⁺``, ``L̂₁⁺ L̂₁ = I`` and ``L̂₁⁺ = R₀⁻¹ L̃⁺``.
+    ``D⁻¹ = diag((1+δ_z) I₃, I₃)`` is linear in the depth error (no ``1/ẑ``
+    left to linearise); the normal matrix ``L̃ᵀL̃`` is close to the identity
+    instead of having the squared condition number of ``L̂`` (≈ 2.6·10⁵ on
+    the default system); ``Δ₁`` is small near θ = 0. The affine enclosures
+    of :class:`CellBounder` are much tighter. Force sensors and other
+    interaction choices use ``M`` as built by the subsystem. Equality with
+    ``system.function`` is checked in ``tests/test_robust_certify.py``.
+    """
+    errs = system.split(theta)
+    weights = {output: 1.0} if output in system.subsystems else system.combinations[output]
+    total = None
+    for name, w in weights.items():
+        sub = system.subsystems[name]
+        if sub.kind == "camera" and sub.interaction == "desired":
+            e = errs[name]
+            m = sub.matrices(e)
+            e1 = dict(e)
+            e1["depth_scale"] = 0.0
+            L1 = sub.matrices(e1)["L_hat"]
+            L0 = np.asarray(sub.matrices({})["L_hat"], float)
+            _, R0 = np.linalg.qr(L0)
+            R0i = ca.DM(np.linalg.inv(R0))
+            Lt = ca.mtimes(L1, R0i)
+            What = ca.DM(np.asarray(m["W_hat"], float))
+            Delta = ca.mtimes(m["L_true"], m["W"]) - ca.mtimes(L1, What)
+            g = 1.0 + (e["depth_scale"] if "depth_scale" in e else 0.0) * sub.errors["depth_scale"][1]
+            Dinv = ca.diag(ca.vertcat(g, g, g, 1.0, 1.0, 1.0))
+            X = ca.mtimes(R0i, bk.cholesky_solve(ca.mtimes(Lt.T, Lt), ca.mtimes(Lt.T, Delta)))
+            Wi = ca.DM(twist_transform(inv_transform(sub.eTc)))
+            Mi = ca.mtimes(ca.mtimes(Wi, Dinv), What + X)
+        else:
+            Mi = ca.SX(sub.M(errs[name]))
+        total = w * Mi if total is None else total + w * Mi
+    return total
+
+
+def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth) -> Certificate | None:
+    """Certificate of a combination from certificates of its members (or None)."""
+    from .worstcase import worst_case
+
+    weights = system.combinations[output]
+    P = WorstCaseProblem(system, output)
+    rel = [system.box.keys[j] for j in P.index]
+    keys = list(params) if params else rel
+    fixed = dict(fixed or {})
+    vals = {}
+    for name in weights:
+        sub_keys = [k for k in keys if k.startswith(name + ".")]
+        th = system.errors_from_dict({k: v for k, v in fixed.items() if k.startswith(name + ".")})
+        if sub_keys:
+            wc = worst_case(system, name, "sym", scale=scale, n_samples=256, n_starts=2)
+            vals[name] = (sub_keys, wc.value)
+        else:  # the member does not vary: its value at the fixed errors
+            vals[name] = ([], float(np.linalg.eigvalsh(sym_part(np.asarray(system.matrices(th)[name], float)))[0]))
+    # targets: members found positive get a quarter of their worst case; the others (e.g. a
+    # semidefinite point contact, eq. 27) share half of what is left above the margin
+    pos = [n for n, (_, v) in vals.items() if v > 0]
+    neg = [n for n in vals if n not in pos]
+    A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
+    if not A > margin:
+        return None
+    targets = {n: vals[n][1] / 4.0 for n in pos}
+    targets.update({n: -(A - margin) / (2.0 * len(neg) * weights[n]) for n in neg})
+    members = []
+    total = 0.0
+    for name, (sub_keys, v) in vals.items():
+        t = targets[name]
+        sub_fixed = {k: val for k, val in fixed.items() if k.startswith(name + ".")}
+        if not sub_keys:
+            if not v > t:
+                return None
+            total += weights[name] * t
+            continue
+        c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells, max_depth=max_depth, compose=False)
+        members.append(c)
+        if not c.complete:
+            return None
+        total += weights[name] * t
+    if not total > margin:
+        return None
+    box = system.box
+    sb = box.scaled(scale)
+    lo = tuple(float(min(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
+    hi = tuple(float(max(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
+    cell = Cell(lo, hi, "certified", float(total), float("nan"), 0)
+    return Certificate(
+        output=output, margin=float(margin), keys=tuple(keys), units=tuple(box.params[box.index(k)].unit for k in keys),
+        fixed={k: float(fixed.get(k, 0.0)) for k in rel if k not in keys}, lo=lo, hi=hi, cells=(cell,),
+        fractions={"certified": 1.0, "refuted": 0.0, "undecided": 0.0}, n_bounded=sum(m.n_bounded for m in members),
+        complete=True, time_s=0.0, method="composition", members=tuple(members),
+    )
+
+
+def certify(
+    system: System,
+    output: str,
+    *,
+    scale: float = 1.0,
+    params: Sequence[str] | None = None,
+    fixed: Mapping[str, float] | None = None,
+    margin: float = 0.0,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    max_depth: int = DEFAULT_MAX_DEPTH,
+    compose: bool = True,
+) -> Certificate:
+    """Certify ``λ_min(sym M_output(θ)) > margin`` over the box (or a slice of it).
+
+    For a combination, ``compose=True`` first tries the paper's argument made
+    rigorous (§3: "the sum of positive matrices is a positive matrix"): the
+    members depend on disjoint parameters, and by Weyl's inequality
+    ``λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)``; each member is certified over
+    its own sub-box with margin ``t_i`` (``Σ κ_i t_i > margin``: a quarter of
+    the worst case found for members found positive, a share of the rest,
+    possibly negative, for the others, e.g. a semidefinite point contact). If every member is complete, the
+    whole region is one certified cell (``method="composition"``);
+    otherwise the combination is refined directly.
+
+    Parameters
+    ----------
+    system : System
+    output : str
+        Subsystem or combination.
+    scale : float
+        Region = ``system.box.scaled(scale)``.
+    params : list of "sensor.param", optional
+        Vary only these (a slice, e.g. two parameters for a map); the other
+        parameters the output depends on are held at ``fixed`` (default 0).
+        Default: all parameters ``M_output`` depends on.
+    fixed : dict "sensor.param" → value (file units), optional
+    margin : float
+    max_cells, max_depth : int
+        Refinement budget.
+
+    Returns
+    -------
+    Certificate
+    """
+    t0 = time.perf_counter()
+    if compose and output in system.combinations:
+        comp = _compose(system, output, scale=scale, params=params, fixed=fixed, margin=margin, max_cells=max_cells, max_depth=max_depth)
+        if comp is not None:
+            return dataclasses.replace(comp, time_s=time.perf_counter() - t0)
+    P = WorstCaseProblem(system, output)
+    box = system.box
+    rel = [box.keys[j] for j in P.index]
+    keys = list(params) if params else rel
+    for k in keys:
+        box.index(k)
+        if k not in rel:
+            raise TaskfnError(f"certify: {output!r} does not depend on {k!r}")
+    fixed = dict(fixed or {})
+    for k in fixed:
+        if k not in rel:
+            raise TaskfnError(f"certify: {output!r} does not depend on {k!r}")
+    sb = box.scaled(scale)
+    lo_k = np.array([min(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
+    hi_k = np.array([max(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
+    span = np.maximum(np.abs(lo_k), np.abs(hi_k))
+    span = np.where(span > 0, span, 1.0)
+    # M as a function of the varying parameters only (normalised), the others fixed
+    v = ca.SX.sym("v", len(keys))
+    full = ca.SX.zeros(box.dim, 1)
+    for k in rel:
+        if k not in keys:
+            full[box.index(k)] = float(fixed.get(k, 0.0))
+    for a_, k in enumerate(keys):
+        full[box.index(k)] = v[a_] * float(span[a_])
+    M = certification_matrix(system, output, full)
+    bounder = CellBounder(ca.Function(f"M_{output}_of_cell", [v], [M], ["v"], ["M"]))
+
+    def theta_of(vv):
+        th = np.zeros(box.dim)
+        for k in rel:
+            th[box.index(k)] = float(fixed.get(k, 0.0))
+        for a_, k in enumerate(keys):
+            th[box.index(k)] = vv[a_] * span[a_]
+        return th
+
+    def verify(vv):
+        return P.verify(theta_of(vv), "sym")
+
+    lo_u, hi_u = lo_k / span, hi_k / span
+    leaves, nb = certify_cells(bounder, lo_u, hi_u, margin=margin, max_cells=max_cells, max_depth=max_depth, verify=verify)
+    free = hi_u > lo_u
+    vol0 = float(np.prod((hi_u - lo_u)[free])) if free.any() else 1.0
+    cells = []
+    fr = {s: 0.0 for s in STATUSES}
+    for l, h, st, lb, cv, dep in leaves:
+        vol = float(np.prod((h - l)[free])) / vol0 if free.any() else 1.0
+        fr[st] += vol
+        cells.append(Cell(tuple(float(x) for x in l * span), tuple(float(x) for x in h * span), st, lb, cv, dep))
+    cells.sort(key=lambda c: (STATUSES.index(c.status), c.lo))
+    return Certificate(
+        output=output,
+        margin=float(margin),
+        keys=tuple(keys),
+        units=tuple(box.params[box.index(k)].unit for k in keys),
+        fixed={k: float(fixed.get(k, 0.0)) for k in rel if k not in keys},
+        lo=tuple(float(x) for x in lo_k),
+        hi=tuple(float(x) for x in hi_k),
+        cells=tuple(cells),
+        fractions=fr,
+        n_bounded=nb,
+        complete=fr["certified"] >= 1.0 - 1e-12 and all(c.status == "certified" for c in cells),
+        time_s=time.perf_counter() - t0,
+    )

@@ -1,0 +1,489 @@
+"""The 2-D visual-servoing convergence domain (§4.1.1), estimated numerically.
+
+§4.1.1: "the stability domain of the two-dimensional visual servoing is not
+analytically known". Here it is estimated for a camera or a combination of
+cameras, at a given calibration error θ:
+
+1. **Current poses.** The end effector is displaced from its desired pose by
+   ``e*Te = (t, θu)`` (translation [mm], rotation vector [deg], in the desired
+   end-effector frame); each camera moves rigidly with its *true* hand-eye
+   pose, so ``cTc* = eTc⁻¹ · e*Te⁻¹ · eTc``. ``M(pose) = Σ κ_i Ŵ_i⁻¹ L̂_i*⁺
+   D_A L_i(s, z) W_i`` uses the interaction matrix of the current pose and
+   the controller's ``L̂*`` (``CameraSubsystem.matrices(err, cTcstar=…)``).
+2. **Region** ``R = {pose : λ_min(sym M(pose)) > margin}``, restricted to
+   poses where every point is in front of the camera (``z > Z_MIN``) and
+   inside the image (the field of view); on 2-D slices, the connected
+   component that contains the goal.
+3. **Level set.** ``V = ‖ê‖²`` decreases wherever ``sym M > 0``
+   (``dV/dt = −2λ êᵀ M ê``). With ``c* = inf ‖ê‖`` over the poses that fail
+   (condition or field of view, or the edge of the search range), the
+   component of ``{‖ê‖ < c*}`` that contains the goal lies in ``R``: it is the
+   estimated domain of convergence. ``c*`` is found by multistart IPOPT
+   (``min ‖ê‖² s.t. xᵀ M x ≤ margin, ‖x‖ = 1``) and by samples — found,
+   not proven.
+4. **Extents** of that level set along each axis (mm, deg), and over sampled
+   directions: pure translations, pure rotations, combined.
+5. **Local minima** (§3: ``ê = 0`` with ``ê_i ≠ 0``, or a single camera
+   with ``ê = 0`` away from the goal): multistart ``min ‖ê‖²``; roots away
+   from the goal are flagged, with whether they lie in the region and in the
+   estimated domain.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy import ndimage
+
+from toolkit.errors import TaskfnError
+from toolkit.models import camera as cam
+from toolkit.models.geometry import angvec2r, homogeneous, inv_transform, transform_point
+from toolkit.paper.positivity import sym as sym_part
+from toolkit.paper.system import System
+
+MM = 1e-3
+DEG = np.pi / 180.0
+#: points closer than this to the camera plane count as lost [m]
+Z_MIN = 0.05
+#: default half-ranges of the search: translations [mm], rotations [deg]
+DEFAULT_T_RANGE_MM = 250.0
+DEFAULT_R_RANGE_DEG = 60.0
+#: default 2-D slices (axis names: tx ty tz [mm], rx ry rz [deg])
+DEFAULT_SLICES = (("tx", "ty"), ("tz", "rz"), ("tx", "ry"), ("ty", "rx"), ("rx", "ry"))
+AXES = ("tx", "ty", "tz", "rx", "ry", "rz")
+#: an equilibrium: ‖ê‖ below this (task-function units)
+EQ_TOL = 1e-8
+#: an equilibrium this close to the goal is the goal [mm or deg]
+GOAL_TOL = 1e-3
+
+
+def _axis_scale(axis: str) -> float:
+    return MM if axis.startswith("t") else DEG
+
+
+class PoseModel:
+    """Named CasADi Function of the current pose for one output at one calibration error.
+
+    ``domain_<output>: p (6: t [m], θu [rad]) → M (6×6), e_hat (6), e_parts (6k),
+    uv (2P, true pixels), z (P, depths [m])``.
+    """
+
+    def __init__(self, system: System, output: str, theta: np.ndarray):
+        if output in system.cameras:
+            weights = {output: 1.0}
+        elif output in system.combinations and all(k in system.cameras for k in system.combinations[output]):
+            weights = dict(system.combinations[output])
+        else:
+            raise TaskfnError(
+                f"domain: {output!r} is not a camera or a combination of cameras "
+                f"(the convergence domain of §4.1.1 is defined over camera poses); cameras: {', '.join(system.cameras)}"
+            )
+        self.system, self.output, self.weights = system, output, weights
+        self.theta = np.asarray(theta, float)
+        errs = system.split(self.theta)
+        p = ca.SX.sym("p", 6)
+        eTe = homogeneous(angvec2r(p[3:6]), p[0:3])  # e*Te: current end effector in the desired one
+        Ms, es, uvs, zs = [], [], [], []
+        for name, w in weights.items():
+            c = system.cameras[name]
+            err = {k: float(v) for k, v in errs[name].items()}
+            eTc = np.asarray(c.true_eTc(err), float)
+            cTcs = ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
+            m = c.matrices(err, cTcstar=cTcs)
+            Ms.append(w * m["M"])
+            es.append(c.task_function(err, cTcstar=cTcs))
+            A = np.asarray(c.true_intrinsic_matrix(err), float)
+            for P in c.desired_points_camera():
+                Pc = transform_point(cTcs, ca.DM(P))
+                uvs.append(cam.normalized_to_pixel(ca.DM(A), cam.project(Pc)))
+                zs.append(Pc[2])
+        M = Ms[0]
+        for X in Ms[1:]:
+            M = M + X
+        e = sum((w * e_ for w, e_ in zip(weights.values(), es)), ca.SX.zeros(6, 1))
+        self.sizes = [tuple(system.cameras[n].image_size) for n in weights for _ in range(system.cameras[n].n_points)]
+        self.p = p
+        self.M = M
+        self.e = e
+        self.parts = es
+        #: the named Function (the single crossing into numbers)
+        self.function = ca.Function(
+            f"domain_{output}", [p], [M, e, ca.vertcat(*es), ca.vertcat(*uvs), ca.vertcat(*zs)],
+            ["p"], ["M", "e_hat", "e_parts", "uv", "z"],
+        )
+        self._map = None
+
+    def evaluate(self, P: np.ndarray, chunk: int = 2048) -> dict[str, np.ndarray]:
+        """All outputs at poses ``P`` (N × 6, SI) plus ``lam`` (λ_min sym M) and ``valid`` (FOV)."""
+        P = np.atleast_2d(np.asarray(P, float))
+        N = P.shape[0]
+        m = min(chunk, max(N, 1))
+        if self._map is None or self._map.size2_in(0) != m:
+            self._map = self.function.map(m, "thread", 2)
+        F = self._map
+        k = len(self.weights)
+        npts = len(self.sizes)
+        out = {"M": np.empty((N, 6, 6)), "e_hat": np.empty((N, 6)), "e_parts": np.empty((N, 6 * k)), "uv": np.empty((N, 2 * npts)), "z": np.empty((N, npts))}
+        for s in range(0, N, m):
+            blk = P[s:s + m]
+            nb = blk.shape[0]
+            if nb < m:
+                blk = np.vstack([blk, np.zeros((m - nb, 6))])
+            r = F(blk.T)
+            out["M"][s:s + nb] = np.asarray(r[0].full()).reshape(6, m, 6).transpose(1, 0, 2)[:nb]
+            out["e_hat"][s:s + nb] = np.asarray(r[1].full()).T[:nb]
+            out["e_parts"][s:s + nb] = np.asarray(r[2].full()).T[:nb]
+            out["uv"][s:s + nb] = np.asarray(r[3].full()).T[:nb]
+            out["z"][s:s + nb] = np.asarray(r[4].full()).T[:nb]
+        with np.errstate(invalid="ignore"):
+            out["lam"] = np.linalg.eigvalsh(sym_part(np.nan_to_num(out["M"], nan=0.0)))[:, 0]
+            W = np.array([w for w, _ in self.sizes], float)
+            H = np.array([h for _, h in self.sizes], float)
+            u, v = out["uv"][:, 0::2], out["uv"][:, 1::2]
+            valid = (out["z"] > Z_MIN).all(axis=1) & (u >= 0).all(axis=1) & (u <= W).all(axis=1) & (v >= 0).all(axis=1) & (v <= H).all(axis=1)
+            valid &= np.isfinite(out["M"]).all(axis=(1, 2)) & np.isfinite(out["e_hat"]).all(axis=1)
+        out["lam"] = np.where(np.isfinite(out["M"]).all(axis=(1, 2)), out["lam"], -np.inf)
+        out["valid"] = valid
+        out["norm_e"] = np.linalg.norm(out["e_hat"], axis=1)
+        return out
+
+
+def _to_si(x: np.ndarray) -> np.ndarray:
+    """Poses in (mm, deg) → (m, rad)."""
+    return np.asarray(x, float) * np.array([MM] * 3 + [DEG] * 3)
+
+
+def _to_user(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, float) / np.array([MM] * 3 + [DEG] * 3)
+
+
+@dataclass(frozen=True)
+class Slice:
+    """A 2-D slice of poses (the other four coordinates at 0).
+
+    ``lam``, ``norm_e`` (n × n), ``valid``, ``region`` (component of the goal),
+    ``domain`` (``‖ê‖ < c*`` inside the region's goal component); axes in mm / deg.
+    """
+
+    axes: tuple
+    x: np.ndarray
+    y: np.ndarray
+    lam: np.ndarray
+    norm_e: np.ndarray
+    valid: np.ndarray
+    region: np.ndarray
+    domain: np.ndarray
+
+    def as_dict(self, grids: bool = False) -> dict:
+        d = {
+            "axes": list(self.axes),
+            "units": ["mm" if a.startswith("t") else "deg" for a in self.axes],
+            "region_fraction": float(self.region.mean()),
+            "domain_fraction": float(self.domain.mean()),
+        }
+        if grids:
+            d.update({"x": self.x.tolist(), "y": self.y.tolist(), "lam": self.lam.tolist(), "norm_e": self.norm_e.tolist(),
+                      "valid": self.valid.tolist(), "region": self.region.tolist(), "domain": self.domain.tolist()})
+        return d
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Estimated convergence domain of one output at one calibration error.
+
+    Attributes
+    ----------
+    output : str
+    theta : dict key → value (file units), the non-zero calibration errors
+    margin : float
+    c_star : float
+        Level ``‖ê‖ < c*`` of the domain (task-function units: m and rad mixed, eq. 6).
+    c_star_source : str
+        What limits it: ``"condition"`` (NLP), ``"field_of_view"``, ``"search_range"``.
+    failing_pose : dict
+        The pose that sets ``c*`` (mm, deg).
+    axis_extent : dict axis → {"-": value, "+": value}
+        Extent of the level set along each axis (mm or deg).
+    translation_radius_mm, rotation_radius_deg : float
+        Smallest extent over sampled pure-translation / pure-rotation directions.
+    combined_factor : float
+        Every sampled direction stays in the domain up to
+        ``(‖t‖/ρ_t)² + (‖θu‖/ρ_r)² ≤ α²``.
+    local_minima : list of dict
+        Roots of ``ê`` away from the goal.
+    slices : tuple of Slice
+    """
+
+    output: str
+    theta: dict
+    margin: float
+    c_star: float
+    c_star_source: str
+    failing_pose: dict
+    axis_extent: dict
+    translation_radius_mm: float
+    rotation_radius_deg: float
+    combined_factor: float
+    local_minima: list
+    t_range_mm: float
+    r_range_deg: float
+    slices: tuple = field(repr=False)
+    time_s: float = 0.0
+
+    def as_dict(self, grids: bool = False) -> dict:
+        return {
+            "output": self.output,
+            "theta": self.theta,
+            "margin": self.margin,
+            "label": "estimated (grids, sampled directions, multistart NLP), not proven",
+            "c_star": self.c_star,
+            "c_star_unit": "norm of ê (m and rad mixed, eq. 6)",
+            "c_star_source": self.c_star_source,
+            "failing_pose": self.failing_pose,
+            "axis_extent": self.axis_extent,
+            "axis_units": {a: ("mm" if a.startswith("t") else "deg") for a in AXES},
+            "translation_radius_mm": self.translation_radius_mm,
+            "rotation_radius_deg": self.rotation_radius_deg,
+            "combined_factor": self.combined_factor,
+            "local_minima": self.local_minima,
+            "search_range": {"translation_mm": self.t_range_mm, "rotation_deg": self.r_range_deg},
+            "slices": [s.as_dict(grids) for s in self.slices],
+            "time_s": self.time_s,
+        }
+
+
+def _fails(ev: dict, margin: float) -> np.ndarray:
+    return ~(ev["valid"] & (ev["lam"] > margin))
+
+
+def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """min ‖ê(p)‖² s.t. xᵀ M(p) x ≤ margin, ‖x‖ = 1, |p| ≤ lim (SI), from seeds; re-verified."""
+    x = ca.SX.sym("x", 6)
+    nlp = {"x": ca.vertcat(model.p, x), "f": ca.dot(model.e, model.e),
+           "g": ca.vertcat(ca.mtimes([x.T, model.M, x]) - margin, ca.dot(x, x))}
+    S = ca.nlpsol(f"domain_cstar_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150})
+    best, arg = np.inf, None
+    for p0 in seeds:
+        ev = model.evaluate(p0[None])
+        w, V = np.linalg.eigh(sym_part(ev["M"][0]))
+        try:
+            r = S(x0=np.r_[p0, V[:, 0]], lbx=np.r_[-lim, -2 * np.ones(6)], ubx=np.r_[lim, 2 * np.ones(6)],
+                  lbg=[-np.inf, 1.0], ubg=[0.0, 1.0])
+        except RuntimeError:
+            continue
+        p = np.clip(np.asarray(r["x"]).reshape(-1)[:6], -lim, lim)
+        chk = model.evaluate(p[None])
+        if chk["lam"][0] <= margin + 1e-9 and chk["norm_e"][0] < best:  # re-verified in numpy
+            best, arg = float(chk["norm_e"][0]), p
+    return best, arg
+
+
+def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin: float, n: int = 200) -> np.ndarray:
+    """First s along each direction (SI, unit scale) where ‖ê‖ ≥ c or the pose fails; refined by bisection."""
+    s = np.linspace(0.0, smax, n + 1)[1:]
+    P = (dirs[:, None, :] * s[None, :, None]).reshape(-1, 6)
+    ev = model.evaluate(P)
+    out_ = (ev["norm_e"] >= c) | _fails(ev, margin)
+    out_ = out_.reshape(len(dirs), n)
+    first = np.where(out_.any(axis=1), out_.argmax(axis=1), n)
+    lo = np.where(first > 0, s[np.clip(first - 1, 0, n - 1)], 0.0)
+    hi = np.where(first < n, s[np.clip(first, 0, n - 1)], np.inf)
+    fin = np.isfinite(hi)
+    for _ in range(30):
+        if not fin.any():
+            break
+        mid = 0.5 * (lo + np.where(fin, hi, lo))
+        ev = model.evaluate(dirs[fin] * mid[fin, None])
+        bad = (ev["norm_e"] >= c) | _fails(ev, margin)
+        h2, l2 = hi[fin], lo[fin]
+        h2 = np.where(bad, mid[fin], h2)
+        l2 = np.where(bad, l2, mid[fin])
+        hi[fin], lo[fin] = h2, l2
+    return np.where(fin, lo, smax)
+
+
+def _local_minima(model: PoseModel, seeds: np.ndarray, lim: np.ndarray, margin: float, c_star: float) -> list[dict]:
+    nlp = {"x": model.p, "f": ca.dot(model.e, model.e)}
+    S = ca.nlpsol(f"domain_roots_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 200, "ipopt.tol": 1e-14})
+    found: list[np.ndarray] = []
+    out = []
+    for p0 in seeds:
+        try:
+            r = S(x0=p0, lbx=-lim, ubx=lim)
+        except RuntimeError:
+            continue
+        p = np.asarray(r["x"]).reshape(-1)
+        ev = model.evaluate(p[None])
+        ne = float(ev["norm_e"][0])
+        u = _to_user(p)
+        if ne > EQ_TOL or np.max(np.abs(u)) < GOAL_TOL:
+            continue
+        if any(np.max(np.abs(u - q)) < 1e-2 for q in found):
+            continue
+        found.append(u)
+        parts = ev["e_parts"][0].reshape(-1, 6)
+        # in the estimated domain: the segment from the goal stays below c*
+        seg = model.evaluate(np.linspace(0, 1, 101)[:, None] * p[None])
+        in_dom = bool(((seg["norm_e"] < c_star) & ~_fails(seg, margin)).all())
+        out.append({
+            "pose": {a: float(v) for a, v in zip(AXES, u)},
+            "norm_e_hat": ne,
+            "norm_e_parts": [float(np.linalg.norm(q)) for q in parts],
+            "lambda_min_sym": float(ev["lam"][0]),
+            "in_region": bool(ev["valid"][0] and ev["lam"][0] > margin),
+            "in_domain": in_dom,
+        })
+    return out
+
+
+def convergence_domain(
+    system: System,
+    output: str,
+    theta: np.ndarray | None = None,
+    *,
+    margin: float = 0.0,
+    t_range_mm: float = DEFAULT_T_RANGE_MM,
+    r_range_deg: float = DEFAULT_R_RANGE_DEG,
+    n_grid: int = 61,
+    slices=DEFAULT_SLICES,
+    n_dirs: int = 200,
+    n_starts: int = 6,
+    seed: int = 0,
+) -> Domain:
+    """Estimate the convergence domain of a camera (or camera combination) at calibration error θ.
+
+    Parameters
+    ----------
+    system : System
+    output : str
+        A camera or a combination of cameras.
+    theta : (dim,) array, optional
+        Calibration error (file units); default θ = 0.
+    margin : float
+        The region is ``λ_min(sym M(pose)) > margin``.
+    t_range_mm, r_range_deg : float
+        Half-ranges of the search (translations, rotations).
+    n_grid : int
+        Points per axis of each 2-D slice.
+    slices : sequence of (axis, axis)
+        From ``tx ty tz`` [mm], ``rx ry rz`` [deg].
+    n_dirs : int
+        Sampled directions for the overall radii.
+    n_starts : int
+        IPOPT starts for ``c*`` and for the local minima.
+    seed : int
+
+    Returns
+    -------
+    Domain
+    """
+    t0 = time.perf_counter()
+    th = system.box.nominal() if theta is None else np.asarray(theta, float)
+    model = PoseModel(system, output, th)
+    lim_user = np.array([t_range_mm] * 3 + [r_range_deg] * 3, float)
+    lim = _to_si(lim_user)
+    rng = np.random.default_rng(seed)
+    for sl in slices:
+        for a in sl:
+            if a not in AXES:
+                raise TaskfnError(f"domain: unknown axis {a!r}; axes: {', '.join(AXES)}")
+    # -- grids ------------------------------------------------------------
+    grids = []
+    pts_all, ev_all = [], []
+    for a, b in slices:
+        ia, ib = AXES.index(a), AXES.index(b)
+        x = np.linspace(-lim_user[ia], lim_user[ia], n_grid)
+        y = np.linspace(-lim_user[ib], lim_user[ib], n_grid)
+        X, Y = np.meshgrid(x, y, indexing="ij")
+        U = np.zeros((X.size, 6))
+        U[:, ia], U[:, ib] = X.ravel(), Y.ravel()
+        ev = model.evaluate(_to_si(U))
+        grids.append((a, b, x, y, ev))
+        pts_all.append(U)
+        ev_all.append(ev)
+    # random 6-D poses
+    R6 = rng.uniform(-1, 1, (4000, 6)) * lim_user
+    ev6 = model.evaluate(_to_si(R6))
+    P_all = np.vstack(pts_all + [R6])
+    ne_all = np.concatenate([e["norm_e"] for e in ev_all] + [ev6["norm_e"]])
+    lam_all = np.concatenate([e["lam"] for e in ev_all] + [ev6["lam"]])
+    val_all = np.concatenate([e["valid"] for e in ev_all] + [ev6["valid"]])
+    # -- c*: condition (NLP), field of view (samples), search range (samples on the faces) --------
+    cond_fail = val_all & ~(lam_all > margin)
+    cands = []
+    if cond_fail.any():
+        idx = np.flatnonzero(cond_fail)
+        order = idx[np.argsort(ne_all[idx])][:n_starts]
+        c_nlp, p_nlp = _c_star_nlp(model, _to_si(P_all[order]), margin, lim)
+        j = order[0]
+        cands.append((float(ne_all[j]), P_all[j], "condition"))
+        if p_nlp is not None:
+            cands.append((c_nlp, _to_user(p_nlp), "condition"))
+    fov = ~val_all
+    if fov.any():
+        j = np.flatnonzero(fov)[np.argmin(ne_all[fov])]
+        cands.append((float(ne_all[j]), P_all[j], "field_of_view"))
+    F = rng.uniform(-1, 1, (4000, 6))
+    k = rng.integers(0, 6, 4000)
+    F[np.arange(4000), k] = np.sign(F[np.arange(4000), k])
+    F *= lim_user
+    evF = model.evaluate(_to_si(F))
+    j = int(np.argmin(evF["norm_e"]))
+    cands.append((float(evF["norm_e"][j]), F[j], "search_range"))
+    c_star, fpose, src = min(cands, key=lambda t: t[0])
+    # -- slices: region (goal component) and domain -----------------------
+    out_slices = []
+    for a, b, x, y, ev in grids:
+        ok = (ev["valid"] & (ev["lam"] > margin)).reshape(n_grid, n_grid)
+        lab, _ = ndimage.label(ok)
+        mid = n_grid // 2
+        region = lab == lab[mid, mid] if ok[mid, mid] else np.zeros_like(ok)
+        inside = (ev["norm_e"] < c_star).reshape(n_grid, n_grid) & region
+        lab2, _ = ndimage.label(inside)
+        dom = lab2 == lab2[mid, mid] if inside[mid, mid] else np.zeros_like(inside)
+        out_slices.append(Slice((a, b), x, y, ev["lam"].reshape(n_grid, n_grid), ev["norm_e"].reshape(n_grid, n_grid),
+                                ev["valid"].reshape(n_grid, n_grid), region, dom))
+    # -- extents ----------------------------------------------------------
+    axis_extent = {}
+    ext_pos = _ray_exit(model, np.eye(6) * _to_si(lim_user)[None, :], 1.0, c_star, margin)
+    ext_neg = _ray_exit(model, -np.eye(6) * _to_si(lim_user)[None, :], 1.0, c_star, margin)
+    for i, a in enumerate(AXES):
+        axis_extent[a] = {"-": float(ext_neg[i] * lim_user[i]), "+": float(ext_pos[i] * lim_user[i])}
+    dt = rng.normal(size=(n_dirs, 3))
+    dt /= np.linalg.norm(dt, axis=1, keepdims=True)
+    dt = np.vstack([np.eye(3), -np.eye(3), dt])  # the axes are among the directions
+    Dt = np.hstack([dt * t_range_mm * MM, np.zeros((len(dt), 3))])
+    rho_t = float(_ray_exit(model, Dt, 1.0, c_star, margin).min() * t_range_mm)
+    Dr = np.hstack([np.zeros((len(dt), 3)), dt * r_range_deg * DEG])
+    rho_r = float(_ray_exit(model, Dr, 1.0, c_star, margin).min() * r_range_deg)
+    d6 = rng.normal(size=(n_dirs, 6))
+    d6 /= np.linalg.norm(d6, axis=1, keepdims=True)
+    d6 = np.vstack([np.eye(6), -np.eye(6), d6])
+    scale6 = np.array([max(rho_t, 1e-9) * MM] * 3 + [max(rho_r, 1e-9) * DEG] * 3)
+    smax6 = float(np.min(lim / scale6))
+    alpha = float(_ray_exit(model, d6 * scale6, smax6, c_star, margin).min())
+    # -- local minima -----------------------------------------------------
+    seeds = _to_si(R6[np.argsort(ev6["norm_e"] / (np.linalg.norm(R6 / lim_user, axis=1) + 1e-12))[:n_starts]])
+    seeds = np.vstack([seeds, _to_si(rng.uniform(-0.5, 0.5, (n_starts, 6)) * lim_user)])
+    minima = _local_minima(model, seeds, lim, margin, c_star)
+    nz = {system.box.keys[i]: float(v) for i, v in enumerate(th) if v != 0.0}
+    return Domain(
+        output=output,
+        theta=nz,
+        margin=float(margin),
+        c_star=float(c_star),
+        c_star_source=src,
+        failing_pose={a: float(v) for a, v in zip(AXES, fpose)},
+        axis_extent=axis_extent,
+        translation_radius_mm=rho_t,
+        rotation_radius_deg=rho_r,
+        combined_factor=alpha,
+        local_minima=minima,
+        t_range_mm=float(t_range_mm),
+        r_range_deg=float(r_range_deg),
+        slices=tuple(out_slices),
+        time_s=time.perf_counter() - t0,
+    )

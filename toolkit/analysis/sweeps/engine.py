@@ -1,0 +1,623 @@
+"""The sweep engine: chunks, on-the-fly summary, checkpoints, resume, Dask.
+
+A sweep evaluates a :class:`SweepDesign` in chunks of ``chunk`` points.
+Chunks are the unit of work everywhere: in-process, on a local Dask cluster
+(``workers=N``) or on an existing one (``scheduler=ADDRESS``). Each finished
+chunk is written atomically (temporary file + ``os.replace``) into the
+checkpoint directory ``<out>.parts/`` together with its summary statistics;
+``resume=True`` reads what is there, recomputes nothing already written and
+computes only the missing chunks. When all chunks exist they are streamed
+into one NetCDF file, written atomically, and the checkpoint
+directory is removed (NetCDF-4 via ``netCDF4``). Memory stays at a few chunks whatever the size.
+
+Summary, reduced chunk by chunk: for every output and quantity, the minimum,
+its flat index and θ, the number of NaNs and the fraction of points where
+the condition holds (``quantity > margin``; the paper's eq. 13 for
+``lambda_min_sym``, stability of eq. 12 for ``min_real_eig``).
+
+A process-level cache keeps one evaluator per (system hash, backend,
+quantities, threads) so that Dask workers compile or load the library once.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from toolkit._version import __version__
+from toolkit.errors import TaskfnError
+from toolkit.io import atomic_path, write_text_atomic
+from toolkit.native.evaluate import QUANTITIES, get_evaluator
+
+from .designs import SweepDesign
+
+#: default points per chunk (θ of a chunk: 25 × 2¹⁷ × 8 B = 26 MB)
+DEFAULT_CHUNK = 1 << 17
+#: default margin: a condition "holds" where quantity > DEFAULT_MARGIN (never test strict positivity:
+#: a point contact's semidefinite M_f has λ_min(sym) = 0 up to ~1e-13 of rounding)
+DEFAULT_MARGIN = 1e-9
+MANIFEST = "manifest.json"
+SCHEMA = "taskfn.sweep/1"
+
+_EVALUATORS: dict[tuple, Any] = {}
+
+
+# ---------------------------------------------------------------------------
+# the spec shipped to every worker
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Everything a worker needs to compute one chunk (picklable, small)."""
+
+    system_doc: dict
+    system_source: str | None
+    system_sha256: str | None
+    design: dict
+    chunk: int
+    backend: str
+    quantities: tuple[str, ...]
+    threads: int
+    margin: float
+
+    @property
+    def n_points(self) -> int:
+        return SweepDesign.from_dict(self.design).size
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_points // self.chunk)
+
+    def identity(self) -> dict:
+        """What must match for a resume to be valid."""
+        return {"schema": SCHEMA, "system_sha256": self.system_sha256, "design": self.design, "chunk": self.chunk,
+                "quantities": list(self.quantities), "margin": self.margin}
+
+
+def _system_of(spec: SweepSpec):
+    from toolkit.spec.system_file import parse_system
+
+    return parse_system(spec.system_doc, spec.system_source, spec.system_sha256)
+
+
+def _evaluator(spec: SweepSpec, system=None):
+    key = (spec.system_sha256, json.dumps(spec.system_doc, sort_keys=True, default=str) if spec.system_sha256 is None else "",
+           spec.backend, spec.quantities, spec.threads)
+    ev = _EVALUATORS.get(key)
+    if ev is None:
+        system = system or _system_of(spec)
+        ev = (get_evaluator(system, spec.backend, spec.quantities, spec.threads), system)
+        _EVALUATORS[key] = ev
+    return ev
+
+
+# ---------------------------------------------------------------------------
+# one chunk
+# ---------------------------------------------------------------------------
+
+def _chunk_stats(res: dict[str, np.ndarray], theta: np.ndarray, start: int, margin: float) -> dict:
+    """Summary of one chunk: per quantity, per output column."""
+    st: dict[str, Any] = {"start": int(start), "n": int(theta.shape[0]), "q": {}}
+    for q, a in res.items():
+        aT = np.ascontiguousarray(np.asarray(a).T)   # (K, N): reductions along contiguous rows
+        finite = np.isfinite(aT)
+        nan = aT.shape[1] - np.count_nonzero(finite, axis=1)
+        if nan.any():
+            lo_, hi_ = np.where(finite, aT, np.inf), np.where(finite, aT, -np.inf)
+        else:
+            lo_ = hi_ = aT
+        imin = np.argmin(lo_, axis=1)
+        amax = np.max(hi_, axis=1)
+        st["q"][q] = {
+            "min": [float(lo_[k, i]) for k, i in enumerate(imin)],
+            "argmin": [int(start + i) for i in imin],
+            "theta": [theta[i].tolist() for i in imin],
+            "holds": [int(c) for c in np.count_nonzero(aT > margin, axis=1)],
+            "nan": [int(c) for c in nan],
+            "max": [float(x) for x in amax],
+        }
+    return st
+
+
+def compute_chunk(spec: SweepSpec, index: int, partdir: str | None, system=None) -> dict:
+    """Evaluate chunk ``index``; write it to ``partdir`` (atomically) or return its arrays.
+
+    Returns the chunk's statistics (and ``"arrays"`` when ``partdir`` is None).
+    """
+    ev, system = _evaluator(spec, system)
+    design = SweepDesign.from_dict(spec.design)
+    start = index * spec.chunk
+    stop = min(start + spec.chunk, design.size)
+    theta = design.points(system.box, start, stop)
+    t0 = time.perf_counter()
+    res = ev(theta)
+    st = _chunk_stats(res, theta, start, spec.margin)
+    st["index"] = int(index)
+    st["backend"] = ev.backend
+    st["seconds"] = time.perf_counter() - t0
+    if partdir is None:
+        st["arrays"] = res
+        return st
+    path = Path(partdir) / f"chunk_{index:07d}.npz"
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, stats=np.array(json.dumps(st)), **res)
+    return st
+
+
+def _read_part(partdir: Path, index: int) -> tuple[dict, dict[str, np.ndarray]]:
+    with np.load(partdir / f"chunk_{index:07d}.npz") as z:
+        st = json.loads(str(z["stats"]))
+        arrays = {q: z[q] for q in z.files if q != "stats"}
+    return st, arrays
+
+
+def _read_stats(partdir: Path, index: int) -> dict:
+    with np.load(partdir / f"chunk_{index:07d}.npz") as z:
+        return json.loads(str(z["stats"]))
+
+
+def _done_chunks(partdir: Path, n_chunks: int) -> list[int]:
+    out = []
+    for p in partdir.glob("chunk_*.npz"):
+        try:
+            i = int(p.stem.split("_")[1])
+        except ValueError:
+            continue
+        if 0 <= i < n_chunks:
+            out.append(i)
+    return sorted(out)
+
+
+# ---------------------------------------------------------------------------
+# summary
+# ---------------------------------------------------------------------------
+
+class Summary:
+    """On-the-fly reduction of chunk statistics.
+
+    ``as_dict()`` → ``{"n_points", "margin", "outputs": {name: {quantity:
+    {"min", "argmin_index", "argmin": {param: value}, "max",
+    "fraction_holding", "n_nan"}}}}``; values in the units of ``M``.
+    """
+
+    def __init__(self, names: Sequence[str], quantities: Sequence[str], keys: Sequence[str], margin: float,
+                 n_total: int):
+        self.names = list(names)
+        self.quantities = tuple(quantities)
+        self.keys = list(keys)
+        self.margin = float(margin)
+        self.n_total = int(n_total)
+        self.n = 0
+        K = len(self.names)
+        self.min = {q: np.full(K, np.inf) for q in self.quantities}
+        self.max = {q: np.full(K, -np.inf) for q in self.quantities}
+        self.arg = {q: np.full(K, -1, dtype=np.int64) for q in self.quantities}
+        self.theta = {q: [None] * K for q in self.quantities}
+        self.holds = {q: np.zeros(K, dtype=np.int64) for q in self.quantities}
+        self.nan = {q: np.zeros(K, dtype=np.int64) for q in self.quantities}
+
+    def add(self, st: Mapping) -> None:
+        self.n += int(st["n"])
+        for q in self.quantities:
+            s = st["q"][q]
+            for k in range(len(self.names)):
+                v, a = s["min"][k], s["argmin"][k]
+                # ties go to the smaller flat index: order-independent (Dask)
+                if v < self.min[q][k] or (v == self.min[q][k] and (self.arg[q][k] < 0 or a < self.arg[q][k])):
+                    self.min[q][k], self.arg[q][k], self.theta[q][k] = v, a, s["theta"][k]
+                self.max[q][k] = max(self.max[q][k], s["max"][k])
+                self.holds[q][k] += s["holds"][k]
+                self.nan[q][k] += s["nan"][k]
+
+    def as_dict(self) -> dict:
+        out = {"n_points": self.n, "n_total": self.n_total, "margin": self.margin, "outputs": {}}
+        for k, name in enumerate(self.names):
+            d = {}
+            for q in self.quantities:
+                th = self.theta[q][k]
+                d[q] = {
+                    "min": float(self.min[q][k]) if np.isfinite(self.min[q][k]) else None,
+                    "argmin_index": int(self.arg[q][k]),
+                    "argmin": dict(zip(self.keys, th)) if th is not None else None,
+                    "max": float(self.max[q][k]) if np.isfinite(self.max[q][k]) else None,
+                    "fraction_holding": float(self.holds[q][k] / self.n) if self.n else None,
+                    "n_nan": int(self.nan[q][k]),
+                }
+            out["outputs"][name] = d
+        return out
+
+
+# ---------------------------------------------------------------------------
+# writing the result
+# ---------------------------------------------------------------------------
+
+def _flat_boxes(shape: tuple[int, ...], a: int, b: int):
+    """Rectangular pieces ``(slices, offset, count)`` covering flat C-order range ``[a, b)``."""
+    if a >= b:
+        return
+    if len(shape) == 1:
+        yield (slice(a, b),), a, b - a
+        return
+    inner = int(np.prod(shape[1:]))
+    i0, r0 = divmod(a, inner)
+    i1, r1 = divmod(b, inner)
+    if i0 == i1:
+        for sl, off, n in _flat_boxes(shape[1:], r0, r1):
+            yield (slice(i0, i0 + 1),) + sl, i0 * inner + off, n
+        return
+    if r0:
+        for sl, off, n in _flat_boxes(shape[1:], r0, inner):
+            yield (slice(i0, i0 + 1),) + sl, i0 * inner + off, n
+        i0 += 1
+    if i1 > i0:
+        yield (slice(i0, i1),) + tuple(slice(0, s) for s in shape[1:]), i0 * inner, (i1 - i0) * inner
+    if r1:
+        for sl, off, n in _flat_boxes(shape[1:], 0, r1):
+            yield (slice(i1, i1 + 1),) + sl, i1 * inner + off, n
+
+
+def _units(system) -> list[str]:
+    u = {n: "1" for n in system.cameras}
+    u.update({n: "s-1" for n in system.force_sensors})
+    for c, w in system.combinations.items():
+        kinds = {u[s] for s, k in w.items() if k != 0}
+        u[c] = kinds.pop() if len(kinds) == 1 else "mixed (1 + s-1, see docs/conventions.md)"
+    return [u[n] for n in system.output_names]
+
+
+_QDOC = {
+    "lambda_min_sym": "lambda_min((M + M^T)/2); > margin: the paper's M > 0 (eq. 13, 17, 27)",
+    "min_real_eig": "min Re eig(M); > margin: exponential stability of de/dt = -lambda M e (eq. 12)",
+}
+
+
+def _attrs(system, spec: SweepSpec, summary: dict, backends: Sequence[str], run: dict) -> dict:
+    return {
+        "title": f"taskfn sweep of {system.name}",
+        "schema": SCHEMA,
+        "system_name": system.name,
+        "system_source": str(system.source or ""),
+        "system_sha256": str(system.source_sha256 or ""),
+        "combinations": json.dumps(list(system.combinations)),
+        "taskfn_version": __version__,
+        "backend": ",".join(sorted(set(backends))),
+        "design": json.dumps(spec.design, sort_keys=True),
+        "design_kind": spec.design["kind"],
+        "seed": int(spec.design.get("seed", 0)),
+        "chunk": int(spec.chunk),
+        "margin": float(spec.margin),
+        "varied": json.dumps(list(SweepDesign.from_dict(spec.design).varied(system.box))),
+        "summary": json.dumps(summary),
+        "run": json.dumps(run),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _layout(system, design: SweepDesign):
+    """Dims, shape and coordinates of the result."""
+    box = system.box
+    if design.kind == "grid":
+        dims = tuple(design.params)
+        coords = {}
+        for k, v in design.axes(box).items():
+            p = box.params[box.index(k)]
+            coords[k] = (k, v, {"units": p.unit, "long_name": p.description or k})
+        return dims, design.shape, coords
+    return ("sample",), (design.size,), {}
+
+
+def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, run: dict,
+                  source: Callable[[], Any]) -> None:
+    """Stream chunks ``source()`` → ``(start, theta, arrays)`` into NetCDF-4 ``out``, atomically."""
+    import netCDF4
+
+    design = SweepDesign.from_dict(spec.design)
+    dims, shape, coords = _layout(system, design)
+    names = list(system.output_names)
+    K = len(names)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        with netCDF4.Dataset(tmp, "w", format="NETCDF4") as f:
+            for d, n in zip(dims, shape):
+                f.createDimension(d, n)
+            f.createDimension("output", K)
+            v = f.createVariable("output", str, ("output",))
+            v[:] = np.array(names, dtype=object)
+            v = f.createVariable("output_units", str, ("output",))
+            v[:] = np.array(_units(system), dtype=object)
+            for k, (d, vals, at) in coords.items():
+                v = f.createVariable(k, "f8", (d,))
+                v[:] = vals
+                v.setncatts(at)
+            sample_keys = list(design.varied(system.box)) if design.kind != "grid" else []
+            cvars = {}
+            for k in sample_keys:
+                p = system.box.params[system.box.index(k)]
+                cvars[k] = f.createVariable(k, "f8", ("sample",), chunksizes=(min(design.size, 1 << 16),))
+                # written once, in order: a small chunk cache (the default, 64 MB per
+                # variable, would keep up to 64 MB of every coordinate in memory)
+                cvars[k].set_var_chunk_cache(size=1 << 20, nelems=17, preemption=1.0)
+                cvars[k].setncatts({"units": p.unit, "long_name": p.description or k})
+            qvars = {}
+            vchunks = list(min(s_, c) for s_, c in zip(shape, _nc_chunks(shape))) + [K]
+            for q in spec.quantities:
+                qv = f.createVariable(q, "f8", dims + ("output",), chunksizes=vchunks, fill_value=np.nan)
+                qv.setncatts({"long_name": _QDOC[q], "units": "units of M (see output_units)",
+                              "coordinates": " ".join(["output_units"] + sample_keys)})
+                qv.set_auto_mask(False)
+                qv.set_var_chunk_cache(size=3 * 8 * K * int(np.prod(vchunks[:-1])), nelems=37, preemption=1.0)
+                qvars[q] = qv
+            bidx = [system.box.index(k) for k in sample_keys]
+            for start, theta, arrays in source():
+                n = next(iter(arrays.values())).shape[0]
+                for sl, off, cnt in _flat_boxes(shape, start, start + n):
+                    box_shape = tuple(x.stop - x.start for x in sl)
+                    for q in spec.quantities:
+                        qvars[q][sl + (slice(0, K),)] = arrays[q][off - start:off - start + cnt].reshape(box_shape + (K,))
+                for j, k in enumerate(sample_keys):
+                    cvars[k][start:start + n] = theta[:, bidx[j]]
+            fixed = dict(design.fixed)
+            at = _attrs(system, spec, summary, backends, run)
+            at["fixed"] = json.dumps({k: fixed.get(k, 0.0) for k in system.box.keys if k not in design.varied(system.box)})
+            f.setncatts(at)
+
+
+def _nc_chunks(shape):
+    # about 2^18 points per HDF5 chunk, along the trailing dims first
+    left = 1 << 18
+    out = []
+    for s in reversed(shape):
+        c = max(1, min(s, left))
+        out.append(c)
+        left = max(1, left // c)
+    return tuple(reversed(out))
+
+
+def _in_memory(system, spec: SweepSpec, summary: dict, backends, run: dict, parts: dict[int, dict]) -> xr.Dataset:
+    design = SweepDesign.from_dict(spec.design)
+    dims, shape, coords = _layout(system, design)
+    names = list(system.output_names)
+    data = {}
+    order = sorted(parts)
+    for q in spec.quantities:
+        a = np.concatenate([parts[i]["arrays"][q] for i in order], axis=0) if order else np.empty((0, len(names)))
+        data[q] = (dims + ("output",), a.reshape(shape + (len(names),)), {"long_name": _QDOC[q], "units": "units of M (see output_units)"})
+    ds_coords = {"output": names, "output_units": ("output", _units(system))}
+    for k, (d, vals, at) in coords.items():
+        ds_coords[k] = (d, vals, at)
+    if design.kind != "grid":
+        th = design.points(system.box)
+        for k in design.varied(system.box):
+            p = system.box.params[system.box.index(k)]
+            ds_coords[k] = ("sample", th[:, system.box.index(k)], {"units": p.unit, "long_name": p.description or k})
+    ds = xr.Dataset(data, coords=ds_coords, attrs=_attrs(system, spec, summary, backends, run))
+    fixed = dict(design.fixed)
+    ds.attrs["fixed"] = json.dumps({k: fixed.get(k, 0.0) for k in system.box.keys if k not in design.varied(system.box)})
+    return ds
+
+
+# ---------------------------------------------------------------------------
+# the sweep
+# ---------------------------------------------------------------------------
+
+def _client(workers: int | None, scheduler: str | None, processes: bool):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=processes,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chunk: int | None = None,
+              backend: str = "auto", quantities: Sequence[str] = QUANTITIES, margin: float = DEFAULT_MARGIN,
+              threads: int = 0, workers: int | None = None, scheduler: str | None = None,
+              processes: bool = True, resume: bool = False, overwrite: bool = False,
+              progress: Callable[[int, int, Summary], None] | None = None,
+              max_chunks: int | None = None) -> xr.Dataset:
+    """Run a sweep; return its results as an xarray Dataset.
+
+    Parameters
+    ----------
+    system : toolkit.paper.system.System
+    design : SweepDesign
+        See :func:`grid_design`, :func:`sample_design`.
+    out : path, optional
+        NetCDF file to write (checkpoints in ``<out>.parts/``). Without it the
+        sweep runs in memory (no checkpoints) — for small sweeps only.
+    chunk : int
+        Points per chunk (default :data:`DEFAULT_CHUNK`); fixed for a sweep
+        (a resume uses the one recorded).
+    backend : str
+        See :func:`toolkit.analysis.sweeps.get_evaluator`.
+    quantities : sequence of str
+        ``lambda_min_sym`` and/or ``min_real_eig``.
+    margin : float
+        A condition holds where ``quantity > margin`` (units of ``M``;
+        default :data:`DEFAULT_MARGIN`).
+    threads : int
+        Threads per chunk (0: all cores in-process, 1 on a cluster).
+    workers : int, optional
+        Start a local Dask cluster of this many workers.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (workers must see ``out``'s
+        directory).
+    processes : bool
+        Local cluster with worker processes (False: threads in this process).
+    resume : bool
+        Continue an interrupted sweep: chunks already in ``<out>.parts/`` are
+        kept, only the missing ones are computed.
+    overwrite : bool
+        Discard an existing ``out`` / checkpoint directory.
+    progress : callable(done_points, total_points, summary), optional
+    max_chunks : int, optional
+        Compute at most this many new chunks, then stop (leaving a resumable
+        checkpoint; for tests and staged runs). The returned Dataset is then
+        ``None``.
+
+    Returns
+    -------
+    xarray.Dataset
+        Variables ``lambda_min_sym`` / ``min_real_eig`` with dims
+        ``(*grid parameters, output)`` or ``(sample, output)`` (parameters as
+        coordinates); attrs: provenance (``system_sha256``,
+        ``taskfn_version``, ``backend``, ``seed``, ``design``) and
+        ``summary`` (JSON, see :class:`Summary`) and ``run`` (JSON: chunks
+        computed / reused, seconds, points/s). Opened lazily from ``out``
+        when given.
+    """
+    t_start = time.perf_counter()
+    design = design.validate(system.box)
+    quantities = tuple(q for q in QUANTITIES if q in tuple(quantities))
+    if not quantities:
+        raise TaskfnError(f"quantities must be among {', '.join(QUANTITIES)}")
+    if workers is not None and scheduler is not None:
+        raise TaskfnError("give either workers or scheduler, not both")
+    if workers is not None and int(workers) < 1:
+        raise TaskfnError(f"workers must be ≥ 1, got {workers}")
+    N = design.size
+    out = Path(out) if out is not None else None
+    partdir = Path(str(out) + ".parts") if out is not None else None
+    manifest = None
+    if partdir is not None and (partdir / MANIFEST).exists():
+        manifest = json.loads((partdir / MANIFEST).read_text())
+    if chunk is None:
+        chunk = int(manifest["identity"]["chunk"]) if (manifest and resume) else min(DEFAULT_CHUNK, max(N, 1))
+    chunk = int(chunk)
+    if chunk < 1:
+        raise TaskfnError(f"chunk must be ≥ 1, got {chunk}")
+    cluster_threads = threads if threads else 1
+    spec = SweepSpec(system.raw, system.source, system.source_sha256, design.to_dict(), chunk, backend, quantities,
+                     cluster_threads if (workers or scheduler) else threads, float(margin))
+    done: list[int] = []
+    if out is not None:
+        if overwrite:
+            shutil.rmtree(partdir, ignore_errors=True)
+            if out.exists():
+                out.unlink()
+            manifest = None
+        if manifest is not None:
+            if not resume:
+                raise TaskfnError(f"{partdir}: an interrupted sweep is there; pass --resume to continue it or --overwrite to start again")
+            if manifest["identity"] != spec.identity():
+                diff = [k for k in spec.identity() if manifest["identity"].get(k) != spec.identity()[k]]
+                raise TaskfnError(f"{partdir}: cannot resume, the sweep differs in: {', '.join(diff)}")
+            done = _done_chunks(partdir, spec.n_chunks)
+        elif out.exists() and resume:
+            # already complete: nothing to compute, if it is the same sweep
+            ds = open_results(out)
+            same = (ds.attrs.get("system_sha256") == str(system.source_sha256 or "")
+                    and json.loads(ds.attrs.get("design", "{}")) == spec.design
+                    and all(q in ds.data_vars for q in quantities) and float(ds.attrs.get("margin")) == float(margin))
+            if not same:
+                ds.close()
+                raise TaskfnError(f"{out}: exists and holds a different sweep; pass --overwrite to replace it")
+            return ds
+        elif out.exists() and not overwrite:
+            raise TaskfnError(f"{out}: exists; pass --overwrite to replace it (or --resume to keep it)")
+        else:
+            partdir.mkdir(parents=True, exist_ok=True)
+            _atomic_text(partdir / MANIFEST, json.dumps({"identity": spec.identity(), "system_source": system.source,
+                                                          "taskfn_version": __version__}, indent=1))
+    names = list(system.output_names)
+    summ = Summary(names, quantities, system.box.keys, margin, N)
+    backends: list[str] = []
+    for i in done:
+        st = _read_stats(partdir, i)
+        summ.add(st)
+        backends.append(st["backend"])
+    todo = [i for i in range(spec.n_chunks) if i not in set(done)]
+    if max_chunks is not None:
+        if partdir is None:
+            raise TaskfnError("max_chunks needs an output file (checkpoints)")
+        todo = todo[:int(max_chunks)]
+    if progress:
+        progress(summ.n, N, summ)
+    parts: dict[int, dict] = {}
+    t_comp = time.perf_counter()
+    computed_points = 0
+
+    def _took(st):
+        nonlocal computed_points
+        summ.add(st)
+        backends.append(st["backend"])
+        computed_points += st["n"]
+        if partdir is None:
+            parts[st["index"]] = st
+        if progress:
+            progress(summ.n, N, summ)
+
+    if workers is None and scheduler is None:
+        for i in todo:
+            _took(compute_chunk(spec, i, str(partdir) if partdir else None, system))
+    else:
+        from dask.distributed import as_completed
+
+        client, cluster = _client(workers, scheduler, processes)
+        try:
+            futs = client.map(compute_chunk, [spec] * len(todo), todo, [str(partdir) if partdir else None] * len(todo),
+                              pure=False)
+            for fut in as_completed(futs):
+                _took(fut.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    t_done = time.perf_counter()
+    if partdir is not None and len(_done_chunks(partdir, spec.n_chunks)) < spec.n_chunks:
+        return None
+    run = {"chunks_total": spec.n_chunks, "chunks_reused": len(done), "chunks_computed": len(todo),
+           "points_computed": computed_points, "compute_seconds": t_done - t_comp,
+           "points_per_second": computed_points / (t_done - t_comp) if t_done > t_comp and computed_points else None,
+           "workers": workers, "scheduler": scheduler}
+    summary = summ.as_dict()
+    if out is None:
+        run["total_seconds"] = time.perf_counter() - t_start
+        return _in_memory(system, spec, summary, backends, run, parts)
+
+    def source():
+        for i in range(spec.n_chunks):
+            st, arrays = _read_part(partdir, i)
+            theta = design.points(system.box, st["start"], st["start"] + st["n"]) if design.kind != "grid" else None
+            yield st["start"], theta, arrays
+
+    run["total_seconds"] = time.perf_counter() - t_start
+    _write_netcdf(out, system, spec, summary, backends, run, source)
+    shutil.rmtree(partdir, ignore_errors=True)
+    return xr.open_dataset(out, engine="netcdf4")
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    write_text_atomic(path, text)
+
+
+def summary_of(ds: xr.Dataset) -> dict:
+    """The summary a sweep stored in its Dataset (see :class:`Summary`)."""
+    try:
+        return json.loads(ds.attrs["summary"])
+    except KeyError:
+        raise TaskfnError("not a taskfn sweep result (no summary attribute)") from None
+
+
+def open_results(path: str | Path) -> xr.Dataset:
+    """Open a saved sweep (NetCDF) lazily; raise a :class:`TaskfnError` if it is not one."""
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(2, "not found", str(p))
+    try:
+        ds = xr.open_dataset(p, engine="netcdf4")
+    except Exception as exc:
+        raise TaskfnError(f"{p}: not a readable NetCDF file ({exc.__class__.__name__})") from None
+    if ds.attrs.get("schema") != SCHEMA:
+        raise TaskfnError(f"{p}: not a taskfn sweep result")
+    return ds

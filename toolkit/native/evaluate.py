@@ -1,0 +1,335 @@
+"""Margins at many calibration errors, behind one interface with several backends.
+
+Per point θ and per output (every subsystem ``M_i``, eq. 15/17/26, and every
+combination ``Σ κ_i M_i``, eq. 14) two numbers are computed:
+
+* ``lambda_min_sym`` — λ_min((M + Mᵀ)/2); ``> 0`` is the paper's condition
+  ``M > 0`` (eq. 13; eq. 17 for a camera, eq. 27 for the force sensor);
+* ``min_real_eig`` — min Re eig(M); ``> 0`` is local exponential stability
+  of ``ė = −λ M e`` (eq. 12).
+
+Backends (``backend=``):
+
+``compiled``
+    C generated from the model, vectorised 8 points per instruction, with
+    the eigenvalue quantities in C, OpenMP threads (:mod:`toolkit.native.codegen`);
+    the model in its better-conditioned, algebraically identical form
+    (:func:`toolkit.native.codegen.residual_function`) with CSE and FMA.
+``compiled-exact``
+    The same C, but for ``system.function`` itself with exactly the CasADi
+    virtual machine's arithmetic (``M`` bit for bit equal to the reference).
+``casadi``
+    The model's CasADi Function, ``map``-ped over blocks of points with
+    CasADi threads and ``Function.buffer()`` (no copies), numpy eigenvalues.
+``numpy``
+    A batched numpy implementation: the same instruction list translated to
+    numpy operations on arrays of points, numpy's batched ``eigvalsh`` /
+    ``eigvals``.
+``loop``
+    The per-point numpy loop a user would write (``System.matrices`` with
+    numpy, SVD pseudo-inverse): the baseline of the benchmark only.
+``auto``
+    ``compiled`` when a C compiler is found, else ``casadi`` with a one-line
+    notice on stderr.
+
+All backends agree with ``System.evaluate`` + :mod:`toolkit.paper.positivity` to
+:data:`AGREE_TOL` (tests/test_sweep_backends.py).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from toolkit.errors import TaskfnError
+from toolkit.paper import positivity as conditions
+
+QUANTITIES = ("lambda_min_sym", "min_real_eig")
+BACKENDS = ("auto", "compiled", "compiled-exact", "casadi", "numpy", "loop")
+#: former name of the ``compiled`` backend, still accepted
+_ALIASES = {"compiled-fast": "compiled"}
+#: agreement of every backend with the reference evaluation (absolute, on the default system)
+AGREE_TOL = 1e-9
+#: points per CasADi map / numpy block
+BLOCK = 8192
+
+_OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+
+@dataclass
+class Evaluator:
+    """A ready backend: ``evaluator(thetas) → {quantity: (N, K)}``.
+
+    Attributes
+    ----------
+    backend : str
+        Name of the backend actually used.
+    names : list of str
+        Output names (columns K), ``system.output_names`` order.
+    quantities : tuple of str
+    detail : str
+        Human-readable description (compiler flags, threads…).
+    """
+
+    backend: str
+    names: list[str]
+    quantities: tuple[str, ...]
+    fn: Callable = field(repr=False)
+    detail: str = ""
+
+    def __call__(self, thetas: np.ndarray) -> dict[str, np.ndarray]:
+        return self.fn(np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, float))))
+
+
+def _eig_numpy(Ms: np.ndarray, quantities) -> dict[str, np.ndarray]:
+    out = {}
+    if "lambda_min_sym" in quantities:
+        out["lambda_min_sym"] = conditions.lambda_min_sym(Ms)
+    if "min_real_eig" in quantities:
+        out["min_real_eig"] = conditions.min_real_eig(Ms)
+    return out
+
+
+def _check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
+    q = tuple(quantities)
+    bad = [x for x in q if x not in QUANTITIES]
+    if bad or not q:
+        raise TaskfnError(f"quantities must be among {', '.join(QUANTITIES)}, got {list(q)}")
+    return tuple(x for x in QUANTITIES if x in q)
+
+
+# ---------------------------------------------------------------------------
+# compiled
+# ---------------------------------------------------------------------------
+
+def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evaluator | None:
+    from toolkit.native import codegen
+
+    lib = codegen.compile_variant(system, variant)
+    if lib is None:
+        return None
+    what = (1 if "lambda_min_sym" in quantities else 0) | (2 if "min_real_eig" in quantities else 0)
+
+    def fn(th):
+        lm, mr, nbad = lib.evaluate(th, threads=threads, what=what, count=True)
+        out = {}
+        if what & 1:
+            out["lambda_min_sym"] = lm
+        if what & 2 and nbad:
+            bad = ~np.isfinite(mr) & np.isfinite(lm if what & 1 else mr * 0)
+            if bad.any():  # QR did not converge (never seen): recompute with LAPACK
+                rows = np.nonzero(bad.any(axis=1))[0]
+                _, _, Ms = lib.evaluate(th[rows], threads=threads, what=0, matrices=True)
+                mr[rows] = conditions.min_real_eig(Ms)
+        if what & 2:
+            out["min_real_eig"] = mr
+        return out
+
+    name = "compiled" if variant == "fast" else "compiled-exact"
+    return Evaluator(name, list(system.output_names), quantities, fn,
+                     f"generated C ({variant}), {codegen.LANES} points/vector, OpenMP threads={threads or 'all'}, {lib.path.name}")
+
+
+# ---------------------------------------------------------------------------
+# casadi map + buffer
+# ---------------------------------------------------------------------------
+
+def _casadi(system, quantities, threads: int) -> Evaluator:
+    F = system.function
+    K = F.n_out()
+    m = BLOCK
+    nthr = threads if threads > 0 else 2
+    fmap = F.map(m, "thread", nthr)
+    names = list(system.output_names)
+
+    def fn(th):
+        N = th.shape[0]
+        res = {q: np.empty((N, K)) for q in quantities}
+        buf, trigger = fmap.buffer()
+        blk = np.zeros((m, th.shape[1]))
+        outs = [np.zeros((m, 6, 6)) for _ in range(K)]
+        buf.set_arg(0, memoryview(blk))
+        for k in range(K):
+            buf.set_res(k, memoryview(outs[k]))
+        for s in range(0, N, m):
+            n = min(m, N - s)
+            blk[:n] = th[s:s + n]
+            if n < m:
+                blk[n:] = 0.0
+            trigger()
+            for k in range(K):
+                # column-major 6×(6m): element (r, 6i+c) at outs[k][i, c, r]
+                ev = _eig_numpy(np.swapaxes(outs[k][:n], 1, 2), quantities)
+                for q in quantities:
+                    res[q][s:s + n, k] = ev[q]
+        return res
+
+    return Evaluator("casadi", names, quantities, fn, f"CasADi map({m}, thread, {nthr}) + buffer, numpy eigen")
+
+
+# ---------------------------------------------------------------------------
+# batched numpy (the instruction list on arrays of points)
+# ---------------------------------------------------------------------------
+
+_NP_BIN = {"OP_ADD": "{a} + {b}", "OP_SUB": "{a} - {b}", "OP_MUL": "{a} * {b}", "OP_DIV": "{a} / {b}",
+           "OP_POW": "np.power({a}, {b})", "OP_ATAN2": "np.arctan2({a}, {b})",
+           "OP_FMIN": "np.minimum({a}, {b})", "OP_FMAX": "np.maximum({a}, {b})"}
+_NP_UN = {"OP_NEG": "-{a}", "OP_SQ": "{a} * {a}", "OP_INV": "1.0 / {a}", "OP_SQRT": "np.sqrt({a})",
+          "OP_SIN": "np.sin({a})", "OP_COS": "np.cos({a})", "OP_TAN": "np.tan({a})", "OP_EXP": "np.exp({a})",
+          "OP_LOG": "np.log({a})", "OP_FABS": "np.abs({a})", "OP_ASIN": "np.arcsin({a})",
+          "OP_ACOS": "np.arccos({a})", "OP_ATAN": "np.arctan({a})", "OP_TWICE": "2.0 * {a}", "OP_ASSIGN": "{a}"}
+
+
+def numpy_model(F: ca.Function) -> Callable[[np.ndarray], np.ndarray]:
+    """Batched numpy translation of SX Function ``F`` (one input, 6×6 outputs).
+
+    Returns ``f(thetas (N, dim)) → (N, K, 6, 6)``: every instruction of the
+    CasADi algorithm applied to arrays of ``N`` points.
+    """
+    K = F.n_out()
+    lines = ["def _model(th):", "    N = th.shape[0]", f"    out = np.zeros((N, {K}, 6, 6))"]
+    rowcol = [list(zip(F.sparsity_out(k).row(), F.sparsity_out(k).get_col())) for k in range(K)]
+    for i in range(F.n_instructions()):
+        op = _OPS[F.instruction_id(i)]
+        ins, outs = F.instruction_input(i), F.instruction_output(i)
+        if op == "OP_OUTPUT":
+            k, nz = outs
+            r, c = rowcol[k][nz]
+            lines.append(f"    out[:, {k}, {r}, {c}] = w{ins[0]}")
+            continue
+        o = outs[0]
+        if op == "OP_CONST":
+            lines.append(f"    w{o} = np.full(N, {float(F.instruction_constant(i))!r})")
+        elif op == "OP_INPUT":
+            lines.append(f"    w{o} = th[:, {ins[1]}]")
+        elif op in _NP_BIN:
+            lines.append(f"    w{o} = " + _NP_BIN[op].format(a=f"w{ins[0]}", b=f"w{ins[1]}"))
+        elif op in _NP_UN:
+            lines.append(f"    w{o} = " + _NP_UN[op].format(a=f"w{ins[0]}"))
+        else:
+            raise TaskfnError(f"operation {op} is not supported by the numpy backend")
+    lines.append("    return out")
+    ns = {"np": np}
+    exec(compile("\n".join(lines), f"<numpy_model {F.name()}>", "exec"), ns)
+    return ns["_model"]
+
+
+def _numpy(system, quantities) -> Evaluator:
+    model = numpy_model(system.function)
+    K = len(system.output_names)
+
+    def fn(th):
+        N = th.shape[0]
+        res = {q: np.empty((N, K)) for q in quantities}
+        for s in range(0, N, BLOCK):
+            Ms = model(th[s:s + BLOCK])
+            for k in range(K):
+                ev = _eig_numpy(Ms[:, k], quantities)
+                for q in quantities:
+                    res[q][s:s + BLOCK, k] = ev[q]
+        return res
+
+    return Evaluator("numpy", list(system.output_names), quantities, fn, f"batched numpy, blocks of {BLOCK}")
+
+
+def _loop(system, quantities) -> Evaluator:
+    names = list(system.output_names)
+
+    def fn(th):
+        N = th.shape[0]
+        res = {q: np.empty((N, len(names))) for q in quantities}
+        for i in range(N):
+            Ms = system.matrices(th[i])
+            for k, n in enumerate(names):
+                M = np.asarray(Ms[n], float)
+                if "lambda_min_sym" in quantities:
+                    res["lambda_min_sym"][i, k] = np.linalg.eigvalsh(0.5 * (M + M.T))[0]
+                if "min_real_eig" in quantities:
+                    res["min_real_eig"][i, k] = np.linalg.eigvals(M).real.min()
+        return res
+
+    return Evaluator("loop", names, quantities, fn, "per-point numpy loop (SVD pseudo-inverse)")
+
+
+# ---------------------------------------------------------------------------
+# the interface
+# ---------------------------------------------------------------------------
+
+def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUANTITIES, threads: int = 0,
+                  notice: Callable[[str], None] | None = None) -> Evaluator:
+    """Build the evaluator of ``backend`` for ``system``.
+
+    Parameters
+    ----------
+    system : toolkit.paper.system.System
+    backend : {"auto", "compiled", "compiled-exact", "casadi", "numpy", "loop"}
+        ``compiled`` is the better-conditioned model
+        (:func:`toolkit.native.codegen.residual_function`) with CSE, FMA and
+        libmvec; ``compiled-exact`` reproduces the reference's ``M`` bit for
+        bit (slower). ``compiled-fast`` is accepted as a former name of
+        ``compiled``.
+    quantities : sequence of {"lambda_min_sym", "min_real_eig"}
+    threads : int
+        Threads of the compiled / casadi backends (0: all cores).
+    notice : callable, optional
+        Receives the one-line notice when ``auto`` falls back (default: stderr).
+    """
+    q = _check_quantities(quantities)
+    backend = _ALIASES.get(backend, backend)
+    if backend not in BACKENDS:
+        raise TaskfnError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend in ("auto", "compiled", "compiled-exact"):
+        ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
+        if ev is not None:
+            return ev
+        msg = "taskfn: no C compiler found; using the CasADi map backend (slower)"
+        if backend != "auto":
+            raise TaskfnError("the compiled backend needs a C compiler (set $CC or install cc)")
+        (notice or (lambda s: print(s, file=sys.stderr)))(msg)
+        return _casadi(system, q, threads)
+    if backend == "casadi":
+        return _casadi(system, q, threads)
+    if backend == "numpy":
+        return _numpy(system, q)
+    return _loop(system, q)
+
+
+def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantities: Sequence[str] = QUANTITIES,
+                     threads: int = 0) -> dict[str, dict[str, np.ndarray]]:
+    """λ_min(sym M) and min Re eig(M) of every output at many calibration errors.
+
+    Parameters
+    ----------
+    system : toolkit.paper.system.System
+    thetas : (N, dim) array
+        Calibration errors θ in file units, ordered like ``system.box.params``.
+    backend : str
+        See :func:`get_evaluator`.
+    quantities : sequence of str
+        Subset of :data:`QUANTITIES`.
+    threads : int
+
+    Returns
+    -------
+    dict output name → {quantity: (N,) array}
+        Units: those of ``M`` (1 for cameras, s⁻¹ for a force sensor, mixed
+        for a combination containing both; see docs/conventions.md).
+
+    Examples
+    --------
+    >>> from toolkit.spec.system_file import load_system
+    >>> s = load_system()
+    >>> m = evaluate_margins(s, s.box.nominal()[None, :], backend="numpy")
+    >>> round(float(m["cover"]["lambda_min_sym"][0]), 9)
+    1.0
+    """
+    ev = get_evaluator(system, backend, quantities, threads)
+    th = np.atleast_2d(np.asarray(thetas, float))
+    if th.shape[1] != system.box.dim:
+        raise TaskfnError(f"thetas must be (N, {system.box.dim}), got {th.shape}")
+    res = ev(th)
+    return {n: {q: res[q][:, k] for q in ev.quantities} for k, n in enumerate(ev.names)}

@@ -1,0 +1,137 @@
+"""Calibration-error spaces: named parameters with ranges, grids and samplers.
+
+An :class:`ErrorBox` is an ordered list of :class:`ErrorParam`; a point of
+the box is a vector ``θ`` in *file units* (mm, deg, px, relative), ordered
+like :attr:`ErrorBox.params`. ``θ = 0`` is the nominal point (estimate =
+truth). Samplers are seeded and reproducible (``scipy.stats.qmc``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import qmc
+
+from toolkit.errors import TaskfnError
+
+
+@dataclass(frozen=True)
+class ErrorParam:
+    """One calibration-error parameter.
+
+    Parameters
+    ----------
+    sensor : str
+        Sensor name (``cameras.<name>`` or ``force_sensors.<name>`` in files).
+    name : str
+        Parameter name, e.g. ``handeye_yaw_deg``; its suffix gives the unit.
+    lo, hi : float
+        Range in file units; ``lo ≤ 0 ≤ hi`` is not required.
+    unit : str
+    description : str
+    """
+
+    sensor: str
+    name: str
+    lo: float
+    hi: float
+    unit: str
+    description: str = ""
+
+    @property
+    def key(self) -> str:
+        """``sensor.name``, the parameter's name in results."""
+        return f"{self.sensor}.{self.name}"
+
+
+@dataclass(frozen=True)
+class ErrorBox:
+    """A box of calibration errors."""
+
+    params: tuple[ErrorParam, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.params)
+
+    @property
+    def keys(self) -> list[str]:
+        return [p.key for p in self.params]
+
+    @property
+    def lo(self) -> np.ndarray:
+        return np.array([p.lo for p in self.params], float)
+
+    @property
+    def hi(self) -> np.ndarray:
+        return np.array([p.hi for p in self.params], float)
+
+    def index(self, key: str) -> int:
+        """Position of parameter ``sensor.name`` in θ."""
+        try:
+            return self.keys.index(key)
+        except ValueError:
+            raise TaskfnError(f"unknown error parameter {key!r}; known: {', '.join(self.keys)}") from None
+
+    def nominal(self) -> np.ndarray:
+        """θ = 0 (no calibration error)."""
+        return np.zeros(self.dim)
+
+    def scaled(self, factor: float) -> ErrorBox:
+        """The box with every range scaled about 0 by ``factor``."""
+        return ErrorBox(tuple(ErrorParam(p.sensor, p.name, p.lo * factor, p.hi * factor, p.unit, p.description) for p in self.params))
+
+    def to_physical(self, u: np.ndarray) -> np.ndarray:
+        """Map points of the unit cube ``[0, 1]^d`` to the box."""
+        u = np.asarray(u, float)
+        return self.lo + u * (self.hi - self.lo)
+
+    def sample(self, n: int, method: str = "sobol", seed: int = 0) -> np.ndarray:
+        """``n`` points of the box (n × dim).
+
+        Parameters
+        ----------
+        method : {"sobol", "lhs", "random"}
+            Scrambled Sobol, Latin hypercube (scipy.stats.qmc) or uniform.
+        seed : int
+        """
+        if self.dim == 0:
+            return np.zeros((n, 0))
+        if method == "sobol":
+            u = qmc.Sobol(d=self.dim, scramble=True, seed=seed).random(n)
+        elif method == "lhs":
+            u = qmc.LatinHypercube(d=self.dim, seed=seed).random(n)
+        elif method == "random":
+            u = np.random.default_rng(seed).random((n, self.dim))
+        else:
+            raise TaskfnError(f"sampling method must be 'sobol', 'lhs' or 'random', got {method!r}")
+        return self.to_physical(u)
+
+    def grid(self, keys: Sequence[str], counts: Sequence[int], fixed: dict[str, float] | None = None) -> np.ndarray:
+        """Full-factorial grid over ``keys`` (others held at ``fixed`` or 0).
+
+        Returns an array ``(prod(counts), dim)``, the last key varying fastest.
+        """
+        if len(keys) != len(counts):
+            raise TaskfnError(f"grid: {len(keys)} parameters but {len(counts)} counts")
+        axes = []
+        for k, c in zip(keys, counts):
+            p = self.params[self.index(k)]
+            axes.append(np.linspace(p.lo, p.hi, int(c)))
+        base = self.nominal()
+        for k, v in (fixed or {}).items():
+            base[self.index(k)] = v
+        mesh = np.meshgrid(*axes, indexing="ij")
+        pts = np.tile(base, (mesh[0].size, 1))
+        for k, m in zip(keys, mesh):
+            pts[:, self.index(k)] = m.reshape(-1)
+        return pts
+
+    def corners(self) -> np.ndarray:
+        """All ``2^dim`` vertices (only for small boxes)."""
+        if self.dim > 16:
+            raise TaskfnError(f"corners: 2^{self.dim} vertices is too many")
+        g = np.array(np.meshgrid(*[[p.lo, p.hi] for p in self.params], indexing="ij")).reshape(self.dim, -1).T
+        return g

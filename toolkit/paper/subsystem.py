@@ -1,0 +1,335 @@
+"""Sensor subsystems: estimated model, true world, and the matrix ``M_i`` (eq. 15, 17, 26).
+
+A subsystem keeps what the controller *estimates* (intrinsics ``Â``,
+hand-eye ``eT̂c``, depths ``ẑ*``, damping ``B``) apart from what is *true*.
+The truth is the estimate perturbed by a named calibration error; the error
+is always an explicit argument (a mapping ``name → value`` in file units),
+never global state.
+
+Camera calibration-error model (``docs/calibration-errors.md``):
+
+* true intrinsics ``fx = f̂x (1 + fx_scale)``, ``fy = f̂y (1 + fy_scale)``,
+  ``u0 = û0 + u0_px``, ``v0 = v̂0 + v0_px``;
+* true hand-eye ``eTc = eT̂c · δT`` with ``δT`` from ``handeye_{x,y,z}_mm``
+  and ``handeye_{roll,pitch,yaw}_deg``;
+* estimated depths ``ẑ*_j = (1 + depth_scale) z*_j`` (per point) or
+  ``(1 + depth_scale) Z`` for one constant depth ``Z``;
+* the controller reads every point through pixels with ``Â``:
+  ``ŝ = Â⁻¹ A (x, y, 1)``, so ``ŝ*`` is recorded the same way (teaching by
+  showing) and ``∂ŝ/∂r = D_A L(s, z) W`` with ``D_A`` the linear part of
+  ``Â⁻¹A``;
+* ``M = Ŵ⁻¹ L̂*⁺ (D_A L) W`` (eq. 15 and 17).
+
+Force subsystem (eq. 24-27): ``M_f = Ŵ_f⁻¹ B⁻¹ K W_f`` with ``K = ∂τ/∂r``
+the true contact stiffness, ``B`` the pure-damping impedance (``C = B⁻¹``).
+Its entries are in s⁻¹ (N/m over N·s/m), those of a camera are
+dimensionless: the paper sums them with one numeric λ; see
+``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toolkit.models import backend as bk
+from toolkit.models import camera as cam
+from toolkit.models.contact import ContactModel, damping_matrix, multipoint_contact_stiffness, point_contact_stiffness
+from toolkit.models.features import interaction_for_control, stacked_interaction_matrix
+from toolkit.models.geometry import inv_transform, pose, rotx, roty, transform_point, twist_transform
+
+DEG = np.pi / 180.0
+MM = 1e-3
+
+#: Error parameters of a camera: name → (unit, factor to SI, description)
+CAMERA_ERRORS: dict[str, tuple[str, float, str]] = {
+    "fx_scale": ("1", 1.0, "relative error of the focal length fx (true = est·(1+δ))"),
+    "fy_scale": ("1", 1.0, "relative error of the focal length fy"),
+    "u0_px": ("px", 1.0, "principal point offset u0 (true − est)"),
+    "v0_px": ("px", 1.0, "principal point offset v0 (true − est)"),
+    "depth_scale": ("1", 1.0, "relative error of the estimated depths (ẑ = z·(1+δ))"),
+    "handeye_x_mm": ("mm", MM, "hand-eye translation error along x of the camera frame"),
+    "handeye_y_mm": ("mm", MM, "hand-eye translation error along y"),
+    "handeye_z_mm": ("mm", MM, "hand-eye translation error along z"),
+    "handeye_roll_deg": ("deg", DEG, "hand-eye rotation error about x"),
+    "handeye_pitch_deg": ("deg", DEG, "hand-eye rotation error about y"),
+    "handeye_yaw_deg": ("deg", DEG, "hand-eye rotation error about z"),
+}
+
+#: Error parameters of a force sensor and its contact.
+FORCE_ERRORS: dict[str, tuple[str, float, str]] = {
+    "normal_tilt_x_deg": ("deg", DEG, "tilt of the true contact normals about the sensor x axis"),
+    "normal_tilt_y_deg": ("deg", DEG, "tilt of the true contact normals about the sensor y axis"),
+    "stiffness_scale": ("1", 1.0, "relative error of the contact stiffness (true = nominal·(1+δ))"),
+    "handeye_x_mm": ("mm", MM, "sensor pose translation error along x"),
+    "handeye_y_mm": ("mm", MM, "sensor pose translation error along y"),
+    "handeye_z_mm": ("mm", MM, "sensor pose translation error along z"),
+    "handeye_roll_deg": ("deg", DEG, "sensor pose rotation error about x"),
+    "handeye_pitch_deg": ("deg", DEG, "sensor pose rotation error about y"),
+    "handeye_yaw_deg": ("deg", DEG, "sensor pose rotation error about z"),
+}
+
+
+def _err(err: Mapping[str, Any] | None, name: str, table: Mapping[str, tuple[str, float, str]]) -> Any:
+    """Error ``name`` converted to SI (0 when absent)."""
+    if err is None or name not in err:
+        return 0.0
+    return err[name] * table[name][1]
+
+
+def _handeye_delta(err: Mapping[str, Any] | None, table) -> Any:
+    d = [_err(err, f"handeye_{a}_mm", table) for a in "xyz"]
+    r = [_err(err, f"handeye_{a}_deg", table) for a in ("roll", "pitch", "yaw")]
+    if bk.is_symbolic(*d, *r):
+        import casadi as ca
+
+        return pose(ca.vertcat(*d), ca.vertcat(*r))
+    return pose(np.array(d, float), np.array(r, float))
+
+
+@dataclass(frozen=True, eq=False)
+class CameraSubsystem:
+    """A camera observing a point target (2-D visual servoing, §4.1.1).
+
+    Parameters
+    ----------
+    name : str
+    intrinsics : Intrinsics
+        Estimated intrinsics ``Â`` [px].
+    eTc : (4, 4) ndarray
+        Estimated pose of the camera in the end-effector frame (``eT̂c``).
+    target_cTo : (4, 4) ndarray
+        Pose of the target in the TRUE camera frame at the desired pose.
+    target_points : (p, 3) ndarray
+        Target points in the target frame [m].
+    image_size : (int, int)
+        Image width and height [px].
+    depth : "per-point" or float
+        Depth estimate: per point (``ẑ* = z*`` nominally) or one constant
+        depth [m] for all points.
+    interaction : {"desired", "current", "mean"}
+        Interaction matrix used by the controller (the paper: desired).
+    pixel_noise : float
+        Standard deviation of the pixel noise [px] (simulation).
+    """
+
+    name: str
+    intrinsics: cam.Intrinsics
+    eTc: np.ndarray
+    target_cTo: np.ndarray
+    target_points: np.ndarray
+    image_size: tuple[int, int] = (768, 576)
+    depth: Any = "per-point"
+    interaction: str = "desired"
+    pixel_noise: float = 0.0
+
+    kind = "camera"
+    errors = CAMERA_ERRORS
+
+    @property
+    def n_points(self) -> int:
+        return int(np.asarray(self.target_points).shape[0])
+
+    @property
+    def signal_size(self) -> int:
+        return 2 * self.n_points
+
+    # -- truth -------------------------------------------------------
+    def true_intrinsic_matrix(self, err: Mapping[str, Any] | None = None) -> Any:
+        """True ``A`` under calibration error ``err``."""
+        K = self.intrinsics
+        return cam.intrinsic_matrix(
+            K.fx * (1.0 + _err(err, "fx_scale", CAMERA_ERRORS)),
+            K.fy * (1.0 + _err(err, "fy_scale", CAMERA_ERRORS)),
+            K.u0 + _err(err, "u0_px", CAMERA_ERRORS),
+            K.v0 + _err(err, "v0_px", CAMERA_ERRORS),
+            K.skew,
+        )
+
+    def true_eTc(self, err: Mapping[str, Any] | None = None) -> Any:
+        """True hand-eye pose ``eTc = eT̂c · δT``."""
+        return self.eTc @ _handeye_delta(err, CAMERA_ERRORS)
+
+    def desired_points_camera(self) -> np.ndarray:
+        """Target points in the true camera frame at the desired pose [m] (p×3)."""
+        P = np.asarray(self.target_points, float)
+        return (self.target_cTo[:3, :3] @ P.T).T + self.target_cTo[:3, 3]
+
+    # -- the paper's matrices ------------------------------------------
+    def _estimated_depths(self, z_true: list, err) -> list:
+        scale = 1.0 + _err(err, "depth_scale", CAMERA_ERRORS)
+        if isinstance(self.depth, str):
+            return [scale * z for z in z_true]
+        return [scale * float(self.depth) + 0.0 * z for z in z_true]
+
+    def _read(self, A: Any, Ahat: Any, s: Any) -> Any:
+        """What the controller measures for a true normalized point ``s``."""
+        return cam.pixel_to_normalized(Ahat, cam.normalized_to_pixel(A, s))
+
+    def matrices(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> dict[str, Any]:
+        """All matrices of this subsystem at a calibration error (and pose).
+
+        Parameters
+        ----------
+        err : mapping name → value (file units), optional
+            Calibration error; see :data:`CAMERA_ERRORS`.
+        cTcstar : (4, 4), optional
+            Pose of the desired camera frame in the current (true) camera
+            frame; ``None`` (identity) evaluates at the desired pose.
+
+        Returns
+        -------
+        dict with ``M`` (6×6, eq. 15/17), ``L_hat`` (2p×6, used by the
+        controller), ``L_hat_star`` (at the desired pose), ``L_true`` (2p×6,
+        ``D_A L(s, z)``), ``W``, ``W_hat`` (6×6, eq. 2), ``D_A`` (2×2),
+        ``s_hat``, ``s_hat_star`` (measured features, 2p).
+        """
+        A = self.true_intrinsic_matrix(err)
+        Ahat = self.intrinsics.matrix()
+        Pstar = self.desired_points_camera()
+        p = Pstar.shape[0]
+        sym = bk.is_symbolic(*(err or {}).values()) or bk.is_symbolic(cTcstar)
+        # desired (teaching by showing)
+        s_star = [cam.project(Pstar[j]) for j in range(p)]
+        z_star = [float(Pstar[j, 2]) for j in range(p)]
+        sh_star = [self._read(A, Ahat, s) for s in s_star] if sym else [np.asarray(self._read(A, Ahat, s)) for s in s_star]
+        zh_star = self._estimated_depths(z_star, err)
+        L_hat_star = stacked_interaction_matrix([s[0] for s in sh_star], [s[1] for s in sh_star], zh_star)
+        # current (true) pose
+        if cTcstar is None:
+            s_cur, z_cur, sh_cur = s_star, z_star, sh_star
+        else:
+            Pc = [transform_point(cTcstar, Pstar[j]) for j in range(p)]
+            s_cur = [cam.project(P) for P in Pc]
+            z_cur = [P[2] for P in Pc]
+            sh_cur = [self._read(A, Ahat, s) for s in s_cur]
+        zh_cur = self._estimated_depths(z_cur, err)
+        if self.interaction == "desired":
+            L_hat = L_hat_star
+        else:
+            L_hat_cur = stacked_interaction_matrix([s[0] for s in sh_cur], [s[1] for s in sh_cur], zh_cur)
+            L_hat = interaction_for_control(L_hat_star, L_hat_cur, self.interaction)
+        D = cam.measurement_map(A, Ahat)
+        L_world = stacked_interaction_matrix([s[0] for s in s_cur], [s[1] for s in s_cur], z_cur)
+        D_blk = _block_diag_repeat(D, p)
+        L_true = D_blk @ L_world
+        W = twist_transform(self.true_eTc(err))
+        W_hat = twist_transform(self.eTc)
+        W_hat_inv = twist_transform(inv_transform(self.eTc))
+        M = W_hat_inv @ bk.pinv_apply(L_hat, L_true @ W)
+        return {
+            "M": M,
+            "L_hat": L_hat,
+            "L_hat_star": L_hat_star,
+            "L_true": L_true,
+            "W": W,
+            "W_hat": W_hat,
+            "D_A": D,
+            "s_hat": bk.vstack(sh_cur),
+            "s_hat_star": bk.vstack(sh_star),
+        }
+
+    def M(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
+        """``Ŵ⁻¹ L̂⁺ D_A L W`` (eq. 15, 17), 6×6."""
+        return self.matrices(err, cTcstar)["M"]
+
+    def task_function(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
+        """Estimated task function ``ê_i = Ŵ⁻¹ L̂*⁺ (ŝ − ŝ*)`` (eq. 6) at a pose."""
+        m = self.matrices(err, cTcstar)
+        W_hat_inv = twist_transform(inv_transform(self.eTc))
+        ds = m["s_hat"] - m["s_hat_star"]
+        if not bk.is_symbolic(ds):
+            ds = np.asarray(ds).reshape(-1, 1)
+        e = W_hat_inv @ bk.pinv_apply(m["L_hat_star"], ds)
+        return e if bk.is_symbolic(e) else np.asarray(e).reshape(-1)
+
+
+def _block_diag_repeat(D: Any, p: int) -> Any:
+    if bk.is_symbolic(D):
+        import casadi as ca
+
+        return ca.diagcat(*([D] * p))
+    return np.kron(np.eye(p), np.asarray(D))
+
+
+@dataclass(frozen=True, eq=False)
+class ForceSubsystem:
+    """A wrist force/torque sensor with pure-damping impedance (§4.2).
+
+    Parameters
+    ----------
+    name : str
+    eTf : (4, 4) ndarray
+        Estimated pose of the sensor frame in the end-effector frame.
+    damping : (6,) ndarray
+        Diagonal of ``B`` [N·s/m ×3, N·m·s/rad ×3]; the controller uses
+        ``C = B⁻¹`` (eq. 26).
+    dead_zone : (6,) ndarray
+        Force/torque thresholds below which the force loop commands no
+        velocity [N ×3, N·m ×3] (§5.2).
+    contact : ContactModel
+        The nominal true contact (the controller never uses it).
+    noise : (6,) ndarray
+        Standard deviation of the wrench noise [N, N·m] (simulation).
+    """
+
+    name: str
+    eTf: np.ndarray
+    damping: np.ndarray
+    dead_zone: np.ndarray
+    contact: ContactModel
+    noise: tuple = (0.0,) * 6
+
+    kind = "force"
+    errors = FORCE_ERRORS
+    signal_size = 6
+
+    def true_eTf(self, err: Mapping[str, Any] | None = None) -> Any:
+        return self.eTf @ _handeye_delta(err, FORCE_ERRORS)
+
+    def stiffness(self, err: Mapping[str, Any] | None = None) -> Any:
+        """True ``K = ∂τ/∂r`` (6×6, sensor frame) under error ``err`` (eq. 24-25)."""
+        scale = 1.0 + _err(err, "stiffness_scale", FORCE_ERRORS)
+        tx = _err(err, "normal_tilt_x_deg", FORCE_ERRORS)
+        ty = _err(err, "normal_tilt_y_deg", FORCE_ERRORS)
+        Rt = rotx(tx) @ roty(ty)
+        sym = bk.is_symbolic(scale, tx, ty)
+
+        def _v(a):
+            a = np.asarray(a, float)
+            if sym:
+                import casadi as ca
+
+                return ca.DM(a)
+            return a
+
+        pts = self.contact.points
+        if self.contact.kind == "point":
+            c = pts[0]
+            n = Rt @ _v(c.normal)
+            return point_contact_stiffness(scale * c.stiffness, n)
+        return multipoint_contact_stiffness(
+            [scale * c.stiffness for c in pts],
+            [Rt @ _v(c.normal) for c in pts],
+            [_v(c.position) for c in pts],
+        )
+
+    def matrices(self, err: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """``M`` (eq. 26), ``K`` (eq. 24), ``B``, ``W``, ``W_hat``."""
+        K = self.stiffness(err)
+        B_inv = damping_matrix(1.0 / np.asarray(self.damping, float))
+        W = twist_transform(self.true_eTf(err))
+        W_hat = twist_transform(self.eTf)
+        W_hat_inv = twist_transform(inv_transform(self.eTf))
+        M = W_hat_inv @ (B_inv @ (K @ W))
+        return {"M": M, "K": K, "B": damping_matrix(self.damping), "W": W, "W_hat": W_hat}
+
+    def M(self, err: Mapping[str, Any] | None = None) -> Any:
+        """``Ŵ_f⁻¹ B⁻¹ (∂τ/∂r) W_f`` (eq. 26; eq. 27 for a point contact), 6×6 [s⁻¹]."""
+        return self.matrices(err)["M"]
+
+
+Subsystem = CameraSubsystem | ForceSubsystem

@@ -1,0 +1,170 @@
+"""A multi-sensor system: subsystems, weights, gain, rates and error box.
+
+:class:`System` is the validated content of a system file (see
+:mod:`toolkit.spec.system_file`). It builds, once, the named CasADi Function that
+maps a calibration error ``θ`` to every subsystem's ``M_i`` and every
+combination's ``Σ κ_i M_i`` (eq. 14), and evaluates it in batches.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .calibration import ErrorBox
+from .combination import closed_loop_matrix
+from .subsystem import CameraSubsystem, ForceSubsystem
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Sample rates and delays of the loop [s].
+
+    Attributes
+    ----------
+    vision_period : float
+        Period of a full vision update (paper: 0.080 s).
+    inter_camera_delay : float
+        Delay between the acquisitions of consecutive cameras (0.040 s).
+    force_period : float
+        Period of the force loop (0.010 s).
+    robot_lag : float
+        Time constant of the robot's velocity tracking (first order).
+    """
+
+    vision_period: float = 0.080
+    inter_camera_delay: float = 0.040
+    force_period: float = 0.010
+    robot_lag: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class System:
+    """Everything the analyses need about one robot and its sensors.
+
+    Attributes
+    ----------
+    name : str
+    cameras : dict name → CameraSubsystem
+    force_sensors : dict name → ForceSubsystem
+    combinations : dict name → dict sensor → κ
+        Named weight sets (e.g. ``cover``: two cameras; ``insertion``:
+        camera + force), each summing to 1.
+    gain : float
+        λ [1/s] (eq. 10).
+    rates : Rates
+    box : ErrorBox
+        The calibration-error space.
+    source : str or None
+        File it was loaded from; ``source_sha256`` its hash.
+    """
+
+    name: str
+    cameras: dict[str, CameraSubsystem]
+    force_sensors: dict[str, ForceSubsystem]
+    combinations: dict[str, dict[str, float]]
+    gain: float
+    rates: Rates
+    box: ErrorBox
+    source: str | None = None
+    source_sha256: str | None = None
+    raw: dict = field(default_factory=dict, repr=False)
+
+    # -- structure -----------------------------------------------------
+    @property
+    def subsystems(self) -> dict[str, CameraSubsystem | ForceSubsystem]:
+        """All subsystems by name, cameras first (file order)."""
+        return {**self.cameras, **self.force_sensors}
+
+    @property
+    def output_names(self) -> list[str]:
+        """Names of the matrices the Function returns: sensors, then combinations."""
+        return list(self.subsystems) + list(self.combinations)
+
+    def split(self, theta: Any) -> dict[str, dict[str, Any]]:
+        """Calibration error ``θ`` (vector, file units) → ``{sensor: {param: value}}``."""
+        out: dict[str, dict[str, Any]] = {n: {} for n in self.subsystems}
+        for i, p in enumerate(self.box.params):
+            out[p.sensor][p.name] = theta[i]
+        return out
+
+    def errors_from_dict(self, values: Mapping[str, float]) -> np.ndarray:
+        """θ from ``{"sensor.param": value}`` (missing parameters at 0)."""
+        th = self.box.nominal()
+        for k, v in values.items():
+            th[self.box.index(k)] = v
+        return th
+
+    # -- the paper's matrices ------------------------------------------
+    def matrices(self, theta: Any) -> dict[str, Any]:
+        """``M_i`` for every subsystem and ``Σ κ_i M_i`` for every combination."""
+        errs = self.split(theta)
+        Ms = {n: s.M(errs[n]) for n, s in self.subsystems.items()}
+        for cname, w in self.combinations.items():
+            Ms[cname] = closed_loop_matrix([w[k] for k in w], [Ms[k] for k in w])
+        return Ms
+
+    @cached_property
+    def function(self) -> ca.Function:
+        """Named CasADi Function ``theta → (M_<sensor>…, M_<combination>…)``.
+
+        The single place where the symbolic model crosses into numbers.
+        """
+        theta = ca.SX.sym("theta", self.box.dim)
+        Ms = self.matrices(theta)
+        names = self.output_names
+        outs = [ca.SX(Ms[n]) for n in names]
+        return ca.Function("taskfn_M", [theta], outs, ["theta"], [f"M_{n}" for n in names])
+
+    def evaluate(self, thetas: np.ndarray, chunk: int = 4096) -> dict[str, np.ndarray]:
+        """All matrices at many calibration errors.
+
+        Parameters
+        ----------
+        thetas : (N, dim) array, file units
+        chunk : int
+            Points per mapped call.
+
+        Returns
+        -------
+        dict name → (N, 6, 6) array.
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, float))
+        N = thetas.shape[0]
+        names = self.output_names
+        out = {n: np.empty((N, 6, 6)) for n in names}
+        F = self.function
+        fmap = F.map(min(chunk, max(N, 1)), "thread", 2)
+        m = fmap.size2_in(0)
+        for start in range(0, N, m):
+            blk = thetas[start:start + m]
+            n = blk.shape[0]
+            if n < m:
+                blk = np.vstack([blk, np.zeros((m - n, blk.shape[1]))])
+            res = fmap(blk.T)
+            if not isinstance(res, (list, tuple)):
+                res = [res]
+            for name, r in zip(names, res):
+                a = np.asarray(r.full()).reshape(6, m, 6).transpose(1, 0, 2)
+                out[name][start:start + n] = a[:n]
+        return out
+
+    # -- the truth under an error (for simulations) --------------------
+    def truth(self, theta: Any | None = None) -> dict[str, dict[str, Any]]:
+        """True parameters of every sensor at calibration error ``θ``.
+
+        Returns ``{camera: {"A": 3×3, "eTc": 4×4}, force: {"eTf": 4×4, "K": 6×6}}``.
+        """
+        th = self.box.nominal() if theta is None else np.asarray(theta, float)
+        errs = self.split(th)
+        out: dict[str, dict[str, Any]] = {}
+        for n, c in self.cameras.items():
+            out[n] = {"A": np.asarray(c.true_intrinsic_matrix(errs[n])), "eTc": np.asarray(c.true_eTc(errs[n]))}
+        for n, f in self.force_sensors.items():
+            out[n] = {"eTf": np.asarray(f.true_eTf(errs[n])), "K": np.asarray(f.stiffness(errs[n]))}
+        return out

@@ -1,0 +1,229 @@
+"""The stability report (`taskfn report`) as data.
+
+:func:`build_report` returns a JSON-able dict (documented in
+``docs/report.md``); :func:`render_report` prints it with rich. Sections:
+
+* ``nominal`` — zero calibration error: every subsystem's conditions
+  (eq. 15, 17, 26), the condition number of each camera's ``L̂*``, the
+  eq. (9) residual ``‖C L̂* Ŵ − I‖`` and every combination's ``Σ κ_i M_i``
+  (eq. 14; the identity when only cameras are combined);
+* ``sampled`` — a first look over the calibration-error box (scrambled
+  Sobol points): the smallest margin found, where, the fraction of points
+  where each condition holds, and the parameters that drive it
+  (one-at-a-time effect of each parameter at the ends of its range).
+
+These verdicts are *sampled*, not proofs; ``taskfn certify`` proves cells.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from toolkit._version import __version__
+from toolkit.paper.combination import combination_matrix
+from toolkit.paper.positivity import classify, condition_number, lambda_min_sym, min_real_eig, sym
+from toolkit.paper.system import System
+
+UNITS = {
+    "lambda_min_sym": "1 for cameras, 1/s for force sensors (entries of M; see docs/conventions.md)",
+    "min_real_eig": "same as lambda_min_sym",
+    "condition_number": "1",
+    "eq9_residual": "1 (Frobenius norm)",
+    "theta": "file units of each parameter (see 'unit')",
+}
+
+
+#: relative tolerance under which λ_min(sym M) counts as 0 (semi-definite)
+PSD_RTOL = 1e-9
+
+
+def _sensors_of(system: System, name: str) -> set[str]:
+    """Sensors whose errors can affect matrix ``name`` (a sensor or a combination)."""
+    return set(system.combinations[name]) if name in system.combinations else {name}
+
+
+def _theta_dict(system: System, theta: np.ndarray, sensors: set[str] | None = None) -> dict[str, dict[str, Any]]:
+    """θ as ``{key: {value, unit}}``, restricted to ``sensors`` when given."""
+    return {p.key: {"value": float(theta[i]), "unit": p.unit} for i, p in enumerate(system.box.params)
+            if sensors is None or p.sensor in sensors}
+
+
+def nominal_section(system: System) -> dict[str, Any]:
+    """Conditions at zero calibration error (eq. 9, 14, 15, 17, 26)."""
+    th0 = system.box.nominal()
+    Ms = system.evaluate(th0[None, :])
+    errs = system.split(th0)
+    subs: dict[str, Any] = {}
+    for name, s in system.subsystems.items():
+        v = classify(Ms[name][0]).as_dict()
+        v["kind"] = s.kind
+        if s.kind == "camera":
+            m = s.matrices(errs[name])
+            v["condition_number"] = condition_number(np.asarray(m["L_hat_star"]))
+            v["n_points"] = s.n_points
+        else:
+            v["note"] = ("point contact: M_f = (k/b) n nᵀ acts along n alone (eq. 27), "
+                         "positive semi-definite of rank 1" if s.contact.kind == "point" else
+                         f"{len(s.contact.points)}-point contact, full wrench")
+        subs[name] = v
+    combos: dict[str, Any] = {}
+    for cname, w in system.combinations.items():
+        names = list(w)
+        Whats, Lhats, Ws, Ls = [], [], [], []
+        for n in names:
+            s = system.subsystems[n]
+            if s.kind == "camera":
+                m = s.matrices(errs[n])
+                Whats.append(np.asarray(m["W_hat"]))
+                Lhats.append(np.asarray(m["L_hat_star"]))
+            else:
+                m = s.matrices(errs[n])
+                Whats.append(np.asarray(m["W_hat"]))
+                Lhats.append(np.asarray(m["B"]))  # C_f = B⁻¹: L̂_f = B
+        C = combination_matrix([w[n] for n in names], Whats, Lhats)
+        LW = np.vstack([L @ W for L, W in zip(Lhats, Whats)])
+        eq9 = float(np.linalg.norm(C @ LW - np.eye(6)))
+        M = Ms[cname][0]
+        v = classify(M).as_dict()
+        v["eq9_residual"] = eq9
+        v["identity_residual"] = float(np.linalg.norm(M - np.eye(6)))
+        v["weights"] = dict(w)
+        combos[cname] = v
+    return {"subsystems": subs, "combinations": combos}
+
+
+def sampled_section(system: System, n_samples: int = 4096, seed: int = 0, method: str = "sobol") -> dict[str, Any]:
+    """Conditions over ``n_samples`` points of the calibration-error box."""
+    box = system.box
+    thetas = box.sample(n_samples, method=method, seed=seed)
+    Ms = system.evaluate(thetas)
+    out: dict[str, Any] = {"n_samples": int(n_samples), "method": method, "seed": int(seed), "verdict": "sampled", "results": {}}
+    # one-at-a-time drivers: each parameter at lo and hi, the others nominal
+    oat = []
+    for i, p in enumerate(box.params):
+        for val in (p.lo, p.hi):
+            th = box.nominal()
+            th[i] = val
+            oat.append(th)
+    oat_M = system.evaluate(np.array(oat)) if oat else {}
+    nominal = system.evaluate(box.nominal()[None, :])
+    for name in system.output_names:
+        lam = lambda_min_sym(Ms[name])
+        rev = min_real_eig(Ms[name])
+        i = int(np.argmin(lam))
+        j = int(np.argmin(rev))
+        scale = np.abs(np.linalg.eigvalsh(sym(Ms[name]))).max(axis=-1)
+        psd = lam >= -PSD_RTOL * scale
+        sensors = _sensors_of(system, name)
+        res: dict[str, Any] = {
+            "lambda_min_sym": {"min": float(lam[i]), "at": _theta_dict(system, thetas[i], sensors),
+                               "fraction_positive": float(np.mean(lam > 0)),
+                               "fraction_semidefinite": float(np.mean(psd))},
+            "min_real_eig": {"min": float(rev[j]), "at": _theta_dict(system, thetas[j], sensors),
+                             "fraction_positive": float(np.mean(rev > 0))},
+        }
+        if oat:
+            lam_oat = lambda_min_sym(oat_M[name]).reshape(-1, 2)
+            lam0 = float(lambda_min_sym(nominal[name])[0])
+            drivers = []
+            for k, p in enumerate(box.params):
+                if p.sensor not in sensors:
+                    continue
+                worst = int(np.argmin(lam_oat[k]))
+                drop = lam0 - float(lam_oat[k, worst])
+                if drop > 1e-12 * max(1.0, abs(lam0)):
+                    drivers.append({"parameter": p.key, "at": float((p.lo, p.hi)[worst]), "unit": p.unit,
+                                    "lambda_min_sym": float(lam_oat[k, worst]), "drop": drop})
+            drivers.sort(key=lambda d: -d["drop"])
+            res["drivers"] = drivers[:6]
+        out["results"][name] = res
+    return out
+
+
+def build_report(system: System, n_samples: int = 4096, seed: int = 0, method: str = "sobol", robust: bool = True) -> dict[str, Any]:
+    """The full report as a JSON-able dict (see ``docs/report.md``).
+
+    ``robust``: add the ``robustness`` section (worst case and robustness
+    radius, :func:`toolkit.present.robust_reports.robustness_section`).
+    """
+    rep = {
+        "taskfn_version": __version__,
+        "system": {
+            "name": system.name,
+            "file": system.source,
+            "sha256": system.source_sha256,
+            "sensors": {n: s.kind for n, s in system.subsystems.items()},
+            "combinations": {k: dict(v) for k, v in system.combinations.items()},
+            "gain_per_s": system.gain,
+            "error_parameters": [{"key": p.key, "lo": p.lo, "hi": p.hi, "unit": p.unit} for p in system.box.params],
+        },
+        "units": UNITS,
+        "nominal": nominal_section(system),
+        "sampled": sampled_section(system, n_samples, seed, method),
+    }
+    if robust:
+        from .robust_reports import robustness_section
+
+        rep["robustness"] = robustness_section(system)
+    return rep
+
+
+def _unit(u: str) -> str:
+    return "" if u == "1" else f" {u}"
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def render_report(rep: dict[str, Any], console=None) -> None:
+    """Print a report dict as tables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    con = console or Console(width=None if Console().is_terminal else 140)
+    s = rep["system"]
+    con.print(f"[bold]taskfn report[/] — {s['name']}  ({s['file']})")
+    con.print(f"sensors: {', '.join(f'{n} ({k})' for n, k in s['sensors'].items())};  λ = {s['gain_per_s']:g} 1/s;  "
+              f"{len(s['error_parameters'])} calibration-error parameters")
+    nom = rep["nominal"]
+    t = Table(title="Nominal (zero calibration error): subsystems, eq. (15), (17), (26)")
+    for c in ("subsystem", "kind", "λmin(sym M)", "min Re eig M", "rank", "definiteness", "cond(L̂*)"):
+        t.add_column(c)
+    for n, v in nom["subsystems"].items():
+        t.add_row(n, v["kind"], _fmt(v["lambda_min_sym"]), _fmt(v["min_real_eig"]), str(v["rank"]), v["definiteness"],
+                  _fmt(v["condition_number"]) if "condition_number" in v else "—")
+    con.print(t)
+    for n, v in nom["subsystems"].items():
+        if "note" in v:
+            con.print(f"  {n}: {v['note']}")
+    t = Table(title="Nominal combinations Σ κ_i M_i, eq. (9), (14)")
+    for c in ("combination", "κ", "λmin(sym)", "min Re eig", "definiteness", "‖C L̂*Ŵ − I‖ (eq. 9)", "‖Σκ M − I‖"):
+        t.add_column(c)
+    for n, v in nom["combinations"].items():
+        t.add_row(n, ", ".join(f"{k}={w:g}" for k, w in v["weights"].items()), _fmt(v["lambda_min_sym"]),
+                  _fmt(v["min_real_eig"]), v["definiteness"], f"{v['eq9_residual']:.1e}",
+                  _fmt(v["identity_residual"]) if all(k in nom["subsystems"] and nom["subsystems"][k]["kind"] == "camera" for k in v["weights"]) else "— (force)")
+    con.print(t)
+    smp = rep["sampled"]
+    t = Table(title=f"Over the calibration-error box ({smp['n_samples']} {smp['method']} samples, seed {smp['seed']}; verdict: sampled)")
+    for c in ("matrix", "min λmin(sym)", "> 0", "≥ 0 (semi)", "min Re eig", "> 0", "main drivers (one at a time)"):
+        t.add_column(c)
+    for n, v in smp["results"].items():
+        dr = "; ".join(f"{d['parameter']}={d['at']:g}{_unit(d['unit'])} (−{d['drop']:.3g})" for d in v.get("drivers", [])[:3])
+        t.add_row(n, _fmt(v["lambda_min_sym"]["min"]), f"{100 * v['lambda_min_sym']['fraction_positive']:.1f} %",
+                  f"{100 * v['lambda_min_sym']['fraction_semidefinite']:.1f} %",
+                  _fmt(v["min_real_eig"]["min"]), f"{100 * v['min_real_eig']['fraction_positive']:.1f} %", dr)
+    con.print(t)
+    span = {p["key"]: max(abs(p["lo"]), abs(p["hi"]), 1e-300) for p in s["error_parameters"]}
+    for n, v in smp["results"].items():
+        at = v["lambda_min_sym"]["at"]
+        big = sorted(((k, d) for k, d in at.items() if d["value"] != 0.0), key=lambda kd: -abs(kd[1]["value"]) / span[kd[0]])
+        con.print(f"  worst sample for {n} (largest relative errors): "
+                  + ", ".join(f"{k}={d['value']:.3g}{_unit(d['unit'])}" for k, d in big[:4]) + (" …" if len(big) > 4 else ""))
+    for extra in rep.get("extra_sections", []):
+        renderer = extra.get("render")
+        if callable(renderer):
+            renderer(rep, con)

@@ -1,0 +1,147 @@
+"""JSON-able summaries of the robustness analyses (what the CLI prints, as data).
+
+Each function returns a dict with units; the command line (``taskfn
+worst-case | radius | certify | domain``) only renders them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from toolkit.analysis.robust.certify import DEFAULT_MAX_CELLS, certify
+from toolkit.analysis.robust.domain import convergence_domain
+from toolkit.analysis.robust.radius import DEFAULT_MAX_SCALE, robustness_radius
+from toolkit.analysis.robust.worstcase import DEFAULT_SAMPLES, DEFAULT_STARTS, WorstCaseProblem, worst_case
+from toolkit.errors import TaskfnError
+from toolkit.paper.system import System
+
+SCHEMA = "taskfn.robust/1"
+
+
+def _outputs(system: System, outputs: Sequence[str] | None) -> list[str]:
+    outs = list(outputs) if outputs else system.output_names
+    for o in outs:
+        if o not in system.output_names:
+            raise TaskfnError(f"unknown subsystem or combination {o!r}; known: {', '.join(system.output_names)}")
+    return outs
+
+
+def _conds(condition: str) -> list[str]:
+    if condition == "both":
+        return ["sym", "eig"]
+    if condition in ("sym", "eig"):
+        return [condition]
+    raise TaskfnError(f"condition must be 'sym', 'eig' or 'both', got {condition!r}")
+
+
+def worst_case_report(system: System, outputs: Sequence[str] | None = None, condition: str = "sym", *,
+                      scale: float = 1.0, n_samples: int = DEFAULT_SAMPLES, n_starts: int = DEFAULT_STARTS, seed: int = 0) -> dict:
+    """Worst case of every output (and condition): ``{"results": [WorstCase.as_dict()…], "time_s"}``."""
+    t0 = time.perf_counter()
+    res = []
+    for o in _outputs(system, outputs):
+        P = WorstCaseProblem(system, o)
+        for c in _conds(condition):
+            res.append(worst_case(system, o, c, scale=scale, n_samples=n_samples, n_starts=n_starts, seed=seed, problem=P).as_dict())
+    return {"schema": SCHEMA, "kind": "worst-case", "system": system.name, "scale": scale, "results": res, "time_s": time.perf_counter() - t0}
+
+
+def radius_report(system: System, outputs: Sequence[str] | None = None, condition: str = "sym", *,
+                  margin: float = 0.0, max_scale: float = DEFAULT_MAX_SCALE, per_parameter: bool = True) -> dict:
+    """Robustness radius of every output: ``{"results": [Radius.as_dict()…]}``."""
+    t0 = time.perf_counter()
+    res = []
+    for o in _outputs(system, outputs):
+        for c in _conds(condition):
+            res.append(robustness_radius(system, o, condition=c, margin=margin, max_scale=max_scale, per_parameter=per_parameter).as_dict())
+    return {"schema": SCHEMA, "kind": "radius", "system": system.name, "results": res, "time_s": time.perf_counter() - t0}
+
+
+def certify_report(system: System, outputs: Sequence[str] | None = None, *, params: Sequence[str] | None = None,
+                   scale: float = 1.0, margin: float = 0.0, max_cells: int = DEFAULT_MAX_CELLS, cells: bool = False):
+    """Certificates of every output: ``({"results": [Certificate.as_dict()…]}, [Certificate…])``."""
+    t0 = time.perf_counter()
+    certs = []
+    for o in _outputs(system, outputs):
+        ps = None
+        if params:
+            ps = [p for p in params if p in [system.box.keys[j] for j in WorstCaseProblem(system, o).index]]
+            if not ps:
+                continue
+        certs.append(certify(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells))
+    if not certs:
+        raise TaskfnError("certify: no output depends on the parameters given")
+    rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale,
+           "results": [c.as_dict(cells=cells) for c in certs], "time_s": time.perf_counter() - t0}
+    return rep, certs
+
+
+def camera_outputs(system: System) -> list[str]:
+    """Cameras and the combinations made only of cameras (those with a pose domain)."""
+    return list(system.cameras) + [c for c, w in system.combinations.items() if all(k in system.cameras for k in w)]
+
+
+def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_errors: bool = True, **kw):
+    """Convergence domains at θ = 0 and at the worst calibration error of the box.
+
+    Returns ``({"results": [...]}, [Domain…])``; each result has ``calibration``
+    ``"nominal"`` or ``"worst_case"`` (θ of :func:`worst_case`, condition sym).
+    """
+    t0 = time.perf_counter()
+    outs = list(outputs) if outputs else camera_outputs(system)
+    doms, res = [], []
+    for o in outs:
+        cases = [("nominal", None)]
+        if with_errors:
+            wc = worst_case(system, o, "sym")
+            cases.append(("worst_case", np.array(wc.theta)))
+        for label, th in cases:
+            d = convergence_domain(system, o, th, **kw)
+            doms.append(d)
+            r = d.as_dict()
+            r["calibration"] = label
+            res.append(r)
+    return {"schema": SCHEMA, "kind": "domain", "system": system.name, "results": res, "time_s": time.perf_counter() - t0}, doms
+
+
+def robustness_section(system: System, *, n_samples: int = 1024, per_parameter: bool = True) -> dict:
+    """Worst case and robustness radius of every output, for ``taskfn report``.
+
+    Returns a JSON-able dict ``{"worst_case": [...], "radius": [...]}`` (condition
+    ``λ_min(sym M) > 0``); see :func:`worst_case_report` and :func:`radius_report`.
+    """
+    t0 = time.perf_counter()
+    wc = worst_case_report(system, condition="sym", n_samples=n_samples)["results"]
+    rad = []
+    for o in system.output_names:
+        r = robustness_radius(system, o, per_parameter=per_parameter)
+        d = r.as_dict()
+        d.pop("per_parameter", None)
+        rad.append(d)
+    return {"label": "found by multistart NLP (worst case) and bisection (radius), re-verified in numpy; not proofs",
+            "worst_case": wc, "radius": rad, "time_s": time.perf_counter() - t0}
+
+
+def render_robustness(section: dict, console=None) -> None:
+    """Print the ``robustness`` section of ``taskfn report`` (worst case and radius) as tables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    con = console or Console()
+    t = Table(title="Worst case and robustness radius, λmin(sym M) > 0 (NLP + bisection, re-verified; not proofs)")
+    for c in ("output", "worst λmin(sym)", "sym M there", "box scale s*", "breaks at"):
+        t.add_column(c)
+    rad = {r["output"]: r for r in section["radius"]}
+    for w in section["worst_case"]:
+        r = rad.get(w["output"], {})
+        nominal_fail = r.get("status") == "fails_at_nominal"
+        t.add_row(w["output"], f"{w['value']:.4g}", w.get("definiteness", ""), "fails at θ = 0" if nominal_fail else f"{r.get('scale', float('nan')):.3g}",
+                  "—" if nominal_fail or r.get("scale_break") is None else f"{r['scale_break']:.3g}")
+    con.print(t)
+    for r in section["radius"]:
+        weak = r.get("weakest") or []
+        if weak:
+            con.print(f"  {r['output']}: weakest alone — {weak[0]['text']} ({weak[0]['box_multiple']:.3g} × its bound)")
