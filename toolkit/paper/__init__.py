@@ -1,1 +1,37 @@
-"""paper"""
+"""Layer 2 — the paper's equations: each sensor's task function and its
+closed-loop matrix ``M_i`` (eq. 6, 15-17, 24-27), the combination
+``Σ κ_i M_i`` (eq. 5, 9, 14), the positivity rule (eq. 13), the
+calibration-error model and the truth it produces, and the one control law
+``v_r = −λ Σ κ_i ê_i`` (eq. 10-11, 28) that the simulation runs.
+
+May import: :mod:`toolkit.models`, :mod:`toolkit.errors`, numpy, casadi,
+sympy (derivations only).
+"""
+
+from .calibration import ErrorBox, ErrorParam
+from .combination import closed_loop_matrix
+from .law import CameraLaw, ForceLaw, adaptive_gain, dead_zone
+from .positivity import DEFAULT_MARGIN, Verdict, classify, holds, lambda_min_sym, min_real_eig, sym
+from .subsystem import CameraSubsystem, ForceSubsystem
+from .system import Rates, System
+
+__all__ = [
+    "DEFAULT_MARGIN",
+    "CameraLaw",
+    "CameraSubsystem",
+    "ErrorBox",
+    "ErrorParam",
+    "ForceLaw",
+    "ForceSubsystem",
+    "Rates",
+    "System",
+    "Verdict",
+    "adaptive_gain",
+    "classify",
+    "closed_loop_matrix",
+    "dead_zone",
+    "holds",
+    "lambda_min_sym",
+    "min_real_eig",
+    "sym",
+]

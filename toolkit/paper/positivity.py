@@ -8,7 +8,12 @@
 * ``rank`` and :func:`classify`: a point contact gives a rank-1 PSD matrix
   (*semi*-definite), which the combined sum can still make definite.
 
-Never test strict positivity: compare with a ``margin`` (STYLE.md, 6).
+**The positivity rule** (one for every command and library call): a
+condition *holds* where its value is ``≥ margin``, with the default margin
+:data:`DEFAULT_MARGIN` (units of ``M``, which is the identity at the nominal
+point of a camera). Never test strict positivity (STYLE.md, 6): a point
+contact's λ_min of ≈ ±1e-13 fails everywhere, never "holds" in one command and
+not in another. Use :func:`holds`.
 """
 
 from __future__ import annotations
@@ -19,6 +24,21 @@ import numpy as np
 
 #: default relative tolerance for rank / semidefiniteness decisions
 RANK_RTOL = 1e-9
+
+#: default margin of the positivity rule: a condition holds where value ≥ DEFAULT_MARGIN
+DEFAULT_MARGIN = 1e-9
+
+
+def holds(value, margin: float = DEFAULT_MARGIN):
+    """The positivity rule: ``value ≥ margin`` (a bool, or a bool array for an array).
+
+    Examples
+    --------
+    >>> holds(1e-13), holds(0.5), holds(-0.1, margin=-0.2)
+    (False, True, True)
+    """
+    v = np.asarray(value, float) >= margin
+    return bool(v) if v.ndim == 0 else v
 
 
 def sym(M: np.ndarray) -> np.ndarray:
