@@ -1,4 +1,4 @@
-"""Speed of the simulated insertion vs real time (issue 6: ≥ 10× at 1 kHz).
+"""Speed of the simulated insertion vs real time (target: ≥ 10× real time at 1 kHz).
 
 Runs the combined vision + force insertion of scenario 2 (default design,
 seed 1, calibration scale 0.5) in this process (one core) and prints the
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 
 from sims.design import load_sim_design
 from sims.loop import run_episode
@@ -29,9 +30,7 @@ def main() -> None:
     jobs = build_jobs("insertion", d, a.seed + 1, calib_scale=a.calib_scale)
     out = {}
     for label in ("combined", "vision"):
-        _, cfg, _ = [j for j in jobs if j[0] == label and j[1].seed == a.seed][0]
-        from dataclasses import replace
-
+        _, cfg, _ = next(j for j in jobs if j[0] == label and j[1].seed == a.seed)
         cfg = replace(cfg, t_max=a.t_max)
         t0 = time.perf_counter()
         r = run_episode(d, cfg, keep_traces=False)

@@ -1,0 +1,139 @@
+"""The DART PA-10 simulation of taskfn: the confirmation step of a design.
+
+A design (or system) file is run on a simulated 7-axis Mitsubishi PA-10 with
+true cameras, a wrist force/torque sensor and tight-clearance contact (see
+``sims/README.md`` and ``docs/simulation.md``). The library face is
+:func:`simulate` (also :func:`toolkit.simulate`); the command is
+``taskfn simulate``. Modules:
+
+* :mod:`sims.scenarios`: the four scenarios as lists of episodes, and their summaries;
+* :mod:`sims.campaign`: many episodes, in parallel processes;
+* :mod:`sims.loop`: one episode (world + sensors + controller at 1 kHz);
+* :mod:`sims.world`, :mod:`sims.pa10`, :mod:`sims.sensors`: the truth;
+* :mod:`sims.design`, :mod:`sims.controller`: what the controller knows and does;
+* :mod:`sims.outputs`: metrics JSON, traces npz and figures.
+
+``import sims`` is cheap: dartpy and the toolkit load on first use.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Callable
+    from pathlib import Path
+
+    from .design import SimDesign
+
+__all__ = ["simulate"]
+
+
+def simulate(
+    design: SimDesign | str | Path | None,
+    scenario: str,
+    *,
+    seeds: int = 3,
+    short: bool = False,
+    calib_scale: float = 1.0,
+    workers: int = 1,
+    outdir: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run a simulation scenario on a design (what ``taskfn simulate`` does).
+
+    Builds the scenario's episodes (:func:`sims.scenarios.build_jobs`), runs
+    them (:func:`sims.campaign.run_campaign`), summarises them
+    (:func:`sims.scenarios.summarize`) and, with ``outdir``, writes the
+    metrics, per-episode results, traces and figures
+    (:func:`sims.outputs.write_scenario`).
+
+    Parameters
+    ----------
+    design : SimDesign, str, Path or None
+        A loaded design (:func:`sims.design.load_sim_design`), a design or
+        system TOML, or None for the shipped paper set-up.
+    scenario : {"cover", "insertion", "large-error", "refute"}
+        1. two-camera cover positioning (§5.1.1, Table 1); 2. tool-changer
+        insertion, vision against vision + force (§5.2, Figs. 7-8);
+        3. insertion from a large 6-DOF error (Fig. 9); 4. designs the
+        analysis calls unstable must fail, stable ones converge.
+    seeds : int
+        Noise/calibration seeds per variant (≥ 1).
+    short : bool
+        The CI-sized version of the scenario.
+    calib_scale : float
+        Scale of the calibration errors drawn in the design's error box
+        (≥ 0; 0: perfect calibration).
+    workers : int
+        Parallel processes (≥ 1); the result does not depend on it.
+    outdir : str or Path, optional
+        Where to write ``<scenario>_metrics.json``, ``<scenario>_episodes.json``,
+        ``traces/*.npz`` and the figures (atomic writes). None: nothing written.
+    progress : callable(done, total), optional
+        Called with ``(0, total)`` once the episodes are built, then after
+        each finished episode.
+
+    Returns
+    -------
+    dict
+        The scenario summary, the content of ``<scenario>_metrics.json``
+        (``scenario``, ``design``, ``gain``, ``variants`` → per-variant
+        ``success_rate``, ``final_translation_mm``, ``peak_force_10ms_N``, …,
+        plus the scenario's own tables), and ``files``: the paths written
+        (empty without ``outdir``).
+
+    Raises
+    ------
+    InputError
+        Unknown scenario, ``seeds < 1``, ``workers < 1`` or ``calib_scale < 0``.
+    ConfigError, FileNotFoundError
+        The design file is invalid or missing.
+
+    Examples
+    --------
+    >>> import sims
+    >>> sims.simulate(None, "nope")
+    Traceback (most recent call last):
+    ...
+    toolkit.errors.InputError: unknown scenario 'nope' (expected one of: cover, insertion, large-error, refute)
+
+    A CI-sized cover positioning (two episodes, about a minute on one core):
+
+    >>> s = sims.simulate(None, "cover", seeds=1, short=True, outdir="sim-out")  # doctest: +SKIP
+    >>> s["variants"]["D1/two"]["success_rate"]  # doctest: +SKIP
+    1.0
+    """
+    from pathlib import Path
+
+    from toolkit.errors import InputError
+
+    from .scenarios import SCENARIOS
+
+    if scenario not in SCENARIOS:
+        raise InputError(f"unknown scenario {scenario!r} (expected one of: {', '.join(SCENARIOS)})")
+    if workers < 1:
+        raise InputError(f"workers must be ≥ 1, got {workers}")
+    if calib_scale < 0:
+        raise InputError(f"calib_scale must be ≥ 0, got {calib_scale}")
+
+    from .campaign import run_campaign
+    from .design import SimDesign, load_sim_design
+    from .outputs import write_scenario
+    from .scenarios import build_jobs, summarize
+
+    d = design if isinstance(design, SimDesign) else load_sim_design(design)
+    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale)
+    done = 0
+
+    def _advance(_i: int, _result: dict) -> None:
+        nonlocal done
+        done += 1
+        progress(done, len(jobs))  # type: ignore[misc]
+
+    if progress is not None:
+        progress(0, len(jobs))
+    results = run_campaign(None, jobs, workers, progress=_advance if progress is not None else None, design=d)
+    summary = summarize(scenario, d, jobs, results)
+    files = write_scenario(Path(outdir), scenario, summary, jobs, results) if outdir is not None else []
+    return {**summary, "files": [str(p) for p in files]}

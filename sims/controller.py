@@ -5,11 +5,13 @@ It sees only measured pixels and wrenches and the design's estimates:
 * per camera ``ê_i = Ŵ_i⁻¹ L̂_i*⁺ (ŝ_i − ŝ_i*)`` with ``ŝ = Â⁻¹ (u, v, 1)``
   and ``ŝ*`` taught by showing (:class:`toolkit.paper.law.CameraLaw`);
 * the force task ``ê_f = Ŵ_f⁻¹ B⁻¹ dz(τ)`` (:class:`toolkit.paper.law.ForceLaw`);
-* ``v_r = −λ Σ κ_i ê_i`` with the design's κ, multi-rate: camera tasks are
+* ``v_r = −λ Σ κ_i ê_i`` with the design's κ
+  (:meth:`toolkit.paper.ControlLaw.velocity`, the one implementation), multi-rate: camera tasks are
   refreshed after each vision cycle, the force task every force period, and
   the sum is held in between (zero-order hold);
 * camera selection of §5.1 when a target is not visible; a sensor failing
-  mid-task gets κ = 0 and the remaining weights are renormalised (§2).
+  mid-task gets κ = 0 and the remaining weights are renormalised (§2,
+  :func:`toolkit.paper.renormalize`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolkit.paper.law import CameraLaw, ForceLaw, adaptive_gain
+from toolkit.errors import InputError
+from toolkit.paper import CameraLaw, ControlLaw, ForceLaw, renormalize
 
 SELECTION_MODES = ("fov", "sequential", "all")
 
@@ -80,35 +83,38 @@ class Controller:
         + the one nearest to convergence), or every visible camera.
     adaptive : dict or None
         ``{"lambda_0", "lambda_inf", "slope_0"}``: the design's adaptive gain
-        λ(‖ê‖∞) (:func:`toolkit.paper.law.adaptive_gain`) replaces ``gain``.
+        λ(‖ê‖∞) (:func:`toolkit.paper.adaptive_gain`) replaces ``gain``.
     """
 
     def __init__(self, cameras: dict, force: dict, weights: dict, gain: float,
                  epsilon_px: float = 1.0, selection: str = "fov", adaptive: dict | None = None):
         if selection not in SELECTION_MODES:
-            raise ValueError(f"selection must be one of {SELECTION_MODES}, got {selection!r}")
+            raise InputError(f"selection must be one of {SELECTION_MODES}, got {selection!r}")
         self.cameras = {n: c for n, c in cameras.items() if weights.get(n, 0.0) > 0}
         self.force = {n: f for n, f in force.items() if weights.get(n, 0.0) > 0}
         self.weights = {n: float(k) for n, k in weights.items() if k > 0}
-        self.gain = float(gain)
+        self.law = ControlLaw(gain=float(gain), weights={}, adaptive=dict(adaptive) if adaptive else None)
         self.eps = float(epsilon_px)
         self.selection = selection
         self.state = ControllerState()
         self._seq_selected: set = set()
-        self.adaptive = dict(adaptive) if adaptive else None
 
     # -- sensor updates ------------------------------------------------
     def on_images(self, images: dict) -> None:
-        """New vision cycle: ``images[name] = (uv (p, 2), all_seen)``."""
+        """New vision cycle: ``images[name] = (uv (p, 2), all_seen[, z_hat (p,)])``.
+
+        ``z_hat``, the current estimated depths [m], is needed when the
+        design's interaction choice is ``current`` or ``mean``.
+        """
         st = self.state
         for n, ch in self.cameras.items():
             if n in st.failed or n not in images:
                 continue
-            uv, seen = images[n]
+            uv, seen, *z = images[n]
             st.visible[n] = seen
             if seen:
                 st.pixel_error[n] = float(np.abs(uv - ch.uv_star).max())
-                st.tasks[n] = ch.law.task(ch.normalized(uv))
+                st.tasks[n] = ch.law.task(ch.normalized(uv), z[0] if z else None)
             else:
                 st.tasks.pop(n, None)
         self._select()
@@ -147,23 +153,12 @@ class Controller:
         for n in self.force:
             if n not in st.failed:
                 k[n] = self.weights[n]
-        s = sum(k.values())
-        st.active = {n: v / s for n, v in k.items()} if s > 0 else {}
+        st.active = renormalize(k)
         self._combine()
 
     def _combine(self) -> None:
         st = self.state
-        v = np.zeros(6)
-        for n, k in st.active.items():
-            e = st.tasks.get(n)
-            if e is not None:
-                v += k * e
-        if self.adaptive is not None:
-            a = self.adaptive
-            lam = adaptive_gain(float(np.abs(v).max()), a["lambda_0"], a["lambda_inf"], a["slope_0"])
-        else:
-            lam = self.gain
-        st.v_r = -lam * v
+        st.v_r = self.law.velocity(st.active, st.tasks)
 
     @property
     def v_r(self) -> np.ndarray:

@@ -1,24 +1,26 @@
-"""Adapter from a design (or system) file to what the simulation needs.
+"""The design as the simulation reads it.
 
 The design file is the contract between analysis and confirmation: the
-simulation reads the *estimated* model, the gains, weights, damping,
-dead-zones and rates from it, and builds the *truth* of its world by
-applying an explicit calibration error to the estimates (the error model
-of :mod:`toolkit.paper.subsystem`). ``toolkit.spec.design_file.load_design`` is used when it
-exists; until then a system file is read with ``toolkit.spec.system_file.load_system``.
+simulation reads the *estimated* model and the controller's parameters from
+it — one :class:`toolkit.paper.ControlLaw` (gain or adaptive law, weights,
+damping, dead-zones, rates, interaction choice), the same object the analyses
+and ``taskfn check`` read — and builds the *truth* of its world by applying an
+explicit calibration error to the estimates (the error model of
+:class:`toolkit.paper.CameraSubsystem` / :class:`toolkit.paper.ForceSubsystem`).
+A plain system file is read as the design it implies (its own values).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from toolkit.errors import ConfigError
-from toolkit.paper.system import Rates, System
+from toolkit.errors import ConfigError, InputError
+from toolkit.paper import ControlLaw, Rates, System
+from toolkit.spec import Design, default_system_path, load_design
 
 #: Calibration error: ``{sensor: {parameter: value}}`` in file units.
 Errors = Mapping[str, Mapping[str, float]]
@@ -26,41 +28,70 @@ Errors = Mapping[str, Mapping[str, float]]
 
 @dataclass(frozen=True, eq=False)
 class SimDesign:
-    """What the controller is allowed to know, plus where it came from.
+    """A loaded design and where it came from.
 
     Attributes
     ----------
-    system : System
-        Estimated sensor models (intrinsics Â, hand-eye eT̂c, eT̂f, targets).
-    gain : float
-        λ [1/s].
-    combinations : dict name → {sensor: κ}
-    damping, dead_zone : dict force-sensor name → (6,) array
-        B diagonal [N·s/m ×3, N·m·s/rad ×3]; thresholds [N ×3, N·m ×3].
-    rates : Rates
+    design : toolkit.spec.Design
+        The design: ``design.system`` holds the estimated sensor models
+        (intrinsics Â, hand-eye eT̂c, eT̂f, targets); ``design.law`` the
+        controller's parameters.
     source : str
+        The file it was read from.
+
+    ``system``, ``law``, ``gain``, ``adaptive``, ``combinations``,
+    ``damping``, ``dead_zone`` and ``rates`` are views of ``design`` (no copies).
     """
 
-    system: System
-    gain: float
-    combinations: dict
-    damping: dict
-    dead_zone: dict
-    rates: Rates
+    design: Design
     source: str
-    raw: Any = field(default=None, repr=False)
-    adaptive: dict | None = None
+
+    @property
+    def system(self) -> System:
+        return self.design.system
+
+    @property
+    def law(self) -> ControlLaw:
+        return self.design.law
+
+    @property
+    def gain(self) -> float:
+        """λ [1/s]."""
+        return self.law.gain
+
+    @property
+    def adaptive(self) -> dict | None:
+        return self.law.adaptive
+
+    @property
+    def combinations(self) -> dict[str, dict[str, float]]:
+        return self.law.weights
+
+    @property
+    def damping(self) -> dict[str, np.ndarray]:
+        """B diagonal per force sensor [N·s/m ×3, N·m·s/rad ×3]."""
+        return self.law.damping
+
+    @property
+    def dead_zone(self) -> dict[str, np.ndarray]:
+        """Dead-zone thresholds per force sensor [N ×3, N·m ×3]."""
+        return self.law.dead_zone
+
+    @property
+    def rates(self) -> Rates:
+        return self.law.rates
 
     def with_gain(self, gain: float) -> SimDesign:
-        """The same design with another λ (scenario 4)."""
-        return SimDesign(self.system, float(gain), self.combinations, self.damping, self.dead_zone,
-                         self.rates, self.source, self.raw, None)
+        """The same design with another fixed λ (and no adaptive law)."""
+        return SimDesign(self.design.replace(gain=float(gain), adaptive=None), self.source)
 
     def weights(self, combination: str) -> dict:
-        if combination not in self.combinations:
+        """The weight set ``combination`` ({sensor: κ})."""
+        try:
+            return self.law.combination(combination)
+        except InputError:
             raise ConfigError(self.source, f"combinations.{combination}",
-                              f"unknown combination (the design has: {', '.join(self.combinations)})")
-        return dict(self.combinations[combination])
+                              f"unknown combination (the design has: {', '.join(self.combinations)})") from None
 
     # -- truth ----------------------------------------------------------
     def check_errors(self, errors: Errors | None) -> None:
@@ -92,41 +123,5 @@ def load_sim_design(path: str | Path | None = None) -> SimDesign:
     ------
     ConfigError, FileNotFoundError
     """
-    try:
-        from toolkit.spec.design_file import load_design  # issue 5
-    except ImportError:  # pragma: no cover - until the design module lands
-        load_design = None
-    if load_design is not None:
-        d = load_design(path) if path is not None else load_design(_default())
-        system = d.system
-        forces = system.force_sensors
-        damping = {n: np.asarray(_get(d, "damping", n, forces[n].damping), float) for n in forces}
-        dead = {n: np.asarray(_get(d, "dead_zone", n, forces[n].dead_zone), float) for n in forces}
-        combos = getattr(d, "weights", None) or system.combinations
-        return SimDesign(system, float(getattr(d, "gain", system.gain)), dict(combos), damping, dead,
-                         getattr(d, "rates", system.rates), str(path or _default()), d,
-                         getattr(d, "adaptive", None))
-    from toolkit.spec.system_file import load_system
-
-    system = load_system(path)
-    forces = system.force_sensors
-    return SimDesign(system, system.gain, dict(system.combinations),
-                     {n: np.asarray(f.damping, float) for n, f in forces.items()},
-                     {n: np.asarray(f.dead_zone, float) for n, f in forces.items()},
-                     system.rates, str(system.source), None)
-
-
-def _default() -> Path:
-    from toolkit.spec.system_file import default_system_path
-
-    return default_system_path()
-
-
-def _get(d: Any, attr: str, name: str, fallback: Any) -> Any:
-    m = getattr(d, attr, None)
-    if m is None:
-        return fallback
-    try:
-        return m[name]
-    except (KeyError, TypeError):
-        return fallback
+    p = Path(path) if path is not None else default_system_path()
+    return SimDesign(load_design(p), str(p))

@@ -11,6 +11,13 @@ apart), the force loop every force period.
 Failures are outcomes, never exceptions: NaN, a torque limit held, a lost
 target, a jam, a divergence or a timeout end the episode with
 ``status``/``reason``/``t_fail``.
+
+An episode is set up once (:func:`_set_up`: world, sensors, teaching by
+showing, controller, initial configuration, tick schedule) into an
+:class:`Episode`, whose :meth:`Episode.tick` runs one physics tick (sensing,
+control, termination checks) and whose :meth:`Episode.result` gives the
+metrics. The thresholds of the termination checks are the module constants
+below (or :class:`EpisodeConfig` fields).
 """
 
 from __future__ import annotations
@@ -21,14 +28,59 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from toolkit.models.geometry import inv_transform, r2thetau
-from toolkit.paper.law import CameraLaw
+from toolkit.errors import InputError
+from toolkit.models import inv_transform, r2thetau
+from toolkit.paper import CameraLaw
 
 from .controller import CameraChannel, Controller, make_force_law
 from .design import SimDesign
-from .pa10 import build_pa10
+from .pa10 import DART_TO_PAPER, build_pa10
 from .sensors import CameraSensor, ForceSensor
-from .world import Q_NOMINAL, MountSpec, PegHoleSpec, build_plant, ik
+from .world import DEFAULT_FRICTION, Q_NOMINAL, MountSpec, PegHoleSpec, Plant, build_plant, ik
+
+# ---------------------------------------------------------------- thresholds
+#: Damping δ of the resolved rate ``q̇ = Jᵀ (J Jᵀ + δ I)⁻¹ v_r`` [m², rad²] (numerical only).
+RATE_DAMPING = 1e-10
+#: Damping δ of the re-solved rate once joints near a limit are locked [m², rad²].
+LOCKED_RATE_DAMPING = 1e-8
+#: A joint within this of a limit and moving towards it is locked [rad]; the
+#: locking test runs while some joint is within twice this of a limit.
+JOINT_LIMIT_MARGIN = np.deg2rad(2.0)
+#: Tolerance of ``joint_limits_respected`` on the final configuration [rad].
+JOINT_LIMIT_TOLERANCE = 1e-6
+#: The initial configuration must put the flange at ``eTe0`` to this
+#: (Frobenius norm of the 4×4 difference) [m, -].
+INITIAL_POSE_TOLERANCE = 1e-5
+#: A SERVO joint "does not track" its command when
+#: ``|q̇ − q̇_cmd| > TRACKING_TOLERANCE + TRACKING_TOLERANCE_REL |q̇_cmd|`` [rad/s] …
+TRACKING_TOLERANCE = 1e-3
+#: … (relative part [-]) …
+TRACKING_TOLERANCE_REL = 0.2
+#: … for this many consecutive physics ticks: the torque limit is held
+#: (dartpy reports no motor torque for SERVO joints) [ticks; 50 ms at 1 kHz].
+TORQUE_LIMIT_TICKS = 50
+#: Divergence: translation error above ``diverge_factor`` × initial + this [m] …
+DIVERGE_TRANSLATION = 0.05
+#: … or rotation error above ``diverge_factor`` × initial + this [rad].
+DIVERGE_ROTATION = np.deg2rad(30)
+#: §3 stall watch: the image error must fall below this fraction of its best
+#: value so far to count as progress (else the window keeps running) [-].
+LOCAL_MIN_PROGRESS = 0.95
+#: §3: at the end of a stalled window, ``‖mean Σ κ_i ê_i‖ / max_i ‖mean ê_i‖``
+#: below this is a local minimum (ê ≈ 0, ê_i ≠ 0); above, a stall at the noise floor [-].
+LOCAL_MIN_RATIO = 0.25
+#: Inserted: the peg tip within this of the full insertion depth [m].
+INSERTED_TOLERANCE = 1e-3
+#: Jam watch runs while the tip is no more than this above the hole's top face [m].
+JAM_ABOVE_HOLE = 1e-3
+#: Jam: depth gained over the jam window below this [m] …
+JAM_DEPTH_PROGRESS = 0.1e-3
+#: … and sideways motion over the window below this [m] …
+JAM_LATERAL_PROGRESS = 0.2e-3
+#: … and the image error not below this fraction of its value a window ago [-] …
+JAM_IMAGE_PROGRESS = 0.95
+#: … and a contact force above this [N].
+JAM_MIN_FORCE = 5.0
 
 
 @dataclass(frozen=True)
@@ -58,6 +110,8 @@ class EpisodeConfig:
     fail_at : dict sensor → t [s]
         Sensors failing mid-task.
     peg : PegHoleSpec
+        Peg and hole; ``peg.friction = None`` takes μ from the design's
+        system (the tool's force sensor's ``contact.friction``).
     mount : MountSpec
     dt : float
         Physics step [s].
@@ -66,11 +120,29 @@ class EpisodeConfig:
     quant_px : float
         Centroid quantisation [px].
     gain : float or None
-        Override of λ.
+        Override of λ [1/s] (a fixed gain: the adaptive law is then off).
     detector : str
+    pixel_noise : float or None
+        Override of the cameras' pixel noise [px].
+    dead_zone : (6,) sequence or None
+        Override of the force dead-zone [N ×3, N·m ×3].
+    force_noise_scale : float
+        Scale of the force sensor's noise [-].
+    epsilon_px : float
+        Convergence threshold of every camera [px].
     diverge_factor : float
-        Pose error above this multiple of the initial one (plus 50 mm / 30°)
-        counts as a divergence.
+        Pose error above this multiple of the initial one (plus
+        :data:`DIVERGE_TRANSLATION` / :data:`DIVERGE_ROTATION`) counts as a divergence.
+    jam_window_s : float
+        Window of the jam watch [s].
+    local_min_window_s : float
+        Window of the §3 stall / local-minimum watch [s].
+    local_min_recovery : bool
+        Try one new set of camera weights before reporting a local minimum.
+    engaged_fraction : float
+        The peg counts as engaged beyond this fraction of the insertion depth [-].
+    settle_s : float
+        Engaged this long without the image converging: success "engaged" [s].
     """
 
     combination: str
@@ -82,8 +154,8 @@ class EpisodeConfig:
     use_dead_zone: bool = True
     selection: str = "fov"
     fail_at: dict = field(default_factory=dict)
-    peg: PegHoleSpec = PegHoleSpec()
-    mount: MountSpec = MountSpec()
+    peg: PegHoleSpec = field(default_factory=PegHoleSpec)
+    mount: MountSpec = field(default_factory=MountSpec)
     dt: float = 1e-3
     ik_every: int = 1
     quant_px: float = 0.1
@@ -109,22 +181,765 @@ def desired_flange_pose() -> np.ndarray:
 
 
 def parse_weights(design: SimDesign, combination: str) -> dict:
+    """The weights ``{sensor: κ}`` of a combination name or of ``"s=κ,s=κ"`` (normalised).
+
+    Raises
+    ------
+    InputError
+        A malformed ``"s=κ,…"`` string or weights not summing to > 0.
+    ConfigError
+        An unknown combination name.
+    """
     if "=" in combination:
         out = {}
         for part in combination.split(","):
-            k, v = part.split("=")
-            out[k.strip()] = float(v)
+            try:
+                k, v = part.split("=")
+                out[k.strip()] = float(v)
+            except ValueError:
+                raise InputError(f"combination {combination!r}: expected 'sensor=κ,sensor=κ', got {part!r}") from None
         s = sum(out.values())
+        if not s > 0:
+            raise InputError(f"combination {combination!r}: the weights must sum to > 0")
         return {k: v / s for k, v in out.items()}
     return design.weights(combination)
 
 
 def _pose_error(eTe: np.ndarray) -> tuple[float, float]:
+    """Translation [m] and rotation angle [rad] of a pose error."""
     return float(np.linalg.norm(eTe[:3, 3])), float(np.linalg.norm(r2thetau(eTe[:3, :3])))
+
+
+def tool_friction(design: SimDesign) -> float:
+    """Peg/hole Coulomb friction μ [-]: the design's contact model of the force
+    sensor carrying the tool (the system's first one); :data:`sims.world.DEFAULT_FRICTION`
+    for a system without a force sensor (no contact model to read μ from)."""
+    name = next(iter(design.system.force_sensors), None)
+    if name is None:
+        return DEFAULT_FRICTION
+    return float(design.system.force_sensors[name].contact.friction)
+
+
+# ---------------------------------------------------------------- episode parts
+@dataclass(frozen=True)
+class Schedule:
+    """Multi-rate schedule of an episode, in integer physics ticks.
+
+    Attributes
+    ----------
+    dt : float
+        Physics step [s].
+    n_steps : int
+        Last tick (the loop runs ticks ``0 … n_steps``).
+    n_vis, n_force : int
+        Vision and force periods [ticks].
+    cam_phase : dict camera → int
+        Tick within the vision period at which the camera is acquired.
+    vis_phase : int
+        Tick within the vision period at which the vision cycle completes
+        (the last used camera's image).
+    alpha : float
+        Per-tick factor of the robot's first-order velocity lag [-].
+    fail_tick : dict sensor → int
+        Tick at which a sensor fails.
+    lm_window, jam_window : int
+        Stall window [ticks]; jam window [force periods].
+    """
+
+    dt: float
+    n_steps: int
+    n_vis: int
+    n_force: int
+    cam_phase: dict
+    vis_phase: int
+    alpha: float
+    fail_tick: dict
+    lm_window: int
+    jam_window: int
+
+
+def _ticks(seconds: float, dt: float) -> int:
+    """A duration [s] as a whole number of physics ticks (nearest; ties to even)."""
+    return int(np.rint(seconds / dt))
+
+
+def _schedule(design: SimDesign, cfg: EpisodeConfig, cams_used: list) -> Schedule:
+    dt = cfg.dt
+    rates = design.rates
+    n_vis = max(1, _ticks(rates.vision_period, dt))
+    n_delay = _ticks(rates.inter_camera_delay, dt)
+    n_force = max(1, _ticks(rates.force_period, dt))
+    cam_phase = {n: (i * n_delay) % n_vis for i, n in enumerate(design.system.cameras)}
+    lag = rates.robot_lag
+    return Schedule(
+        dt=dt,
+        n_steps=_ticks(cfg.t_max, dt),
+        n_vis=n_vis,
+        n_force=n_force,
+        cam_phase=cam_phase,
+        vis_phase=max(cam_phase[n] for n in cams_used) if cams_used else 0,
+        alpha=1.0 - np.exp(-dt / lag) if lag > 0 else 1.0,
+        fail_tick={n: _ticks(t, dt) for n, t in cfg.fail_at.items()},
+        lm_window=int(cfg.local_min_window_s / dt),
+        jam_window=int(cfg.jam_window_s / (n_force * dt)),
+    )
+
+
+@dataclass
+class Traces:
+    """Preallocated traces of an episode (NaN where not reached).
+
+    Attributes
+    ----------
+    t, pose, v_r, tip : ndarray
+        Every force period: time [s]; ``e*Te`` as ``[t (m); θu (rad)]``; the
+        lagged ``v_r`` [m/s, rad/s]; the peg tip in the hole frame [m].
+    defl : (n_steps + 1, 6) ndarray
+        Mount deflection at 1 kHz, ``[θ; δp]`` (DART order) [rad, m].
+    vision_t, uv, pixel_error
+        Every vision cycle: time [s]; measured pixels per camera [px]; pixel
+        error per camera [px] (NaN when not visible).
+    ilog, ivis : int
+        Number of force-period and vision-cycle rows written.
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    v_r: np.ndarray
+    tip: np.ndarray
+    defl: np.ndarray
+    vision_t: np.ndarray
+    uv: dict
+    pixel_error: dict
+    ilog: int = 0
+    ivis: int = 0
+
+    @classmethod
+    def allocate(cls, sched: Schedule, channels: dict, cams_used: list) -> Traces:
+        n_log = sched.n_steps // sched.n_force + 2
+        n_vlog = sched.n_steps // sched.n_vis + 2
+        return cls(
+            t=np.full(n_log, np.nan), pose=np.full((n_log, 6), np.nan), v_r=np.full((n_log, 6), np.nan),
+            tip=np.full((n_log, 3), np.nan), defl=np.zeros((sched.n_steps + 1, 6)),
+            vision_t=np.full(n_vlog, np.nan),
+            uv={n: np.full((n_vlog, *channels[n].uv_star.shape), np.nan) for n in cams_used},
+            pixel_error={n: np.full(n_vlog, np.nan) for n in cams_used},
+        )
+
+    def log_force(self, t: float, eTe: np.ndarray, v_f: np.ndarray, tip: np.ndarray | None) -> None:
+        """One force-period row: time [s], pose error ``e*Te``, lagged ``v_r``, peg tip [m]."""
+        i = self.ilog
+        if i >= self.t.shape[0]:
+            return
+        self.t[i] = t
+        self.pose[i, :3] = eTe[:3, 3]
+        self.pose[i, 3:] = r2thetau(eTe[:3, :3])
+        self.v_r[i] = v_f
+        if tip is not None:
+            self.tip[i] = tip
+        self.ilog = i + 1
+
+    def log_vision(self, t: float, images: dict, cstate, cams_used: list) -> None:
+        """One vision-cycle row: the images just used and the controller's pixel errors."""
+        i = self.ivis
+        self.vision_t[i] = t
+        for n in cams_used:
+            if n in images:
+                self.uv[n][i] = images[n][0]
+            self.pixel_error[n][i] = cstate.pixel_error.get(n, np.nan) if cstate.visible.get(n, False) else np.nan
+        self.ivis = i + 1
+
+    def last_tip(self) -> np.ndarray:
+        """The last logged peg tip (row 0 before any log) [m]."""
+        return self.tip[max(self.ilog - 1, 0)]
+
+
+@dataclass(frozen=True)
+class HoleFrame:
+    """Where the peg tip is measured (insertion tasks).
+
+    Attributes
+    ----------
+    hTw : (4, 4) ndarray
+        World in the TRUE hole frame ``h`` (inverse of ``wTh``).
+    tip_f : (4,) ndarray
+        Peg tip in the tool (sensor) frame, homogeneous [m].
+    """
+
+    hTw: np.ndarray
+    tip_f: np.ndarray
+
+    def tip(self, wTtool: np.ndarray) -> np.ndarray:
+        """Peg tip in the hole frame [m] at tool pose ``wTtool``."""
+        return (self.hTw @ (wTtool @ self.tip_f))[:3]
+
+
+@dataclass
+class LocalMinimumWatch:
+    """§3 stall / local-minimum watch: best image error and window sums.
+
+    Attributes
+    ----------
+    best : float
+        Best (max over cameras) pixel error so far [px].
+    tick : int
+        Tick of the last progress (or of the re-weighting).
+    tried : bool
+        The re-weighting remedy was used.
+    acc : dict
+        Window sums of ``ê_i`` per camera and of ``Σ κ_i ê_i`` (key ``"Σ"``).
+    """
+
+    best: float = np.inf
+    tick: int = 0
+    tried: bool = False
+    acc: dict = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeState:
+    """Working state of an episode (changes every tick).
+
+    Attributes
+    ----------
+    v_f : (6,) ndarray
+        ``v_r`` after the robot's first-order lag [m/s, rad/s].
+    cmd : (ndof,) ndarray
+        Joint velocity commands [rad/s] (the mount's dofs stay 0).
+    status, reason, t_fail, detail
+        Outcome so far (``failure``/``timeout`` until decided).
+    done : bool
+        Success decided: the episode ends after this tick's force period.
+    """
+
+    v_f: np.ndarray
+    cmd: np.ndarray
+    status: str = "failure"
+    reason: str = "timeout"
+    t_fail: float | None = None
+    detail: str | None = None
+    done: bool = False
+    events: list = field(default_factory=list)
+    pending: dict = field(default_factory=dict)     # camera → image of the running vision cycle
+    was_seen: dict = field(default_factory=dict)    # camera → target seen at its last image
+    last_visible_tick: int = 0
+    max_err_init: float | None = None                # pixel error at the first vision cycle [px]
+    image_converged: bool = False
+    t_engaged: float | None = None                   # [s]
+    near_limits: bool = True                         # some joint within 2 × JOINT_LIMIT_MARGIN of a limit
+    sat_ticks: int = 0                               # consecutive ticks not tracking [ticks]
+    sat_total: int = 0                               # all ticks not tracking [ticks]
+    joint_clamps: int = 0
+    depth_hist: list = field(default_factory=list)   # peg tip per force period [m]
+    perr_hist: list = field(default_factory=list)    # max pixel error per force period [px]
+    lm: LocalMinimumWatch = field(default_factory=LocalMinimumWatch)
+
+    def event(self, t: float, what: str) -> None:
+        self.events.append({"t": t, "what": what})
+
+    def fail(self, reason: str, t: float, detail: str | None = None) -> bool:
+        """Record a failure outcome; returns True (the episode ends)."""
+        self.status, self.reason, self.t_fail, self.detail = "failure", reason, t, detail
+        return True
+
+    def succeed(self, reason: str, detail: str | None = None) -> None:
+        self.status, self.reason, self.done = "success", reason, True
+        if detail is not None:
+            self.detail = detail
+
+
+class _EarlyFailure(Exception):
+    """The episode cannot start (an outcome, reported by :func:`run_episode`)."""
+
+    def __init__(self, reason: str, detail=None):
+        super().__init__(reason)
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(eq=False)
+class Episode:
+    """A set-up episode: fixed parts, the controller and the working state.
+
+    Built by :func:`_set_up`; :meth:`tick` runs one physics tick and
+    :meth:`result` gives the metrics.
+    """
+
+    cfg: EpisodeConfig
+    plant: Plant
+    sched: Schedule
+    weights: dict
+    gain: float
+    adaptive: dict | None
+    cams_used: list
+    forces_used: list
+    sensors: dict          # camera → CameraSensor (TRUE parameters)
+    fsens: dict            # force sensor → ForceSensor
+    channels: dict         # camera → CameraChannel (estimates + taught s*)
+    ctrl: Controller
+    rng: np.random.Generator
+    wTe_star: np.ndarray
+    hole: HoleFrame | None  # None: no hole (position task)
+    kmount: np.ndarray     # mount stiffness [N/m ×3, N·m/rad ×3]
+    tr0: float             # initial translation error [m]
+    rot0: float            # initial rotation error [rad]
+    depths: dict = field(default_factory=dict)  # camera → z ↦ ẑ (interaction current/mean only)
+    traces: Traces = field(init=False)
+    state: EpisodeState = field(init=False)
+    eTw_star: np.ndarray = field(init=False)      # inverse of wTe*
+    q_lo: np.ndarray = field(init=False)          # joint limits [rad]
+    q_hi: np.ndarray = field(init=False)
+    q_lo_lock: np.ndarray = field(init=False)     # limits − JOINT_LIMIT_MARGIN: locking [rad]
+    q_hi_lock: np.ndarray = field(init=False)
+    q_lo_near: np.ndarray = field(init=False)     # limits − 2 JOINT_LIMIT_MARGIN: locking test on [rad]
+    q_hi_near: np.ndarray = field(init=False)
+    inv_qd_max: np.ndarray = field(init=False)    # 1 / joint speed limits [s/rad]
+    rate_damping: np.ndarray = field(init=False)  # RATE_DAMPING · I₆
+    zero3: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        spec = self.plant.spec
+        self.traces = Traces.allocate(self.sched, self.channels, self.cams_used)
+        self.state = EpisodeState(v_f=np.zeros(6), cmd=np.zeros(self.plant.arm.getNumDofs()))
+        self.eTw_star = inv_transform(self.wTe_star)
+        self.q_lo, self.q_hi = spec.q_lower, spec.q_upper
+        self.q_lo_lock, self.q_hi_lock = self.q_lo + JOINT_LIMIT_MARGIN, self.q_hi - JOINT_LIMIT_MARGIN
+        self.q_lo_near, self.q_hi_near = self.q_lo + 2 * JOINT_LIMIT_MARGIN, self.q_hi - 2 * JOINT_LIMIT_MARGIN
+        self.inv_qd_max = 1.0 / spec.velocity_limits
+        self.rate_damping = RATE_DAMPING * np.eye(6)
+        self.zero3 = np.zeros(3)
+
+    # ---------------------------------------------------------- one tick
+    def tick(self, k: int) -> bool:
+        """Physics tick ``k``: sensing and control (multi-rate), termination
+        checks, the robot and one physics step. True: the episode ends here."""
+        if self.cams_used and self._vision(k):
+            return True
+        if k % self.sched.n_force == 0 and self._force(k):
+            return True
+        if self.state.done:
+            return True
+        for n, kt in self.sched.fail_tick.items():
+            if k == kt:
+                self.ctrl.fail(n)
+                self.state.event(k * self.sched.dt, f"sensor_failed:{n}")
+        self._robot(k)
+        return False
+
+    # ---------------------------------------------------------- vision
+    def _vision(self, k: int) -> bool:
+        """Acquire the cameras whose phase it is; close the vision cycle."""
+        ph = k % self.sched.n_vis
+        st = self.state
+        for n in self.cams_used:
+            if ph == self.sched.cam_phase[n]:
+                st.pending[n] = self._capture(n)
+        if ph != self.sched.vis_phase:
+            return False
+        return self._vision_cycle(k)
+
+    def _capture(self, n: str) -> tuple:
+        """One image of camera ``n``: ``(uv, seen)``, plus the estimated current
+        depths ``ẑ`` when the design's interaction choice needs them."""
+        wTe = self.plant.wTe()
+        uv, seen = self.sensors[n].capture(wTe, self.rng)
+        if n not in self.depths:
+            return uv, seen
+        return uv, seen, self.depths[n](self.sensors[n].project(wTe)[1])
+
+    def _vision_cycle(self, k: int) -> bool:
+        st, ctrl, t = self.state, self.ctrl, k * self.sched.dt
+        images, st.pending = st.pending, {}
+        ctrl.on_images(images)
+        cs = ctrl.state
+        self.traces.log_vision(t, images, cs, self.cams_used)
+        for n in self.cams_used:
+            if n in images and n not in cs.failed:
+                seen = images[n][1]
+                if seen != st.was_seen.get(n, True):
+                    st.event(t, f"{'target_seen' if seen else 'target_lost'}:{n}")
+                st.was_seen[n] = seen
+        if ctrl.any_camera_active():
+            st.last_visible_tick = k
+        elif k - st.last_visible_tick > self.sched.n_vis:
+            return st.fail("lost_target", t, "no camera sees its target")
+        if st.max_err_init is None:
+            st.max_err_init = max(cs.pixel_error.values()) if cs.pixel_error else None
+        conv = ctrl.cameras_converged()
+        if not conv and cs.pixel_error and self.cfg.task == "position" and self._local_minimum(k):
+            return True
+        st.image_converged = st.image_converged or conv
+        if conv and self.cfg.task == "position":
+            st.succeed("converged")
+        elif self.hole is not None:
+            self._insertion_progress(k, conv)
+        return False
+
+    def _local_minimum(self, k: int) -> bool:
+        """§3: a local minimum (ê = 0, ê_i ≠ 0) is detected as a stalled image
+        error; optionally escaped with a new set of camera weights (measured
+        not to help here), else a failure outcome."""
+        cs, lm, cams = self.ctrl.state, self.state.lm, self.cams_used
+        cur = max(cs.pixel_error.get(n, np.inf) for n in cams)
+        if cur < LOCAL_MIN_PROGRESS * lm.best:
+            lm.best, lm.tick, lm.acc = cur, k, {}
+            return False
+        # window means of ê_i and of Σ κ_i ê_i (noise averages out)
+        for n in cams:
+            if n in cs.tasks:
+                lm.acc[n] = lm.acc.get(n, 0.0) + cs.tasks[n]
+        lm.acc["Σ"] = lm.acc.get("Σ", 0.0) + sum(cs.active.get(n, 0.0) * cs.tasks[n] for n in cams if n in cs.tasks)
+        if k - lm.tick <= self.sched.lm_window:
+            return False
+        if self.cfg.local_min_recovery and len(cams) > 1 and not lm.tried:
+            worst = max(cams, key=lambda n: cs.pixel_error.get(n, -1.0))
+            neww = self.ctrl.reweight_cameras(worst)
+            self.state.event(k * self.sched.dt, "local_minimum: camera weights -> "
+                             + ", ".join(f"{n}={neww[n]:.2f}" for n in cams))
+            lm.best, lm.tick, lm.tried, lm.acc = cur, k, True, {}
+            return False
+        # ê = Σ κ_i ê_i ≈ 0 while the ê_i are not → a local minimum;
+        # otherwise the servo is stalled at its noise floor
+        e_max = max((float(np.linalg.norm(lm.acc[n])) for n in cams if n in lm.acc), default=0.0)
+        ratio = float(np.linalg.norm(lm.acc.get("Σ", 0.0))) / e_max if e_max > 0 else 1.0
+        is_lm = len(cams) > 1 and ratio < LOCAL_MIN_RATIO
+        detail = (f"image error stuck at {cur:.1f} px for {self.cfg.local_min_window_s:g} s ("
+                  + ", ".join(f"{n}: {cs.pixel_error.get(n, np.nan):.1f} px" for n in cams)
+                  + f"); window means ‖Σκê_i‖/max‖ê_i‖ = {ratio:.2f}")
+        return self.state.fail("local_minimum" if is_lm else "stalled", k * self.sched.dt, detail)
+
+    def _insertion_progress(self, k: int, conv: bool) -> None:
+        """Engagement and success of an insertion (at a vision cycle)."""
+        st, cfg, t = self.state, self.cfg, k * self.sched.dt
+        depth = self.traces.last_tip()[2]
+        if not depth >= cfg.engaged_fraction * cfg.peg.insertion_depth:  # NaN before the first log
+            return
+        if st.t_engaged is None:
+            st.t_engaged = t
+            st.event(t, "peg_engaged")
+        if conv and depth >= cfg.peg.insertion_depth - INSERTED_TOLERANCE:
+            st.succeed("inserted")
+        elif t - st.t_engaged >= cfg.settle_s:
+            st.succeed("engaged", f"peg {depth * 1e3:.1f} mm deep for {cfg.settle_s:g} s, "
+                                  f"image not within {cfg.epsilon_px:g} px")
+
+    # ---------------------------------------------------------- force period
+    def _force(self, k: int) -> bool:
+        """Force loop, 10 ms log and the failure checks (every force period)."""
+        plant = self.plant
+        defl = plant.mount_deflection()
+        for n in self.forces_used:
+            self.ctrl.on_wrench(n, self.fsens[n].read(defl, self.rng))
+        eTe = self.eTw_star @ plant.wTe()
+        tip = self.hole.tip(plant.wTtool()) if self.hole is not None else None
+        self.traces.log_force(k * self.sched.dt, eTe, self.state.v_f, tip)
+        return self._failure_checks(k, eTe)
+
+    def _failure_checks(self, k: int, eTe: np.ndarray) -> bool:
+        st, cfg, t = self.state, self.cfg, k * self.sched.dt
+        q = self.plant.arm.getPositions()
+        st.near_limits = bool(np.any(q[:7] > self.q_hi_near) or np.any(q[:7] < self.q_lo_near))
+        if not np.all(np.isfinite(q)) or not np.all(np.isfinite(st.v_f)):
+            return st.fail("nan", t, "non-finite state")
+        if self._torque_limit(k):
+            return True
+        tr_e, rot_e = _pose_error(eTe)
+        if (tr_e > cfg.diverge_factor * self.tr0 + DIVERGE_TRANSLATION
+                or rot_e > cfg.diverge_factor * self.rot0 + DIVERGE_ROTATION):
+            return st.fail("diverged", t, f"pose error {tr_e * 1e3:.0f} mm, {np.rad2deg(rot_e):.0f}°")
+        return self.hole is not None and self._jam(k)
+
+    def _torque_limit(self, k: int) -> bool:
+        """A SERVO joint at its force limit stops tracking its commanded
+        velocity (dartpy reports no motor torque for SERVO joints)."""
+        st = self.state
+        cmd = st.cmd[:7]
+        lag_err = np.abs(self.plant.arm.getVelocities()[:7] - cmd)
+        if not np.any(lag_err > TRACKING_TOLERANCE + TRACKING_TOLERANCE_REL * np.abs(cmd)):
+            st.sat_ticks = 0
+            return False
+        st.sat_ticks += self.sched.n_force
+        st.sat_total += self.sched.n_force
+        if st.sat_ticks < TORQUE_LIMIT_TICKS:
+            return False
+        j = int(np.argmax(lag_err))
+        f_tool = self.kmount[0] * np.linalg.norm(self.traces.defl[max(k - 1, 0), 3:])
+        detail = (f"joint {self.plant.spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
+                  f"for ≥ {TORQUE_LIMIT_TICKS * self.sched.dt * 1e3:g} ms with {f_tool:.0f} N at the tool")
+        return st.fail("torque_limit", k * self.sched.dt, detail)
+
+    def _jam(self, k: int) -> bool:
+        """Stuck: no progress in depth nor sideways, image error not
+        decreasing, in contact, over the jam window."""
+        st, cfg, tr = self.state, self.cfg, self.traces
+        cs = self.ctrl.state
+        st.depth_hist.append(tr.tip[tr.ilog - 1].copy())
+        st.perr_hist.append(max(cs.pixel_error.values()) if cs.pixel_error else np.inf)
+        w = self.sched.jam_window
+        dnow = st.depth_hist[-1][2]
+        if not (len(st.depth_hist) > w and dnow < cfg.engaged_fraction * cfg.peg.insertion_depth
+                and dnow > -JAM_ABOVE_HOLE):
+            return False
+        old = st.depth_hist[-1 - w]
+        fnow = self.kmount[0] * np.linalg.norm(tr.defl[k - 1, 3:])
+        if not (dnow - old[2] < JAM_DEPTH_PROGRESS
+                and np.linalg.norm(st.depth_hist[-1][:2] - old[:2]) < JAM_LATERAL_PROGRESS
+                and st.perr_hist[-1] > JAM_IMAGE_PROGRESS * st.perr_hist[-1 - w] and fnow > JAM_MIN_FORCE):
+            return False
+        detail = (f"peg stuck at {dnow * 1e3:.1f} mm depth with {fnow:.0f} N for "
+                  f"{cfg.jam_window_s:g} s (image error {st.perr_hist[-1]:.1f} px)")
+        return st.fail("jam", k * self.sched.dt, detail)
+
+    # ---------------------------------------------------------- robot, 1 kHz
+    def _robot(self, k: int) -> None:
+        """Lag + resolved rate, one ``setCommands`` and one physics step."""
+        st, plant = self.state, self.plant
+        v_f = st.v_f
+        v_f += self.sched.alpha * (self.ctrl.state.v_r - v_f)
+        if k % self.cfg.ik_every == 0:
+            J = plant.flange.getJacobian(self.zero3)[DART_TO_PAPER]
+            qd = J.T @ dposv(J @ J.T + self.rate_damping, v_f)[1]
+            if st.near_limits:  # set at the force-period check
+                qd = self._lock_joints_near_limits(k, J, qd, v_f)
+            s = (np.abs(qd) * self.inv_qd_max).max()
+            if s > 1.0:
+                qd /= s
+            st.cmd[:7] = qd
+        plant.arm.setCommands(st.cmd)
+        plant.world.step()
+        self.traces.defl[k] = plant.mount.getPositions()  # [θ; δp] (DART order), wrench in result()
+
+    def _lock_joints_near_limits(self, k: int, J: np.ndarray, qd: np.ndarray, v_f: np.ndarray) -> np.ndarray:
+        """Lock the joints within :data:`JOINT_LIMIT_MARGIN` of a limit and moving
+        towards it; re-solve the rate with the others."""
+        q = self.plant.arm.getPositions()[:7]
+        near = ((q > self.q_hi_lock) & (qd > 0)) | ((q < self.q_lo_lock) & (qd < 0))
+        if not near.any():
+            return qd
+        J = J.copy()
+        J[:, near] = 0.0
+        qd = J.T @ np.linalg.solve(J @ J.T + LOCKED_RATE_DAMPING * np.eye(6), v_f)
+        qd[near] = 0.0
+        st = self.state
+        st.joint_clamps += 1
+        if st.joint_clamps == 1:
+            st.event(k * self.sched.dt, "joint_limit_clamp:" + ",".join(
+                self.plant.spec.links[j].name for j in np.flatnonzero(near)))
+        return qd
+
+    # ---------------------------------------------------------- metrics
+    def result(self, n_done: int, wall0: float, cpu0: float, keep_traces: bool) -> dict:
+        """Metrics after ``n_done`` ticks (see :func:`run_episode`)."""
+        wall = time.perf_counter() - wall0
+        st, cfg, dt, tr = self.state, self.cfg, self.sched.dt, self.traces
+        eTe = self.eTw_star @ self.plant.wTe()
+        tr_e, rot_e = _pose_error(eTe)
+        q = self.plant.arm.getPositions()[:7]
+        W, W10 = _wrenches(tr.defl[:n_done], self.kmount, self.sched.n_force)
+        fn, tn = np.linalg.norm(W[:, :3], axis=1), np.linalg.norm(W[:, 3:], axis=1)
+        fn10, tn10 = np.linalg.norm(W10[:, :3], axis=1), np.linalg.norm(W10[:, 3:], axis=1)
+        cpu = time.process_time() - cpu0
+        res = {
+            "status": st.status,
+            "reason": st.reason,
+            "detail": st.detail,
+            "t_end": n_done * dt,
+            "t_fail": st.t_fail if st.status == "failure" else None,
+            "events": st.events,
+            "seed": cfg.seed,
+            "combination": cfg.combination,
+            "weights": self.weights,
+            "friction": cfg.peg.friction,
+            "clearance_mm": cfg.peg.clearance * 1e3,
+            "gain": self.gain,
+            "adaptive_gain": self.adaptive,
+            "initial_translation_mm": self.tr0 * 1e3,
+            "initial_rotation_deg": float(np.rad2deg(self.rot0)),
+            "final_translation_mm": tr_e * 1e3,
+            "final_rotation_deg": float(np.rad2deg(rot_e)),
+            "final_error_xyz_mm": (eTe[:3, 3] * 1e3).tolist(),
+            "final_pixel_error": {n: self.ctrl.state.pixel_error.get(n) for n in self.cams_used},
+            "initial_pixel_error": st.max_err_init,
+            "peak_force_N": float(fn.max()),
+            "peak_torque_Nm": float(tn.max()),
+            "peak_force_10ms_N": float(fn10.max()),
+            "peak_torque_10ms_Nm": float(tn10.max()),
+            "peak_force_axes_N": np.abs(W[:, :3]).max(axis=0).tolist(),
+            "peak_torque_axes_Nm": np.abs(W[:, 3:]).max(axis=0).tolist(),
+            "joint_limit_clamps": st.joint_clamps,
+            "torque_saturated_ticks": st.sat_total,
+            "joint_limits_respected": bool(np.all(q >= self.q_lo - JOINT_LIMIT_TOLERANCE)
+                                           and np.all(q <= self.q_hi + JOINT_LIMIT_TOLERANCE)),
+            "wall_time_s": wall,
+            "sim_time_s": n_done * dt,
+            "realtime_factor": n_done * dt / wall if wall > 0 else None,
+            "cpu_time_s": cpu,
+            "realtime_factor_cpu": n_done * dt / max(time.process_time() - cpu0, 1e-9),
+        }
+        if self.hole is not None:
+            res["t_engaged"] = st.t_engaged
+            res["image_converged"] = st.image_converged
+            res["final_depth_mm"] = float(tr.tip[tr.ilog - 1, 2] * 1e3) if tr.ilog else None
+        if keep_traces:
+            res["traces"] = self._traces_dict(W, W10)
+        return res
+
+    def _traces_dict(self, W: np.ndarray, W10: np.ndarray) -> dict:
+        tr, cams, i, iv = self.traces, self.cams_used, self.traces.ilog, self.traces.ivis
+        return {
+            "t": tr.t[:i], "pose": tr.pose[:i], "v_r": tr.v_r[:i], "tip": tr.tip[:i],
+            "wrench_1kHz": W.astype(np.float32), "wrench_10ms": W10,
+            "vision_t": tr.vision_t[:iv],
+            **{f"uv_{n}": tr.uv[n][:iv] for n in cams},
+            **{f"pixel_error_{n}": tr.pixel_error[n][:iv] for n in cams},
+            **{f"uv_star_{n}": self.channels[n].uv_star for n in cams},
+        }
+
+
+def _wrenches(defl: np.ndarray, kmount: np.ndarray, n_force: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wrench ``[f; t]`` [N, N·m] at 1 kHz from the mount deflection ``[θ; δp]``
+    (DART order), and its means over force periods (10 ms)."""
+    W = np.empty_like(defl)
+    W[:, :3] = -kmount[0] * defl[:, 3:]
+    W[:, 3:] = -kmount[3] * defl[:, :3]
+    nb = defl.shape[0] // n_force
+    W10 = W[: nb * n_force].reshape(nb, n_force, 6).mean(axis=1) if nb else W[:1]
+    return W, W10
+
+
+# ---------------------------------------------------------------- set-up
+def _camera_sensors(design: SimDesign, cfg: EpisodeConfig, wTe_star: np.ndarray) -> dict:
+    """Every camera of the system, simulated from its TRUE parameters, its
+    target placed where the true camera sees it at the desired pose."""
+    sensors = {}
+    for n, c in design.system.cameras.items():
+        tr = design.true_camera(n, cfg.errors)
+        cTo = np.asarray(c.target_cTo, float)
+        P = np.asarray(c.target_points, float)
+        wTo = wTe_star @ tr["eTc"] @ cTo
+        wP = (wTo[:3, :3] @ P.T).T + wTo[:3, 3]
+        noise = float(c.pixel_noise if cfg.pixel_noise is None else cfg.pixel_noise)
+        sensors[n] = CameraSensor(n, tr["A"], tr["eTc"], wP, tuple(c.image_size), noise, cfg.quant_px)
+    return sensors
+
+
+def _depth_error(cfg: EpisodeConfig, camera: str) -> float:
+    """The drawn ``depth_scale`` error of a camera (0 when absent)."""
+    return (cfg.errors.get(camera, {}) or {}).get("depth_scale", 0.0)
+
+
+def _depth_estimators(design: SimDesign, cfg: EpisodeConfig, cams_used: list) -> dict:
+    """camera → ``z ↦ ẑ`` (the analysis' depth model) when the design's ``L̂`` needs current depths.
+
+    Empty for ``interaction = "desired"`` (the paper): the controller then never
+    needs the current depths.
+    """
+    if design.law.interaction == "desired":
+        return {}
+    cams = design.system.cameras
+    return {n: (lambda z, c=cams[n], ds=_depth_error(cfg, n): c.estimated_depths(z, ds)) for n in cams_used}
+
+
+def _teach(design: SimDesign, cfg: EpisodeConfig, sensors: dict, cams_used: list,
+           wTe_star: np.ndarray, rng: np.random.Generator) -> dict:
+    """Teaching by showing: ``s*`` measured at the desired pose, with the
+    ESTIMATED intrinsics and depths (scaled by the ``depth_scale`` error)."""
+    channels = {}
+    for n in cams_used:
+        c = design.system.cameras[n]
+        uv_star, seen = sensors[n].capture(wTe_star, rng)
+        if not seen:
+            raise _EarlyFailure("target_not_visible_at_desired_pose", n)
+        A_hat_inv = np.linalg.inv(c.intrinsics.matrix())
+        z_true = np.asarray(c.desired_points_camera())[:, 2]
+        z_hat = c.estimated_depths(z_true, _depth_error(cfg, n))
+        s_star = CameraChannel(n, A_hat_inv, None, uv_star).normalized(uv_star)
+        law = CameraLaw.from_desired(s_star, z_hat, np.asarray(c.eTc, float), interaction=design.law.interaction)
+        channels[n] = CameraChannel(n, A_hat_inv, law, uv_star)
+    return channels
+
+
+def _initial_configuration(plant: Plant, cfg: EpisodeConfig, wTe_star: np.ndarray) -> np.ndarray:
+    """Put the arm at ``wTe* e*Te0`` (IK from the desired configuration's
+    branch), at rest; returns the initial pose error ``e*Te0`` as reached."""
+    eTe0 = np.eye(4) if cfg.eTe0 is None else np.asarray(cfg.eTe0, float)
+    q_star = ik(plant.arm, plant.flange, wTe_star, Q_NOMINAL)
+    q0 = ik(plant.arm, plant.flange, wTe_star @ eTe0, q_star)
+    ndof = plant.arm.getNumDofs()
+    full = np.zeros(ndof)
+    full[:7] = q0
+    plant.arm.setPositions(full)
+    plant.arm.setVelocities(np.zeros(ndof))
+    T0 = inv_transform(wTe_star) @ plant.wTe()
+    if np.linalg.norm(T0 - eTe0) > INITIAL_POSE_TOLERANCE:
+        raise _EarlyFailure("initial_pose_unreachable", float(np.linalg.norm(T0 - eTe0)))
+    if np.any(q0 < plant.spec.q_lower) or np.any(q0 > plant.spec.q_upper):
+        raise _EarlyFailure("initial_pose_outside_joint_limits")
+    return T0
+
+
+def _hole_frame(cfg: EpisodeConfig, wTe_star: np.ndarray, eTf_true: np.ndarray) -> HoleFrame:
+    fTh = np.eye(4)
+    fTh[2, 3] = cfg.peg.tip_z - cfg.peg.insertion_depth
+    return HoleFrame(inv_transform(wTe_star @ eTf_true @ fTh), np.array([0.0, 0.0, cfg.peg.tip_z, 1.0]))
+
+
+def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
+    """World (truth), sensors, teaching by showing, controller, initial
+    configuration and schedule of an episode.
+
+    Raises
+    ------
+    _EarlyFailure
+        The episode cannot start (target not visible at the desired pose,
+        initial pose unreachable or outside the joint limits).
+    """
+    design.check_errors(cfg.errors)
+    weights = parse_weights(design, cfg.combination)
+    sysm = design.system
+    gain = design.gain if cfg.gain is None else float(cfg.gain)
+    rng = np.random.default_rng(cfg.seed)
+    wTe_star = desired_flange_pose()
+    cams_used = [n for n in sysm.cameras if weights.get(n, 0.0) > 0]
+    forces_used = [n for n in sysm.force_sensors if weights.get(n, 0.0) > 0]
+    fname = next(iter(sysm.force_sensors), None)  # the sensor carrying the tool
+    eTf_true = design.true_eTf(fname, cfg.errors) if fname else np.eye(4)
+    if cfg.peg.friction is None:
+        cfg = replace(cfg, peg=replace(cfg.peg, friction=tool_friction(design)))
+    with_hole = cfg.task == "insertion"
+    plant = build_plant(eTf_true, wTe_star, with_hole=with_hole, peg=cfg.peg, mount=cfg.mount,
+                        dt=cfg.dt, detector=cfg.detector)
+    sensors = _camera_sensors(design, cfg, wTe_star)
+    k6 = np.array([cfg.mount.k_lin] * 3 + [cfg.mount.k_rot] * 3)
+    fsens = {n: ForceSensor(n, k6, cfg.force_noise_scale * np.asarray(f.noise, float))
+             for n, f in sysm.force_sensors.items()}
+    channels = _teach(design, cfg, sensors, cams_used, wTe_star, rng)
+    dz = {n: design.dead_zone[n] if cfg.dead_zone is None else np.asarray(cfg.dead_zone, float) for n in forces_used}
+    flaws = {n: make_force_law(design.damping[n], dz[n], np.asarray(sysm.force_sensors[n].eTf, float),
+                               cfg.use_dead_zone) for n in forces_used}
+    adaptive = design.adaptive if cfg.gain is None else None  # an explicit λ override is a fixed gain
+    ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection, adaptive)
+    tr0, rot0 = _pose_error(_initial_configuration(plant, cfg, wTe_star))
+    return Episode(
+        cfg=cfg, plant=plant, sched=_schedule(design, cfg, cams_used), weights=weights, gain=gain,
+        adaptive=adaptive, cams_used=cams_used, forces_used=forces_used, sensors=sensors, fsens=fsens,
+        channels=channels, ctrl=ctrl, rng=rng, wTe_star=wTe_star,
+        hole=_hole_frame(cfg, wTe_star, eTf_true) if with_hole else None, kmount=k6, tr0=tr0, rot0=rot0,
+        depths=_depth_estimators(design, cfg, cams_used),
+    )
 
 
 def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True) -> dict:
     """Simulate one episode; return metrics (and traces if asked).
+
+    Parameters
+    ----------
+    design : SimDesign
+        The design (estimates, gains, weights, rates).
+    cfg : EpisodeConfig
+        The episode (initial pose, calibration error, seed, task, …).
+    keep_traces : bool
+        Add ``traces`` (arrays, see :mod:`sims.outputs`) to the result.
 
     Returns
     -------
@@ -133,382 +948,21 @@ def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True)
     (``final_translation_mm``, ``final_rotation_deg``), force statistics
     (``peak_force_N``, ``peak_torque_Nm``, ``peak_force_10ms_N``,
     ``peak_torque_10ms_Nm``), ``wall_time_s``, ``realtime_factor`` and, with
-    ``keep_traces``, ``traces`` (arrays, see :mod:`sims.outputs`).
+    ``keep_traces``, ``traces``.
     """
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    design.check_errors(cfg.errors)
-    weights = parse_weights(design, cfg.combination)
-    sysm = design.system
-    gain = design.gain if cfg.gain is None else float(cfg.gain)
-    rng = np.random.default_rng(cfg.seed)
-    events: list[dict] = []
-
-    # ---------------- truth and world ---------------------------------
-    wTe_star = desired_flange_pose()
-    cams_used = [n for n in sysm.cameras if weights.get(n, 0.0) > 0]
-    forces_used = [n for n in sysm.force_sensors if weights.get(n, 0.0) > 0]
-    fname = next(iter(sysm.force_sensors), None)
-    eTf_true = design.true_eTf(fname, cfg.errors) if fname else np.eye(4)
-    with_hole = cfg.task == "insertion"
-    if cfg.peg.friction is None:
-        mu = float(sysm.force_sensors[fname].contact.friction) if fname else 0.3
-        cfg = replace(cfg, peg=replace(cfg.peg, friction=mu))
-    plant = build_plant(eTf_true, wTe_star, with_hole=with_hole, peg=cfg.peg, mount=cfg.mount,
-                        dt=cfg.dt, detector=cfg.detector)
-    sensors: dict[str, CameraSensor] = {}
-    for n, c in sysm.cameras.items():
-        tr = design.true_camera(n, cfg.errors)
-        cTo = np.asarray(c.target_cTo, float)
-        P = np.asarray(c.target_points, float)
-        wTo = wTe_star @ tr["eTc"] @ cTo
-        wP = (wTo[:3, :3] @ P.T).T + wTo[:3, 3]
-        sensors[n] = CameraSensor(n, tr["A"], tr["eTc"], wP, tuple(c.image_size),
-                                  float(c.pixel_noise if cfg.pixel_noise is None else cfg.pixel_noise), cfg.quant_px)
-    k6 = np.array([cfg.mount.k_lin] * 3 + [cfg.mount.k_rot] * 3)
-    fsens = {n: ForceSensor(n, k6, cfg.force_noise_scale * np.asarray(f.noise, float)) for n, f in sysm.force_sensors.items()}
-
-    # ---------------- teaching by showing (at the desired pose) --------
-    channels = {}
-    for n in cams_used:
-        c = sysm.cameras[n]
-        uv_star, seen = sensors[n].capture(wTe_star, rng)
-        if not seen:
-            return _early_failure(cfg, "target_not_visible_at_desired_pose", n, wall0)
-        A_hat = c.intrinsics.matrix()
-        A_hat_inv = np.linalg.inv(A_hat)
-        z_true = np.asarray(c.desired_points_camera())[:, 2]
-        ds = (cfg.errors.get(n, {}) or {}).get("depth_scale", 0.0)
-        z_hat = (1.0 + ds) * (z_true if isinstance(c.depth, str) else np.full_like(z_true, float(c.depth)))
-        ch0 = CameraChannel(n, A_hat_inv, None, uv_star)  # for normalized()
-        s_star = ch0.normalized(uv_star)
-        law = CameraLaw.from_desired(s_star, z_hat, np.asarray(c.eTc, float))
-        channels[n] = CameraChannel(n, A_hat_inv, law, uv_star)
-    flaws = {n: make_force_law(design.damping[n], design.dead_zone[n] if cfg.dead_zone is None else np.asarray(cfg.dead_zone, float), np.asarray(sysm.force_sensors[n].eTf, float),
-                               cfg.use_dead_zone) for n in forces_used}
-    adaptive = design.adaptive if cfg.gain is None else None  # an explicit λ override is a fixed gain
-    ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection, adaptive)
-
-    # ---------------- initial configuration ---------------------------
-    eTe0 = np.eye(4) if cfg.eTe0 is None else np.asarray(cfg.eTe0, float)
-    q_star = ik(plant.arm, plant.flange, wTe_star, Q_NOMINAL)
-    q0 = ik(plant.arm, plant.flange, wTe_star @ eTe0, q_star)
-    spec = plant.spec
-    ndof = plant.arm.getNumDofs()
-    full = np.zeros(ndof)
-    full[:7] = q0
-    plant.arm.setPositions(full)
-    plant.arm.setVelocities(np.zeros(ndof))
-    T0 = inv_transform(wTe_star) @ plant.wTe()
-    if np.linalg.norm(T0 - eTe0) > 1e-5:
-        return _early_failure(cfg, "initial_pose_unreachable", float(np.linalg.norm(T0 - eTe0)), wall0)
-    if np.any(q0 < spec.q_lower) or np.any(q0 > spec.q_upper):
-        return _early_failure(cfg, "initial_pose_outside_joint_limits", None, wall0)
-    tr0, rot0 = _pose_error(T0)
-
-    # ---------------- timing (integer ticks) --------------------------
-    dt = cfg.dt
-    rates = design.rates
-    n_vis = max(1, int(round(rates.vision_period / dt)))
-    n_delay = int(round(rates.inter_camera_delay / dt))
-    n_force = max(1, int(round(rates.force_period / dt)))
-    cam_order = list(sysm.cameras)
-    cam_phase = {n: (i * n_delay) % n_vis for i, n in enumerate(cam_order)}
-    vis_phase = max(cam_phase[n] for n in cams_used) if cams_used else 0
-    lag = rates.robot_lag
-    alpha = 1.0 - np.exp(-dt / lag) if lag > 0 else 1.0
-    n_steps = int(round(cfg.t_max / dt))
-    fail_tick = {n: int(round(t / dt)) for n, t in cfg.fail_at.items()}
-
-    # ---------------- preallocated traces -----------------------------
-    n_log = n_steps // n_force + 2
-    log_t = np.full(n_log, np.nan)
-    log_pose = np.full((n_log, 6), np.nan)   # e*Te: [t (m); θu (rad)]
-    log_v = np.full((n_log, 6), np.nan)      # v_r
-    log_tip = np.full((n_log, 3), np.nan)    # peg tip in the hole frame [m]
-    defl_log = np.zeros((n_steps + 1, 6))    # mount deflection at 1 kHz ([θ; δp], DART order)
-    n_vlog = n_steps // n_vis + 2
-    vis_t = np.full(n_vlog, np.nan)
-    vis_uv = {n: np.full((n_vlog,) + channels[n].uv_star.shape, np.nan) for n in cams_used}
-    vis_err = {n: np.full(n_vlog, np.nan) for n in cams_used}
-
-    wTe_star_inv = inv_transform(wTe_star)
-    wTh = None
-    if with_hole:
-        fTh = np.eye(4)
-        fTh[2, 3] = cfg.peg.tip_z - cfg.peg.insertion_depth
-        wTh_inv = inv_transform(wTe_star @ eTf_true @ fTh)
-        tip_f = np.array([0.0, 0.0, cfg.peg.tip_z, 1.0])
-        wTh = True
-
-    q_lo, q_hi = spec.q_lower, spec.q_upper
-    qd_max = spec.velocity_limits
-    tau_max = spec.torque_limits
-    margin = np.deg2rad(2.0)
-    q_hi_m, q_lo_m = q_hi - margin, q_lo + margin
-    inv_qd_max = 1.0 / qd_max
-    cmd = np.zeros(ndof)
-    v_f = np.zeros(6)
-    arm, world, mount = plant.arm, plant.world, plant.mount
-    flange = plant.flange
-    zero3 = np.zeros(3)
-    perm = np.array([3, 4, 5, 0, 1, 2])
-    eye6 = 1e-10 * np.eye(6)
-    kmount = k6
-    status, reason, t_fail, detail = "failure", "timeout", None, None
-    ilog = 0
-    ivis = 0
-    last_visible_tick = 0
-    sat_ticks = 0
-    sat_total = 0
-    joint_clamps = 0
-    depth_hist: list = []
-    perr_hist: list = []
+    try:
+        ep = _set_up(design, cfg)
+    except _EarlyFailure as e:
+        return _early_failure(cfg, e.reason, e.detail, wall0)
     k = 0
-    done = False
-    max_err_init = None
-    pending: dict = {}
-    was_seen: dict = {}
-    image_converged = False
-    lm_best, lm_tick, lm_window = np.inf, 0, int(cfg.local_min_window_s / dt)
-    lm_tried = False
-    lm_acc: dict = {}
-    lm_cnt = 0
-    near_limits = True
-    t_engaged = None
-    for k in range(n_steps + 1):
-        # ---- sensors and controller (multi-rate) ----------------------
-        ph = k % n_vis
-        if cams_used:
-            for n in cams_used:
-                if ph == cam_phase[n]:
-                    pending[n] = sensors[n].capture(plant.wTe(), rng)
-            if ph == vis_phase:
-                pend = pending
-                ctrl.on_images(pend)
-                pending = {}
-                st = ctrl.state
-                vis_t[ivis] = k * dt
-                for n in cams_used:
-                    if n in pend:
-                        vis_uv[n][ivis] = pend[n][0]
-                    vis_err[n][ivis] = st.pixel_error.get(n, np.nan) if st.visible.get(n, False) else np.nan
-                ivis += 1
-                for n in cams_used:
-                    if n in pend and n not in st.failed:
-                        seen = pend[n][1]
-                        if seen != was_seen.get(n, True):
-                            events.append({"t": k * dt, "what": f"{'target_seen' if seen else 'target_lost'}:{n}"})
-                        was_seen[n] = seen
-                if ctrl.any_camera_active():
-                    last_visible_tick = k
-                elif k - last_visible_tick > n_vis:
-                    status, reason, t_fail, detail = "failure", "lost_target", k * dt, "no camera sees its target"
-                    break
-                if max_err_init is None:
-                    max_err_init = max(st.pixel_error.values()) if st.pixel_error else None
-                conv = ctrl.cameras_converged()
-                # §3: a local minimum (ê = 0, ê_i ≠ 0) is detected as a stalled
-                # image error; optionally escaped with a new set of camera
-                # weights (measured not to help here), else a failure outcome
-                if cams_used and not conv and st.pixel_error and cfg.task == "position":
-                    cur = max(st.pixel_error.get(n, np.inf) for n in cams_used)
-                    if cur < 0.95 * lm_best:
-                        lm_best, lm_tick = cur, k
-                        lm_acc, lm_cnt = {}, 0
-                    else:  # window means of ê_i and of Σ κ_i ê_i (noise averages out)
-                        for n in cams_used:
-                            if n in st.tasks:
-                                lm_acc[n] = lm_acc.get(n, 0.0) + st.tasks[n]
-                        lm_acc["Σ"] = lm_acc.get("Σ", 0.0) + sum(
-                            st.active.get(n, 0.0) * st.tasks[n] for n in cams_used if n in st.tasks)
-                        lm_cnt += 1
-                        if k - lm_tick > lm_window:
-                            if cfg.local_min_recovery and len(cams_used) > 1 and not lm_tried:
-                                worst = max(cams_used, key=lambda n: st.pixel_error.get(n, -1.0))
-                                neww = ctrl.reweight_cameras(worst)
-                                events.append({"t": k * dt, "what": "local_minimum: camera weights -> "
-                                               + ", ".join(f"{n}={neww[n]:.2f}" for n in cams_used)})
-                                lm_best, lm_tick, lm_tried = cur, k, True
-                                lm_acc, lm_cnt = {}, 0
-                            else:
-                                # §3: ê = Σ κ_i ê_i ≈ 0 while the ê_i are not → a local minimum;
-                                # otherwise the servo is stalled at its noise floor
-                                e_max = max((float(np.linalg.norm(lm_acc[n])) for n in cams_used if n in lm_acc), default=0.0)
-                                ratio = float(np.linalg.norm(lm_acc.get("Σ", 0.0))) / e_max if e_max > 0 else 1.0
-                                lm = len(cams_used) > 1 and ratio < 0.25
-                                status, reason, t_fail = "failure", "local_minimum" if lm else "stalled", k * dt
-                                detail = (f"image error stuck at {cur:.1f} px for {cfg.local_min_window_s:g} s ("
-                                          + ", ".join(f"{n}: {st.pixel_error.get(n, np.nan):.1f} px" for n in cams_used)
-                                          + f"); window means ‖Σκê_i‖/max‖ê_i‖ = {ratio:.2f}")
-                                break
-                image_converged = image_converged or conv
-                if conv and cfg.task == "position":
-                    status, reason = "success", "converged"
-                    done = True
-                elif wTh is not None:
-                    depth = log_tip[max(ilog - 1, 0), 2]
-                    if depth >= cfg.engaged_fraction * cfg.peg.insertion_depth:
-                        if t_engaged is None:
-                            t_engaged = k * dt
-                            events.append({"t": k * dt, "what": "peg_engaged"})
-                        if conv and depth >= cfg.peg.insertion_depth - 1e-3:
-                            status, reason = "success", "inserted"
-                            done = True
-                        elif k * dt - t_engaged >= cfg.settle_s:
-                            status, reason = "success", "engaged"
-                            detail = f"peg {depth * 1e3:.1f} mm deep for {cfg.settle_s:g} s, image not within {cfg.epsilon_px:g} px"
-                            done = True
-        if k % n_force == 0:
-            defl = plant.mount_deflection()
-            for n in forces_used:
-                ctrl.on_wrench(n, fsens[n].read(defl, rng))
-            # ---- log (10 ms) ------------------------------------------
-            eTe = wTe_star_inv @ plant.wTe()
-            if ilog < n_log:
-                log_t[ilog] = k * dt
-                log_pose[ilog, :3] = eTe[:3, 3]
-                log_pose[ilog, 3:] = r2thetau(eTe[:3, :3])
-                log_v[ilog] = v_f
-                if wTh is not None:
-                    log_tip[ilog] = (wTh_inv @ (plant.wTtool() @ tip_f))[:3]
-                ilog += 1
-            # ---- failure checks ---------------------------------------
-            q = arm.getPositions()
-            near_limits = bool(np.any(q[:7] > q_hi - 2 * margin) or np.any(q[:7] < q_lo + 2 * margin))
-            if not np.all(np.isfinite(q)) or not np.all(np.isfinite(v_f)):
-                status, reason, t_fail, detail = "failure", "nan", k * dt, "non-finite state"
-                break
-            # torque limit: a SERVO joint at its force limit stops tracking its
-            # commanded velocity (dartpy reports no motor torque for SERVO joints)
-            qd_act = arm.getVelocities()[:7]
-            lag_err = np.abs(qd_act - cmd[:7])
-            if np.any(lag_err > 1e-3 + 0.2 * np.abs(cmd[:7])):
-                sat_ticks += n_force
-                sat_total += n_force
-                if sat_ticks >= 50:
-                    j = int(np.argmax(lag_err))
-                    status, reason, t_fail = "failure", "torque_limit", k * dt
-                    detail = (f"joint {spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
-                              f"for ≥ 50 ms with {kmount[0] * np.linalg.norm(defl_log[max(k - 1, 0), 3:]):.0f} N at the tool")
-                    break
-            else:
-                sat_ticks = 0
-            tr_e, rot_e = _pose_error(eTe)
-            if tr_e > cfg.diverge_factor * tr0 + 0.05 or rot_e > cfg.diverge_factor * rot0 + np.deg2rad(30):
-                status, reason, t_fail = "failure", "diverged", k * dt
-                detail = f"pose error {tr_e * 1e3:.0f} mm, {np.rad2deg(rot_e):.0f}°"
-                break
-            if wTh is not None:
-                depth_hist.append(log_tip[ilog - 1].copy())
-                perr_hist.append(max(ctrl.state.pixel_error.values()) if ctrl.state.pixel_error else np.inf)
-                w = int(cfg.jam_window_s / (n_force * dt))
-                dnow = depth_hist[-1][2]
-                if len(depth_hist) > w and dnow < cfg.engaged_fraction * cfg.peg.insertion_depth and dnow > -1e-3:
-                    old = depth_hist[-1 - w]
-                    fnow = kmount[0] * np.linalg.norm(defl_log[k - 1, 3:])
-                    # stuck: no progress in depth nor sideways, image error not decreasing, in contact
-                    if (dnow - old[2] < 0.1e-3 and np.linalg.norm(depth_hist[-1][:2] - old[:2]) < 0.2e-3
-                            and perr_hist[-1] > 0.95 * perr_hist[-1 - w] and fnow > 5.0):
-                        status, reason, t_fail = "failure", "jam", k * dt
-                        detail = (f"peg stuck at {dnow * 1e3:.1f} mm depth with {fnow:.0f} N for "
-                                  f"{cfg.jam_window_s:g} s (image error {perr_hist[-1]:.1f} px)")
-                        break
-        if done:
+    for k in range(ep.sched.n_steps + 1):  # k: the last tick run
+        if ep.tick(k):
             break
-        for n, kt in fail_tick.items():
-            if k == kt:
-                ctrl.fail(n)
-                events.append({"t": k * dt, "what": f"sensor_failed:{n}"})
-        # ---- robot: lag + resolved rate at 1 kHz ------------------------
-        v_f += alpha * (ctrl.state.v_r - v_f)
-        if k % cfg.ik_every == 0:
-            J = flange.getJacobian(zero3)[perm]
-            qd = J.T @ dposv(J @ J.T + eye6, v_f)[1]
-            if near_limits:  # set at the 10 ms check: some joint within 2·margin of a limit
-                q = arm.getPositions()[:7]
-                near = ((q > q_hi_m) & (qd > 0)) | ((q < q_lo_m) & (qd < 0))
-                if near.any():
-                    J = J.copy()
-                    J[:, near] = 0.0
-                    qd = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), v_f)
-                    qd[near] = 0.0
-                    joint_clamps += 1
-                    if joint_clamps == 1:
-                        events.append({"t": k * dt, "what": "joint_limit_clamp:" + ",".join(
-                            spec.links[j].name for j in np.flatnonzero(near))})
-            s = (np.abs(qd) * inv_qd_max).max()
-            if s > 1.0:
-                qd /= s
-            cmd[:7] = qd
-        arm.setCommands(cmd)
-        world.step()
-        defl_log[k] = mount.getPositions()  # [θ; δp] (DART order), wrench computed below
     else:
-        t_fail = cfg.t_max
-    n_done = k + 1
-    wall = time.perf_counter() - wall0
-    eTe = wTe_star_inv @ plant.wTe()
-    tr_e, rot_e = _pose_error(eTe)
-    q = arm.getPositions()[:7]
-    D = defl_log[:n_done]
-    W = np.empty_like(D)
-    W[:, :3] = -kmount[0] * D[:, 3:]
-    W[:, 3:] = -kmount[3] * D[:, :3]
-    nb = n_done // n_force
-    W10 = W[: nb * n_force].reshape(nb, n_force, 6).mean(axis=1) if nb else W[:1]
-    fn, tn = np.linalg.norm(W[:, :3], axis=1), np.linalg.norm(W[:, 3:], axis=1)
-    fn10, tn10 = np.linalg.norm(W10[:, :3], axis=1), np.linalg.norm(W10[:, 3:], axis=1)
-    res = {
-        "status": status,
-        "reason": reason,
-        "detail": detail,
-        "t_end": n_done * dt,
-        "t_fail": t_fail if status == "failure" else None,
-        "events": events,
-        "seed": cfg.seed,
-        "combination": cfg.combination,
-        "weights": weights,
-        "friction": cfg.peg.friction,
-        "clearance_mm": cfg.peg.clearance * 1e3,
-        "gain": gain,
-        "adaptive_gain": adaptive,
-        "initial_translation_mm": tr0 * 1e3,
-        "initial_rotation_deg": float(np.rad2deg(rot0)),
-        "final_translation_mm": tr_e * 1e3,
-        "final_rotation_deg": float(np.rad2deg(rot_e)),
-        "final_error_xyz_mm": (eTe[:3, 3] * 1e3).tolist(),
-        "final_pixel_error": {n: ctrl.state.pixel_error.get(n) for n in cams_used},
-        "initial_pixel_error": max_err_init,
-        "peak_force_N": float(fn.max()),
-        "peak_torque_Nm": float(tn.max()),
-        "peak_force_10ms_N": float(fn10.max()),
-        "peak_torque_10ms_Nm": float(tn10.max()),
-        "peak_force_axes_N": np.abs(W[:, :3]).max(axis=0).tolist(),
-        "peak_torque_axes_Nm": np.abs(W[:, 3:]).max(axis=0).tolist(),
-        "joint_limit_clamps": joint_clamps,
-        "torque_saturated_ticks": sat_total,
-        "joint_limits_respected": bool(np.all(q >= q_lo - 1e-6) and np.all(q <= q_hi + 1e-6)),
-        "wall_time_s": wall,
-        "sim_time_s": n_done * dt,
-        "realtime_factor": n_done * dt / wall if wall > 0 else None,
-        "cpu_time_s": time.process_time() - cpu0,
-        "realtime_factor_cpu": n_done * dt / max(time.process_time() - cpu0, 1e-9),
-    }
-    if wTh is not None:
-        res["t_engaged"] = t_engaged
-        res["image_converged"] = image_converged
-        res["final_depth_mm"] = float(log_tip[ilog - 1, 2] * 1e3) if ilog else None
-    if keep_traces:
-        res["traces"] = {
-            "t": log_t[:ilog], "pose": log_pose[:ilog], "v_r": log_v[:ilog], "tip": log_tip[:ilog],
-            "wrench_1kHz": W.astype(np.float32), "wrench_10ms": W10,
-            "vision_t": vis_t[:ivis],
-            **{f"uv_{n}": vis_uv[n][:ivis] for n in cams_used},
-            **{f"pixel_error_{n}": vis_err[n][:ivis] for n in cams_used},
-            **{f"uv_star_{n}": channels[n].uv_star for n in cams_used},
-        }
-    return res
+        ep.state.t_fail = ep.cfg.t_max
+    return ep.result(k + 1, wall0, cpu0, keep_traces)
 
 
 def _early_failure(cfg: EpisodeConfig, reason: str, detail, wall0: float) -> dict:

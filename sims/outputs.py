@@ -164,11 +164,11 @@ def write_scenario(outdir: Path, name: str, summary: dict, jobs: list, results: 
     outdir = Path(outdir)
     files = [write_json(outdir / f"{name}_metrics.json", summary)]
     episodes = []
-    for (label, cfg, _), r in zip(jobs, results):
+    for (label, _cfg, _), r in zip(jobs, results):
         episodes.append({"variant": label, **{k: v for k, v in r.items() if k != "traces"}})
     files.append(write_json(outdir / f"{name}_episodes.json", episodes))
     traced = {}
-    for (label, cfg, keep), r in zip(jobs, results):
+    for (label, cfg, _keep), r in zip(jobs, results):
         if "traces" in r:
             tag = f"{label.replace('/', '_').replace('=', '')}_s{cfg.seed}"
             files.append(write_traces(outdir / "traces" / f"{name}_{tag}.npz", r["traces"]))

@@ -1,4 +1,4 @@
-"""The four scenarios of issue 6, as lists of episodes plus a summary.
+"""The four simulation scenarios (cover, insertion, large-error, refute), as lists of episodes plus a summary.
 
 1. ``cover``: two-camera cover positioning (§5.1.1, Table 1): the paper's
    four displacements, one camera (κ = 0/1) against two (κ = 0.5/0.5),
@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.errors import TaskfnError
-from toolkit.models.geometry import pose
+from toolkit.errors import ConfigError, InputError
+from toolkit.models import pose
 
 from .design import SimDesign
 from .loop import EpisodeConfig
@@ -54,6 +54,9 @@ DISPLACEMENTS = {
 
 SCENARIOS = ("cover", "insertion", "large-error", "refute")
 
+#: One episode of a scenario: ``(variant label, config, keep_traces)``.
+Job = tuple[str, EpisodeConfig, bool]
+
 
 def displacement(xyz_mm, rpy_deg) -> np.ndarray:
     return pose(np.asarray(xyz_mm, float) * MM, np.asarray(rpy_deg, float) * DEG)
@@ -77,74 +80,126 @@ def _camera_pair(design: SimDesign, combination: str) -> str:
     """The one-camera variant of a combination: the camera acquired last (κ = 0/1)."""
     cams = [n for n in design.system.cameras if design.weights(combination).get(n, 0) > 0]
     if not cams:
-        raise TaskfnError(f"combination {combination!r} has no camera")
+        raise ConfigError(design.source, f"combinations.{combination}", "has no camera (the scenario needs one)")
     return f"{cams[-1]}=1"
 
 
-def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0) -> list[tuple[str, EpisodeConfig, bool]]:
+def _combination(design: SimDesign, preferred: str) -> str:
+    """``preferred`` if the design has that weight set, else its first one."""
+    return preferred if preferred in design.combinations else next(iter(design.combinations))
+
+
+def _cover_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+    """Scenario 1: each displacement, one camera against two, same worlds."""
+    two = _combination(design, "cover")
+    one = _camera_pair(design, two)
+    disp = {"D1": DISPLACEMENTS["D1"]} if short else DISPLACEMENTS
+    jobs: list[Job] = []
+    for dname, (t, r) in disp.items():
+        for s in range(seeds):
+            err = sample_errors(design, s, calib_scale)
+            for label, comb in (("one", one), ("two", two)):
+                cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err, seed=s,
+                                    t_max=40.0 if short else 150.0, task="position")
+                jobs.append((f"{dname}/{label}", cfg, s == 0))
+    return jobs
+
+
+def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+    """Scenario 2: pure vision, combined, combined without dead-zone."""
+    comb = _combination(design, "insertion")
+    vision = _camera_pair(design, comb)
+    jobs: list[Job] = []
+    for s in range(seeds):
+        err = sample_errors(design, s, calib_scale)
+        base = EpisodeConfig(combination=comb, eTe0=displacement((0, 0, -35.0), (0, 0, 0)), errors=err,
+                             seed=s, t_max=20.0 if short else 90.0, task="insertion")
+        jobs.append(("vision", replace(base, combination=vision), s == 0))
+        jobs.append(("combined", base, s == 0))
+        if not short:
+            jobs.append(("combined-no-dead-zone", replace(base, use_dead_zone=False), s == 0))
+    return jobs
+
+
+#: Scenario 3: draws of a random large initial error until the targets are seen.
+LARGE_ERROR_DRAWS = 100
+#: Scenario 3: margin of the targets from the image border at the start [px].
+LARGE_ERROR_MARGIN_PX = 40.0
+
+
+def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+    """Scenario 3: combined insertion from a large random 6-DOF error (Fig. 9)."""
+    comb = _combination(design, "insertion")
+    jobs: list[Job] = []
+    for s in range(seeds):
+        rng = np.random.default_rng(20_000 + s)
+        err = sample_errors(design, s, calib_scale)
+        for _ in range(LARGE_ERROR_DRAWS):  # the paper assumes the target is seen at the start
+            ang = rng.uniform(0, 2 * np.pi)
+            lat = rng.uniform(20.0, 40.0)
+            t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
+            r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
+            cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err,
+                                seed=s, t_max=60.0 if short else 300.0, task="insertion")
+            if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
+                break
+        jobs.append(("combined", cfg, s < 3))
+    return jobs
+
+
+def _refute_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+    """Scenario 4: gains around the sampled-data limit, hand-eye yaw errors.
+
+    ``calib_scale`` is not used: the calibration errors are the scenario's own.
+    """
+    comb = _combination(design, "cover")
+    cams = [n for n in design.system.cameras if design.weights(comb).get(n, 0) > 0]
+    start = displacement((5.0, -3.0, -5.0), (1.0, -1.0, 1.0))
+    n_seeds = seeds if not short else 1
+    jobs: list[Job] = []
+    gains = (0.1, 5.0, 40.0) if short else (0.1, 2.0, 10.0, 20.0, 30.0, 40.0)
+    for g in gains:
+        for s in range(n_seeds):
+            cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, gain=g, t_max=20.0 if short else 80.0)
+            jobs.append((f"gain={g:g}", cfg, s == 0))
+    yaws = (0.0, 100.0) if short else (0.0, 45.0, 80.0, 100.0, 135.0, 170.0)
+    for y in yaws:
+        err = {n: {"handeye_yaw_deg": y} for n in cams}
+        for s in range(n_seeds):
+            cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, errors=err, gain=1.0,
+                                t_max=20.0 if short else 120.0)
+            jobs.append((f"yaw={y:g}", cfg, s == 0))
+    return jobs
+
+
+_BUILDERS = {"cover": _cover_jobs, "insertion": _insertion_jobs, "large-error": _large_error_jobs,
+             "refute": _refute_jobs}
+
+
+def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0) -> list[Job]:
     """Episodes of a scenario: ``(variant, config, keep_traces)``.
 
-    ``short`` gives the CI versions (fewer displacements, shorter runs).
+    Parameters
+    ----------
+    name : {"cover", "insertion", "large-error", "refute"}
+    design : SimDesign
+    seeds : int
+        Noise/calibration seeds per variant (≥ 1).
+    short : bool
+        The CI versions (fewer displacements, shorter runs).
+    calib_scale : float
+        Scale of the calibration errors drawn in the design's box (0: perfect).
+
+    Raises
+    ------
+    InputError
+        Unknown scenario or ``seeds < 1``.
     """
     if name not in SCENARIOS:
-        raise TaskfnError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
+        raise InputError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
     if seeds < 1:
-        raise TaskfnError(f"--seeds must be ≥ 1, got {seeds}")
-    jobs: list[tuple[str, EpisodeConfig, bool]] = []
-    if name == "cover":
-        two = "cover" if "cover" in design.combinations else next(iter(design.combinations))
-        one = _camera_pair(design, two)
-        disp = {"D1": DISPLACEMENTS["D1"]} if short else DISPLACEMENTS
-        for dname, (t, r) in disp.items():
-            for s in range(seeds):
-                err = sample_errors(design, s, calib_scale)
-                for label, comb in (("one", one), ("two", two)):
-                    cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err, seed=s,
-                                        t_max=40.0 if short else 150.0, task="position")
-                    jobs.append((f"{dname}/{label}", cfg, s == 0))
-    elif name == "insertion":
-        comb = "insertion" if "insertion" in design.combinations else next(iter(design.combinations))
-        vision = _camera_pair(design, comb)
-        for s in range(seeds):
-            err = sample_errors(design, s, calib_scale)
-            base = EpisodeConfig(combination=comb, eTe0=displacement((0, 0, -35.0), (0, 0, 0)), errors=err,
-                                 seed=s, t_max=20.0 if short else 90.0, task="insertion")
-            jobs.append(("vision", replace(base, combination=vision), s == 0))
-            jobs.append(("combined", base, s == 0))
-            if not short:
-                jobs.append(("combined-no-dead-zone", replace(base, use_dead_zone=False), s == 0))
-    elif name == "large-error":
-        comb = "insertion" if "insertion" in design.combinations else next(iter(design.combinations))
-        for s in range(seeds):
-            rng = np.random.default_rng(20_000 + s)
-            err = sample_errors(design, s, calib_scale)
-            for _ in range(100):  # the paper assumes the target is seen at the start
-                ang = rng.uniform(0, 2 * np.pi)
-                lat = rng.uniform(20.0, 40.0)
-                t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
-                r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
-                cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err,
-                                    seed=s, t_max=60.0 if short else 300.0, task="insertion")
-                if visible_at_start(design, cfg, margin_px=40.0):
-                    break
-            jobs.append(("combined", cfg, s < 3))
-    else:  # refute
-        comb = "cover" if "cover" in design.combinations else next(iter(design.combinations))
-        cams = [n for n in design.system.cameras if design.weights(comb).get(n, 0) > 0]
-        start = displacement((5.0, -3.0, -5.0), (1.0, -1.0, 1.0))
-        gains = (0.1, 5.0, 40.0) if short else (0.1, 2.0, 10.0, 20.0, 30.0, 40.0)
-        for g in gains:
-            for s in range(seeds if not short else 1):
-                cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, gain=g, t_max=20.0 if short else 80.0)
-                jobs.append((f"gain={g:g}", cfg, s == 0))
-        yaws = (0.0, 100.0) if short else (0.0, 45.0, 80.0, 100.0, 135.0, 170.0)
-        for y in yaws:
-            err = {n: {"handeye_yaw_deg": y} for n in cams}
-            for s in range(seeds if not short else 1):
-                cfg = EpisodeConfig(combination=comb, eTe0=start, seed=s, errors=err, gain=1.0,
-                                    t_max=20.0 if short else 120.0)
-                jobs.append((f"yaw={y:g}", cfg, s == 0))
-    return jobs
+        raise InputError(f"--seeds must be ≥ 1, got {seeds}")
+    return _BUILDERS[name](design, seeds, short, calib_scale)
 
 
 def visible_at_start(design: SimDesign, cfg: EpisodeConfig, margin_px: float = 0.0) -> bool:
@@ -192,19 +247,19 @@ def sampled_data_stable(M: np.ndarray, gain: float, period: float, delay_periods
 def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
     """What the analysis says about an episode's design and calibration error.
 
-    Uses the foundation's ``M_i`` (eq. 15/17, :mod:`toolkit.paper.subsystem`) at the
+    Uses the foundation's ``M_i`` (eq. 15/17, :class:`toolkit.paper.CameraSubsystem`) at the
     episode's calibration error, ``Σ κ_i M_i`` (eq. 14), the paper's
     sufficient condition ``λ_min(sym M) > 0``, the continuous-time
     ``min Re eig M > 0`` and the sampled-data check at the vision period.
     """
-    from toolkit.paper.positivity import lambda_min_sym, min_real_eig
+    from toolkit.paper import lambda_min_sym, min_real_eig
 
     from .loop import parse_weights
 
     w = parse_weights(design, cfg.combination)
     subs = design.system.subsystems
-    M = sum(k * np.asarray(subs[n].M((cfg.errors or {}).get(n)), float) for n, k in w.items() if k > 0
-            and subs[n].kind == "camera")
+    M = sum(k * np.asarray(design.system.subsystem_M(n, (cfg.errors or {}).get(n)), float) for n, k in w.items()
+            if k > 0 and subs[n].kind == "camera")
     gain = design.gain if cfg.gain is None else cfg.gain
     lmin = float(lambda_min_sym(M))
     mre = float(min_real_eig(M))

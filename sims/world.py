@@ -22,7 +22,15 @@ from dataclasses import dataclass
 import dartpy as dart
 import numpy as np
 
+from toolkit.errors import SimulationError
+
 from .pa10 import DART_TO_PAPER, PA10Spec, _iso, box_inertia, build_pa10
+
+#: Peg/hole Coulomb friction μ [-] of a world built without an explicit
+#: ``PegHoleSpec.friction`` (the default system's ``contact.friction``).
+#: Episodes never use it when the system has a force sensor: they take μ from
+#: the design (:func:`sims.loop.tool_friction`).
+DEFAULT_FRICTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -67,7 +75,9 @@ class PegHoleSpec:
         Depth of the peg tip below the hole's top face at the desired pose [m].
     friction : float or None
         Coulomb friction coefficient between peg and hole [-]; None: the
-        design's ``force_sensors.<name>.contact.friction``.
+        design's ``force_sensors.<name>.contact.friction`` in an episode
+        (:func:`sims.loop.tool_friction`), :data:`DEFAULT_FRICTION` in a
+        world built directly.
     tool_mass : float
         Mass of the tool (peg and sensor half) [kg].
     """
@@ -82,6 +92,11 @@ class PegHoleSpec:
     insertion_depth: float = 0.025
     friction: float | None = None
     tool_mass: float = 0.4
+
+    @property
+    def mu(self) -> float:
+        """Friction used by the world's shapes [-] (:data:`DEFAULT_FRICTION` when unset)."""
+        return DEFAULT_FRICTION if self.friction is None else self.friction
 
     @property
     def tip_z(self) -> float:
@@ -124,7 +139,7 @@ def add_tool(skel, flange, eTf: np.ndarray, mount: MountSpec, peg: PegHoleSpec):
     tool.setGravityMode(False)
     sn = tool.createShapeNode(dart.dynamics.BoxShape(np.array(size)))
     sn.setRelativeTransform(_iso(com))
-    _collide(sn, 0.3 if peg.friction is None else peg.friction)
+    _collide(sn, peg.mu)
     return j, tool
 
 
@@ -141,7 +156,9 @@ def build_hole(wTh: np.ndarray, peg: PegHoleSpec, name: str = "hole"):
     skel.getJoint(0).setTransformFromParentBodyNode(dart.math.Isometry3(np.asarray(wTh, float)))
     g = 0.5 * (peg.peg_side + peg.clearance)  # half opening
     t, c, D = peg.wall, peg.chamfer, peg.hole_depth
-    assert t >= 2.0 * c
+    if not t >= 2.0 * c:
+        raise SimulationError(f"peg/hole: the wall thickness ({t * 1e3:g} mm) must be at least twice "
+                              f"the chamfer ({c * 1e3:g} mm)")
     boxes = []
     for k in range(4):
         # build the wall on the +y side in a local frame, then rotate about z
@@ -168,7 +185,7 @@ def build_hole(wTh: np.ndarray, peg: PegHoleSpec, name: str = "hole"):
         sn = body.createShapeNode(dart.dynamics.BoxShape(np.array(size, float)))
         sn.setName(f"{name}_box{i}")
         sn.setRelativeTransform(_iso(Rz @ np.array(p), Rz @ Rl))
-        _collide(sn, 0.3 if peg.friction is None else peg.friction)
+        _collide(sn, peg.mu)
     return skel
 
 
@@ -227,7 +244,7 @@ def ik(arm, flange, wTe_goal: np.ndarray, q0: np.ndarray, n_arm: int = 7, iters:
     controller's ``q̇ = J⁺ v_r``); starts at ``q0`` so the solution stays on
     ``q0``'s branch.
     """
-    from toolkit.models.geometry import r2thetau
+    from toolkit.models import r2thetau
 
     q = np.array(q0, float)
     full = arm.getPositions()
@@ -277,7 +294,7 @@ def build_plant(eTf_true: np.ndarray, wTe_desired: np.ndarray | None = None, wit
     hole = None
     if with_hole:
         if wTe_desired is None:
-            raise ValueError("wTe_desired is required with a hole")
+            raise SimulationError("build_plant: wTe_desired (where the hole goes) is required with a hole")
         fTh = np.eye(4)
         fTh[2, 3] = peg.tip_z - peg.insertion_depth
         hole = build_hole(wTe_desired @ eTf_true @ fTh, peg)

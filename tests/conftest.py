@@ -37,7 +37,7 @@ def rng(request):
 
 
 def _random_camera(rng: np.random.Generator, n_points: int | None = None, depth="per-point",
-                   interaction: str = "desired", max_cond: float = 1e3) -> CameraSubsystem:
+                   max_cond: float = 1e3) -> CameraSubsystem:
     """A random, well-conditioned camera subsystem (≥ 4 non-coplanar points in front)."""
     for _ in range(1000):
         K = Intrinsics(fx=rng.uniform(500, 1500), fy=rng.uniform(500, 1500),
@@ -46,7 +46,7 @@ def _random_camera(rng: np.random.Generator, n_points: int | None = None, depth=
         cTo = pose(np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(0.4, 1.2)], rng.uniform(-0.4, 0.4, 3))
         p = int(n_points if n_points is not None else rng.integers(4, 9))
         P = rng.uniform(-0.12, 0.12, (p, 3))
-        cam = CameraSubsystem("rand", K, eTc, cTo, P, depth=depth, interaction=interaction)
+        cam = CameraSubsystem("rand", K, eTc, cTo, P, depth=depth)
         Pc = cam.desired_points_camera()
         if np.any(Pc[:, 2] < 0.2) or np.any(np.abs(Pc[:, :2] / Pc[:, 2:3]) > 0.6):
             continue
@@ -58,7 +58,7 @@ def _random_camera(rng: np.random.Generator, n_points: int | None = None, depth=
 
 @pytest.fixture
 def make_camera():
-    """Factory ``make_camera(rng, n_points=None, depth="per-point", interaction="desired")``."""
+    """Factory ``make_camera(rng, n_points=None, depth="per-point")``."""
     return _random_camera
 
 

@@ -40,7 +40,8 @@ _API: dict[str, str] = {
     "design_from_system": "toolkit.spec.design_file:design_from_system",
     # the model and the paper's equations
     "System": "toolkit.paper.system:System",
-    "Rates": "toolkit.paper.system:Rates",
+    "Rates": "toolkit.paper.law:Rates",
+    "ControlLaw": "toolkit.paper.law:ControlLaw",
     "Design": "toolkit.spec.design_file:Design",
     "ErrorBox": "toolkit.paper.calibration:ErrorBox",
     "ErrorParam": "toolkit.paper.calibration:ErrorParam",
@@ -48,6 +49,7 @@ _API: dict[str, str] = {
     "lambda_min_sym": "toolkit.paper.positivity:lambda_min_sym",
     "min_real_eig": "toolkit.paper.positivity:min_real_eig",
     "classify": "toolkit.paper.positivity:classify",
+    "holds": "toolkit.paper.positivity:holds",
     "DEFAULT_MARGIN": "toolkit.paper.positivity:DEFAULT_MARGIN",
     # analyses
     "run_sweep": "toolkit.analysis.sweeps:run_sweep",
@@ -61,7 +63,8 @@ _API: dict[str, str] = {
     "domain": "toolkit.analysis.robust.domain:convergence_domain",
     # studies
     "tune": "toolkit.study.tune:tune",
-    "check": "toolkit.study.tune:check",
+    "TuneOptions": "toolkit.study.options:TuneOptions",
+    "check": "toolkit.study.check:check",
     # presentation
     "report": "toolkit.present.report:build_report",
     "render_report": "toolkit.present.report:render_report",

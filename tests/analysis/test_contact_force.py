@@ -12,8 +12,8 @@ TF, TV, TAU = 0.010, 0.080, 0.020     # force period, vision period, robot lag [
 
 def _sim(lam, kc, kf, b, m, goal, k, p0, t_end, dz=0.0, delay=0, substeps=20):
     """The 1-D loop written here again, independently of cf.simulate_1d: semi-implicit (exact) lag update."""
-    n_tick = int(round(t_end / TF))
-    per_v = int(round(TV / TF))
+    n_tick = round(t_end / TF)
+    per_v = round(TV / TF)
     h = TF / substeps
     a = np.exp(-h / TAU)
     p, v, hc, queue, F = p0, 0.0, 0.0, [0.0] * (delay + 1), [k * max(p0, 0.0)]
@@ -116,9 +116,9 @@ def test_kappa_sdp_respects_the_force_weight_bound():
 def tuned(tmp_path_factory):
     from toolkit.spec.design_file import save_design
     from toolkit.spec.system_file import load_system
-    from toolkit.study.tune import tune
+    from toolkit.study.tune import TuneOptions, tune
 
-    res = tune(load_system(), samples=16, worst_cases=0, lyapunov_samples=0)
+    res = tune(load_system(), TuneOptions(samples=16, worst_cases=0, lyapunov_samples=0))
     path = tmp_path_factory.mktemp("contact") / "design.toml"
     save_design(res.design, path)
     return res, path

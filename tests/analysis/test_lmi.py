@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from toolkit.analysis import lmi
+from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
 #: solver answers vs brute force / NumPy
@@ -18,7 +19,7 @@ def samples():
 
 
 def test_kappa_sdp_matches_brute_force_grid(samples):
-    s, M = samples
+    _, M = samples
     wd = lmi.design_weights(M, ["left", "right"], kappa_min=0.05, baseline={"left": 0.5, "right": 0.5})
     assert wd.verified
     assert sum(wd.weights.values()) == pytest.approx(1.0, abs=1e-12)
@@ -33,7 +34,7 @@ def test_kappa_sdp_matches_brute_force_grid(samples):
 
 def test_kappa_min_infeasible_is_an_error(samples):
     _, M = samples
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError, match="infeasible"):
         lmi.design_weights(M, ["left", "right"], kappa_min=0.6)
 
 
@@ -88,3 +89,96 @@ def test_reduce_lifted_keeps_the_spectrum():
     for a, r in zip(A, R):
         e1 = np.sort(np.abs(np.linalg.eigvals(a)))[1:]
         np.testing.assert_allclose(e1, np.sort(np.abs(np.linalg.eigvals(r))), atol=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# solver failures: CLARABEL, then SCS, then the balanced problem; else SolverError
+# ---------------------------------------------------------------------------
+def _failing(monkeypatch, failing):
+    """Make the named solvers raise like CLARABEL's numerical breakdown; returns the list of attempts."""
+    import cvxpy as cp
+
+    tried = []
+    real = lmi._solve
+
+    def fake(prob, solver):
+        tried.append(solver)
+        if solver in failing:
+            raise cp.error.SolverError(f"Solver '{solver}' failed. Try another solver.")
+        real(prob, solver)
+
+    monkeypatch.setattr(lmi, "_solve", fake)
+    return tried
+
+
+_NON_NORMAL = np.array([[[0.5, a], [0.0, 0.5]] for a in (1.5, 2.0)])
+
+
+def test_discrete_lyapunov_falls_back_to_scs(monkeypatch):
+    tried = _failing(monkeypatch, {"CLARABEL"})
+    cert = lmi.discrete_lyapunov(_NON_NORMAL)
+    assert tried == ["CLARABEL", "CLARABEL", "SCS"]       # CLARABEL as posed, balanced, then SCS
+    assert cert.solver == "SCS" and cert.status == "optimal"
+    # SCS is less accurate: the answer counts only as NumPy re-verifies it
+    assert cert.verified == (lmi.verify_discrete(cert.P, _NON_NORMAL) < 1 - lmi.CERT_MARGIN)
+    assert cert.verified
+
+
+def test_discrete_lyapunov_solves_the_balanced_problem_when_the_posed_one_fails(monkeypatch):
+    # the problem as posed fails; the balanced one (Φ̃ = D⁻¹ΦD) is solved by the same solver, P = D⁻ᵀP̃D⁻¹ re-verified
+    import cvxpy as cp
+
+    Phis = np.array([[[0.5, 1e3 * a], [0.0, 0.5]] for a in (1.5, 2.0)])
+    D = lmi._balancing(Phis)
+    assert not np.allclose(np.diag(D), 1.0)
+    seen = []
+    real = lmi._discrete_sdp
+
+    def posed_fails(X, r, solver):
+        seen.append((solver, bool(np.allclose(X, Phis))))
+        if np.allclose(X, Phis):
+            raise cp.error.SolverError(f"Solver '{solver}' failed. Try another solver.")
+        return real(X, r, solver)
+
+    monkeypatch.setattr(lmi, "_discrete_sdp", posed_fails)
+    cert = lmi.discrete_lyapunov(Phis)
+    assert seen == [("CLARABEL", True), ("CLARABEL", False)]
+    assert cert.solver == "CLARABEL" and cert.status.endswith("(balanced)")
+    assert cert.verified
+    assert lmi.verify_discrete(cert.P, Phis) == pytest.approx(1 - cert.margin)
+    for F in Phis:
+        assert np.linalg.eigvalsh(cert.P - F.T @ cert.P @ F)[0] > 0
+
+
+def test_every_solver_failing_is_a_solver_error(monkeypatch):
+    from toolkit.errors import SolverError
+
+    tried = _failing(monkeypatch, {"CLARABEL", "SCS"})
+    with pytest.raises(SolverError) as exc:
+        lmi.discrete_lyapunov(_NON_NORMAL)
+    assert tried == ["CLARABEL", "CLARABEL", "SCS", "SCS"]
+    assert str(exc.value) == ("discrete Lyapunov SDP (2 samples, 2 states): CLARABEL: Solver 'CLARABEL' failed; "
+                              "CLARABEL (balanced): Solver 'CLARABEL' failed; SCS: Solver 'SCS' failed; "
+                              "SCS (balanced): Solver 'SCS' failed")
+    with pytest.raises(SolverError, match=r"^common Lyapunov SDP \(2 samples\): CLARABEL: Solver 'CLARABEL' failed; SCS"):
+        lmi.common_lyapunov(np.array([_jordan(a) for a in (5.0, 7.5)]))
+
+
+def test_kappa_design_falls_back_to_scs(samples, monkeypatch):
+    _, M = samples
+    ref = lmi.design_weights(M, ["left", "right"], kappa_min=0.05)
+    tried = _failing(monkeypatch, {"CLARABEL"})
+    wd = lmi.design_weights(M, ["left", "right"], kappa_min=0.05)
+    assert tried == ["CLARABEL", "SCS"] and wd.solver == "SCS"
+    assert wd.verified
+    assert wd.margin == pytest.approx(ref.margin, rel=1e-3)
+
+
+def test_a_definite_infeasible_answer_is_not_retried(monkeypatch):
+    import cvxpy as cp
+
+    tried = _failing(monkeypatch, set())
+    x = cp.Variable()
+    prob = cp.Problem(cp.Minimize(x), [x >= 1, x <= 0])
+    assert lmi.solve_sdp(prob, "infeasible LP") == "CLARABEL"
+    assert prob.status == "infeasible" and tried == ["CLARABEL"]

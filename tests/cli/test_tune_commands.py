@@ -6,11 +6,12 @@ import re
 import pytest
 
 from toolkit.cli import main
+from toolkit.errors import InputError
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import default_system_path, load_system
-from toolkit.study.tune import check, tune
+from toolkit.study.tune import TuneOptions, check, tune
 
-SMALL = dict(samples=32, worst_cases=1, lyapunov_samples=0)
+SMALL = TuneOptions(samples=32, worst_cases=1, lyapunov_samples=0)
 
 
 @pytest.fixture(scope="module")
@@ -98,13 +99,26 @@ def test_check_of_the_plain_system_file_names_the_dead_zone():
 
 
 def test_tune_rejects_unknown_options():
-    with pytest.raises(ValueError):
+    # unknown options cannot be built: the dataclass has no such field; from a mapping it is an InputError
+    with pytest.raises(TypeError, match="bogus"):
+        TuneOptions(bogus=1)
+    with pytest.raises(InputError, match=r"unknown options \['bogus'\]"):
+        TuneOptions.from_mapping({"samples": 8, "bogus": 1})
+    with pytest.raises(TypeError):
         tune(load_system(), bogus=1)
+    with pytest.raises(ValueError, match="TuneOptions"):
+        tune(load_system(), {"samples": 8})
+
+
+def test_tune_flags_are_validated_by_the_library(capsys):
+    # the CLI passes its flags to TuneOptions: the library's one-line message, exit code 2, no traceback
+    assert main(["tune", "-o", "unused.toml", "--gain-margin", "0.5"]) == 2
+    assert "gain_margin must be ≥ 1, got 0.5" in capsys.readouterr().err
 
 
 @pytest.mark.slow
 def test_library_tune_and_check_agree(tmp_path):
-    res = tune(load_system(), **SMALL)
+    res = tune(load_system(), SMALL)
     p = save_design(res.design, tmp_path / "d.toml")
     rep = check(load_design(p))
     assert rep["ok"]
@@ -123,3 +137,21 @@ def test_check_notices_an_edited_system_section(tuned):
     rep = check(parse_design(doc))
     assert not rep["verdicts"]["provenance"]["holds"]
     assert rep["ok"]          # information only: the conditions are re-verified on the edited system
+
+
+@pytest.mark.slow
+def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
+    # the default path, Lyapunov certificates included (8 worst samples): a failing SDP solver is a verdict,
+    # never a traceback, and the rest of the design is written
+    out = tmp_path / "default"
+    assert main(["tune", "-o", str(out) + "/"]) == 0
+    d = load_design(out / "design.toml")
+    assert d.assumptions["samples"] == 256 and d.assumptions["worst_cases"] == 8
+    for c in d.weights:
+        v = d.verdicts[f"lyapunov_{c}"]
+        assert v["kind"] == "certificate"
+        assert v["holds"] or v["note"] == "not found" or v["note"].startswith("lyapunov: not certified (solver failed: ")
+    capsys.readouterr()
+    rc = main(["check", str(out / "design.toml")])
+    err = capsys.readouterr().err
+    assert rc == 0, err

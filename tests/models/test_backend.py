@@ -21,7 +21,7 @@ BACKEND_TOL = 1e-9
 
 def _numeric_matrices(system, theta):
     errs = system.split([float(t) for t in theta])
-    out = {n: np.asarray(s.M(errs[n]), float) for n, s in system.subsystems.items()}
+    out = {n: np.asarray(system.subsystem_M(n, errs[n]), float) for n in system.subsystems}
     for cname, w in system.combinations.items():
         out[cname] = closed_loop_matrix([w[k] for k in w], [out[k] for k in w])
     return out

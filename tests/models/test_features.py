@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from toolkit.errors import InputError
 from toolkit.models.camera import project
 from toolkit.models.features import interaction_for_control, point_interaction_matrix, stacked_interaction_matrix
 from toolkit.models.geometry import inv_transform, transform_point
@@ -115,5 +116,5 @@ def test_interaction_choice_desired_current_mean():
     assert interaction_for_control(Ld, Lc, "desired") is Ld
     assert interaction_for_control(Ld, Lc, "current") is Lc
     np.testing.assert_array_equal(interaction_for_control(Ld, Lc, "mean"), 2 * np.ones((2, 6)))
-    with pytest.raises(ValueError, match="desired"):
+    with pytest.raises(InputError, match="desired"):
         interaction_for_control(Ld, Lc, "average")

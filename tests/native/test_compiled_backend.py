@@ -58,7 +58,7 @@ def test_compiled_matrices_are_the_reference_bit_for_bit(system, reference):
     """Default compiled code performs the CasADi VM's arithmetic exactly (no FMA, no CSE)."""
     th, _ = reference
     lib = codegen.compile_margins(system)
-    _, _, Ms = lib.evaluate(th[:500], matrices=True)
+    Ms = lib.evaluate(th[:500], matrices=True).matrices
     ref = system.evaluate(th[:500])
     for k, n in enumerate(system.output_names):
         np.testing.assert_array_equal(Ms[:, k], ref[n])
@@ -78,7 +78,7 @@ def test_residual_model_is_closer_to_svd_than_the_reference_eq15(system, referen
     ref = system.evaluate(th)
     ref = np.stack([ref[n] for n in names], 1)
     lib = codegen.compile_variant(system, "fast")
-    _, _, Ms = lib.evaluate(th, matrices=True)
+    Ms = lib.evaluate(th, matrices=True).matrices
     err_fast = np.abs(Ms - svd).max()
     err_ref = np.abs(ref - svd).max()
     assert err_fast <= RESIDUAL_M_TOL, err_fast
@@ -124,13 +124,15 @@ def test_compiled_eigen_solvers_on_known_spectra(system):
     lib = codegen.compile_margins(system)
     rng = np.random.default_rng(3)
     mats, want = _known_spectra(rng)
-    lm, mr = lib.eig(mats)
+    res = lib.eig(mats)
+    lm, mr = res.lambda_min_sym, res.min_real_eig
     np.testing.assert_allclose(mr, want, atol=1e-10)
     np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
     # clustered / repeated eigenvalues: identity, rank-1, scaled identity + tiny perturbation
     u, v = rng.normal(size=6), rng.normal(size=6)
     special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6))])
-    lm, mr = lib.eig(special)
+    res = lib.eig(special)
+    lm, mr = res.lambda_min_sym, res.min_real_eig
     np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
     np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
 
@@ -142,13 +144,15 @@ def test_charpoly_min_re_eig_on_known_spectra_eq12(system, repeated):
     lib = codegen.compile_margins(system)
     rng = np.random.default_rng(5 + repeated)
     mats, want = _known_spectra(rng, repeated=repeated)
-    lm, mr = lib.eig(mats, vector="charpoly")
+    res = lib.eig(mats, method="charpoly")
+    lm, mr = res.lambda_min_sym, res.min_real_eig
     np.testing.assert_allclose(mr, want, atol=1e-10)
     np.testing.assert_allclose(lm, conditions.lambda_min_sym(mats), atol=EIG_TOL * np.abs(mats).max())
     u, v = rng.normal(size=6), rng.normal(size=6)
     special = np.array([np.eye(6), np.outer(u, v), 0.5 * np.eye(6) + 1e-9 * rng.normal(size=(6, 6)), np.zeros((6, 6)),
                         np.diag([1.0, 1.0, 2.0, 2.0, 3.0, 3.0])])
-    lm, mr = lib.eig(special, vector="charpoly")
+    res = lib.eig(special, method="charpoly")
+    lm, mr = res.lambda_min_sym, res.min_real_eig
     np.testing.assert_allclose(lm, conditions.lambda_min_sym(special), atol=1e-12)
     np.testing.assert_allclose(mr, conditions.min_real_eig(special), atol=1e-9)
 
@@ -163,7 +167,8 @@ def test_point_contact_outputs_are_rank_one_eq25_eq26(system):
     fro = np.linalg.norm(M, axis=(1, 2))
     np.testing.assert_allclose(conditions.lambda_min_sym(M), 0.5 * (tr - fro), atol=1e-10)
     np.testing.assert_allclose(conditions.min_real_eig(M), np.minimum(tr, 0.0), atol=1e-10)
-    lm, mr = codegen.compile_variant(system, "fast").evaluate(th)
+    res = codegen.compile_variant(system, "fast").evaluate(th)
+    lm, mr = res.lambda_min_sym, res.min_real_eig
     np.testing.assert_allclose(lm[:, k], 0.5 * (tr - fro), atol=1e-10)
     np.testing.assert_allclose(mr[:, k], np.minimum(tr, 0.0), atol=1e-10)
 
@@ -177,7 +182,7 @@ def test_structured_grid_with_repeated_eigenvalues_agrees(system):
     th = grid_design(["left.handeye_yaw_deg", "left.handeye_pitch_deg"], [23, 19]).points(system.box)
     Ms = system.evaluate(th)
     got = evaluate_margins(system, th, backend="compiled")
-    qr = codegen.compile_variant(system, "fast").evaluate(th, what=3 | 8)[1]
+    qr = codegen.compile_variant(system, "fast").evaluate(th, min_re_method="qr-lanes").min_real_eig
     for k, n in enumerate(system.output_names):
         ref = conditions.min_real_eig(Ms[n])
         assert np.abs(got[n]["min_real_eig"] - ref).max() <= AGREE_TOL, n
@@ -192,7 +197,7 @@ def test_compiled_library_is_cached(system, tmp_path):
     assert lib2.path == lib1.path
     assert lib2.path.stat().st_mtime_ns == st.st_mtime_ns  # not rebuilt
     assert len(list(tmp_path.glob("*.so"))) == 1
-    lib3 = codegen.compile_margins(system, cache=tmp_path, flags=codegen.DEFAULT_FLAGS + ("-DTASKFN_TEST_FLAG",))
+    lib3 = codegen.compile_margins(system, cache=tmp_path, flags=(*codegen.DEFAULT_FLAGS, "-DTASKFN_TEST_FLAG"))
     assert lib3.path != lib1.path  # the flags are part of the key
 
 
@@ -289,19 +294,20 @@ def test_many_combinations_and_extreme_weights_agree(tmp_path):
     th = np.vstack([system.box.sample(400, "random", 8), system.box.scaled(1.5).sample(100, "random", 9)])
     _assert_compiled_agrees(system, th)
     grid = grid_design(["left.handeye_yaw_deg", "right.handeye_pitch_deg"], [11, 9]).points(system.box)
-    lm, mr, Mc = codegen.compile_variant(system, "fast").evaluate(np.vstack([grid, th[:100]]), matrices=True)
+    res = codegen.compile_variant(system, "fast").evaluate(np.vstack([grid, th[:100]]), matrices=True)
+    lm, mr, Mc = res.lambda_min_sym, res.min_real_eig, res.matrices
     for k, n in enumerate(system.output_names):
         assert np.abs(mr[:, k] - conditions.min_real_eig(Mc[:, k])).max() <= AGREE_TOL, n
         assert np.abs(lm[:, k] - conditions.lambda_min_sym(Mc[:, k])).max() <= AGREE_TOL, n
 
 
 def test_reference_paths_return_lambda_min_of_every_output_eq13(system, reference):
-    """The QR reference paths (what = 3|8 lane QR, 3|4 one-point QR) compute λ_min of
+    """The QR reference paths (lane QR, one-point QR) compute λ_min of
     all K outputs in chunks (an earlier version left the fifth output's λ_min
     unset when K exceeded the matrices per call)."""
     th, ref = reference
     lib = codegen.compile_variant(system, "fast")
-    for what in (3 | 8, 3 | 4):
-        lm, _ = lib.evaluate(th[:300], what=what)
+    for method in ("qr-lanes", "qr-point"):
+        lm = lib.evaluate(th[:300], min_re_method=method).lambda_min_sym
         for k, n in enumerate(system.output_names):
-            assert np.abs(lm[:, k] - ref[n]["lambda_min_sym"][:300]).max() <= AGREE_TOL, (what, n)
+            assert np.abs(lm[:, k] - ref[n]["lambda_min_sym"][:300]).max() <= AGREE_TOL, (method, n)

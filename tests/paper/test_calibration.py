@@ -78,10 +78,10 @@ CASES = [
 @pytest.mark.parametrize("trial", range(6))
 def test_eq17_true_sensitivity_is_DA_L_W_against_bruteforce(trial, depth, interaction, displaced, rng, make_camera, camera_error, se3_exp):
     d = "per-point" if depth == "per-point" else float(rng.uniform(0.4, 1.2))
-    cam = make_camera(rng, depth=d, interaction=interaction)
+    cam = make_camera(rng, depth=d)
     err = camera_error(rng)
     cTcstar = _small_pose(rng) if displaced else None
-    m = cam.matrices(err, cTcstar)
+    m = cam.matrices(err, cTcstar, interaction)
     A, Ahat, eTc, P = _world(cam, err, cTcstar)
     assert np.all(P[:, 2] > 0)
 

@@ -22,12 +22,13 @@ EPS = np.finfo(float).eps
 ULPS_PER_COND = 16.0
 
 
-def _random_force(rng) -> ForceSubsystem:
+def _random_force(rng) -> tuple[ForceSubsystem, np.ndarray]:
+    """A random force sensor and its damping B (diagonal; the controller's parameter)."""
     eTf = pose(rng.uniform(-0.1, 0.1, 3), rng.uniform(-np.pi, np.pi, 3))
     B = np.r_[rng.uniform(100, 2000, 3), rng.uniform(1, 20, 3)]
     n = rng.normal(size=3)
     contact = ContactModel("point", (ContactPoint((0.0, 0.0, 0.0), tuple(n / np.linalg.norm(n)), 1e5),))
-    return ForceSubsystem("f", eTf, B, np.zeros(6), contact)
+    return ForceSubsystem("f", eTf, contact), B
 
 
 @pytest.mark.parametrize("trial", range(20))
@@ -42,8 +43,8 @@ def test_eq9_combination_times_estimated_jacobian_is_identity(trial, rng, make_c
         W_hats.append(np.asarray(m["W_hat"]))
         L_hats.append(np.asarray(m["L_hat_star"]))
         conds.append(np.linalg.cond(L_hats[-1]) * np.linalg.cond(W_hats[-1]))
-    for f in forces:
-        m = f.matrices()
+    for f, B in forces:
+        m = f.matrices(None, B)
         W_hats.append(np.asarray(m["W_hat"]))
         L_hats.append(np.asarray(m["B"]))  # the force subsystem's "L̂" is B, so C_f = Ŵ_f⁻¹ B⁻¹ (eq. 26)
         conds.append(np.linalg.cond(L_hats[-1]) * np.linalg.cond(W_hats[-1]))

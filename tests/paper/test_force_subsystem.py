@@ -53,7 +53,7 @@ def sympy_force():
 # -- eq. (27): the point contact ------------------------------------------------
 @pytest.mark.parametrize("trial", range(20))
 def test_eq27_point_contact_is_psd_rank1_with_eigenvalues_k_over_b(trial, rng, sympy_force):
-    d, Mfun = sympy_force
+    _, Mfun = sympy_force
     k, b = 10 ** rng.uniform(3, 6), 10 ** rng.uniform(1, 3.5)
     n = _unit(rng)
     K6 = point_contact_stiffness(k, n)
@@ -98,8 +98,8 @@ def test_eq27_default_wrist_subsystem_at_nominal():
     """The shipped default's wrist: k = 2e5 N/m, b = 500 N·s/m, n = z → M_f = diag(0, 0, 400, 0, 0, 0) s⁻¹."""
     s = load_system()
     f = s.force_sensors["wrist"]
-    M = np.asarray(f.M(None))
-    k, b = f.contact.points[0].stiffness, f.damping[0]
+    M = np.asarray(f.M(None, s.law.damping["wrist"]))
+    k, b = f.contact.points[0].stiffness, s.law.damping["wrist"][0]
     expected = np.zeros((6, 6))
     expected[:3, :3] = k / b * np.outer(f.contact.points[0].normal, f.contact.points[0].normal)
     np.testing.assert_allclose(M, expected, rtol=0, atol=ULPS * k / b)
@@ -133,9 +133,8 @@ def test_eq14_vision_plus_point_contact_is_definite(trial, rng, make_camera, cam
     lm_c = float(lambda_min_sym(Mc))
     assert lm_c >= MARGIN  # small calibration errors: the camera subsystem satisfies eq. (17)
     b = 10 ** rng.uniform(2, 3)
-    f = ForceSubsystem("f", np.eye(4), np.r_[np.full(3, b), np.full(3, 5.0)], np.zeros(6),
-                       ContactModel("point", (ContactPoint((0.0, 0.0, 0.0), tuple(_unit(rng)), 10 ** rng.uniform(4, 6)),)))
-    Mf = np.asarray(f.M(None))
+    f = ForceSubsystem("f", np.eye(4), ContactModel("point", (ContactPoint((0.0, 0.0, 0.0), tuple(_unit(rng)), 10 ** rng.uniform(4, 6)),)))
+    Mf = np.asarray(f.M(None, np.r_[np.full(3, b), np.full(3, 5.0)]))
     assert classify(Mf).definiteness == "semidefinite" and classify(Mf).rank == 1
     Msum = closed_loop_matrix([0.5, 0.5], [Mc, Mf])
     v = classify(Msum)
@@ -149,8 +148,8 @@ def test_eq14_weyl_bound_for_vision_plus_multipoint_force(trial, rng, make_camer
     cam = make_camera(rng)
     Mc = np.asarray(cam.M(camera_error(rng, scale=0.3)))
     pts = tuple(ContactPoint(tuple(rng.uniform(-0.05, 0.05, 3)), tuple(_unit(rng)), 10 ** rng.uniform(4, 6)) for _ in range(3))
-    f = ForceSubsystem("f", np.eye(4), np.r_[np.full(3, 500.0), np.full(3, 5.0)], np.zeros(6), ContactModel("multi-point", pts))
-    Mf = np.asarray(f.M(None))
+    f = ForceSubsystem("f", np.eye(4), ContactModel("multi-point", pts))
+    Mf = np.asarray(f.M(None, np.r_[np.full(3, 500.0), np.full(3, 5.0)]))
     kc = float(rng.uniform(0.1, 0.9))
     Msum = closed_loop_matrix([kc, 1 - kc], [Mc, Mf])
     bound = kc * float(lambda_min_sym(Mc)) + (1 - kc) * float(lambda_min_sym(Mf))
@@ -260,8 +259,8 @@ def test_eq26_force_calibration_error_model_against_bruteforce(trial, kind, rng,
     J = 1 if kind == "point" else 3
     pts = tuple(ContactPoint(tuple(np.zeros(3) if kind == "point" else rng.uniform(-0.05, 0.05, 3)),
                              tuple(_unit(rng)), float(10 ** rng.uniform(4, 6))) for _ in range(J))
-    f = ForceSubsystem("f", pose(rng.uniform(-0.1, 0.1, 3), rng.uniform(-np.pi, np.pi, 3)),
-                       np.r_[rng.uniform(100, 1000, 3), rng.uniform(1, 10, 3)], np.zeros(6), ContactModel(kind, pts))
+    f = ForceSubsystem("f", pose(rng.uniform(-0.1, 0.1, 3), rng.uniform(-np.pi, np.pi, 3)), ContactModel(kind, pts))
+    B = np.r_[rng.uniform(100, 1000, 3), rng.uniform(1, 10, 3)]
     err = {"normal_tilt_x_deg": rng.uniform(-15, 15), "normal_tilt_y_deg": rng.uniform(-15, 15),
            "stiffness_scale": rng.uniform(-0.5, 1.0), "handeye_x_mm": rng.uniform(-10, 10),
            "handeye_y_mm": rng.uniform(-10, 10), "handeye_z_mm": rng.uniform(-10, 10),
@@ -278,7 +277,7 @@ def test_eq26_force_calibration_error_model_against_bruteforce(trial, kind, rng,
         wm = _wrench_after_sensor_motion(ks, ns, ps, inv_transform(eTf) @ se3_exp(e, -h) @ eTf)
         cols.append((wp - wm) / (2 * h))
     J_bf = np.column_stack(cols)
-    m = f.matrices(err)
+    m = f.matrices(err, B)
     kmax = max(ks)
     np.testing.assert_allclose(np.asarray(m["K"]) @ np.asarray(m["W"]), J_bf, rtol=0, atol=FD_K * h**2 * kmax + 1e3 * EPS * kmax)
     M_bf = np.linalg.inv(np.asarray(m["W_hat"])) @ np.linalg.inv(np.asarray(m["B"])) @ J_bf

@@ -1,4 +1,4 @@
-"""Short versions of the four simulation scenarios (issue 6).
+"""Short versions of the four simulation scenarios.
 
 Reference values: the paper's qualitative claims (§5.1, §5.2) and independent
 derivations (sampled-data limit λ < 2/T for M = I, eq. 9).
@@ -67,7 +67,7 @@ def test_scenario2_short_force_feedback_reduces_forces(design):
 def test_scenario3_short_large_error_is_an_outcome(design):
     """A large 6-DOF initial error (Fig. 9) ends in a reported outcome, never a crash."""
     jobs = build_jobs("large-error", design, 1, short=True)
-    label, cfg, _ = jobs[0]
+    _, cfg, _ = jobs[0]
     cfg = EpisodeConfig(**{**cfg.__dict__, "t_max": 5.0})
     r = run_episode(design, cfg, keep_traces=True)
     assert r["status"] in ("success", "failure")

@@ -27,8 +27,8 @@ def test_plain_system_file_gives_its_own_values(default_design):
     d = default_design
     assert d.gain == s.gain
     assert d.weights == s.combinations
-    np.testing.assert_array_equal(d.damping["wrist"], s.force_sensors["wrist"].damping)
-    np.testing.assert_array_equal(d.dead_zone["wrist"], s.force_sensors["wrist"].dead_zone)
+    np.testing.assert_array_equal(d.damping["wrist"], s.law.damping["wrist"])
+    np.testing.assert_array_equal(d.dead_zone["wrist"], s.law.dead_zone["wrist"])
     assert d.rates == s.rates
     assert d.verdicts == {}
     assert d.adaptive is None

@@ -25,7 +25,12 @@ def test_doc_example_parses_with_the_design_values():
     assert d.gain == 0.075 and d.system.gain == 0.075
     assert d.weights == {"insertion": {"cam": 0.864, "wrist": 0.136}}
     np.testing.assert_array_equal(d.damping["wrist"], [14.0] * 3 + [0.14] * 3)
-    np.testing.assert_array_equal(d.system.force_sensors["wrist"].damping, d.damping["wrist"])
+    # the embedded system evaluates M under the design's controller: M_wrist = Ŵ⁻¹ B⁻¹ K W (eq. 26)
+    assert d.system.law is d.law
+    th0 = d.system.box.nominal()
+    M = d.system.matrices(th0)["wrist"]
+    f = d.system.force_sensors["wrist"]
+    np.testing.assert_allclose(M, f.M(d.system.split(th0)["wrist"], np.array([14.0] * 3 + [0.14] * 3)), rtol=0, atol=1e-12)
     assert d.system.raw["control"]["gain"] == 0.5      # the embedded system keeps its own values
 
 

@@ -125,8 +125,8 @@ def simulate_1d(lam: float, kappa_c: float, kappa_f: float, b: float, m_n: float
     (integrated with ``substeps`` Euler steps per tick). Returns the force
     history [N] and the time [s].
     """
-    n_tick = int(round(t_end / force_period))
-    per_v = max(1, int(round(vision_period / force_period)))
+    n_tick = round(t_end / force_period)
+    per_v = max(1, round(vision_period / force_period))
     h = force_period / substeps
     p, v = float(p0), 0.0
     hc = 0.0

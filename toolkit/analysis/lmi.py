@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from toolkit.errors import TaskfnError
-from toolkit.paper.positivity import lambda_min_sym, sym
+from toolkit.errors import InputError, SolverError
+from toolkit.paper.positivity import DEFAULT_MARGIN, holds, lambda_min_sym, sym
 
 #: solver-output tolerance when comparing the SDP optimum with NumPy (relative to the matrix scale)
 SOLVER_TOL = 1e-6
 #: eigenvalue floor for a certificate to count as verified (never strict positivity)
-CERT_MARGIN = 1e-9
+CERT_MARGIN = DEFAULT_MARGIN
 #: relative slack allowed when re-verifying the linear κ constraint of the solver's answer
 RATIO_RTOL = 1e-6
 #: condition-number cap of P (normalisation I ⪯ P ⪯ P_COND·I)
@@ -48,12 +48,64 @@ def _solve(prob: cp.Problem, solver: str) -> None:
         prob.solve(solver=solver)
 
 
-def _solver() -> str:
+#: SDP solvers in the order they are tried (cvxpy ships both)
+SOLVERS = ("CLARABEL", "SCS")
+#: statuses that are an answer of the solver (a definite infeasible/unbounded is one too: no fallback)
+_ANSWERED = ("optimal", "optimal_inaccurate", "infeasible", "infeasible_inaccurate", "unbounded",
+             "unbounded_inaccurate")
+
+
+def solvers() -> list[str]:
+    """The installed solvers of :data:`SOLVERS`, in order; :class:`~toolkit.errors.SolverError` if none."""
     inst = cp.installed_solvers()
-    for s in ("CLARABEL", "SCS"):
-        if s in inst:
-            return s
-    raise TaskfnError(f"no SDP solver among {inst}; cvxpy ships Clarabel and SCS")
+    found = [s for s in SOLVERS if s in inst]
+    if not found:
+        raise SolverError(f"no SDP solver among {inst}; cvxpy ships Clarabel and SCS")
+    return found
+
+
+def solver_name() -> str:
+    """The first SDP solver tried (recorded in a design's provenance)."""
+    return solvers()[0]
+
+
+_solver = solver_name   # the former private name
+
+
+def solve_sdp(prob: cp.Problem, what: str, first: str | None = None) -> str:
+    """Solve ``prob`` with CLARABEL, then SCS when the first one fails; returns the solver that answered.
+
+    A solver *fails* when it raises (``cvxpy.error.SolverError``, e.g.
+    CLARABEL's numerical breakdown) or stops without an answer (iteration
+    limit); a definite "infeasible" is an answer and is returned as such.
+
+    Parameters
+    ----------
+    prob : cvxpy.Problem
+    what : str
+        The problem, for the error message (e.g. ``"discrete Lyapunov SDP (8 samples)"``).
+    first : str, optional
+        Solver to try first (the others follow in :data:`SOLVERS` order).
+
+    Raises
+    ------
+    toolkit.errors.SolverError
+        Every solver failed; the message names each one and its error.
+    """
+    order = solvers()
+    if first in order:
+        order = [first] + [s for s in order if s != first]
+    failures = []
+    for name in order:
+        try:
+            _solve(prob, name)
+        except cp.error.SolverError as exc:
+            failures.append(f"{name}: {_first_sentence(exc)}")
+            continue
+        if prob.status in _ANSWERED:
+            return name
+        failures.append(f"{name}: {prob.status}")
+    raise SolverError(f"{what}: " + "; ".join(failures))
 
 
 @dataclass(frozen=True)
@@ -118,7 +170,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     sensors = list(sensors)
     m = len(sensors)
     if m * kappa_min > 1.0 + 1e-12:
-        raise TaskfnError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
+        raise InputError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
     S = [sym(np.asarray(Ms[s], float)) for s in sensors]
     N = S[0].shape[0]
     scale = max(float(np.abs(x).max()) for x in S)
@@ -133,10 +185,9 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         A = sum(k[i] * (S[i][j] / scale) for i in range(m))
         cons.append(0.5 * (A + A.T) >> t * np.eye(6))
     prob = cp.Problem(cp.Maximize(t), cons)
-    solver = _solver()
-    _solve(prob, solver)
+    solver = solve_sdp(prob, f"κ design SDP ({N} samples)")
     if k.value is None:
-        raise TaskfnError(f"κ design: solver {solver} returned {prob.status}")
+        raise SolverError(f"κ design: solver {solver} returned {prob.status}")
     if baseline and tie_rtol > 0:
         # second stage: within tie_rtol of the optimum, the weights closest to the baseline
         # (the optimum over a finite sample set is often flat; this avoids fitting its noise)
@@ -145,9 +196,15 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), base_cons + [
             0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
             >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
-        _solve(prob2, solver)
-        if k.value is not None and prob2.status.startswith("optimal"):
+        k_star = np.array(k.value, float)
+        try:
+            solve_sdp(prob2, f"κ tie-break SDP ({N} samples)", first=solver)
+        except SolverError:     # the second stage is optional: keep the optimum of the first
+            pass
+        if k.value is not None and (prob2.status or "").startswith("optimal"):
             t.value = t_star - tie_rtol * abs(t_star)
+        elif k.value is None:
+            k.value = k_star
     kv = np.clip(np.asarray(k.value, float), kappa_min, None)
     kv = kv / kv.sum()
     w = {s: float(v) for s, v in zip(sensors, kv)}
@@ -155,7 +212,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         fs, vs, r = ratio_min
         kc = sum(w[v] for v in vs)
         if w[fs] < r * kc * (1 - RATIO_RTOL):
-            raise TaskfnError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
+            raise SolverError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
     marg = combined_margin(Ms, w)
     tm = float(t.value) * scale
     tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
@@ -228,7 +285,7 @@ def common_lyapunov(Ms: np.ndarray) -> Certificate:
     Ms = np.asarray(Ms, float)
     N, n, _ = Ms.shape
     m0 = verify_continuous(np.eye(n), Ms)
-    if m0 >= CERT_MARGIN:
+    if holds(m0, CERT_MARGIN):
         return Certificate("continuous", np.eye(n), m0, True, True, N, "none", "P = I", 1.0)
     scale = float(np.abs(Ms).max())
     P = cp.Variable((n, n), symmetric=True)
@@ -239,8 +296,7 @@ def common_lyapunov(Ms: np.ndarray) -> Certificate:
         Q = Mj.T @ P + P @ Mj
         cons.append(0.5 * (Q + Q.T) >> 2 * a * np.eye(n))
     prob = cp.Problem(cp.Maximize(a), cons)
-    solver = _solver()
-    _solve(prob, solver)
+    solver = solve_sdp(prob, f"common Lyapunov SDP ({N} samples)")
     if P.value is None:
         return Certificate("continuous", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
     Pv = 0.5 * (P.value + P.value.T)
@@ -271,6 +327,15 @@ def discrete_lyapunov(Phis: np.ndarray, r: float | None = None) -> Certificate:
     are removed first (:func:`reduce_lifted`); ``P`` is for the rest. The
     SDP grows fast with the number of samples: pass the worst few and check
     the returned ``P`` on all of them with :func:`verify_discrete`.
+
+    Solvers: CLARABEL, as posed then balanced (:func:`_discrete_attempts`),
+    then SCS the same way; the first answer is kept (and re-verified here).
+
+    Raises
+    ------
+    toolkit.errors.SolverError
+        No solver answered (e.g. CLARABEL's numerical breakdown on ρ(Φ) ≈ 0.999
+        with SCS failing too); the caller decides (the study reports a verdict).
     """
     Phis = reduce_lifted(np.asarray(Phis, float))
     N, n, _ = Phis.shape
@@ -281,6 +346,63 @@ def discrete_lyapunov(Phis: np.ndarray, r: float | None = None) -> Certificate:
     rI = verify_discrete(np.eye(n), Phis)
     if rI < 1.0 - CERT_MARGIN:
         return Certificate("discrete", np.eye(n), 1.0 - rI, True, True, N, "none", "P = I", 1.0)
+    Pv, solver, status = _discrete_attempts(Phis, r)
+    if Pv is None:
+        return Certificate("discrete", None, float("nan"), False, False, N, solver, status, float("nan"))
+    Pv = 0.5 * (Pv + Pv.T)
+    rv = verify_discrete(Pv, Phis)
+    ev = np.linalg.eigvalsh(Pv)
+    return Certificate("discrete", Pv, 1.0 - rv, bool(rv < 1.0 - CERT_MARGIN and ev[0] > 0), False, N, solver,
+                       status, float(ev[-1] / ev[0]))
+
+
+def _discrete_attempts(Phis: np.ndarray, r: float) -> tuple[np.ndarray | None, str, str]:
+    """The SDP of :func:`discrete_lyapunov` with each solver, first as posed, then balanced.
+
+    Balanced: in coordinates ``z = D z̃`` (``Φ̃ = D⁻¹ Φ D``, ``P = D⁻ᵀ P̃ D⁻¹``, D diagonal,
+    :func:`_balancing`), which evens out the scales of the lifted force and vision states;
+    the answer is mapped back and re-verified on Φ by the caller. The first attempt that
+    answers (a P, or a definite "infeasible") is returned as ``(P or None, solver, status)``.
+
+    Raises
+    ------
+    toolkit.errors.SolverError
+        Every attempt failed; the message names each one.
+    """
+    N, n, _ = Phis.shape
+    D = _balancing(Phis)
+    Di = np.diag(1.0 / np.diag(D))
+    failures = []
+    for name in solvers():
+        for balanced in (False, True):
+            X = np.linalg.solve(D, Phis) @ D if balanced else Phis
+            label = f"{name} (balanced)" if balanced else name
+            try:
+                Pt, status = _discrete_sdp(X, r, name)
+            except cp.error.SolverError as exc:
+                failures.append(f"{label}: {_first_sentence(exc)}")
+                continue
+            if status not in _ANSWERED:
+                failures.append(f"{label}: {status}")
+                continue
+            if balanced:
+                return (None if Pt is None else Di @ Pt @ Di), name, f"{status} (balanced)"
+            return Pt, name, status
+    raise SolverError(f"discrete Lyapunov SDP ({N} samples, {n} states): " + "; ".join(failures))
+
+
+def _first_sentence(exc: Exception) -> str:
+    """cvxpy's "Solver 'X' failed. Try another solver, or ..." → "Solver 'X' failed"."""
+    text = str(exc).strip()
+    return text.split(". ")[0].rstrip(".") if text else type(exc).__name__
+
+
+def _discrete_sdp(Phis: np.ndarray, r: float, solver: str) -> tuple[np.ndarray | None, str]:
+    """min tr P / n s.t. ``[[r²P, ΦᵀP], [PΦ, P]] ⪰ 0`` for every Φ_j, ``I ⪯ P ⪯ P_COND·I`` (Schur form), one solver.
+
+    Returns ``(P or None, status)``; raises ``cvxpy.error.SolverError`` as the solver does.
+    """
+    N, n, _ = Phis.shape
     P = cp.Variable((n, n), symmetric=True)
     cons = [P >> np.eye(n), P << P_COND * np.eye(n)]
     for j in range(N):
@@ -288,12 +410,13 @@ def discrete_lyapunov(Phis: np.ndarray, r: float | None = None) -> Certificate:
         blk = cp.bmat([[r * r * P, F.T @ P], [P @ F, P]])
         cons.append(0.5 * (blk + blk.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(P) / n), cons)
-    solver = _solver()
     _solve(prob, solver)
-    if P.value is None:
-        return Certificate("discrete", None, float("nan"), False, False, N, solver, prob.status, float("nan"))
-    Pv = 0.5 * (P.value + P.value.T)
-    rv = verify_discrete(Pv, Phis)
-    ev = np.linalg.eigvalsh(Pv)
-    return Certificate("discrete", Pv, 1.0 - rv, bool(rv < 1.0 - CERT_MARGIN and ev[0] > 0), False, N, solver,
-                       prob.status, float(ev[-1] / ev[0]))
+    return (None if P.value is None else np.array(P.value, float)), prob.status
+
+
+def _balancing(Phis: np.ndarray) -> np.ndarray:
+    """Diagonal D (powers of 2) balancing the rows and columns of Σ_j |Φ_j| (``scipy.linalg.matrix_balance``)."""
+    from scipy.linalg import matrix_balance
+
+    _, D = matrix_balance(np.abs(Phis).sum(axis=0), permute=False)
+    return D

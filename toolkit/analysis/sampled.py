@@ -20,12 +20,12 @@ models follow:
   vision period (the monodromy matrix Φ) is stable iff ``ρ(Φ) < 1``.
 * **force loop** per direction (:func:`force_tick_radius`): the force task
   ``ê_f = B⁻¹ τ`` with ``τ = k x`` gives ``u = −a x`` with ``a = λ κ k / b``;
-  without lag the condition is ``|1 − λ T_f κ k / b| < 1`` (the issue's
-  ``|1 − λ T k / b| < 1`` for κ = 1); with the lag the tick map is
+  without lag the condition is ``|1 − λ T_f κ k / b| < 1`` (for a lone force
+  sensor, κ = 1: ``|1 − λ T_f k / b| < 1``); with the lag the tick map is
   ``A_d − B_d a [1 0]``.
 
 All functions work on stacks of matrices (one per calibration error θ_j)
-and return plain arrays; :mod:`toolkit.cli.cmd_tune` prints them.
+and return plain arrays; :mod:`toolkit.study.tune` uses them.
 Velocities are ``[v; ω]`` in the end-effector frame; gains are in 1/s.
 """
 
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError, NumericsError
 from toolkit.paper.system import Rates, System
 
 #: ρ is "stable" when ≤ 1 − RHO_TOL (floating-point guard; never test ρ < 1 exactly)
@@ -58,7 +58,7 @@ def single_rate_matrix(M: np.ndarray, lam: float, T: float, d: int = 0) -> np.nd
     M = np.asarray(M, float)
     n = M.shape[-1]
     N = n * (d + 1)
-    A = np.zeros(M.shape[:-2] + (N, N))
+    A = np.zeros((*M.shape[:-2], N, N))
     A[..., :n, :n] = np.eye(n)
     A[..., :n, d * n:] -= lam * T * M
     for j in range(1, d + 1):
@@ -152,13 +152,13 @@ class Schedule:
 def schedule(system: System, rates: Rates | None = None) -> Schedule:
     """Sampling schedule of a system: cameras ``i·T_delay`` apart, force every tick."""
     r = rates or system.rates
-    N = int(round(r.vision_period / r.force_period))
+    N = round(r.vision_period / r.force_period)
     if N < 1 or abs(N * r.force_period - r.vision_period) > 1e-9 * r.vision_period + 1e-12:
-        raise TaskfnError(f"vision period {r.vision_period * 1e3:g} ms is not a multiple of the force period "
-                          f"{r.force_period * 1e3:g} ms; the multi-rate model needs an integer ratio")
+        raise InputError(f"vision period {r.vision_period * 1e3:g} ms is not a multiple of the force period "
+                         f"{r.force_period * 1e3:g} ms; the multi-rate model needs an integer ratio")
     off = {}
     for i, c in enumerate(system.cameras):
-        off[c] = int(round(i * r.inter_camera_delay / r.force_period)) % N
+        off[c] = round(i * r.inter_camera_delay / r.force_period) % N
     for f in system.force_sensors:
         off[f] = None
     return Schedule(N, r.force_period, off)
@@ -202,9 +202,9 @@ class MultirateLoop:
                  delay: int = 0):
         self.names = [s for s, k in weights.items() if k != 0.0]
         if not self.names:
-            raise TaskfnError("combination has no sensor with κ > 0")
+            raise InputError("combination has no sensor with κ > 0")
         if delay < 0:
-            raise TaskfnError(f"computation delay must be ≥ 0 ticks, got {delay}")
+            raise InputError(f"computation delay must be ≥ 0 ticks, got {delay}")
         stacks = [np.asarray(Ms[s], float) for s in self.names]
         self.single = stacks[0].ndim == 2
         stacks = [S[None] if S.ndim == 2 else S for S in stacks]
@@ -269,13 +269,6 @@ def spectral_radius(A: np.ndarray) -> np.ndarray:
 def multirate_radius(Ms, weights, lam, sched, tau) -> np.ndarray:
     """``ρ(Φ)`` per sample (per vision period)."""
     return MultirateLoop(Ms, weights, sched, tau).radius(lam)
-
-
-def multirate_system(Ms1: Mapping[str, np.ndarray], weights, lam, sched, tau) -> control.StateSpace:
-    """The lifted loop of one sample as a python-control discrete system (dt = T_v)."""
-    Phi = multirate_monodromy(Ms1, weights, lam, sched, tau)
-    n = Phi.shape[0]
-    return control.ss(Phi, np.zeros((n, 1)), np.eye(n), np.zeros((n, 1)), sched.ticks * sched.tick)
 
 
 # ---------------------------------------------------------------------------
@@ -396,11 +389,6 @@ def smallest_safe_damping(lam: float, kappa: float, k_max: float, h: float, tau:
     return float(lam * kappa * k_max / force_gain_limit(h, tau, delay))
 
 
-def force_eigen_max(Mf: np.ndarray) -> float:
-    """Largest |μ| of ``M_f = Ŵ⁻¹ B⁻¹ K W`` (eq. 26) over a stack [1/s]."""
-    return float(np.abs(np.linalg.eigvals(np.asarray(Mf, float))).max())
-
-
 # ---------------------------------------------------------------------------
 # convergence histories
 # ---------------------------------------------------------------------------
@@ -482,13 +470,13 @@ def gain_limits(Ms: Mapping[str, np.ndarray], combination: str, weights: Mapping
     hi0 = 4.0 / vision_period
     lmax = largest_stable(rad, hi0)
     if not np.isfinite(lmax) or lmax <= 0:
-        raise TaskfnError(f"combination {combination!r}: no stable gain found (λ_max = {lmax}); "
-                          "is every direction observed by some sensor with κ > 0?")
+        raise NumericsError(f"combination {combination!r}: no stable gain found (λ_max = {lmax}); "
+                            "is every direction observed by some sensor with κ > 0?")
     lfast, rfast = fastest(rad, lmax)
     Mc = sum(k * np.asarray(Ms[s], float) for s, k in w.items())
     mu = np.linalg.eigvals(Mc)
     single = {}
     for d in delays:
-        single[int(d)] = largest_stable(lambda lam: float(single_rate_radius(mu, lam, vision_period, d).max()), hi0)
+        single[int(d)] = largest_stable(lambda lam, d=d: float(single_rate_radius(mu, lam, vision_period, d).max()), hi0)
     worst = int(np.argmax(loop.radius(lfast)))
     return GainLimits(combination, lmax, lfast, rfast, single, worst)

@@ -1,8 +1,13 @@
 """Command-line interface of taskfn (thin: parse, call the library, print).
 
-Each command lives in its own module ``toolkit/cli/cmd_*.py`` exposing
-``register(app)``; this package discovers them, so features can add commands
-without touching each other's files.
+Each command group lives in its own module ``toolkit/cli/cmd_*.py``: the
+commands are module-level functions (importable and testable, e.g.
+``from toolkit.cli.cmd_robust import worst_case``) and ``register(app)``
+adds them; this package discovers the modules, so features can add commands
+without touching each other's files. Shared option definitions and the JSON
+output live in :mod:`toolkit.cli._common`. Validation is the library's: its
+errors (:class:`toolkit.errors.TaskfnError` and subclasses) become one-line
+messages with exit code 2 in :func:`main`.
 """
 
 from __future__ import annotations

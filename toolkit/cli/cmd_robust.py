@@ -1,251 +1,153 @@
 """`taskfn worst-case | radius | certify | domain`: robustness to calibration errors.
 
 Thin: parse, call :mod:`toolkit.present.robust_reports`, print with rich (or JSON).
+Each command is a module-level function (importable and testable);
+:func:`register` adds them to the ``taskfn`` application.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 
-from toolkit.errors import TaskfnError
-from toolkit.io import write_text_atomic
+from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
-SYSTEM_ARG = typer.Argument(None, help="System TOML file (default: the shipped paper set-up).")
+from ._common import JSON_FILE_OPT, JSON_OPT, MARGIN_OPT, OUTPUTS_OPT, SYSTEM_ARG, console, emit_json, fmt, split_list
+
+#: what the worst-case table says about how the worst case was found
+_WORST_NOTE = ("Found by multistart IPOPT from Sobol points and box vertices, re-verified with numpy eigenvalues; "
+               "not a proof (see taskfn certify).")
+_CERTIFY_NOTE = ("certified = proof over the whole cell; refuted = a re-verified counterexample inside; "
+                 "undecided = neither (see --json for the cells)")
+_DOMAIN_NOTE = ("Extents of the level set ‖ê‖ < c* along each axis of the end-effector displacement; ‖t‖, ‖θu‖: smallest "
+                "over sampled pure translations / rotations; combined: (‖t‖/ρt)² + (‖θu‖/ρr)² ≤ α².")
 
 
-def _console():
-    from rich.console import Console
-
-    return Console()
-
-
-def _emit(rep: dict, json_out: bool, output: Path | None) -> bool:
-    text = json.dumps(rep, indent=2, default=float)
-    if output is not None:
-        write_text_atomic(output, text + "\n")
-    if json_out:
-        print(text)
-    return json_out
+def _box_fraction(v: dict) -> float:
+    """|error| as a fraction of its box bound (sorting key of the largest errors first)."""
+    return abs(v["value"]) / max(abs(v["lo"]), abs(v["hi"]), 1e-300)
 
 
-def _fmt(x) -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, float):
-        return f"{x:.4g}"
-    return str(x)
+# ---------------------------------------------------------------------------
+# worst-case
+# ---------------------------------------------------------------------------
+
+def worst_case(
+    system: Path | None = SYSTEM_ARG,
+    outputs: list[str] | None = OUTPUTS_OPT,
+    condition: str = typer.Option("sym", "--condition", help="sym (λ_min(sym M)), eig (min Re eig M) or both."),
+    scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
+    samples: int = typer.Option(2048, "--samples", min=1, help="Sobol seed points (plus box vertices)."),
+    starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
+    seed: int = typer.Option(0, "--seed"),
+    json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
+    out_file: Path | None = typer.Option(None, "-o", "--json-file", help="Also write the JSON to this file."),
+    plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
+) -> None:
+    """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy."""
+    from toolkit.present.robust_reports import worst_case_report
+
+    sysobj = load_system(system)
+    rep = worst_case_report(sysobj, outputs, condition, scale=scale, n_samples=samples, n_starts=starts, seed=seed)
+    if plot is not None:
+        _plot_worst(sysobj, rep, plot)
+    if not emit_json(rep, json_out, out_file):
+        _print_worst_case(sysobj, rep, scale)
 
 
-def _keys(s: str | None) -> list[str] | None:
-    return [k.strip() for k in s.split(",") if k.strip()] if s else None
+def _print_worst_case(sysobj, rep: dict, scale: float) -> None:
+    from rich.table import Table
+
+    t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g})")
+    for c in ("output", "condition", "worst", "sym M there", "best sample", "verified", "time [s]"):
+        t.add_column(c)
+    for r in rep["results"]:
+        t.add_row(r["output"], r["condition"], fmt(r["value"]), r["definiteness"], fmt(r["sampled_value"]),
+                  "yes" if r["verified"] else "NO", f"{r['time_s']:.2f}")
+    con = console()
+    con.print(t)
+    for r in rep["results"]:
+        errs = sorted(r["theta"].items(), key=lambda kv: -_box_fraction(kv[1]))
+        es = ", ".join(f"{k.split('.', 1)[1]} {v['value']:+.3g} {v['unit']}" for k, v in errs[:4])
+        more = f" (+{len(errs) - 4} more)" if len(errs) > 4 else ""
+        con.print(f"[bold]{r['output']}[/bold] {r['condition']}: at {es}{more}")
+    con.print(_WORST_NOTE)
+    con.print(f"total {rep['time_s']:.2f} s")
 
 
-def register(app: typer.Typer) -> None:
-    @app.command("worst-case")
-    def worst_case_cmd(
-        system: Path | None = SYSTEM_ARG,
-        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
-        condition: str = typer.Option("sym", "--condition", help="sym (λ_min(sym M)), eig (min Re eig M) or both."),
-        scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
-        samples: int = typer.Option(2048, "--samples", min=1, help="Sobol seed points (plus box vertices)."),
-        starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
-        seed: int = typer.Option(0, "--seed"),
-        json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
-        out_file: Path | None = typer.Option(None, "-o", "--json-file", help="Also write the JSON to this file."),
-        plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
-    ) -> None:
-        """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy."""
-        from toolkit.present.robust_reports import worst_case_report
-
-        sysobj = load_system(system)
-        rep = worst_case_report(sysobj, outputs, condition, scale=scale, n_samples=samples, n_starts=starts, seed=seed)
-        if plot is not None:
-            _plot_worst(sysobj, rep, plot, scale)
-        if _emit(rep, json_out, out_file):
-            return
-        from rich.table import Table
-
-        t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g})")
-        for c in ("output", "condition", "worst", "sym M there", "best sample", "verified", "time [s]"):
-            t.add_column(c)
-        for r in rep["results"]:
-            t.add_row(r["output"], r["condition"], _fmt(r["value"]), r["definiteness"], _fmt(r["sampled_value"]), "yes" if r["verified"] else "NO", f"{r['time_s']:.2f}")
-        con = _console()
-        con.print(t)
-        for r in rep["results"]:
-            errs = sorted(r["theta"].items(), key=lambda kv: -abs(kv[1]["value"]) / max(abs(kv[1]["lo"]), abs(kv[1]["hi"]), 1e-300))
-            es = ", ".join(f"{k.split('.', 1)[1]} {v['value']:+.3g} {v['unit']}" for k, v in errs[:4])
-            more = f" (+{len(errs) - 4} more)" if len(errs) > 4 else ""
-            con.print(f"[bold]{r['output']}[/bold] {r['condition']}: at {es}{more}")
-        con.print("Found by multistart IPOPT from Sobol points and box vertices, re-verified with numpy eigenvalues; not a proof (see taskfn certify).")
-        con.print(f"total {rep['time_s']:.2f} s")
-
-    @app.command("radius")
-    def radius_cmd(
-        system: Path | None = SYSTEM_ARG,
-        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
-        condition: str = typer.Option("sym", "--condition", help="sym, eig or both."),
-        margin: float = typer.Option(0.0, "--margin", help="The condition is value > margin."),
-        max_scale: float = typer.Option(20.0, "--max-scale", min=0.0, help="Search up to this multiple of the box."),
-        weakest: int = typer.Option(5, "--weakest", min=0, help="Parameters listed per output."),
-        json_out: bool = typer.Option(False, "--json"),
-        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
-        plot: Path | None = typer.Option(None, "--plot", help="Margin map of the two weakest parameters of the first output, box at the radius dashed."),
-    ) -> None:
-        """How much calibration error the design tolerates: box scale and each parameter alone, in physical units."""
-        from toolkit.present.robust_reports import radius_report
-
-        sysobj = load_system(system)
-        rep = radius_report(sysobj, outputs, condition, margin=margin, max_scale=max_scale)
-        if plot is not None:
-            _plot_radius(sysobj, rep, plot)
-        if _emit(rep, json_out, out_file):
-            return
-        from rich.table import Table
-
-        con = _console()
-        t = Table(title=f"Robustness radius — {sysobj.name} (condition > {margin:g})")
-        for c in ("output", "condition", "status", "box scale s*", "breaks at", "time [s]"):
-            t.add_column(c)
-        for r in rep["results"]:
-            t.add_row(r["output"], r["condition"], r["status"], _fmt(r["scale"]), _fmt(r["scale_break"]), f"{r['time_s']:.2f}")
-        con.print(t)
-        for r in rep["results"]:
-            if r["status"] == "fails_at_nominal":
-                con.print(f"[bold]{r['output']}[/bold]: the condition already fails at θ = 0 (value {_fmt(r['breaking_value'])}); no radius")
-                continue
-            con.print(f"[bold]{r['output']}[/bold] ({r['condition']}): holds up to {r['scale']:.4g} × the box; weakest parameters alone:")
-            for p in r["weakest"][:weakest]:
-                con.print(f"  • {p['text']}  ({p['box_multiple']:.3g} × its bound)")
-
-    @app.command("certify")
-    def certify_cmd(
-        system: Path | None = SYSTEM_ARG,
-        outputs: list[str] | None = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all)."),
-        params: str | None = typer.Option(None, "--params", help="Comma-separated sensor.param to vary (a slice; others at 0). Default: all."),
-        scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
-        margin: float = typer.Option(0.0, "--margin"),
-        max_cells: int = typer.Option(1000, "--max-cells", min=1, help="Budget of cells per output."),
-        cells: bool = typer.Option(False, "--cells", help="Include every cell in the JSON."),
-        json_out: bool = typer.Option(False, "--json"),
-        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
-        plot: Path | None = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
-    ) -> None:
-        """Prove λ_min(sym M) > margin over whole cells (affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
-        from toolkit.present.robust_reports import certify_report
-
-        sysobj = load_system(system)
-        keys = _keys(params)
-        if plot is not None and (not keys or len(keys) != 2):
-            raise TaskfnError("certify --plot needs exactly two --params (e.g. --params left.handeye_roll_deg,left.handeye_yaw_deg)")
-        rep, certs = certify_report(sysobj, outputs, params=keys, scale=scale, margin=margin, max_cells=max_cells, cells=cells)
-        if plot is not None:
-            from toolkit.present.robust_plots import margin_map
-
-            c = certs[0]
-            margin_map(sysobj, c.output, list(c.keys), c.lo, c.hi, plot, fixed=c.fixed, cells=c.cells,
-                       title=f"{c.output}: certified {c.fractions['certified']:.1%} (green), refuted {c.fractions['refuted']:.1%} (red)")
-        if _emit(rep, json_out, out_file):
-            return
-        from rich.table import Table
-
-        t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, λ_min(sym M) > {margin:g})")
-        for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", "time [s]"):
-            t.add_column(c)
-        for r in rep["results"]:
-            f = r["fractions"]
-            t.add_row(r["output"], str(len(r["keys"])) if len(r["keys"]) > 2 else ", ".join(r["keys"]),
-                      f"{f['certified']:.1%}", f"{f['refuted']:.1%}", f"{f['undecided']:.1%}", str(r["n_cells"]), f"{r['time_s']:.2f}")
-        con = _console()
-        con.print(t)
-        for r in rep["results"]:
-            if r.get("method") == "composition":
-                parts = ", ".join(f"{m['output']} > {m['margin']:.3g} ({m['n_cells']} cells)" for m in r["members"])
-                con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")
-        con.print("certified = proof over the whole cell; refuted = a re-verified counterexample inside; undecided = neither (see --json for the cells)")
-
-    @app.command("domain")
-    def domain_cmd(
-        system: Path | None = SYSTEM_ARG,
-        outputs: list[str] | None = typer.Option(None, "--output", help="Camera or camera combination (repeatable; default: all)."),
-        with_errors: bool = typer.Option(True, "--with-errors/--nominal-only", help="Also at the worst calibration error of the box."),
-        t_range: float = typer.Option(250.0, "--t-range", min=1e-6, help="Translation half-range [mm]."),
-        r_range: float = typer.Option(60.0, "--r-range", min=1e-6, help="Rotation half-range [deg]."),
-        grid: int = typer.Option(61, "--grid", min=5, help="Points per axis of each slice."),
-        margin: float = typer.Option(0.0, "--margin"),
-        json_out: bool = typer.Option(False, "--json"),
-        out_file: Path | None = typer.Option(None, "-o", "--json-file"),
-        plot: Path | None = typer.Option(None, "--plot", help="Slices of the first domain (PNG/SVG); one file per result with a suffix -<n>."),
-    ) -> None:
-        """2-D visual servoing convergence domain (§4.1.1) in mm and degrees, with and without calibration errors."""
-        from toolkit.present.robust_reports import domain_report
-
-        sysobj = load_system(system)
-        rep, doms = domain_report(sysobj, outputs, with_errors=with_errors, t_range_mm=t_range, r_range_deg=r_range, n_grid=grid, margin=margin)
-        if plot is not None:
-            from toolkit.present.robust_plots import plot_domain
-
-            for i, (d, r) in enumerate(zip(doms, rep["results"])):
-                p = plot if i == 0 else plot.with_name(f"{plot.stem}-{i}{plot.suffix}")
-                plot_domain(d, p, title=f"{d.output} ({r['calibration']}): ‖ê‖ < c* = {d.c_star:.3g} (green), λ_min(sym M) = 0 (black)")
-        if _emit(rep, json_out, out_file):
-            return
-        from rich.table import Table
-
-        t = Table(title=f"Convergence domain — {sysobj.name} (estimated, not proven)")
-        t.add_column("")
-        for r in rep["results"]:
-            t.add_column(f"{r['output']}\n{'nominal' if r['calibration'] == 'nominal' else 'worst θ'}", justify="right")
-
-        def pm(r, a):
-            lo, hi = r["axis_extent"][a]["-"], r["axis_extent"][a]["+"]
-            return f"±{min(lo, hi):.3g}" if abs(lo - hi) <= 0.02 * max(lo, hi, 1e-12) else f"-{lo:.3g}/+{hi:.3g}"
-
-        rows = [("c* (‖ê‖)", lambda r: f"{r['c_star']:.3g}"), ("limited by", lambda r: r["c_star_source"].replace("_", " "))]
-        rows += [(f"{a} [{'mm' if a.startswith('t') else 'deg'}]", (lambda a: lambda r: pm(r, a))(a)) for a in ("tx", "ty", "tz", "rx", "ry", "rz")]
-        rows += [("‖t‖ [mm]", lambda r: f"{r['translation_radius_mm']:.3g}"), ("‖θu‖ [deg]", lambda r: f"{r['rotation_radius_deg']:.3g}"),
-                 ("combined α", lambda r: f"{r['combined_factor']:.2f}"),
-                 ("local minima", lambda r: f"{len(r['local_minima'])} ({sum(1 for m in r['local_minima'] if m['in_region'])} in region)")]
-        from rich.markup import escape
-
-        for name, f in rows:
-            t.add_row(escape(name), *[f(r) for r in rep["results"]])
-        con = _console()
-        con.print(t)
-        con.print("Extents of the level set ‖ê‖ < c* along each axis of the end-effector displacement; ‖t‖, ‖θu‖: smallest "
-                  "over sampled pure translations / rotations; combined: (‖t‖/ρt)² + (‖θu‖/ρr)² ≤ α².")
-
-
-def _plot_worst(sysobj, rep, path, scale) -> None:
+def _plot_worst(sysobj, rep: dict, path: Path) -> None:
+    """Margin map over the two largest errors (relative to the box) of the first output's worst case."""
     from toolkit.present.robust_plots import margin_map
 
     r = rep["results"][0]
     th = r["theta"]
     if len(th) < 2:
-        raise TaskfnError(f"worst-case --plot: the worst case of {r['output']!r} has fewer than two non-zero errors")
-    ks = sorted(th, key=lambda k: -abs(th[k]["value"]) / max(abs(th[k]["lo"]), abs(th[k]["hi"]), 1e-300))[:2]
+        raise InputError(f"worst-case --plot: the worst case of {r['output']!r} has fewer than two non-zero errors")
+    ks = sorted(th, key=lambda k: -_box_fraction(th[k]))[:2]
     lo = [min(th[k]["lo"], th[k]["hi"]) for k in ks]
     hi = [max(th[k]["lo"], th[k]["hi"]) for k in ks]
     fixed = {k: v["value"] for k, v in th.items() if k not in ks}
-    margin_map(sysobj, r["output"], ks, lo, hi, path, fixed=fixed, point=[th[k]["value"] for k in ks], condition=r["condition"],
+    margin_map(sysobj, r["output"], ks, lo, hi, path, fixed=fixed, point=[th[k]["value"] for k in ks],
+               condition=r["condition"],
                title=f"{r['output']}: worst {r['condition_text']} = {r['value']:.4g} (others at the worst case)")
 
 
-def _plot_radius(sysobj, rep, path) -> None:
+# ---------------------------------------------------------------------------
+# radius
+# ---------------------------------------------------------------------------
+
+def radius(
+    system: Path | None = SYSTEM_ARG,
+    outputs: list[str] | None = OUTPUTS_OPT,
+    condition: str = typer.Option("sym", "--condition", help="sym, eig or both."),
+    margin: float = MARGIN_OPT,
+    max_scale: float = typer.Option(20.0, "--max-scale", min=0.0, help="Search up to this multiple of the box."),
+    weakest: int = typer.Option(5, "--weakest", min=0, help="Parameters listed per output."),
+    json_out: bool = JSON_OPT,
+    out_file: Path | None = JSON_FILE_OPT,
+    plot: Path | None = typer.Option(None, "--plot", help="Margin map of the two weakest parameters of the first output, box at the radius dashed."),
+) -> None:
+    """How much calibration error the design tolerates: box scale and each parameter alone, in physical units."""
+    from toolkit.present.robust_reports import radius_report
+
+    sysobj = load_system(system)
+    rep = radius_report(sysobj, outputs, condition, margin=margin, max_scale=max_scale)
+    if plot is not None:
+        _plot_radius(sysobj, rep, plot)
+    if not emit_json(rep, json_out, out_file):
+        _print_radius(sysobj, rep, margin, weakest)
+
+
+def _print_radius(sysobj, rep: dict, margin: float, weakest: int) -> None:
+    from rich.table import Table
+
+    con = console()
+    t = Table(title=f"Robustness radius — {sysobj.name} (condition ≥ {margin:g})")
+    for c in ("output", "condition", "status", "box scale s*", "breaks at", "time [s]"):
+        t.add_column(c)
+    for r in rep["results"]:
+        t.add_row(r["output"], r["condition"], r["status"], fmt(r["scale"]), fmt(r["scale_break"]), f"{r['time_s']:.2f}")
+    con.print(t)
+    for r in rep["results"]:
+        if r["status"] == "fails_at_nominal":
+            con.print(f"[bold]{r['output']}[/bold]: the condition already fails at θ = 0 (value {fmt(r['breaking_value'])}); no radius")
+            continue
+        con.print(f"[bold]{r['output']}[/bold] ({r['condition']}): holds up to {r['scale']:.4g} × the box; weakest parameters alone:")
+        for p in r["weakest"][:weakest]:
+            con.print(f"  • {p['text']}  ({p['box_multiple']:.3g} × its bound)")
+
+
+def _plot_radius(sysobj, rep: dict, path: Path) -> None:
+    """Margin map over the two weakest parameters of the first output with a radius, the box at the radius dashed."""
     from toolkit.analysis.robust.radius import PHYSICAL_SCALE_MIN
     from toolkit.present.robust_plots import margin_map
 
     r = next((x for x in rep["results"] if x["status"] != "fails_at_nominal"), None)
     if r is None:
-        raise TaskfnError("radius --plot: every output fails at θ = 0")
-    ks = []
-    for p in r["weakest"]:
-        if p["key"] not in ks:
-            ks.append(p["key"])
+        raise InputError("radius --plot: every output fails at θ = 0")
+    ks = list(dict.fromkeys(p["key"] for p in r["weakest"]))
     if len(ks) < 2:
         ks = list(r["box_at_radius"])[:2]
     ks = ks[:2]
@@ -257,4 +159,131 @@ def _plot_radius(sysobj, rep, path) -> None:
         lo.append(max(-reach, PHYSICAL_SCALE_MIN) if p.name.endswith("_scale") and p.lo < 0 else (-reach if p.lo < 0 else 0.0))
         hi.append(reach if p.hi > 0 else 0.0)
         rect.append((p.lo * r["scale"], p.hi * r["scale"]))
-    margin_map(sysobj, r["output"], ks, lo, hi, path, box=rect, title=f"{r['output']}: the box at the radius s* = {r['scale']:.3g} (dashed)")
+    margin_map(sysobj, r["output"], ks, lo, hi, path, box=rect,
+               title=f"{r['output']}: the box at the radius s* = {r['scale']:.3g} (dashed)")
+
+
+# ---------------------------------------------------------------------------
+# certify
+# ---------------------------------------------------------------------------
+
+def certify(
+    system: Path | None = SYSTEM_ARG,
+    outputs: list[str] | None = OUTPUTS_OPT,
+    params: str | None = typer.Option(None, "--params", help="Comma-separated sensor.param to vary (a slice; others at 0). Default: all."),
+    scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
+    margin: float = MARGIN_OPT,
+    max_cells: int = typer.Option(1000, "--max-cells", min=1, help="Budget of cells per output."),
+    cells: bool = typer.Option(False, "--cells", help="Include every cell in the JSON."),
+    json_out: bool = JSON_OPT,
+    out_file: Path | None = JSON_FILE_OPT,
+    plot: Path | None = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
+) -> None:
+    """Prove λ_min(sym M) ≥ margin over whole cells (affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
+    from toolkit.present.robust_reports import certify_report
+
+    sysobj = load_system(system)
+    keys = split_list(params) if params else None
+    if plot is not None and (not keys or len(keys) != 2):
+        raise InputError("certify --plot needs exactly two --params (e.g. --params left.handeye_roll_deg,left.handeye_yaw_deg)")
+    rep, certs = certify_report(sysobj, outputs, params=keys, scale=scale, margin=margin, max_cells=max_cells, cells=cells)
+    if plot is not None:
+        from toolkit.present.robust_plots import margin_map
+
+        c = certs[0]
+        margin_map(sysobj, c.output, list(c.keys), c.lo, c.hi, plot, fixed=c.fixed, cells=c.cells,
+                   title=f"{c.output}: certified {c.fractions['certified']:.1%} (green), refuted {c.fractions['refuted']:.1%} (red)")
+    if not emit_json(rep, json_out, out_file):
+        _print_certify(sysobj, rep, scale, margin)
+
+
+def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
+    from rich.table import Table
+
+    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, λ_min(sym M) ≥ {margin:g})")
+    for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", "time [s]"):
+        t.add_column(c)
+    for r in rep["results"]:
+        f = r["fractions"]
+        t.add_row(r["output"], str(len(r["keys"])) if len(r["keys"]) > 2 else ", ".join(r["keys"]),
+                  f"{f['certified']:.1%}", f"{f['refuted']:.1%}", f"{f['undecided']:.1%}", str(r["n_cells"]), f"{r['time_s']:.2f}")
+    con = console()
+    con.print(t)
+    for r in rep["results"]:
+        if r.get("method") == "composition":
+            parts = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} ({m['n_cells']} cells)" for m in r["members"])
+            con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")
+    con.print(_CERTIFY_NOTE)
+
+
+# ---------------------------------------------------------------------------
+# domain
+# ---------------------------------------------------------------------------
+
+def domain(
+    system: Path | None = SYSTEM_ARG,
+    outputs: list[str] | None = typer.Option(None, "--output", help="Camera or camera combination (repeatable; default: all)."),
+    with_errors: bool = typer.Option(True, "--with-errors/--nominal-only", help="Also at the worst calibration error of the box."),
+    t_range: float = typer.Option(250.0, "--t-range", min=1e-6, help="Translation half-range [mm]."),
+    r_range: float = typer.Option(60.0, "--r-range", min=1e-6, help="Rotation half-range [deg]."),
+    grid: int = typer.Option(61, "--grid", min=5, help="Points per axis of each slice."),
+    margin: float = MARGIN_OPT,
+    json_out: bool = JSON_OPT,
+    out_file: Path | None = JSON_FILE_OPT,
+    plot: Path | None = typer.Option(None, "--plot", help="Slices of the first domain (PNG/SVG); one file per result with a suffix -<n>."),
+) -> None:
+    """2-D visual servoing convergence domain (§4.1.1) in mm and degrees, with and without calibration errors."""
+    from toolkit.present.robust_reports import domain_report
+
+    sysobj = load_system(system)
+    rep, doms = domain_report(sysobj, outputs, with_errors=with_errors, t_range_mm=t_range, r_range_deg=r_range,
+                              n_grid=grid, margin=margin)
+    if plot is not None:
+        from toolkit.present.robust_plots import plot_domain
+
+        for i, (d, r) in enumerate(zip(doms, rep["results"])):
+            p = plot if i == 0 else plot.with_name(f"{plot.stem}-{i}{plot.suffix}")
+            plot_domain(d, p, title=f"{d.output} ({r['calibration']}): ‖ê‖ < c* = {d.c_star:.3g} (green), λ_min(sym M) = 0 (black)")
+    if not emit_json(rep, json_out, out_file):
+        _print_domain(sysobj, rep)
+
+
+def _axis_extent(r: dict, a: str) -> str:
+    """``±x`` when the extents along ``-a`` and ``+a`` agree within 2 %, else ``-lo/+hi``."""
+    lo, hi = r["axis_extent"][a]["-"], r["axis_extent"][a]["+"]
+    return f"±{min(lo, hi):.3g}" if abs(lo - hi) <= 0.02 * max(lo, hi, 1e-12) else f"-{lo:.3g}/+{hi:.3g}"
+
+
+def _domain_rows() -> list[tuple[str, object]]:
+    """(row label, cell of a result) of the domain table."""
+    rows = [("c* (‖ê‖)", lambda r: f"{r['c_star']:.3g}"), ("limited by", lambda r: r["c_star_source"].replace("_", " "))]
+    rows += [(f"{a} [{'mm' if a.startswith('t') else 'deg'}]", lambda r, a=a: _axis_extent(r, a))
+             for a in ("tx", "ty", "tz", "rx", "ry", "rz")]
+    rows += [("‖t‖ [mm]", lambda r: f"{r['translation_radius_mm']:.3g}"),
+             ("‖θu‖ [deg]", lambda r: f"{r['rotation_radius_deg']:.3g}"),
+             ("combined α", lambda r: f"{r['combined_factor']:.2f}"),
+             ("local minima", lambda r: f"{len(r['local_minima'])} ({sum(1 for m in r['local_minima'] if m['in_region'])} in region)")]
+    return rows
+
+
+def _print_domain(sysobj, rep: dict) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    t = Table(title=f"Convergence domain — {sysobj.name} (estimated, not proven)")
+    t.add_column("")
+    for r in rep["results"]:
+        t.add_column(f"{r['output']}\n{'nominal' if r['calibration'] == 'nominal' else 'worst θ'}", justify="right")
+    for name, cell in _domain_rows():
+        t.add_row(escape(name), *[cell(r) for r in rep["results"]])
+    con = console()
+    con.print(t)
+    con.print(_DOMAIN_NOTE)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``worst-case``, ``radius``, ``certify`` and ``domain`` to ``app`` (in this order)."""
+    app.command("worst-case")(worst_case)
+    app.command("radius")(radius)
+    app.command("certify")(certify)
+    app.command("domain")(domain)

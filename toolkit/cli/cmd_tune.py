@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -55,107 +56,130 @@ def _json_default(o):
     return str(o)
 
 
+def _options(samples: int, seed: int, worst: int, kappa_min: float, gain_margin: float, damping_margin: float,
+             normal_force: float, delay: int, f_max: float, mismatch: float, approach: float, force_margin: float,
+             lyapunov: int):
+    """The study's options from the flags (validated by :class:`toolkit.study.options.TuneOptions`)."""
+    from toolkit.study.options import TuneOptions
+
+    return TuneOptions(samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min, gain_margin=gain_margin,
+                       damping_margin=damping_margin, normal_force_N=normal_force, lyapunov_samples=lyapunov,
+                       compute_delay_steps=delay, max_contact_force_N=f_max, position_mismatch_mm=mismatch,
+                       approach_error_mm=approach, force_margin=force_margin)
+
+
+def design_table(d) -> Table:
+    """λ, the adaptive law, κ, B, dead-zones and contact forces of a design, each with its bound and margin."""
+    t = Table(title="Design")
+    for col in ("quantity", "value", "bound", "margin"):
+        t.add_column(col)
+    v = d.verdicts
+    t.add_row("λ [1/s]", _fmt(d.gain), f"λ_max = {_fmt(v['gain']['bound'])}", _fmt(v["gain"]["margin"]))
+    if d.adaptive:
+        t.add_row("adaptive λ₀ / λ∞ / λ′₀", f"{d.adaptive['lambda_0']:.4g} / {d.adaptive['lambda_inf']:.4g} / {d.adaptive['slope_0']:.4g}",
+                  f"λ_max = {_fmt(v['gain_adaptive']['bound'])}", _fmt(v["gain_adaptive"]["margin"]))
+    for c, w in d.weights.items():
+        t.add_row(f"κ {c}", ", ".join(f"{s}={k:.4g}" for s, k in w.items()),
+                  f"λ_min(sym ΣκM) = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
+                  _fmt(v[f"positivity_{c}"]["margin"]))
+    for n in d.damping:
+        if f"damping_{n}" in v:
+            t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
+                      _fmt(v[f"damping_{n}"]["margin"]))
+            t.add_row(f"dead-zone {n} [N]", _fmt(v[f"dead_zone_{n}"]["value"]), f"μF_n = {_fmt(v[f'dead_zone_{n}']['bound'])}",
+                      _fmt(v[f"dead_zone_{n}"]["margin"]))
+    for c in d.weights:
+        for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
+            vv = v.get(f"contact_{kind}_{c}")
+            if vv:
+                t.add_row(f"{label} {c} [N]", _fmt(vv["value"]), f"F_max = {_fmt(vv['bound'])}", _fmt(vv["margin"]))
+    return t
+
+
+def _design_path(output: str, plots: Path | None) -> tuple[Path, Path | None]:
+    """The design file and the plot directory: ``-o DIR/`` (or a name without ``.toml``) puts both in DIR."""
+    out = Path(output)
+    if out.is_dir() or output.endswith(("/", "\\")) or out.suffix.lower() != ".toml":
+        plots = plots or out
+        out = out / "design.toml"
+    return out, plots
+
+
+def tune_command(
+    system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
+    output: str = typer.Option("design.toml", "-o", "--output",
+                               help="Design file to write; if a directory, design.toml and the plots go into it."),
+    plots: Path | None = typer.Option(None, "--plots", help="Directory for the PNG figures."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write all tables as JSON to this file."),
+    samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
+    seed: int = typer.Option(0, "--seed", help="Sampling seed (validation uses seed + 1)."),
+    worst: int = typer.Option(8, "--worst-cases", help="Local worst-case searches per combination."),
+    kappa_min: float = typer.Option(0.05, "--kappa-min", help="Lower bound of every κ_i."),
+    gain_margin: float = typer.Option(2.0, "--gain-margin", help="λ ≤ λ_max / gain_margin."),
+    damping_margin: float = typer.Option(2.0, "--damping-margin", help="b = damping_margin · b_safe."),
+    normal_force: float = typer.Option(10.0, "--normal-force", help="Normal contact force F_n while sliding [N]."),
+    delay: int = typer.Option(0, "--compute-delay", help="Computation delay between a sample and its use [force ticks]."),
+    f_max: float = typer.Option(20.0, "--max-contact-force",
+                                help="Largest contact force allowed F_max [N] (quasi-static and impact)."),
+    mismatch: float = typer.Option(5.0, "--position-mismatch",
+                                   help="Vision goal beyond the true contact δ (calibration positioning error) [mm]."),
+    approach: float = typer.Option(35.0, "--approach-error",
+                                   help="Vision residual along the contact normal at first contact (≤ initial error) [mm]."),
+    force_margin: float = typer.Option(1.25, "--force-margin", help="Impact force ≤ F_max / force_margin."),
+    lyapunov: int = typer.Option(8, "--lyapunov-samples",
+                                 help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
+) -> None:
+    """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file."""
+    from toolkit.present.tuning_plots import all_plots
+    from toolkit.study.tune import tune
+
+    opts = _options(samples, seed, worst, kappa_min, gain_margin, damping_margin, normal_force, delay, f_max,
+                    mismatch, approach, force_margin, lyapunov)
+    sysobj = load_system(system)
+    res = tune(sysobj, opts, progress=_progress())
+    d = res.design
+    out, plots = _design_path(output, plots)
+    save_design(d, out)
+    tb = res.tables
+    console.print(design_table(d))
+    console.print(verdict_table(d.verdicts, "Verdicts (design sample set; conditions in the design file)"))
+    for n, f in tb.get("friction", {}).items():
+        console.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
+                      f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
+    bad_val = [k for k, x in tb["validation"].items() if not x["holds"]]
+    console.print(f"independent validation sample: {'all conditions hold' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
+    if plots is not None:
+        paths = all_plots(res.curves, plots, d.gain, d.assumptions.get("convergence_px", 1.0))
+        console.print("plots: " + ", ".join(str(p) for p in paths))
+    if json_out is not None:
+        write_text_atomic(json_out, json.dumps(tb, indent=2, default=_json_default) + "\n")
+    console.print(f"design written to {out}")
+
+
+def check_command(
+    design: Path = typer.Argument(..., help="Design TOML (or a system TOML: its own values are checked)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Re-verify a design (also a hand-edited one); exit 1 naming the failing conditions."""
+    from toolkit.study.check import check
+
+    d = load_design(design)
+    rep = check(d, progress=(lambda m: None) if json_out else _progress())
+    if json_out:
+        print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
+    else:
+        console.print(verdict_table(rep["verdicts"], f"check {design} ({rep['samples']} calibration errors)"))
+    if rep["failed"]:
+        for k in rep["failed"]:
+            v = rep["verdicts"][k]
+            print(f"taskfn check: FAILED {k}: {v['condition']}: value {_fmt(v.get('value'))} vs bound "
+                  f"{_fmt(v.get('bound'))} {v.get('unit', '')}".rstrip(), file=sys.stderr)
+        raise typer.Exit(1)
+    if not json_out:
+        console.print("[green]design verified: every required condition holds[/green]")
+
+
 def register(app: typer.Typer) -> None:
-    @app.command("tune")
-    def tune(
-        system: Path | None = typer.Argument(None, help="System TOML file (default: the shipped paper set-up)."),
-        output: str = typer.Option("design.toml", "-o", "--output",
-                                    help="Design file to write; if a directory, design.toml and the plots go into it."),
-        plots: Path | None = typer.Option(None, "--plots", help="Directory for the PNG figures."),
-        json_out: Path | None = typer.Option(None, "--json", help="Also write all tables as JSON to this file."),
-        samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
-        seed: int = typer.Option(0, "--seed", help="Sampling seed (validation uses seed + 1)."),
-        worst: int = typer.Option(8, "--worst-cases", min=0, help="Local worst-case searches per combination."),
-        kappa_min: float = typer.Option(0.05, "--kappa-min", min=0.0, help="Lower bound of every κ_i."),
-        gain_margin: float = typer.Option(2.0, "--gain-margin", min=1.0, help="λ ≤ λ_max / gain_margin."),
-        damping_margin: float = typer.Option(2.0, "--damping-margin", min=1.0, help="b = damping_margin · b_safe."),
-        normal_force: float = typer.Option(10.0, "--normal-force", min=0.0, help="Normal contact force F_n while sliding [N]."),
-        delay: int = typer.Option(0, "--compute-delay", min=0,
-                                  help="Computation delay between a sample and its use [force ticks]."),
-        f_max: float = typer.Option(20.0, "--max-contact-force", min=0.0,
-                                    help="Largest contact force allowed F_max [N] (quasi-static and impact)."),
-        mismatch: float = typer.Option(5.0, "--position-mismatch", min=0.0,
-                                       help="Vision goal beyond the true contact δ (calibration positioning error) [mm]."),
-        approach: float = typer.Option(35.0, "--approach-error", min=0.0,
-                                       help="Vision residual along the contact normal at first contact (≤ initial error) [mm]."),
-        force_margin: float = typer.Option(1.25, "--force-margin", min=1.0, help="Impact force ≤ F_max / force_margin."),
-        lyapunov: int = typer.Option(8, "--lyapunov-samples", min=0,
-                                     help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
-    ) -> None:
-        """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file."""
-        from toolkit.present.tuning_plots import all_plots
-        from toolkit.study.tune import tune as run
-
-        sysobj = load_system(system)
-        res = run(sysobj, progress=_progress(), samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min,
-                  gain_margin=gain_margin, damping_margin=damping_margin, normal_force_N=normal_force,
-                  lyapunov_samples=lyapunov, compute_delay_steps=delay, max_contact_force_N=f_max,
-                  position_mismatch_mm=mismatch, approach_error_mm=approach, force_margin=force_margin)
-        d = res.design
-        out = Path(output)
-        if out.is_dir() or output.endswith(("/", "\\")) or out.suffix.lower() != ".toml":
-            plots = plots or out
-            out = out / "design.toml"
-        save_design(d, out)
-        tb = res.tables
-        t = Table(title="Design")
-        for col in ("quantity", "value", "bound", "margin"):
-            t.add_column(col)
-        v = d.verdicts
-        t.add_row("λ [1/s]", _fmt(d.gain), f"λ_max = {_fmt(v['gain']['bound'])}", _fmt(v["gain"]["margin"]))
-        if d.adaptive:
-            t.add_row("adaptive λ₀ / λ∞ / λ′₀", f"{d.adaptive['lambda_0']:.4g} / {d.adaptive['lambda_inf']:.4g} / {d.adaptive['slope_0']:.4g}",
-                      f"λ_max = {_fmt(v['gain_adaptive']['bound'])}", _fmt(v["gain_adaptive"]["margin"]))
-        for c, w in d.weights.items():
-            t.add_row(f"κ {c}", ", ".join(f"{s}={k:.4g}" for s, k in w.items()),
-                      f"λ_min(sym ΣκM) = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
-                      _fmt(v[f"positivity_{c}"]["margin"]))
-        for n in d.damping:
-            if f"damping_{n}" in v:
-                t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
-                          _fmt(v[f"damping_{n}"]["margin"]))
-                t.add_row(f"dead-zone {n} [N]", _fmt(v[f"dead_zone_{n}"]["value"]), f"μF_n = {_fmt(v[f'dead_zone_{n}']['bound'])}",
-                          _fmt(v[f"dead_zone_{n}"]["margin"]))
-        for c in d.weights:
-            for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
-                vv = v.get(f"contact_{kind}_{c}")
-                if vv:
-                    t.add_row(f"{label} {c} [N]", _fmt(vv["value"]), f"F_max = {_fmt(vv['bound'])}", _fmt(vv["margin"]))
-        console.print(t)
-        console.print(verdict_table(d.verdicts, "Verdicts (design sample set; conditions in the design file)"))
-        for n, f in tb.get("friction", {}).items():
-            console.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
-                          f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
-        bad_val = [k for k, x in tb["validation"].items() if not x["holds"]]
-        console.print(f"independent validation sample: {'all conditions hold' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
-        if plots is not None:
-            paths = all_plots(res.curves, plots, d.gain, d.assumptions.get("convergence_px", 1.0))
-            console.print("plots: " + ", ".join(str(p) for p in paths))
-        if json_out is not None:
-            write_text_atomic(json_out, json.dumps(tb, indent=2, default=_json_default) + "\n")
-        console.print(f"design written to {out}")
-
-    @app.command("check")
-    def check(
-        design: Path = typer.Argument(..., help="Design TOML (or a system TOML: its own values are checked)."),
-        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    ) -> None:
-        """Re-verify a design (also a hand-edited one); exit 1 naming the failing conditions."""
-        from toolkit.study.tune import check as run
-
-        d = load_design(design)
-        rep = run(d, progress=(lambda m: None) if json_out else _progress())
-        if json_out:
-            print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
-        else:
-            console.print(verdict_table(rep["verdicts"], f"check {design} ({rep['samples']} calibration errors)"))
-        if rep["failed"]:
-            import sys
-
-            for k in rep["failed"]:
-                v = rep["verdicts"][k]
-                print(f"taskfn check: FAILED {k}: {v['condition']}: value {_fmt(v.get('value'))} vs bound "
-                      f"{_fmt(v.get('bound'))} {v.get('unit', '')}".rstrip(), file=sys.stderr)
-            raise typer.Exit(1)
-        if not json_out:
-            console.print("[green]design verified: every required condition holds[/green]")
+    """Add ``taskfn tune`` and ``taskfn check`` to the app."""
+    app.command("tune")(tune_command)
+    app.command("check")(check_command)

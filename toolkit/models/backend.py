@@ -103,16 +103,6 @@ def eye(n: int, like: Any = None) -> Any:
     return np.eye(n)
 
 
-def elem(v: Any, i: int) -> Any:
-    """Element ``i`` of a vector (either backend)."""
-    return v[i]
-
-
-def size1(v: Any) -> int:
-    """Number of rows of a vector or matrix."""
-    return v.shape[0]
-
-
 def cholesky_solve(G: Any, R: Any) -> Any:
     """Solve ``G X = R`` for symmetric positive-definite ``G``.
 
@@ -124,7 +114,6 @@ def cholesky_solve(G: Any, R: Any) -> Any:
     if not is_symbolic(G, R):
         return np.linalg.solve(np.asarray(G, float), np.asarray(R, float))
     n = G.shape[0]
-    kind = _ca_kind(G, R)
     Lc = [[None] * n for _ in range(n)]
     for j in range(n):
         s = G[j, j]
@@ -154,8 +143,7 @@ def cholesky_solve(G: Any, R: Any) -> Any:
                 s = s - Lc[k][i] * x[k]
             x[i] = s / Lc[i][i]
         cols.append(ca.vertcat(*x))
-    out = ca.horzcat(*cols)
-    return out if kind is ca.SX else out
+    return ca.horzcat(*cols)
 
 
 def pinv_apply(L: Any, R: Any) -> Any:

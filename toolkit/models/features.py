@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from toolkit.errors import InputError
 from toolkit.models import backend as bk
 
 
@@ -72,4 +73,4 @@ def interaction_for_control(L_desired: Any, L_current: Any, choice: str) -> Any:
         return L_current
     if choice == "mean":
         return 0.5 * (L_desired + L_current)
-    raise ValueError(f"interaction choice must be 'desired', 'current' or 'mean', got {choice!r}")
+    raise InputError(f"interaction choice must be 'desired', 'current' or 'mean', got {choice!r}")

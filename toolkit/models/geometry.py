@@ -107,15 +107,6 @@ def r2thetau(R: np.ndarray) -> np.ndarray:
     return th / (2.0 * np.sin(th)) * w
 
 
-def r2rpy(R: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw [rad] of a numeric rotation (inverse of :func:`rpy2r`)."""
-    R = np.asarray(R, float)
-    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
-    roll = np.arctan2(R[2, 1], R[2, 2])
-    yaw = np.arctan2(R[1, 0], R[0, 0])
-    return np.array([roll, pitch, yaw])
-
-
 def homogeneous(R: Any, t: Any) -> Any:
     """4×4 homogeneous transform ``[[R, t], [0, 1]]``."""
     if bk.is_symbolic(R, t):

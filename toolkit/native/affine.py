@@ -20,15 +20,19 @@ floating-point operations that produce each coefficient), so the enclosure
 also covers floating-point rounding. A ``1/x`` or ``sqrt`` whose argument
 range reaches 0 poisons the result (``x_e = inf``): never a false proof.
 
-:class:`AffineFunction` walks ``Function.instruction_id/input/output/constant``.
+:class:`AffineFunction` is an emitter over the instruction walk of
+:mod:`toolkit.native.walker` (the same walk as the C and numpy back ends).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from toolkit.errors import TaskfnError
+from toolkit.native.walker import Apply, Const, Input, walk
 
 #: rounding allowance per operation, relative to the magnitude of the result
 ROUND = 8.0 * np.finfo(float).eps
@@ -117,9 +121,77 @@ def _trig(x, f, df):
     return c, a, np.where(np.isfinite(R), e, _INF)
 
 
+def _add(x, y):
+    return _rounded(x[0] + y[0], x[1] + y[1], x[2] + y[2])
+
+
+def _sub(x, y):
+    return _rounded(x[0] - y[0], x[1] - y[1], x[2] + y[2])
+
+
+def _div(x, y):
+    return _mul(x, _inv(y))
+
+
+def _neg(x):
+    return (-x[0], -x[1], x[2])
+
+
+def _twice(x):
+    return (2.0 * x[0], 2.0 * x[1], 2.0 * x[2])
+
+
+def _sq(x):
+    xc, xa, xe = x
+    R = _radius(xa, xe)
+    # (xc + δ)² = xc² + 2 xc δ + δ², δ² ∈ [0, R²]
+    return _rounded(xc * xc + 0.5 * R * R, 2.0 * xc * xa, 2.0 * np.abs(xc) * xe + 0.5 * R * R)
+
+
+def _sin(x):
+    return _trig(x, np.sin, np.cos)
+
+
+def _cos(x):
+    return _trig(x, np.cos, lambda t: -np.sin(t))
+
+
+#: the operations of the affine evaluator: CasADi name → affine forms in → affine form out
+AFFINE_OPS = {"OP_ADD": _add, "OP_SUB": _sub, "OP_MUL": _mul, "OP_DIV": _div, "OP_NEG": _neg, "OP_TWICE": _twice,
+              "OP_SQ": _sq, "OP_INV": _inv, "OP_SQRT": _sqrt, "OP_SIN": _sin, "OP_COS": _cos}
 #: a nonlinear error above this fraction of the magnitude gets its own noise symbol (while any are left)
 NEW_SYMBOL_RTOL = 1e-9
 _NONLINEAR = {ca.OP_MUL, ca.OP_DIV, ca.OP_SQ, ca.OP_INV, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS}
+
+
+class AffineForm(NamedTuple):
+    """Affine forms of the nonzeros of one output over ``B`` cells.
+
+    Attributes
+    ----------
+    center : (m, B) array
+        ``x_0`` of each of the ``m`` nonzeros.
+    coeffs : (m, d + extra, B) array
+        ``x_k``: input noise symbols first, then the extra symbols.
+    error : (m, B) array
+        ``x_e ≥ 0``, the accumulated nonlinear and rounding error.
+    """
+
+    center: np.ndarray
+    coeffs: np.ndarray
+    error: np.ndarray
+
+
+def _new_symbol(w: list, o: int, nxt: int, B: int) -> int:
+    """Move the error of ``w[o]`` to noise symbol ``nxt`` if it is large; the next free symbol."""
+    xc, xa, xe = w[o]
+    mag = np.abs(xc) + np.abs(xa).sum(axis=0)
+    if np.all(np.isfinite(xe)) and np.any(xe > NEW_SYMBOL_RTOL * mag):
+        xa = xa.copy()
+        xa[nxt] = xe
+        w[o] = (xc, xa, np.zeros(B))
+        return nxt + 1
+    return nxt
 
 
 class AffineFunction:
@@ -129,6 +201,8 @@ class AffineFunction:
     ----------
     f : casadi.Function
         SX Function ``u (d) → outputs``; outputs are read densely.
+    extra_symbols : int
+        Noise symbols beyond the ``d`` inputs' (see :meth:`__call__`).
     """
 
     def __init__(self, f: ca.Function, extra_symbols: int = 0):
@@ -140,18 +214,13 @@ class AffineFunction:
         self.f = f
         self.d = f.nnz_in(0)
         self.n_w = f.sz_w()
-        self.prog = []
-        names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
-        known = {ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG,
-                 ca.OP_TWICE, ca.OP_SQ, ca.OP_INV, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS}
-        for k in range(f.n_instructions()):
-            op = f.instruction_id(k)
-            if op not in known:
-                raise TaskfnError(f"affine evaluation: operation {names.get(op, op)} is not supported")
-            self.prog.append((op, f.instruction_input(k), f.instruction_output(k), f.instruction_constant(k) if op == ca.OP_CONST else None))
+        self.prog = list(walk(f))
+        for op in self.prog:
+            if isinstance(op, Apply) and op.op not in AFFINE_OPS:
+                raise TaskfnError(f"affine evaluation: operation {op.op} is not supported")
         self.out_nnz = [f.nnz_out(i) for i in range(f.n_out())]
 
-    def __call__(self, c: np.ndarray, r: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def __call__(self, c: np.ndarray, r: np.ndarray) -> list[AffineForm]:
         """Affine forms of every output nonzero over the cells ``u ∈ c ± r``.
 
         Parameters
@@ -161,11 +230,12 @@ class AffineFunction:
 
         Returns
         -------
-        list over outputs of ``(x0 (m, B), x (m, d + extra, B), x_e (m, B))``: the
-        first ``d`` noise symbols are the inputs', the others (``extra_symbols``)
-        carry the errors of the first nonlinear operations whose error exceeds
-        :data:`NEW_SYMBOL_RTOL` of their magnitude (standard affine arithmetic:
-        a shared error stays correlated downstream instead of adding up).
+        list over outputs of :class:`AffineForm` ``(x0 (m, B), x (m, d + extra, B),
+        x_e (m, B))``: the first ``d`` noise symbols are the inputs', the
+        others (``extra_symbols``) carry the errors of the first nonlinear
+        operations whose error exceeds :data:`NEW_SYMBOL_RTOL` of their
+        magnitude (standard affine arithmetic: a shared error stays
+        correlated downstream instead of adding up).
         """
         c = np.asarray(c, float)
         r = np.asarray(r, float)
@@ -174,56 +244,19 @@ class AffineFunction:
         nxt = d0
         zero_a = np.zeros((d, B))
         w: list = [None] * self.n_w
-        outs = [(np.zeros((m, B)), np.zeros((m, d, B)), np.zeros((m, B))) for m in self.out_nnz]
-        O = ca
-        for op, i, o, k in self.prog:
-            if op == O.OP_MUL:
-                w[o[0]] = _mul(w[i[0]], w[i[1]])
-            elif op == O.OP_ADD:
-                x, y = w[i[0]], w[i[1]]
-                w[o[0]] = _rounded(x[0] + y[0], x[1] + y[1], x[2] + y[2])
-            elif op == O.OP_SUB:
-                x, y = w[i[0]], w[i[1]]
-                w[o[0]] = _rounded(x[0] - y[0], x[1] - y[1], x[2] + y[2])
-            elif op == O.OP_DIV:
-                w[o[0]] = _mul(w[i[0]], _inv(w[i[1]]))
-            elif op == O.OP_CONST:
-                w[o[0]] = (np.full(B, k), zero_a, np.zeros(B))
-            elif op == O.OP_INPUT:
-                j = i[1]
+        outs = [AffineForm(np.zeros((m, B)), np.zeros((m, d, B)), np.zeros((m, B))) for m in self.out_nnz]
+        for op in self.prog:
+            if isinstance(op, Apply):
+                w[op.out] = AFFINE_OPS[op.op](*[w[i] for i in op.args])
+                if nxt < d and op.code in _NONLINEAR:
+                    nxt = _new_symbol(w, op.out, nxt, B)
+            elif isinstance(op, Const):
+                w[op.out] = (np.full(B, op.value), zero_a, np.zeros(B))
+            elif isinstance(op, Input):
                 a = np.zeros((d, B))
-                a[j] = r[:, j]
-                w[o[0]] = (c[:, j].copy(), a, np.zeros(B))
-            elif op == O.OP_OUTPUT:
-                x = w[i[0]]
-                outs[o[0]][0][o[1]] = x[0]
-                outs[o[0]][1][o[1]] = x[1]
-                outs[o[0]][2][o[1]] = x[2]
-            elif op == O.OP_NEG:
-                x = w[i[0]]
-                w[o[0]] = (-x[0], -x[1], x[2])
-            elif op == O.OP_TWICE:
-                x = w[i[0]]
-                w[o[0]] = (2.0 * x[0], 2.0 * x[1], 2.0 * x[2])
-            elif op == O.OP_SQ:
-                xc, xa, xe = w[i[0]]
-                R = _radius(xa, xe)
-                # (xc + δ)² = xc² + 2 xc δ + δ², δ² ∈ [0, R²]
-                w[o[0]] = _rounded(xc * xc + 0.5 * R * R, 2.0 * xc * xa, 2.0 * np.abs(xc) * xe + 0.5 * R * R)
-            elif op == O.OP_INV:
-                w[o[0]] = _inv(w[i[0]])
-            elif op == O.OP_SQRT:
-                w[o[0]] = _sqrt(w[i[0]])
-            elif op == O.OP_SIN:
-                w[o[0]] = _trig(w[i[0]], np.sin, np.cos)
-            elif op == O.OP_COS:
-                w[o[0]] = _trig(w[i[0]], np.cos, lambda t: -np.sin(t))
-            if nxt < d and op in _NONLINEAR:
-                xc, xa, xe = w[o[0]]
-                mag = np.abs(xc) + np.abs(xa).sum(axis=0)
-                if np.all(np.isfinite(xe)) and np.any(xe > NEW_SYMBOL_RTOL * mag):
-                    xa = xa.copy()
-                    xa[nxt] = xe
-                    nxt += 1
-                    w[o[0]] = (xc, xa, np.zeros(B))
+                a[op.nz] = r[:, op.nz]
+                w[op.out] = (c[:, op.nz].copy(), a, np.zeros(B))
+            else:
+                for dst, src in zip(outs[op.res], w[op.src]):
+                    dst[op.nz] = src
         return outs

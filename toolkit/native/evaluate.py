@@ -22,9 +22,9 @@ Backends (``backend=``):
     The model's CasADi Function, ``map``-ped over blocks of points with
     CasADi threads and ``Function.buffer()`` (no copies), numpy eigenvalues.
 ``numpy``
-    A batched numpy implementation: the same instruction list translated to
-    numpy operations on arrays of points, numpy's batched ``eigvalsh`` /
-    ``eigvals``.
+    A batched numpy implementation: the same instruction walk
+    (:mod:`toolkit.native.walker`) as numpy operations on arrays of points,
+    numpy's batched ``eigvalsh`` / ``eigvals``.
 ``loop``
     The per-point numpy loop a user would write (``System.matrices`` with
     numpy, SVD pseudo-inverse): the baseline of the benchmark only.
@@ -33,11 +33,12 @@ Backends (``backend=``):
     notice on stderr.
 
 All backends agree with ``System.evaluate`` + :mod:`toolkit.paper.positivity` to
-:data:`AGREE_TOL` (tests/test_sweep_backends.py).
+:data:`AGREE_TOL` (tests/native/test_compiled_backend.py).
 """
 
 from __future__ import annotations
 
+import operator
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -46,6 +47,7 @@ import casadi as ca
 import numpy as np
 
 from toolkit.errors import TaskfnError
+from toolkit.native.walker import Const, Input, Op, Output, output_positions, walk
 from toolkit.paper import positivity as conditions
 
 QUANTITIES = ("lambda_min_sym", "min_real_eig")
@@ -56,9 +58,6 @@ _ALIASES = {"compiled-fast": "compiled"}
 AGREE_TOL = 1e-9
 #: points per CasADi map / numpy block
 BLOCK = 8192
-
-_OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
-
 
 @dataclass
 class Evaluator:
@@ -94,7 +93,8 @@ def _eig_numpy(Ms: np.ndarray, quantities) -> dict[str, np.ndarray]:
     return out
 
 
-def _check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
+def check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
+    """The quantities in canonical :data:`QUANTITIES` order; raise :class:`TaskfnError` on an unknown or empty list."""
     q = tuple(quantities)
     bad = [x for x in q if x not in QUANTITIES]
     if bad or not q:
@@ -112,20 +112,22 @@ def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evalua
     lib = codegen.compile_variant(system, variant)
     if lib is None:
         return None
-    what = (1 if "lambda_min_sym" in quantities else 0) | (2 if "min_real_eig" in quantities else 0)
+    want_lmin = "lambda_min_sym" in quantities
+    want_minre = "min_real_eig" in quantities
 
     def fn(th):
-        lm, mr, nbad = lib.evaluate(th, threads=threads, what=what, count=True)
+        res = lib.evaluate(th, threads=threads, lambda_min=want_lmin, min_re=want_minre)
+        lm, mr = res.lambda_min_sym, res.min_real_eig
         out = {}
-        if what & 1:
+        if want_lmin:
             out["lambda_min_sym"] = lm
-        if what & 2 and nbad:
-            bad = ~np.isfinite(mr) & np.isfinite(lm if what & 1 else mr * 0)
+        if want_minre and res.nbad:
+            bad = ~np.isfinite(mr) & np.isfinite(lm if want_lmin else mr * 0)
             if bad.any():  # QR did not converge (never seen): recompute with LAPACK
                 rows = np.nonzero(bad.any(axis=1))[0]
-                _, _, Ms = lib.evaluate(th[rows], threads=threads, what=0, matrices=True)
+                Ms = lib.evaluate(th[rows], threads=threads, lambda_min=False, min_re=False, matrices=True).matrices
                 mr[rows] = conditions.min_real_eig(Ms)
-        if what & 2:
+        if want_minre:
             out["min_real_eig"] = mr
         return out
 
@@ -175,47 +177,66 @@ def _casadi(system, quantities, threads: int) -> Evaluator:
 # batched numpy (the instruction list on arrays of points)
 # ---------------------------------------------------------------------------
 
-_NP_BIN = {"OP_ADD": "{a} + {b}", "OP_SUB": "{a} - {b}", "OP_MUL": "{a} * {b}", "OP_DIV": "{a} / {b}",
-           "OP_POW": "np.power({a}, {b})", "OP_ATAN2": "np.arctan2({a}, {b})",
-           "OP_FMIN": "np.minimum({a}, {b})", "OP_FMAX": "np.maximum({a}, {b})"}
-_NP_UN = {"OP_NEG": "-{a}", "OP_SQ": "{a} * {a}", "OP_INV": "1.0 / {a}", "OP_SQRT": "np.sqrt({a})",
-          "OP_SIN": "np.sin({a})", "OP_COS": "np.cos({a})", "OP_TAN": "np.tan({a})", "OP_EXP": "np.exp({a})",
-          "OP_LOG": "np.log({a})", "OP_FABS": "np.abs({a})", "OP_ASIN": "np.arcsin({a})",
-          "OP_ACOS": "np.arccos({a})", "OP_ATAN": "np.arctan({a})", "OP_TWICE": "2.0 * {a}", "OP_ASSIGN": "{a}"}
+_NP_BIN = {"OP_ADD": operator.add, "OP_SUB": operator.sub, "OP_MUL": operator.mul, "OP_DIV": operator.truediv,
+           "OP_POW": np.power, "OP_ATAN2": np.arctan2, "OP_FMIN": np.minimum, "OP_FMAX": np.maximum}
+_NP_UN = {"OP_NEG": operator.neg, "OP_SQ": lambda a: a * a, "OP_INV": lambda a: 1.0 / a, "OP_SQRT": np.sqrt,
+          "OP_SIN": np.sin, "OP_COS": np.cos, "OP_TAN": np.tan, "OP_EXP": np.exp, "OP_LOG": np.log,
+          "OP_FABS": np.abs, "OP_ASIN": np.arcsin, "OP_ACOS": np.arccos, "OP_ATAN": np.arctan,
+          "OP_TWICE": lambda a: 2.0 * a, "OP_ASSIGN": lambda a: a}
+
+
+def _numpy_step(op: Op, rowcol: list) -> Callable[[list, np.ndarray, np.ndarray], None]:
+    """One walked operation as ``step(w, th, out)`` on arrays of points."""
+    if isinstance(op, Output):
+        k, (r, c), src = op.res, rowcol[op.res][op.nz], op.src
+
+        def step(w, th, out):
+            out[:, k, r, c] = w[src]
+    elif isinstance(op, Const):
+        o, v = op.out, op.value
+
+        def step(w, th, out):
+            w[o] = np.full(th.shape[0], v)
+    elif isinstance(op, Input):
+        o, j = op.out, op.nz
+
+        def step(w, th, out):
+            w[o] = th[:, j]
+    elif len(op.args) == 2 and op.op in _NP_BIN:
+        o, f, (a, b) = op.out, _NP_BIN[op.op], op.args
+
+        def step(w, th, out):
+            w[o] = f(w[a], w[b])
+    elif len(op.args) == 1 and op.op in _NP_UN:
+        o, f, a = op.out, _NP_UN[op.op], op.args[0]
+
+        def step(w, th, out):
+            w[o] = f(w[a])
+    else:
+        raise TaskfnError(f"operation {op.op} is not supported by the numpy backend")
+    return step
 
 
 def numpy_model(F: ca.Function) -> Callable[[np.ndarray], np.ndarray]:
-    """Batched numpy translation of SX Function ``F`` (one input, 6×6 outputs).
+    """Batched numpy evaluation of SX Function ``F`` (one input, 6×6 outputs).
 
     Returns ``f(thetas (N, dim)) → (N, K, 6, 6)``: every instruction of the
-    CasADi algorithm applied to arrays of ``N`` points.
+    CasADi algorithm (:func:`toolkit.native.walker.walk`) applied to arrays
+    of ``N`` points, in order.
     """
     K = F.n_out()
-    lines = ["def _model(th):", "    N = th.shape[0]", f"    out = np.zeros((N, {K}, 6, 6))"]
-    rowcol = [list(zip(F.sparsity_out(k).row(), F.sparsity_out(k).get_col())) for k in range(K)]
-    for i in range(F.n_instructions()):
-        op = _OPS[F.instruction_id(i)]
-        ins, outs = F.instruction_input(i), F.instruction_output(i)
-        if op == "OP_OUTPUT":
-            k, nz = outs
-            r, c = rowcol[k][nz]
-            lines.append(f"    out[:, {k}, {r}, {c}] = w{ins[0]}")
-            continue
-        o = outs[0]
-        if op == "OP_CONST":
-            lines.append(f"    w{o} = np.full(N, {float(F.instruction_constant(i))!r})")
-        elif op == "OP_INPUT":
-            lines.append(f"    w{o} = th[:, {ins[1]}]")
-        elif op in _NP_BIN:
-            lines.append(f"    w{o} = " + _NP_BIN[op].format(a=f"w{ins[0]}", b=f"w{ins[1]}"))
-        elif op in _NP_UN:
-            lines.append(f"    w{o} = " + _NP_UN[op].format(a=f"w{ins[0]}"))
-        else:
-            raise TaskfnError(f"operation {op} is not supported by the numpy backend")
-    lines.append("    return out")
-    ns = {"np": np}
-    exec(compile("\n".join(lines), f"<numpy_model {F.name()}>", "exec"), ns)
-    return ns["_model"]
+    nw = F.sz_w()
+    rowcol = output_positions(F)
+    steps = [_numpy_step(op, rowcol) for op in walk(F)]
+
+    def _model(th: np.ndarray) -> np.ndarray:
+        out = np.zeros((th.shape[0], K, 6, 6))
+        w: list = [None] * nw
+        for step in steps:
+            step(w, th, out)
+        return out
+
+    return _model
 
 
 def _numpy(system, quantities) -> Evaluator:
@@ -278,7 +299,7 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUA
     notice : callable, optional
         Receives the one-line notice when ``auto`` falls back (default: stderr).
     """
-    q = _check_quantities(quantities)
+    q = check_quantities(quantities)
     backend = _ALIASES.get(backend, backend)
     if backend not in BACKENDS:
         raise TaskfnError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")

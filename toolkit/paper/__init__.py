@@ -10,15 +10,27 @@ sympy (derivations only).
 
 from .calibration import ErrorBox, ErrorParam
 from .combination import closed_loop_matrix
-from .law import CameraLaw, ForceLaw, adaptive_gain, dead_zone
+from .law import (
+    INTERACTION_CHOICES,
+    CameraLaw,
+    ControlLaw,
+    ForceLaw,
+    Rates,
+    adaptive_gain,
+    dead_zone,
+    renormalize,
+    validate_weights,
+)
 from .positivity import DEFAULT_MARGIN, Verdict, classify, holds, lambda_min_sym, min_real_eig, sym
 from .subsystem import CameraSubsystem, ForceSubsystem
-from .system import Rates, System
+from .system import System
 
 __all__ = [
     "DEFAULT_MARGIN",
+    "INTERACTION_CHOICES",
     "CameraLaw",
     "CameraSubsystem",
+    "ControlLaw",
     "ErrorBox",
     "ErrorParam",
     "ForceLaw",
@@ -33,5 +45,7 @@ __all__ = [
     "holds",
     "lambda_min_sym",
     "min_real_eig",
+    "renormalize",
     "sym",
+    "validate_weights",
 ]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ class ErrorBox:
         try:
             return self.keys.index(key)
         except ValueError:
-            raise TaskfnError(f"unknown error parameter {key!r}; known: {', '.join(self.keys)}") from None
+            raise InputError(f"unknown error parameter {key!r}; known: {', '.join(self.keys)}") from None
 
     def nominal(self) -> np.ndarray:
         """θ = 0 (no calibration error)."""
@@ -106,7 +106,7 @@ class ErrorBox:
         elif method == "random":
             u = np.random.default_rng(seed).random((n, self.dim))
         else:
-            raise TaskfnError(f"sampling method must be 'sobol', 'lhs' or 'random', got {method!r}")
+            raise InputError(f"sampling method must be 'sobol', 'lhs' or 'random', got {method!r}")
         return self.to_physical(u)
 
     def grid(self, keys: Sequence[str], counts: Sequence[int], fixed: dict[str, float] | None = None) -> np.ndarray:
@@ -115,7 +115,7 @@ class ErrorBox:
         Returns an array ``(prod(counts), dim)``, the last key varying fastest.
         """
         if len(keys) != len(counts):
-            raise TaskfnError(f"grid: {len(keys)} parameters but {len(counts)} counts")
+            raise InputError(f"grid: {len(keys)} parameters but {len(counts)} counts")
         axes = []
         for k, c in zip(keys, counts):
             p = self.params[self.index(k)]
@@ -132,6 +132,6 @@ class ErrorBox:
     def corners(self) -> np.ndarray:
         """All ``2^dim`` vertices (only for small boxes)."""
         if self.dim > 16:
-            raise TaskfnError(f"corners: 2^{self.dim} vertices is too many")
+            raise InputError(f"corners: 2^{self.dim} vertices is too many")
         g = np.array(np.meshgrid(*[[p.lo, p.hi] for p in self.params], indexing="ij")).reshape(self.dim, -1).T
         return g

@@ -2,27 +2,17 @@
 
 With per-sensor task functions ``e_i = C_i (s_i − s_i*)``,
 ``C_i = Ŵ_i⁻¹ L̂_i*⁺``, the global task function is ``e = Σ κ_i e_i``
-(eq. 6), the control law ``v_r = −λ ê`` (eq. 10) and the closed loop
+(eq. 6), the control law ``v_r = −λ ê`` (eq. 10,
+:meth:`toolkit.paper.law.ControlLaw.velocity`) and the closed loop
 ``ė = −λ (Σ κ_i M_i) e`` (eq. 12-14).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
-from toolkit.errors import TaskfnError
-
-
-def check_weights(weights: Mapping[str, float], tol: float = 1e-9) -> None:
-    """Raise unless every κ ≥ 0 and Σ κ = 1 (eq. 5)."""
-    vals = list(weights.values())
-    if any(k < 0 for k in vals):
-        raise TaskfnError(f"κ must be ≥ 0, got {dict(weights)}")
-    if abs(sum(vals) - 1.0) > tol:
-        raise TaskfnError(f"κ must sum to 1, got {sum(vals):.6g}")
 
 
 def combination_matrix(weights: Sequence[float], W_hats: Sequence[Any], L_hats: Sequence[Any]) -> np.ndarray:
@@ -40,26 +30,17 @@ def block_jacobian(L_list: Sequence[Any], W_list: Sequence[Any]) -> np.ndarray:
 
 
 def closed_loop_matrix(weights: Sequence[float], Ms: Sequence[Any]) -> Any:
-    """``(L̂*Ŵ)♯ L W = Σ κ_i M_i`` (eq. 12-14), any backend."""
+    """``(L̂*Ŵ)♯ L W = Σ κ_i M_i`` (eq. 12-14), any backend.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> closed_loop_matrix([0.5, 0.5], [np.eye(2), np.diag([1.0, 0.0])])
+    array([[1. , 0. ],
+           [0. , 0.5]])
+    """
     out = None
     for k, M in zip(weights, Ms):
         term = k * M
         out = term if out is None else out + term
     return out
-
-
-def control_velocity(weights: Sequence[float], tasks: Sequence[np.ndarray], gain: float) -> np.ndarray:
-    """``v_r = −λ Σ κ_i ê_i`` (eq. 10-11) [m/s, rad/s], twist ``[v; ω]``."""
-    e = np.zeros(6)
-    for k, ei in zip(weights, tasks):
-        e = e + k * np.asarray(ei, float).reshape(6)
-    return -gain * e
-
-
-def renormalize(weights: Mapping[str, float], failed: Sequence[str]) -> dict[str, float]:
-    """Weights with failed sensors set to 0 and the others rescaled to sum 1 (§2)."""
-    kept = {k: (0.0 if k in failed else v) for k, v in weights.items()}
-    s = sum(kept.values())
-    if s <= 0:
-        raise TaskfnError(f"no sensor left after failures {list(failed)}")
-    return {k: v / s for k, v in kept.items()}

@@ -37,6 +37,8 @@ from typing import Any
 
 import sympy as sp
 
+from toolkit.errors import InputError
+
 __all__ = [
     "Derivation",
     "force_condition",
@@ -300,7 +302,7 @@ def multipoint_stiffness(n_points: int = 2) -> Derivation:
         and ``residual`` (the zero matrix).
     """
     if n_points < 1:
-        raise ValueError(f"n_points must be ≥ 1, got {n_points}")
+        raise InputError(f"n_points must be ≥ 1, got {n_points}")
     dp = sp.Matrix(sp.symbols("delta_p_x delta_p_y delta_p_z", real=True))
     dth = sp.Matrix(sp.symbols("delta_theta_x delta_theta_y delta_theta_z", real=True))
     r = sp.Matrix.vstack(dp, dth)

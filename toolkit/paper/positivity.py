@@ -80,7 +80,7 @@ class Verdict:
     lambda_min_sym, min_real_eig : float
     rank : int
     definiteness : {"definite", "semidefinite", "indefinite"}
-        Of the symmetric part, with tolerance ``rtol·‖M‖``.
+        Of the symmetric part, with tolerance ``rtol·max|eig(sym M)|``.
     """
 
     lambda_min_sym: float
@@ -88,9 +88,9 @@ class Verdict:
     rank: int
     definiteness: str
 
-    def holds(self, margin: float = 0.0) -> bool:
-        """The paper's sufficient condition: ``λ_min(sym M) > margin``."""
-        return self.lambda_min_sym > margin
+    def holds(self, margin: float = DEFAULT_MARGIN) -> bool:
+        """The paper's sufficient condition under the positivity rule: ``λ_min(sym M) ≥ margin``."""
+        return holds(self.lambda_min_sym, margin)
 
     def as_dict(self) -> dict:
         return {
@@ -102,11 +102,20 @@ class Verdict:
 
 
 def classify(M: np.ndarray, rtol: float = RANK_RTOL) -> Verdict:
-    """All conditions of one numeric matrix."""
+    """All conditions of one numeric matrix.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> classify(np.diag([400.0, 0, 0, 0, 0, 0])).definiteness   # a point contact (eq. 27)
+    'semidefinite'
+    >>> classify(np.eye(6)).holds()
+    True
+    """
     M = np.asarray(M, float)
     ev = np.linalg.eigvalsh(sym(M))
     scale = max(np.abs(ev).max(), 1e-300)
-    tol = rtol * scale * 1e3
+    tol = rtol * scale
     if ev[0] > tol:
         kind = "definite"
     elif ev[0] >= -tol:

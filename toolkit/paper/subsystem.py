@@ -1,7 +1,9 @@
 """Sensor subsystems: estimated model, true world, and the matrix ``M_i`` (eq. 15, 17, 26).
 
 A subsystem keeps what the controller *estimates* (intrinsics ``Â``,
-hand-eye ``eT̂c``, depths ``ẑ*``, damping ``B``) apart from what is *true*.
+hand-eye ``eT̂c``, depths ``ẑ*``) apart from what is *true*. The controller's
+own parameters (damping ``B``, dead-zones, the interaction choice) are not
+part of a sensor: they live in :class:`toolkit.paper.law.ControlLaw`.
 The truth is the estimate perturbed by a named calibration error; the error
 is always an explicit argument (a mapping ``name → value`` in file units),
 never global state.
@@ -35,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from toolkit.errors import InputError
 from toolkit.models import backend as bk
 from toolkit.models import camera as cam
 from toolkit.models.contact import ContactModel, damping_matrix, multipoint_contact_stiffness, point_contact_stiffness
@@ -110,8 +113,6 @@ class CameraSubsystem:
     depth : "per-point" or float
         Depth estimate: per point (``ẑ* = z*`` nominally) or one constant
         depth [m] for all points.
-    interaction : {"desired", "current", "mean"}
-        Interaction matrix used by the controller (the paper: desired).
     pixel_noise : float
         Standard deviation of the pixel noise [px] (simulation).
     """
@@ -123,7 +124,6 @@ class CameraSubsystem:
     target_points: np.ndarray
     image_size: tuple[int, int] = (768, 576)
     depth: Any = "per-point"
-    interaction: str = "desired"
     pixel_noise: float = 0.0
 
     kind = "camera"
@@ -159,17 +159,27 @@ class CameraSubsystem:
         return (self.target_cTo[:3, :3] @ P.T).T + self.target_cTo[:3, 3]
 
     # -- the paper's matrices ------------------------------------------
-    def _estimated_depths(self, z_true: list, err) -> list:
-        scale = 1.0 + _err(err, "depth_scale", CAMERA_ERRORS)
-        if isinstance(self.depth, str):
-            return [scale * z for z in z_true]
-        return [scale * float(self.depth) + 0.0 * z for z in z_true]
+    def estimated_depths(self, z_true: Any, depth_scale: Any = 0.0) -> Any:
+        """The controller's depth estimates ``ẑ`` of points at true depths ``z_true`` [m].
+
+        ``ẑ_j = (1 + depth_scale) z_j`` per point, or ``(1 + depth_scale) Z``
+        for a constant depth ``Z`` (``depth`` in the system file). The one
+        depth model of the analysis and the simulated controller.
+        """
+        scale = 1.0 + depth_scale
+        if isinstance(z_true, (list, tuple)):
+            if isinstance(self.depth, str):
+                return [scale * z for z in z_true]
+            return [scale * float(self.depth) + 0.0 * z for z in z_true]
+        z = np.asarray(z_true, float)
+        return scale * (z if isinstance(self.depth, str) else np.full_like(z, float(self.depth)))
 
     def _read(self, A: Any, Ahat: Any, s: Any) -> Any:
         """What the controller measures for a true normalized point ``s``."""
         return cam.pixel_to_normalized(Ahat, cam.normalized_to_pixel(A, s))
 
-    def matrices(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> dict[str, Any]:
+    def matrices(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None,
+                 interaction: str = "desired") -> dict[str, Any]:
         """All matrices of this subsystem at a calibration error (and pose).
 
         Parameters
@@ -179,6 +189,8 @@ class CameraSubsystem:
         cTcstar : (4, 4), optional
             Pose of the desired camera frame in the current (true) camera
             frame; ``None`` (identity) evaluates at the desired pose.
+        interaction : {"desired", "current", "mean"}
+            The controller's ``L̂`` (:class:`toolkit.paper.law.ControlLaw`).
 
         Returns
         -------
@@ -192,11 +204,12 @@ class CameraSubsystem:
         Pstar = self.desired_points_camera()
         p = Pstar.shape[0]
         sym = bk.is_symbolic(*(err or {}).values()) or bk.is_symbolic(cTcstar)
+        ds = _err(err, "depth_scale", CAMERA_ERRORS)
         # desired (teaching by showing)
         s_star = [cam.project(Pstar[j]) for j in range(p)]
         z_star = [float(Pstar[j, 2]) for j in range(p)]
         sh_star = [self._read(A, Ahat, s) for s in s_star] if sym else [np.asarray(self._read(A, Ahat, s)) for s in s_star]
-        zh_star = self._estimated_depths(z_star, err)
+        zh_star = self.estimated_depths(z_star, ds)
         L_hat_star = stacked_interaction_matrix([s[0] for s in sh_star], [s[1] for s in sh_star], zh_star)
         # current (true) pose
         if cTcstar is None:
@@ -206,16 +219,15 @@ class CameraSubsystem:
             s_cur = [cam.project(P) for P in Pc]
             z_cur = [P[2] for P in Pc]
             sh_cur = [self._read(A, Ahat, s) for s in s_cur]
-        zh_cur = self._estimated_depths(z_cur, err)
-        if self.interaction == "desired":
+        if interaction == "desired":
             L_hat = L_hat_star
         else:
+            zh_cur = self.estimated_depths(z_cur, ds)
             L_hat_cur = stacked_interaction_matrix([s[0] for s in sh_cur], [s[1] for s in sh_cur], zh_cur)
-            L_hat = interaction_for_control(L_hat_star, L_hat_cur, self.interaction)
+            L_hat = interaction_for_control(L_hat_star, L_hat_cur, interaction)
         D = cam.measurement_map(A, Ahat)
         L_world = stacked_interaction_matrix([s[0] for s in s_cur], [s[1] for s in s_cur], z_cur)
-        D_blk = _block_diag_repeat(D, p)
-        L_true = D_blk @ L_world
+        L_true = _block_diag_repeat(D, p) @ L_world
         W = twist_transform(self.true_eTc(err))
         W_hat = twist_transform(self.eTc)
         W_hat_inv = twist_transform(inv_transform(self.eTc))
@@ -232,19 +244,85 @@ class CameraSubsystem:
             "s_hat_star": bk.vstack(sh_star),
         }
 
-    def M(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
-        """``Ŵ⁻¹ L̂⁺ D_A L W`` (eq. 15, 17), 6×6."""
-        return self.matrices(err, cTcstar)["M"]
+    def M(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None, interaction: str = "desired",
+          form: str = "direct") -> Any:
+        """``M = Ŵ⁻¹ L̂⁺ D_A L W`` (eq. 15, 17), 6×6, in one of three equal forms.
 
-    def task_function(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
-        """Estimated task function ``ê_i = Ŵ⁻¹ L̂*⁺ (ŝ − ŝ*)`` (eq. 6) at a pose."""
-        m = self.matrices(err, cTcstar)
+        Parameters
+        ----------
+        err, cTcstar, interaction
+            As in :meth:`matrices`.
+        form : {"direct", "residual", "certified"}
+            ``direct``: the definition. ``residual``: ``Ŵ⁻¹ (I + L̂⁺ Δ) W``
+            with ``Δ = D_A L − L̂`` (exact, as ``L̂⁺ L̂ = I``; the normal
+            equations are solved for the small correction, so rounding is
+            relative to ``‖L̂⁺Δ‖`` instead of ``‖I‖``; used by the compiled
+            sweeps). ``certified``: for the desired ``L̂*`` at the desired
+            pose, ``Ŵ⁻¹ D⁻¹ (Ŵ + R₀⁻¹ L̃⁺ Δ₁)`` (see :func:`_certified_M`;
+            tight affine enclosures for :mod:`toolkit.analysis.robust.certify`);
+            other cases use ``direct``. All three agree to rounding
+            (tests/native, tests/analysis/robust/test_certify.py).
+        """
+        if form == "certified" and interaction == "desired" and cTcstar is None:
+            return _certified_M(self, err or {})
+        m = self.matrices(err, cTcstar, interaction)
+        if form == "residual":
+            Lh = m["L_hat"]
+            X = bk.pinv_apply(Lh, m["L_true"] - Lh)
+            W_hat_inv = twist_transform(inv_transform(self.eTc))
+            return W_hat_inv @ ((bk.eye(6, like=X) + X) @ m["W"])
+        if form not in ("direct", "certified"):
+            raise InputError(f"form must be 'direct', 'residual' or 'certified', got {form!r}")
+        return m["M"]
+
+    def task_function(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None,
+                      interaction: str = "desired") -> Any:
+        """Estimated task function ``ê_i = Ŵ⁻¹ L̂⁺ (ŝ − ŝ*)`` (eq. 6) at a pose.
+
+        ``L̂`` is the controller's choice (``interaction``), as in :meth:`matrices`
+        and in :class:`toolkit.paper.law.CameraLaw`.
+        """
+        m = self.matrices(err, cTcstar, interaction)
         W_hat_inv = twist_transform(inv_transform(self.eTc))
         ds = m["s_hat"] - m["s_hat_star"]
         if not bk.is_symbolic(ds):
             ds = np.asarray(ds).reshape(-1, 1)
-        e = W_hat_inv @ bk.pinv_apply(m["L_hat_star"], ds)
+        e = W_hat_inv @ bk.pinv_apply(m["L_hat"], ds)
         return e if bk.is_symbolic(e) else np.asarray(e).reshape(-1)
+
+
+def _certified_M(sub: CameraSubsystem, e: Mapping[str, Any]) -> Any:
+    """``M`` of a camera with the desired ``L̂*`` rewritten for tight enclosures.
+
+    With ``L̂ = L̂₁ D`` (``L̂₁`` at ``depth_scale = 0``; the translational
+    columns of eq. 16 scale with ``1/ẑ``, so ``D = diag(I₃/(1+δ_z), I₃)``),
+    ``Δ₁ = L W − L̂₁ Ŵ`` and a constant ``R₀`` (QR of the nominal ``L̂``):
+
+    ``M = Ŵ⁻¹ L̂⁺ L W = Ŵ⁻¹ D⁻¹ (Ŵ + R₀⁻¹ L̃⁺ Δ₁)``, ``L̃ = L̂₁ R₀⁻¹``,
+
+    since ``(L̂₁ D)⁺ = D⁻¹ L̂₁⁺``, ``L̂₁⁺ L̂₁ = I`` and ``L̂₁⁺ = R₀⁻¹ L̃⁺``.
+    ``D⁻¹`` is linear in the depth error; the normal matrix ``L̃ᵀL̃`` is close
+    to the identity instead of having the squared condition number of ``L̂``;
+    ``Δ₁`` is small near θ = 0, so affine enclosures are much tighter.
+    Symbolic (CasADi SX) errors only.
+    """
+    import casadi as ca
+
+    m = sub.matrices(e)
+    e1 = dict(e)
+    e1["depth_scale"] = 0.0
+    L1 = sub.matrices(e1)["L_hat"]
+    L0 = np.asarray(sub.matrices({})["L_hat"], float)
+    _, R0 = np.linalg.qr(L0)
+    R0i = ca.DM(np.linalg.inv(R0))
+    Lt = ca.mtimes(L1, R0i)
+    What = ca.DM(np.asarray(m["W_hat"], float))
+    Delta = ca.mtimes(m["L_true"], m["W"]) - ca.mtimes(L1, What)
+    g = 1.0 + _err(e, "depth_scale", CAMERA_ERRORS)
+    Dinv = ca.diag(ca.vertcat(g, g, g, 1.0, 1.0, 1.0))
+    X = ca.mtimes(R0i, bk.cholesky_solve(ca.mtimes(Lt.T, Lt), ca.mtimes(Lt.T, Delta)))
+    Wi = ca.DM(twist_transform(inv_transform(sub.eTc)))
+    return ca.mtimes(ca.mtimes(Wi, Dinv), What + X)
 
 
 def _block_diag_repeat(D: Any, p: int) -> Any:
@@ -264,12 +342,6 @@ class ForceSubsystem:
     name : str
     eTf : (4, 4) ndarray
         Estimated pose of the sensor frame in the end-effector frame.
-    damping : (6,) ndarray
-        Diagonal of ``B`` [N·s/m ×3, N·m·s/rad ×3]; the controller uses
-        ``C = B⁻¹`` (eq. 26).
-    dead_zone : (6,) ndarray
-        Force/torque thresholds below which the force loop commands no
-        velocity [N ×3, N·m ×3] (§5.2).
     contact : ContactModel
         The nominal true contact (the controller never uses it).
     noise : (6,) ndarray
@@ -278,8 +350,6 @@ class ForceSubsystem:
 
     name: str
     eTf: np.ndarray
-    damping: np.ndarray
-    dead_zone: np.ndarray
     contact: ContactModel
     noise: tuple = (0.0,) * 6
 
@@ -317,19 +387,23 @@ class ForceSubsystem:
             [_v(c.position) for c in pts],
         )
 
-    def matrices(self, err: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """``M`` (eq. 26), ``K`` (eq. 24), ``B``, ``W``, ``W_hat``."""
+    def matrices(self, err: Mapping[str, Any] | None, damping: np.ndarray) -> dict[str, Any]:
+        """``M`` (eq. 26), ``K`` (eq. 24), ``B``, ``W``, ``W_hat``.
+
+        ``damping`` is the diagonal of the controller's ``B`` [N·s/m ×3,
+        N·m·s/rad ×3] (:attr:`toolkit.paper.law.ControlLaw.damping`).
+        """
         K = self.stiffness(err)
-        B_inv = damping_matrix(1.0 / np.asarray(self.damping, float))
+        B_inv = damping_matrix(1.0 / np.asarray(damping, float))
         W = twist_transform(self.true_eTf(err))
         W_hat = twist_transform(self.eTf)
         W_hat_inv = twist_transform(inv_transform(self.eTf))
         M = W_hat_inv @ (B_inv @ (K @ W))
-        return {"M": M, "K": K, "B": damping_matrix(self.damping), "W": W, "W_hat": W_hat}
+        return {"M": M, "K": K, "B": damping_matrix(damping), "W": W, "W_hat": W_hat}
 
-    def M(self, err: Mapping[str, Any] | None = None) -> Any:
+    def M(self, err: Mapping[str, Any] | None, damping: np.ndarray) -> Any:
         """``Ŵ_f⁻¹ B⁻¹ (∂τ/∂r) W_f`` (eq. 26; eq. 27 for a point contact), 6×6 [s⁻¹]."""
-        return self.matrices(err)["M"]
+        return self.matrices(err, damping)["M"]
 
 
 Subsystem = CameraSubsystem | ForceSubsystem

@@ -1,14 +1,21 @@
-"""A multi-sensor system: subsystems, weights, gain, rates and error box.
+"""A multi-sensor system: the sensors, the calibration-error box, and the controller.
 
-:class:`System` is the validated content of a system file (see
-:mod:`toolkit.spec.system_file`). It builds, once, the named CasADi Function that
-maps a calibration error ``θ`` to every subsystem's ``M_i`` and every
-combination's ``Σ κ_i M_i`` (eq. 14), and evaluates it in batches.
+:class:`System` pairs what is fixed about a robot — its cameras and force
+sensors with their targets and contacts, and the calibration-error box — with
+the controller that runs on it (:class:`toolkit.paper.law.ControlLaw`: λ, κ,
+B, dead-zones, rates, interaction choice; the one place these live). It is
+the validated content of a system file (:mod:`toolkit.spec.system_file`) or
+of a design file's embedded system (:mod:`toolkit.spec.design_file`).
+
+It builds, once, the named CasADi Function that maps a calibration error
+``θ`` to every subsystem's ``M_i`` and every combination's ``Σ κ_i M_i``
+(eq. 14), and evaluates it in batches.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -16,31 +23,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from toolkit.errors import InputError
+
 from .calibration import ErrorBox
 from .combination import closed_loop_matrix
+from .law import ControlLaw, Rates
 from .subsystem import CameraSubsystem, ForceSubsystem
-
-
-@dataclass(frozen=True)
-class Rates:
-    """Sample rates and delays of the loop [s].
-
-    Attributes
-    ----------
-    vision_period : float
-        Period of a full vision update (paper: 0.080 s).
-    inter_camera_delay : float
-        Delay between the acquisitions of consecutive cameras (0.040 s).
-    force_period : float
-        Period of the force loop (0.010 s).
-    robot_lag : float
-        Time constant of the robot's velocity tracking (first order).
-    """
-
-    vision_period: float = 0.080
-    inter_camera_delay: float = 0.040
-    force_period: float = 0.010
-    robot_lag: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,12 +40,11 @@ class System:
     name : str
     cameras : dict name → CameraSubsystem
     force_sensors : dict name → ForceSubsystem
-    combinations : dict name → dict sensor → κ
-        Named weight sets (e.g. ``cover``: two cameras; ``insertion``:
-        camera + force), each summing to 1.
-    gain : float
-        λ [1/s] (eq. 10).
-    rates : Rates
+    law : ControlLaw
+        The controller: gain, weight sets (e.g. ``cover``: two cameras;
+        ``insertion``: camera + force), damping, dead-zones, rates,
+        interaction choice. ``gain``, ``combinations`` and ``rates`` are
+        read-only views of it.
     box : ErrorBox
         The calibration-error space.
     source : str or None
@@ -67,13 +54,33 @@ class System:
     name: str
     cameras: dict[str, CameraSubsystem]
     force_sensors: dict[str, ForceSubsystem]
-    combinations: dict[str, dict[str, float]]
-    gain: float
-    rates: Rates
+    law: ControlLaw
     box: ErrorBox
     source: str | None = None
     source_sha256: str | None = None
     raw: dict = field(default_factory=dict, repr=False)
+
+    # -- the controller (views of ``law``) --------------------------------
+    @property
+    def gain(self) -> float:
+        """λ [1/s] (eq. 10)."""
+        return self.law.gain
+
+    @property
+    def combinations(self) -> dict[str, dict[str, float]]:
+        """Named weight sets ``{combination: {sensor: κ}}`` (eq. 5)."""
+        return self.law.weights
+
+    @property
+    def rates(self) -> Rates:
+        return self.law.rates
+
+    def with_law(self, law: ControlLaw) -> System:
+        """The same sensors and error box under another controller."""
+        missing = [n for n in self.force_sensors if n not in law.damping]
+        if missing:
+            raise InputError(f"the control law has no damping for force sensor(s) {', '.join(missing)}")
+        return dataclasses.replace(self, law=law)
 
     # -- structure -----------------------------------------------------
     @property
@@ -101,13 +108,36 @@ class System:
         return th
 
     # -- the paper's matrices ------------------------------------------
-    def matrices(self, theta: Any) -> dict[str, Any]:
-        """``M_i`` for every subsystem and ``Σ κ_i M_i`` for every combination."""
+    def subsystem_M(self, name: str, err: Mapping[str, Any] | None = None, cTcstar: Any = None,
+                    form: str = "direct") -> Any:
+        """``M_i`` of one sensor under this system's controller (eq. 15-17, 26).
+
+        ``err`` is that sensor's calibration error (``{param: value}``);
+        ``cTcstar`` a camera pose (cameras only); ``form`` one of the equal
+        forms of :meth:`CameraSubsystem.M` (force sensors have one).
+        """
+        s = self.subsystems[name]
+        if s.kind == "camera":
+            return s.M(err, cTcstar, interaction=self.law.interaction, form=form)
+        return s.M(err, self.law.damping[name])
+
+    def matrices(self, theta: Any, form: str = "direct", outputs: Sequence[str] | None = None) -> dict[str, Any]:
+        """``M_i`` for every subsystem and ``Σ κ_i M_i`` for every combination (eq. 14).
+
+        ``form`` selects the algebraically equal form of the camera matrices
+        (:meth:`CameraSubsystem.M`); ``outputs`` restricts the result to some
+        outputs (and the sensors they need).
+        """
         errs = self.split(theta)
-        Ms = {n: s.M(errs[n]) for n, s in self.subsystems.items()}
+        want = list(self.output_names) if outputs is None else list(outputs)
+        need = set()
+        for o in want:
+            need |= set(self.combinations[o]) if o in self.combinations else {o}
+        Ms = {n: self.subsystem_M(n, errs[n], form=form) for n in self.subsystems if n in need}
         for cname, w in self.combinations.items():
-            Ms[cname] = closed_loop_matrix([w[k] for k in w], [Ms[k] for k in w])
-        return Ms
+            if cname in want:
+                Ms[cname] = closed_loop_matrix([w[k] for k in w], [Ms[k] for k in w])
+        return {n: Ms[n] for n in want}
 
     @cached_property
     def function(self) -> ca.Function:

@@ -115,7 +115,8 @@ def _assumptions_section(system: System) -> str:
                      f"eT̂c t = ({t[0]:.0f}, {t[1]:.0f}, {t[2]:.0f}) mm", f"{c.n_points} points, depth {c.depth if isinstance(c.depth, str) else f'{c.depth * 1e3:g} mm'}"])
     for n, f in system.force_sensors.items():
         t = f.eTf[:3, 3] * 1e3
-        rows.append([n, "force/torque", f"B = {f.damping[0]:g} N·s/m, {f.damping[3]:g} N·m·s/rad",
+        B = system.law.damping[n]
+        rows.append([n, "force/torque", f"B = {B[0]:g} N·s/m, {B[3]:g} N·m·s/rad",
                      f"eT̂f t = ({t[0]:.0f}, {t[1]:.0f}, {t[2]:.0f}) mm",
                      f"{f.contact.kind} contact, μ = {f.contact.friction:g}"])
     box = [[p.key, p.lo, p.hi, p.unit, p.description] for p in system.box.params]
@@ -277,9 +278,9 @@ def _simulation_section(results: Sequence[Path]) -> str:
         try:
             data = json.loads(Path(p).read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            from toolkit.errors import TaskfnError
+            from toolkit.errors import InputError
 
-            raise TaskfnError(f"{p}: not a readable metrics JSON ({exc})") from None
+            raise InputError(f"{p}: not a readable metrics JSON ({exc})") from None
         lines += [f"### {Path(p).name}", "", "```json", json.dumps(data, indent=2, default=str)[:6000], "```", ""]
     return "\n".join(lines)
 

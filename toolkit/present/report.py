@@ -9,7 +9,8 @@
   (eq. 14; the identity when only cameras are combined);
 * ``sampled`` — a first look over the calibration-error box (scrambled
   Sobol points): the smallest margin found, where, the fraction of points
-  where each condition holds, and the parameters that drive it
+  where each condition holds (``value ≥ DEFAULT_MARGIN``, the positivity
+  rule; JSON key ``fraction_positive``), and the parameters that drive it
   (one-at-a-time effect of each parameter at the ends of its range).
 
 These verdicts are *sampled*, not proofs; ``taskfn certify`` proves cells.
@@ -23,7 +24,7 @@ import numpy as np
 
 from toolkit._version import __version__
 from toolkit.paper.combination import combination_matrix
-from toolkit.paper.positivity import classify, condition_number, lambda_min_sym, min_real_eig, sym
+from toolkit.paper.positivity import classify, condition_number, holds, lambda_min_sym, min_real_eig, sym
 from toolkit.paper.system import System
 
 UNITS = {
@@ -71,7 +72,7 @@ def nominal_section(system: System) -> dict[str, Any]:
     combos: dict[str, Any] = {}
     for cname, w in system.combinations.items():
         names = list(w)
-        Whats, Lhats, Ws, Ls = [], [], [], []
+        Whats, Lhats = [], []
         for n in names:
             s = system.subsystems[n]
             if s.kind == "camera":
@@ -79,7 +80,7 @@ def nominal_section(system: System) -> dict[str, Any]:
                 Whats.append(np.asarray(m["W_hat"]))
                 Lhats.append(np.asarray(m["L_hat_star"]))
             else:
-                m = s.matrices(errs[n])
+                m = s.matrices(errs[n], system.law.damping[n])
                 Whats.append(np.asarray(m["W_hat"]))
                 Lhats.append(np.asarray(m["B"]))  # C_f = B⁻¹: L̂_f = B
         C = combination_matrix([w[n] for n in names], Whats, Lhats)
@@ -119,10 +120,10 @@ def sampled_section(system: System, n_samples: int = 4096, seed: int = 0, method
         sensors = _sensors_of(system, name)
         res: dict[str, Any] = {
             "lambda_min_sym": {"min": float(lam[i]), "at": _theta_dict(system, thetas[i], sensors),
-                               "fraction_positive": float(np.mean(lam > 0)),
+                               "fraction_positive": float(np.mean(holds(lam))),
                                "fraction_semidefinite": float(np.mean(psd))},
             "min_real_eig": {"min": float(rev[j]), "at": _theta_dict(system, thetas[j], sensors),
-                             "fraction_positive": float(np.mean(rev > 0))},
+                             "fraction_positive": float(np.mean(holds(rev)))},
         }
         if oat:
             lam_oat = lambda_min_sym(oat_M[name]).reshape(-1, 2)
@@ -147,6 +148,15 @@ def build_report(system: System, n_samples: int = 4096, seed: int = 0, method: s
 
     ``robust``: add the ``robustness`` section (worst case and robustness
     radius, :func:`toolkit.present.robust_reports.robustness_section`).
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> rep = build_report(load_system(), n_samples=256, robust=False)
+    >>> rep["nominal"]["subsystems"]["wrist"]["definiteness"]
+    'semidefinite'
+    >>> rep["sampled"]["results"]["cover"]["lambda_min_sym"]["fraction_positive"]   # λ_min ≥ DEFAULT_MARGIN
+    1.0
     """
     rep = {
         "taskfn_version": __version__,
@@ -209,7 +219,7 @@ def render_report(rep: dict[str, Any], console=None) -> None:
     con.print(t)
     smp = rep["sampled"]
     t = Table(title=f"Over the calibration-error box ({smp['n_samples']} {smp['method']} samples, seed {smp['seed']}; verdict: sampled)")
-    for c in ("matrix", "min λmin(sym)", "> 0", "≥ 0 (semi)", "min Re eig", "> 0", "main drivers (one at a time)"):
+    for c in ("matrix", "min λmin(sym)", "holds", "≥ 0 (semi)", "min Re eig", "holds", "main drivers (one at a time)"):
         t.add_column(c)
     for n, v in smp["results"].items():
         dr = "; ".join(f"{d['parameter']}={d['at']:g}{_unit(d['unit'])} (−{d['drop']:.3g})" for d in v.get("drivers", [])[:3])

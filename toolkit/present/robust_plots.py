@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.analysis.robust.worstcase import condition_value
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.io import write_bytes_atomic
 from toolkit.paper.system import System
 
@@ -33,7 +33,7 @@ def _save(fig, path: str | Path) -> None:
     p = Path(path)
     fmt = p.suffix.lower().lstrip(".")
     if fmt not in ("png", "svg", "pdf"):
-        raise TaskfnError(f"plot: {p}: the file name must end in .png, .svg or .pdf")
+        raise InputError(f"plot: {p}: the file name must end in .png, .svg or .pdf")
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=130, bbox_inches="tight")
     write_bytes_atomic(p, buf.getvalue())

@@ -15,7 +15,8 @@ from toolkit.analysis.robust.certify import DEFAULT_MAX_CELLS, certify
 from toolkit.analysis.robust.domain import convergence_domain
 from toolkit.analysis.robust.radius import DEFAULT_MAX_SCALE, robustness_radius
 from toolkit.analysis.robust.worstcase import DEFAULT_SAMPLES, DEFAULT_STARTS, WorstCaseProblem, worst_case
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
+from toolkit.paper.positivity import DEFAULT_MARGIN
 from toolkit.paper.system import System
 
 SCHEMA = "taskfn.robust/1"
@@ -25,7 +26,7 @@ def _outputs(system: System, outputs: Sequence[str] | None) -> list[str]:
     outs = list(outputs) if outputs else system.output_names
     for o in outs:
         if o not in system.output_names:
-            raise TaskfnError(f"unknown subsystem or combination {o!r}; known: {', '.join(system.output_names)}")
+            raise InputError(f"unknown subsystem or combination {o!r}; known: {', '.join(system.output_names)}")
     return outs
 
 
@@ -34,7 +35,7 @@ def _conds(condition: str) -> list[str]:
         return ["sym", "eig"]
     if condition in ("sym", "eig"):
         return [condition]
-    raise TaskfnError(f"condition must be 'sym', 'eig' or 'both', got {condition!r}")
+    raise InputError(f"condition must be 'sym', 'eig' or 'both', got {condition!r}")
 
 
 def worst_case_report(system: System, outputs: Sequence[str] | None = None, condition: str = "sym", *,
@@ -50,7 +51,7 @@ def worst_case_report(system: System, outputs: Sequence[str] | None = None, cond
 
 
 def radius_report(system: System, outputs: Sequence[str] | None = None, condition: str = "sym", *,
-                  margin: float = 0.0, max_scale: float = DEFAULT_MAX_SCALE, per_parameter: bool = True) -> dict:
+                  margin: float = DEFAULT_MARGIN, max_scale: float = DEFAULT_MAX_SCALE, per_parameter: bool = True) -> dict:
     """Robustness radius of every output: ``{"results": [Radius.as_dict()…]}``."""
     t0 = time.perf_counter()
     res = []
@@ -61,7 +62,7 @@ def radius_report(system: System, outputs: Sequence[str] | None = None, conditio
 
 
 def certify_report(system: System, outputs: Sequence[str] | None = None, *, params: Sequence[str] | None = None,
-                   scale: float = 1.0, margin: float = 0.0, max_cells: int = DEFAULT_MAX_CELLS, cells: bool = False):
+                   scale: float = 1.0, margin: float = DEFAULT_MARGIN, max_cells: int = DEFAULT_MAX_CELLS, cells: bool = False):
     """Certificates of every output: ``({"results": [Certificate.as_dict()…]}, [Certificate…])``."""
     t0 = time.perf_counter()
     certs = []
@@ -73,7 +74,7 @@ def certify_report(system: System, outputs: Sequence[str] | None = None, *, para
                 continue
         certs.append(certify(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells))
     if not certs:
-        raise TaskfnError("certify: no output depends on the parameters given")
+        raise InputError("certify: no output depends on the parameters given")
     rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale,
            "results": [c.as_dict(cells=cells) for c in certs], "time_s": time.perf_counter() - t0}
     return rep, certs

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.io import atomic_path
 
 #: largest number of grid points per axis used to trace the contour
@@ -30,23 +30,23 @@ def slice2d(ds: xr.Dataset, output: str, quantity: str = "lambda_min_sym", x: st
             y: str | None = None, at: Mapping[str, float] | None = None) -> xr.DataArray:
     """The 2-D slice ``quantity(y, x)`` of ``output`` (other grid parameters at ``at`` or nearest 0)."""
     if quantity not in ds.data_vars:
-        raise TaskfnError(f"quantity {quantity!r} not in the results (have: {', '.join(map(str, ds.data_vars))})")
+        raise InputError(f"quantity {quantity!r} not in the results (have: {', '.join(map(str, ds.data_vars))})")
     outs = [str(o) for o in ds["output"].values]
     if output not in outs:
-        raise TaskfnError(f"output {output!r} not in the results (have: {', '.join(outs)})")
+        raise InputError(f"output {output!r} not in the results (have: {', '.join(outs)})")
     da = ds[quantity].sel(output=output)
     grid = [d for d in da.dims]
     if "sample" in grid:
-        raise TaskfnError("a map needs a grid sweep (taskfn sweep --grid), not samples")
+        raise InputError("a map needs a grid sweep (taskfn sweep --grid), not samples")
     if len(grid) < 2:
-        raise TaskfnError(f"a map needs a grid over ≥ 2 parameters; this one varies {grid}")
+        raise InputError(f"a map needs a grid over ≥ 2 parameters; this one varies {grid}")
     x = x or grid[-1]
     y = y or grid[-2]
     for p in (x, y):
         if p not in grid:
-            raise TaskfnError(f"parameter {p!r} is not a grid dimension (have: {', '.join(grid)})")
+            raise InputError(f"parameter {p!r} is not a grid dimension (have: {', '.join(grid)})")
     if x == y:
-        raise TaskfnError("x and y must differ")
+        raise InputError("x and y must differ")
     sel = {}
     for d in grid:
         if d in (x, y):
@@ -71,7 +71,7 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
 
     path = Path(path)
     if path.suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise TaskfnError(f"{path}: the map must be .png, .svg or .pdf")
+        raise InputError(f"{path}: the map must be .png, .svg or .pdf")
     m = float(ds.attrs.get("margin", 0.0)) if margin is None else float(margin)
     sl = slice2d(ds, output, quantity, x, y, at)
     yk, xk = sl.dims

@@ -43,10 +43,11 @@ from toolkit._version import __version__
 from toolkit.errors import ConfigError
 from toolkit.io import write_text_atomic
 from toolkit.paper.calibration import ErrorBox, ErrorParam
-from toolkit.paper.system import Rates, System
+from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates
+from toolkit.paper.system import System
 
 from .system_file import SCHEMA as SYSTEM_SCHEMA
-from .system_file import _Reader, parse_system
+from .system_file import _Reader, parse_combinations, parse_system
 
 #: Schema tag of design files written by this version.
 SCHEMA = "taskfn.design/1"
@@ -61,26 +62,26 @@ _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_
                     "command", "solver"}
 
 
+#: fields of the controller (:class:`ControlLaw`) that :meth:`Design.replace` routes to the law
+_LAW_FIELDS = {"gain", "adaptive", "weights", "damping", "dead_zone", "rates", "interaction"}
+
+
 @dataclass(frozen=True, eq=False)
 class Design:
     """A validated design (see the module docstring and ``docs/design-file.md``).
 
+    The controller's parameters live in ONE object, :attr:`law` (the
+    embedded system's :class:`~toolkit.paper.law.ControlLaw`), read alike by
+    the analyses (``design.system.evaluate`` gives the ``M`` matrices this
+    controller produces), by ``taskfn check`` and by the simulation.
+    ``gain``, ``adaptive``, ``weights``, ``damping``, ``dead_zone`` and
+    ``rates`` are read-only views of it.
+
     Attributes
     ----------
     system : System
-        The embedded system *with this design's values applied* (gain,
-        combinations, damping, dead-zones, rates), so ``system.evaluate``
-        gives the ``M`` matrices the design's controller produces.
-    gain : float
-        Fixed gain λ [1/s] (eq. 10).
-    adaptive : dict or None
-        ``{"lambda_0", "lambda_inf", "slope_0"}`` for
-        :func:`toolkit.paper.law.adaptive_gain`; when present a controller
-        uses λ(‖e‖∞) instead of ``gain``.
-    weights : dict combination → {sensor: κ}
-    damping : dict force sensor → (6,) ndarray, diagonal of ``B``
-    dead_zone : dict force sensor → (6,) ndarray [N ×3, N·m ×3]
-    rates : Rates
+        The embedded system (sensors, targets, error box) under this
+        design's controller (``system.law``).
     assumptions : dict
         What the verdicts were computed under (see docs).
     verdicts : dict name → dict
@@ -92,18 +93,47 @@ class Design:
     """
 
     system: System
-    gain: float
-    adaptive: dict | None
-    weights: dict[str, dict[str, float]]
-    damping: dict[str, np.ndarray]
-    dead_zone: dict[str, np.ndarray]
-    rates: Rates
     assumptions: dict = field(default_factory=dict)
     verdicts: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     name: str = ""
     description: str = ""
     source: str | None = None
+
+    # -- the controller (views of system.law) --------------------------------
+    @property
+    def law(self) -> ControlLaw:
+        """The controller's parameters (λ, κ, B, dead-zones, rates, interaction)."""
+        return self.system.law
+
+    @property
+    def gain(self) -> float:
+        """Fixed gain λ [1/s] (eq. 10)."""
+        return self.law.gain
+
+    @property
+    def adaptive(self) -> dict | None:
+        """``{"lambda_0", "lambda_inf", "slope_0"}`` of :func:`toolkit.paper.law.adaptive_gain`, or None."""
+        return self.law.adaptive
+
+    @property
+    def weights(self) -> dict[str, dict[str, float]]:
+        """``{combination: {sensor: κ}}``."""
+        return self.law.weights
+
+    @property
+    def damping(self) -> dict[str, np.ndarray]:
+        """``{force sensor: (6,) diagonal of B}`` [N·s/m ×3, N·m·s/rad ×3]."""
+        return self.law.damping
+
+    @property
+    def dead_zone(self) -> dict[str, np.ndarray]:
+        """``{force sensor: (6,) thresholds}`` [N ×3, N·m ×3]."""
+        return self.law.dead_zone
+
+    @property
+    def rates(self) -> Rates:
+        return self.law.rates
 
     def error_box(self) -> ErrorBox:
         """The calibration-error box of the assumptions (the system's box if absent)."""
@@ -124,6 +154,8 @@ class Design:
         ctl: dict[str, Any] = {"gain": float(self.gain)}
         if self.adaptive is not None:
             ctl["adaptive"] = {k: float(self.adaptive[k]) for k in ("lambda_0", "lambda_inf", "slope_0")}
+        if self.law.interaction != self.system.raw.get("control", {}).get("interaction", "desired"):
+            ctl["interaction"] = self.law.interaction
         doc["control"] = ctl
         doc["combinations"] = {c: {s: float(k) for s, k in w.items()} for c, w in self.weights.items()}
         if self.damping:
@@ -140,10 +172,22 @@ class Design:
         return doc
 
     def replace(self, **changes: Any) -> Design:
-        """A copy with fields changed; the embedded system is rebuilt to match."""
-        d = dataclasses.replace(self, **changes)
-        sysd = apply_to_system(self.system, d.gain, d.weights, d.damping, d.dead_zone, d.rates)
-        return dataclasses.replace(d, system=sysd)
+        """A copy with fields changed.
+
+        Controller fields (``gain``, ``adaptive``, ``weights``, ``damping``,
+        ``dead_zone``, ``rates``, ``interaction``) change :attr:`law` (and so
+        the ``M`` the embedded system evaluates); the others change the design.
+        """
+        law_changes = {k: changes.pop(k) for k in list(changes) if k in _LAW_FIELDS}
+        d = dataclasses.replace(self, **changes) if changes else self
+        if law_changes:
+            if "weights" in law_changes:
+                law_changes["weights"] = {c: dict(w) for c, w in law_changes["weights"].items()}
+            for k in ("damping", "dead_zone"):
+                if k in law_changes:
+                    law_changes[k] = {n: np.asarray(v, float).copy() for n, v in law_changes[k].items()}
+            d = dataclasses.replace(d, system=d.system.with_law(d.law.replace(**law_changes)))
+        return d
 
 
 def rates_to_dict(r: Rates) -> dict[str, float]:
@@ -172,21 +216,6 @@ def embedded_hash(raw: Mapping) -> str:
     return hashlib.sha256(json.dumps(_plain(raw), sort_keys=True, ensure_ascii=False).encode()).hexdigest()
 
 
-def apply_to_system(system: System, gain: float, weights: Mapping[str, Mapping[str, float]],
-                    damping: Mapping[str, np.ndarray], dead_zone: Mapping[str, np.ndarray], rates: Rates) -> System:
-    """The system with a design's gain, κ, B, dead-zones and rates substituted.
-
-    The force subsystems are rebuilt with the new damping (``M_f`` depends on
-    ``B``, eq. 26); the CasADi Function is rebuilt lazily for the new system.
-    """
-    forces = {n: dataclasses.replace(f, damping=np.asarray(damping.get(n, f.damping), float).copy(),
-                                     dead_zone=np.asarray(dead_zone.get(n, f.dead_zone), float).copy())
-              for n, f in system.force_sensors.items()}
-    return System(name=system.name, cameras=dict(system.cameras), force_sensors=forces,
-                  combinations={c: dict(w) for c, w in weights.items()}, gain=float(gain), rates=rates,
-                  box=system.box, source=system.source, source_sha256=system.source_sha256, raw=system.raw)
-
-
 def design_from_system(system: System) -> Design:
     """The design a system file implies: its own values, no verdicts."""
     forces = system.force_sensors
@@ -202,11 +231,7 @@ def design_from_system(system: System) -> Design:
         assumptions["stiffness_N_per_m"] = [min(ks), max(ks)]
         assumptions["friction"] = [min(mus), max(mus)]
     prov = {"taskfn_version": __version__, "system_file": system.source or "", "system_sha256": system.source_sha256 or ""}
-    return Design(system=system, gain=system.gain, adaptive=None,
-                  weights={c: dict(w) for c, w in system.combinations.items()},
-                  damping={n: np.asarray(f.damping, float).copy() for n, f in forces.items()},
-                  dead_zone={n: np.asarray(f.dead_zone, float).copy() for n, f in forces.items()},
-                  rates=system.rates, assumptions=assumptions, verdicts={}, provenance=_plain(prov),
+    return Design(system=system, assumptions=assumptions, verdicts={}, provenance=_plain(prov),
                   name=system.name, description=str(system.raw.get("description", "")), source=system.source)
 
 
@@ -218,6 +243,13 @@ def load_design(path: str | Path) -> Design:
     ConfigError
         With file, key path and expectation, for any invalid content.
     FileNotFoundError
+
+    Examples
+    --------
+    >>> from toolkit.spec import default_system_path, load_design
+    >>> d = load_design(default_system_path())   # a system file: the design it implies
+    >>> d.gain, d.weights["insertion"], d.law is d.system.law
+    (0.1, {'right': 0.5, 'wrist': 0.5}, True)
     """
     p = Path(path)
     data = p.read_bytes()
@@ -253,48 +285,52 @@ def parse_design(doc: dict, file: str | None = None) -> Design:
     except ConfigError as exc:
         raise ConfigError(file, f"system.{exc.key}" if exc.key else "system", exc.message) from None
 
-    # -- control ---------------------------------------------------------
+    gain, adaptive, interaction = _design_control(r, doc, base)
+    weights = parse_combinations(r, doc, set(base.subsystems))
+    damping, dz = _design_forces(r, doc, base)
+    law = ControlLaw(gain=gain, weights=weights, damping=damping, dead_zone=dz, rates=_design_rates(r, doc, base),
+                     interaction=interaction, adaptive=adaptive)
+
+    assumptions = _assumptions(r, r.table(doc, "assumptions", "", required=False), base)
+    verdicts = _verdicts(r, r.table(doc, "verdicts", "", required=False))
+    prov = r.table(doc, "provenance", "", required=False)
+    r.keys(prov, "provenance", _PROVENANCE_KEYS)
+    for k, v in prov.items():
+        if not isinstance(v, str):
+            raise r.fail(f"provenance.{k}", f"must be a string, got {v!r}")
+    return Design(system=base.with_law(law), assumptions=assumptions, verdicts=verdicts, provenance=dict(prov),
+                  name=doc["name"], description=desc, source=file)
+
+
+def _design_control(r: _Reader, doc: dict, base: System) -> tuple[float, dict | None, str]:
+    """``[control]``: gain, optional adaptive law, optional interaction choice (default: the system's)."""
     ctl = r.table(doc, "control", "")
-    r.keys(ctl, "control", {"gain", "adaptive"}, {"gain"})
+    r.keys(ctl, "control", {"gain", "adaptive", "interaction"}, {"gain"})
     gain = r.number(ctl, "gain", "control", positive=True)
     adaptive = None
     if "adaptive" in ctl:
         a = r.table(ctl, "adaptive", "control")
         r.keys(a, "control.adaptive", {"lambda_0", "lambda_inf", "slope_0"}, {"lambda_0", "lambda_inf", "slope_0"})
         adaptive = {k: r.number(a, k, "control.adaptive", positive=True) for k in ("lambda_0", "lambda_inf", "slope_0")}
+    interaction = ctl.get("interaction", base.law.interaction)
+    if interaction not in INTERACTION_CHOICES:
+        raise r.fail("control.interaction", f"must be 'desired', 'current' or 'mean', got {interaction!r}")
+    return gain, adaptive, interaction
 
-    # -- weights -----------------------------------------------------------
-    sensors = set(base.subsystems)
-    ct = r.table(doc, "combinations", "")
-    if not ct:
-        raise r.fail("combinations", "at least one named combination of weights is required")
-    weights: dict[str, dict[str, float]] = {}
-    for cname, w in ct.items():
-        path = f"combinations.{cname}"
-        if not isinstance(w, dict) or not w:
-            raise r.fail(path, "must be a non-empty table sensor = κ")
-        ws = {}
-        for s in w:
-            if s not in sensors:
-                raise r.fail(f"{path}.{s}", f"unknown sensor (expected one of: {', '.join(sorted(sensors))})")
-            ws[s] = r.number(w, s, path, nonneg=True)
-        tot = sum(ws.values())
-        if abs(tot - 1.0) > KAPPA_SUM_TOL:
-            raise r.fail(path, f"κ must sum to 1, got {tot:.9g}")
-        weights[cname] = ws
 
-    # -- force sensors -------------------------------------------------------
+def _design_forces(r: _Reader, doc: dict, base: System) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``[force_sensors.<name>]``: damping and dead-zone (default: the embedded system's)."""
     ft = r.table(doc, "force_sensors", "", required=False)
     damping: dict[str, np.ndarray] = {}
     dz: dict[str, np.ndarray] = {}
     for n in ft:
         if n not in base.force_sensors:
             raise r.fail(f"force_sensors.{n}", f"unknown force sensor (expected one of: {', '.join(sorted(base.force_sensors)) or 'none'})")
-    for n, f in base.force_sensors.items():
+    for n in base.force_sensors:
         path = f"force_sensors.{n}"
         t = ft.get(n)
         if t is None:
-            damping[n], dz[n] = np.asarray(f.damping, float).copy(), np.asarray(f.dead_zone, float).copy()
+            damping[n], dz[n] = base.law.damping[n].copy(), base.law.dead_zone[n].copy()
             continue
         if not isinstance(t, dict):
             raise r.fail(path, "must be a table")
@@ -302,12 +338,15 @@ def parse_design(doc: dict, file: str | None = None) -> Design:
         B = r.vector(t["damping"], f"{path}.damping", 6)
         if np.any(B <= 0):
             raise r.fail(f"{path}.damping", f"every damping must be > 0 [N·s/m ×3, N·m·s/rad ×3], got {t['damping']!r}")
-        D = r.vector(t.get("dead_zone", list(map(float, f.dead_zone))), f"{path}.dead_zone", 6)
+        D = r.vector(t.get("dead_zone", list(map(float, base.law.dead_zone[n]))), f"{path}.dead_zone", 6)
         if np.any(D < 0):
             raise r.fail(f"{path}.dead_zone", f"every threshold must be ≥ 0 [N ×3, N·m ×3], got {t['dead_zone']!r}")
         damping[n], dz[n] = B, D
+    return damping, dz
 
-    # -- rates ---------------------------------------------------------------
+
+def _design_rates(r: _Reader, doc: dict, base: System) -> Rates:
+    """``[rates]`` (default: the embedded system's)."""
     rt = r.table(doc, "rates", "", required=False)
     r.keys(rt, "rates", {"vision_period_ms", "inter_camera_delay_ms", "force_period_ms", "robot_lag_ms"})
     b = base.rates
@@ -319,23 +358,7 @@ def parse_design(doc: dict, file: str | None = None) -> Design:
     )
     if rates.inter_camera_delay >= rates.vision_period:
         raise r.fail("rates.inter_camera_delay_ms", f"must be < vision_period_ms ({rates.vision_period * 1e3:g})")
-
-    assumptions = _assumptions(r, r.table(doc, "assumptions", "", required=False), base)
-    verdicts = _verdicts(r, r.table(doc, "verdicts", "", required=False))
-    prov = r.table(doc, "provenance", "", required=False)
-    r.keys(prov, "provenance", _PROVENANCE_KEYS)
-    for k, v in prov.items():
-        if not isinstance(v, str):
-            raise r.fail(f"provenance.{k}", f"must be a string, got {v!r}")
-
-    system = apply_to_system(base, gain, weights, damping, dz, rates)
-    return Design(system=system, gain=gain, adaptive=adaptive, weights=weights, damping=damping, dead_zone=dz,
-                  rates=rates, assumptions=assumptions, verdicts=verdicts, provenance=dict(prov),
-                  name=doc["name"], description=desc, source=file)
-
-
-#: κ must sum to 1 within this (absolute) tolerance in a design file.
-KAPPA_SUM_TOL = 1e-6
+    return rates
 
 
 def _range(r: _Reader, v: Any, path: str, nonneg: bool = False) -> list[float]:
@@ -347,19 +370,23 @@ def _range(r: _Reader, v: Any, path: str, nonneg: bool = False) -> list[float]:
     return [float(a[0]), float(a[1])]
 
 
+def _error_box(r: _Reader, eb: dict, base: System) -> dict[str, list[float]]:
+    """``[assumptions.error_box]``: ``"sensor.param" = [lo, hi]`` for known parameters."""
+    known = set(base.box.keys)
+    box = {}
+    for k, v in eb.items():
+        if k not in known:
+            raise r.fail(f"assumptions.error_box.{k}", f"unknown error parameter (expected one of: {', '.join(base.box.keys)})")
+        box[k] = _range(r, v, f'assumptions.error_box."{k}"')
+    return box
+
+
 def _assumptions(r: _Reader, a: dict, base: System) -> dict:
     p = "assumptions"
     r.keys(a, p, _ASSUMPTION_KEYS)
     out: dict[str, Any] = {}
     if "error_box" in a:
-        eb = r.table(a, "error_box", p)
-        known = set(base.box.keys)
-        box = {}
-        for k, v in eb.items():
-            if k not in known:
-                raise r.fail(f"{p}.error_box.{k}", f"unknown error parameter (expected one of: {', '.join(base.box.keys)})")
-            box[k] = _range(r, v, f'{p}.error_box."{k}"')
-        out["error_box"] = box
+        out["error_box"] = _error_box(r, r.table(a, "error_box", p), base)
     for k in ("samples", "seed", "worst_cases", "compute_delay_steps"):
         if k in a:
             v = a[k]
@@ -432,6 +459,15 @@ def save_design(design: Design, path: str | Path) -> Path:
     """Write a design atomically (temp file in the same folder + ``os.replace``).
 
     The written file loads back to an equal design (:func:`load_design`).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from toolkit.spec import default_system_path, load_design
+    >>> d = load_design(default_system_path()).replace(gain=0.05)
+    >>> out = save_design(d, pathlib.Path(tempfile.mkdtemp()) / "design.toml")
+    >>> load_design(out).gain
+    0.05
     """
     import tomli_w
 

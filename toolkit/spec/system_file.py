@@ -17,14 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from toolkit.errors import ConfigError
-from toolkit.models.camera import Intrinsics
+from toolkit.errors import ConfigError, InputError
+from toolkit.models.camera import Intrinsics, normalized_to_pixel, project
 from toolkit.models.contact import ContactModel, ContactPoint
 from toolkit.models.geometry import pose
 from toolkit.paper.calibration import ErrorBox, ErrorParam
+from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates, validate_weights
 from toolkit.paper.positivity import numerical_rank
 from toolkit.paper.subsystem import CAMERA_ERRORS, FORCE_ERRORS, CameraSubsystem, ForceSubsystem
-from toolkit.paper.system import Rates, System
+from toolkit.paper.system import System
 
 SCHEMA = "taskfn.system/1"
 DEG = math.pi / 180.0
@@ -128,6 +129,13 @@ def load_system(path: str | Path | None = None) -> System:
         With file, key path and expectation, for any invalid content.
     FileNotFoundError
         If the file does not exist.
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> system = load_system()          # the shipped default: two cameras and a wrist F/T sensor
+    >>> system.name, sorted(system.cameras), system.law.gain
+    ('pa10-two-cameras-and-force', ['left', 'right'], 0.1)
     """
     p = Path(path) if path is not None else default_system_path()
     data = p.read_bytes()
@@ -147,14 +155,39 @@ def parse_system(doc: dict, file: str | None = None, sha256: str | None = None) 
         raise r.fail("schema", f"must be {SCHEMA!r}, got {doc['schema']!r}")
     if not isinstance(doc["name"], str):
         raise r.fail("name", "must be a string")
+    gain, interaction = _control(r, doc)
+    rates = _rates(r, doc)
+    params: list[ErrorParam] = []
+    cameras: dict[str, CameraSubsystem] = {}
+    for name, c in r.table(doc, "cameras", "", required=False).items():
+        cameras[name] = _camera(r, name, c, params)
+    forces: dict[str, ForceSubsystem] = {}
+    damping: dict[str, np.ndarray] = {}
+    dead_zone: dict[str, np.ndarray] = {}
+    for name, f in r.table(doc, "force_sensors", "", required=False).items():
+        if name in cameras:
+            raise r.fail(f"force_sensors.{name}", "a camera already has this name")
+        forces[name], damping[name], dead_zone[name] = _force(r, name, f, params)
+    if not cameras and not forces:
+        raise r.fail("cameras", "the system has no sensor (need at least one camera or force sensor)")
+    combos = parse_combinations(r, doc, set(cameras) | set(forces))
+    law = ControlLaw(gain=gain, weights=combos, damping=damping, dead_zone=dead_zone, rates=rates,
+                     interaction=interaction)
+    return System(name=doc["name"], cameras=cameras, force_sensors=forces, law=law, box=ErrorBox(tuple(params)),
+                  source=file, source_sha256=sha256, raw=doc)
 
+
+def _control(r: _Reader, doc: dict) -> tuple[float, str]:
     control = r.table(doc, "control", "")
     r.keys(control, "control", {"gain", "interaction"}, {"gain"})
     gain = r.number(control, "gain", "control", positive=True)
     interaction = control.get("interaction", "desired")
-    if interaction not in ("desired", "current", "mean"):
+    if interaction not in INTERACTION_CHOICES:
         raise r.fail("control.interaction", f"must be 'desired', 'current' or 'mean', got {interaction!r}")
+    return gain, interaction
 
+
+def _rates(r: _Reader, doc: dict) -> Rates:
     rt = r.table(doc, "rates", "", required=False)
     r.keys(rt, "rates", {"vision_period_ms", "inter_camera_delay_ms", "force_period_ms", "robot_lag_ms"})
     rates = Rates(
@@ -165,55 +198,36 @@ def parse_system(doc: dict, file: str | None = None, sha256: str | None = None) 
     )
     if rates.inter_camera_delay >= rates.vision_period:
         raise r.fail("rates.inter_camera_delay_ms", f"must be < vision_period_ms ({rates.vision_period * 1e3:g}), got {rates.inter_camera_delay * 1e3:g}")
+    return rates
 
-    params: list[ErrorParam] = []
-    cameras: dict[str, CameraSubsystem] = {}
-    for name, c in r.table(doc, "cameras", "", required=False).items():
-        cameras[name] = _camera(r, name, c, interaction, params)
-    forces: dict[str, ForceSubsystem] = {}
-    for name, f in r.table(doc, "force_sensors", "", required=False).items():
-        if name in cameras:
-            raise r.fail(f"force_sensors.{name}", "a camera already has this name")
-        forces[name] = _force(r, name, f, params)
-    if not cameras and not forces:
-        raise r.fail("cameras", "the system has no sensor (need at least one camera or force sensor)")
 
+def parse_combinations(r: _Reader, doc: dict, sensors: set[str]) -> dict[str, dict[str, float]]:
+    """The ``[combinations]`` table: named weight sets ``{sensor: κ}``, κ ≥ 0, Σ κ = 1 (eq. 5)."""
     combos = {}
     ct = r.table(doc, "combinations", "")
     if not ct:
         raise r.fail("combinations", "at least one named combination of weights is required")
-    sensors = set(cameras) | set(forces)
     for cname, w in ct.items():
         path = f"combinations.{cname}"
         if not isinstance(w, dict) or not w:
             raise r.fail(path, "must be a non-empty table sensor = κ")
         ws = {}
-        for s, k in w.items():
+        for s in w:
             if s not in sensors:
                 raise r.fail(f"{path}.{s}", f"unknown sensor (expected one of: {', '.join(sorted(sensors))})")
             ws[s] = r.number(w, s, path)
         neg = [f"{s} = {k:g}" for s, k in ws.items() if k < 0]
         if neg:
             raise r.fail(path, f"κ must be ≥ 0 and sum to 1, got {', '.join(neg)}")
-        if abs(sum(ws.values()) - 1.0) > 1e-9:
-            raise r.fail(path, f"κ must be ≥ 0 and sum to 1, got {sum(ws.values()):.6g}")
+        try:
+            validate_weights(ws, path)
+        except InputError:
+            raise r.fail(path, f"κ must be ≥ 0 and sum to 1, got {sum(ws.values()):.6g}") from None
         combos[cname] = ws
-
-    return System(
-        name=doc["name"],
-        cameras=cameras,
-        force_sensors=forces,
-        combinations=combos,
-        gain=gain,
-        rates=rates,
-        box=ErrorBox(tuple(params)),
-        source=file,
-        source_sha256=sha256,
-        raw=doc,
-    )
+    return combos
 
 
-def _camera(r: _Reader, name: str, c: Any, interaction: str, params: list) -> CameraSubsystem:
+def _camera(r: _Reader, name: str, c: Any, params: list) -> CameraSubsystem:
     path = f"cameras.{name}"
     if not isinstance(c, dict):
         raise r.fail(path, "must be a table")
@@ -247,11 +261,10 @@ def _camera(r: _Reader, name: str, c: Any, interaction: str, params: list) -> Ca
     for j in range(P.shape[0]):
         if cP[j, 2] <= 0:
             raise r.fail(f"{tp}.points_mm[{j}]", f"depth must be > 0 (point behind the camera), got z = {cP[j, 2] * 1e3:.1f} mm")
-        u = K.fx * cP[j, 0] / cP[j, 2] + K.skew * cP[j, 1] / cP[j, 2] + K.u0
-        v = K.fy * cP[j, 1] / cP[j, 2] + K.v0
+        u, v = np.asarray(normalized_to_pixel(K.matrix(), project(cP[j])), float).reshape(-1)[:2]
         if not (0 <= u <= sz[0] and 0 <= v <= sz[1]):
             raise r.fail(f"{tp}.points_mm[{j}]", f"projects outside the {int(sz[0])}×{int(sz[1])} image at the desired pose (u={u:.0f}, v={v:.0f} px)")
-    cam = CameraSubsystem(name, K, eTc, cTo, P, (int(sz[0]), int(sz[1])), depth, interaction, noise)
+    cam = CameraSubsystem(name, K, eTc, cTo, P, (int(sz[0]), int(sz[1])), depth, noise)
     L = np.asarray(cam.matrices()["L_hat_star"])
     rk = numerical_rank(L, 1e-8)
     if rk < 6:
@@ -260,7 +273,8 @@ def _camera(r: _Reader, name: str, c: Any, interaction: str, params: list) -> Ca
     return cam
 
 
-def _force(r: _Reader, name: str, f: Any, params: list) -> ForceSubsystem:
+def _force(r: _Reader, name: str, f: Any, params: list) -> tuple[ForceSubsystem, np.ndarray, np.ndarray]:
+    """A force sensor, its damping ``B`` (diagonal) and its dead-zone (the latter two go to the law)."""
     path = f"force_sensors.{name}"
     if not isinstance(f, dict):
         raise r.fail(path, "must be a table")
@@ -308,4 +322,4 @@ def _force(r: _Reader, name: str, f: Any, params: list) -> ForceSubsystem:
     else:
         raise r.fail(f"{cp}.model", f"must be 'point' or 'multi-point', got {model!r}")
     params.extend(r.errors(r.table(f, "errors", path, required=False), f"{path}.errors", name, FORCE_ERRORS))
-    return ForceSubsystem(name, eTf, B, dz, contact, tuple(noise))
+    return ForceSubsystem(name, eTf, contact, tuple(noise)), B, dz

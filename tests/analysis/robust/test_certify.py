@@ -29,7 +29,6 @@ def test_certification_matrix_equals_system_function(system):
 
 def test_affine_bound_is_below_every_sampled_value(system):
     P = WorstCaseProblem(system, "left")
-    th = ca.SX.sym("th", system.box.dim)
     M = certification_matrix(system, "left", P.theta_sx)
     b = CellBounder(ca.Function("M", [P.u], [M]))
     rng = np.random.default_rng(7)

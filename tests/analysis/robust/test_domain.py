@@ -5,7 +5,7 @@ import pytest
 
 from toolkit.analysis.robust.domain import AXES, PoseModel, _to_si, convergence_domain
 from toolkit.analysis.robust.worstcase import condition_value
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.models.geometry import angvec2r, homogeneous, inv_transform
 from toolkit.spec.system_file import load_system
 
@@ -88,5 +88,5 @@ def test_slices_region_contains_domain(dom):
 
 
 def test_force_sensor_has_no_pose_domain(system):
-    with pytest.raises(TaskfnError):
+    with pytest.raises(InputError):
         convergence_domain(system, "wrist")

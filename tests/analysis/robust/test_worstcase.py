@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from toolkit.analysis.robust.worstcase import VERIFY_TOL, WorstCaseProblem, condition_value, sampled_minimum, worst_case
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
 #: a worst case may tie the brute-force minimum to within rounding
@@ -50,9 +50,9 @@ def test_rayleigh_nlp_matches_brute_force_in_one_dimension(system):
 
 
 def test_unknown_output_and_condition_are_user_errors(system):
-    with pytest.raises(TaskfnError):
+    with pytest.raises(InputError):
         worst_case(system, "nope")
-    with pytest.raises(TaskfnError):
+    with pytest.raises(InputError):
         worst_case(system, "left", "trace")
 
 

@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import qmc
 
 from toolkit.analysis.sweeps import SweepDesign, grid_design, sample_design
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
 
@@ -69,13 +69,13 @@ def test_subset_sampling_holds_the_others(box):
 
 
 def test_design_errors(box):
-    with pytest.raises(TaskfnError, match="unknown error parameter"):
+    with pytest.raises(InputError, match="unknown error parameter"):
         grid_design(["left.nope"], [3]).validate(box)
-    with pytest.raises(TaskfnError, match="counts"):
+    with pytest.raises(InputError, match="counts"):
         SweepDesign("grid", ("left.fx_scale",), (3, 4)).validate(box)
-    with pytest.raises(TaskfnError, match="both varied and fixed"):
+    with pytest.raises(InputError, match="both varied and fixed"):
         grid_design(["left.fx_scale"], [3], fixed={"left.fx_scale": 0.1}).validate(box)
-    with pytest.raises(TaskfnError, match="sampling method"):
+    with pytest.raises(InputError, match="sampling method"):
         sample_design(10, "halton")
-    with pytest.raises(TaskfnError, match="Latin hypercube"):
+    with pytest.raises(InputError, match="Latin hypercube"):
         sample_design(10**8, "lhs").validate(box)

@@ -10,7 +10,7 @@ import pytest
 import toolkit
 from toolkit.analysis.sweeps import grid_design, open_results, run_sweep, sample_design, summary_of
 from toolkit.analysis.sweeps.engine import _flat_boxes
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.paper import positivity as conditions
 from toolkit.spec.system_file import load_system
 
@@ -92,13 +92,13 @@ def test_sample_sweep_file_equals_memory(system, tmp_path):
 def test_existing_output_and_mismatched_resume_are_user_errors(system, tmp_path):
     d = sample_design(500, "random", seed=1)
     run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy").close()
-    with pytest.raises(TaskfnError, match="exists"):
+    with pytest.raises(InputError, match="exists"):
         run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy")
     run_sweep(system, d, tmp_path / "r.nc", chunk=100, backend="numpy", overwrite=True).close()
     assert run_sweep(system, d, tmp_path / "p.nc", chunk=100, backend="numpy", max_chunks=2) is None
-    with pytest.raises(TaskfnError, match="--resume"):
+    with pytest.raises(InputError, match="--resume"):
         run_sweep(system, d, tmp_path / "p.nc", chunk=100, backend="numpy")
-    with pytest.raises(TaskfnError, match="design"):
+    with pytest.raises(InputError, match="design"):
         run_sweep(system, sample_design(500, "random", seed=2), tmp_path / "p.nc", backend="numpy", resume=True)
 
 
@@ -131,5 +131,5 @@ def test_resume_of_a_finished_sweep_computes_nothing(system, tmp_path):
     ds = run_sweep(system, d, out, backend="numpy", resume=True)
     assert out.stat().st_mtime_ns == mtime and json.loads(ds.attrs["run"])["chunks_computed"] == 3
     ds.close()
-    with pytest.raises(TaskfnError, match="different sweep"):
+    with pytest.raises(InputError, match="different sweep"):
         run_sweep(system, sample_design(600, "sobol", seed=2), out, backend="numpy", resume=True)

@@ -1,4 +1,4 @@
-"""Certified cells: proofs that ``λ_min(sym M(θ)) > margin`` over whole boxes of errors.
+"""Certified cells: proofs that ``λ_min(sym M(θ)) ≥ margin`` over whole boxes of errors.
 
 A verdict from samples (``toolkit.analysis.robust.worstcase``, sweeps) is *sampled*:
 it says nothing between the points. Here a cell ``C`` of the error box is
@@ -33,10 +33,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from toolkit.errors import TaskfnError
-from toolkit.models import backend as bk
-from toolkit.models.geometry import inv_transform, twist_transform
+from toolkit.errors import InputError
 from toolkit.native.affine import AffineFunction
+from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
 
@@ -87,7 +86,8 @@ class CellBounder:
         self.n = M_fun.size1_out(0)
         self.d = M_fun.nnz_in(0)
         if M_fun.size2_out(0) != self.n or M_fun.nnz_out(0) != self.n * self.n:
-            raise TaskfnError("certify: M must be a dense square matrix")
+            raise InputError(f"certify: M must be a dense square matrix, got {self.n}×{M_fun.size2_out(0)} "
+                             f"with {M_fun.nnz_out(0)} stored entries")
         self._maps: dict = {}
 
     def point(self, U: np.ndarray) -> np.ndarray:
@@ -212,7 +212,7 @@ class Certificate:
     def as_dict(self, cells: bool = True) -> dict:
         d = {
             "output": self.output,
-            "condition": "lambda_min(sym M) > margin",
+            "condition": "lambda_min(sym M) >= margin",
             "margin": self.margin,
             "label": "certified cells are proofs (affine arithmetic over the CasADi graph with rounding allowances, "
             "concavity of lambda_min and Weyl bound); refuted cells contain a re-verified counterexample; undecided cells neither",
@@ -240,12 +240,12 @@ def certify_cells(
     lo: np.ndarray,
     hi: np.ndarray,
     *,
-    margin: float = 0.0,
+    margin: float = DEFAULT_MARGIN,
     max_cells: int = DEFAULT_MAX_CELLS,
     max_depth: int = DEFAULT_MAX_DEPTH,
     verify=None,
 ) -> tuple[list[tuple[np.ndarray, np.ndarray, str, float, float, int]], int]:
-    """Adaptive certification of ``λ_min(sym M(u)) > margin`` over the box ``[lo, hi]`` of ``u``.
+    """Adaptive certification of ``λ_min(sym M(u)) ≥ margin`` over the box ``[lo, hi]`` of ``u``.
 
     Parameters
     ----------
@@ -267,7 +267,7 @@ def certify_cells(
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
     if lo.shape != hi.shape or np.any(hi < lo):
-        raise TaskfnError("certify: the region needs lo ≤ hi in every parameter")
+        raise InputError(f"certify: the region needs lo ≤ hi in every parameter, got lo = {lo}, hi = {hi}")
     free = hi > lo
     vol0 = float(np.prod((hi - lo)[free])) if free.any() else 1.0
     leaves: list = []
@@ -290,12 +290,12 @@ def certify_cells(
         cv = bounder.point(0.5 * (L + H))
         n_bounded += L.shape[0]
         for b in range(L.shape[0]):
-            if lb[b] > margin:
+            if holds(lb[b], margin):
                 leaves.append((L[b], H[b], "certified", float(lb[b]), float(cv[b]), D[b]))
                 continue
-            if not cv[b] > margin:
+            if not holds(cv[b], margin):
                 v = verify(0.5 * (L[b] + H[b])) if verify is not None else cv[b]
-                if not v > margin:
+                if not holds(v, margin):
                     status = "refuted"
                 else:
                     status = "undecided"
@@ -306,7 +306,7 @@ def certify_cells(
             heapq.heappush(heap, (status == "refuted", -vol, counter, L[b], H[b], D[b], sc[b], status, float(lb[b]), float(cv[b])))
         # split the largest open cells while the budget allows (each split adds one leaf)
         while heap and len(leaves) + len(heap) + len(pending) < max_cells and len(pending) < BATCH:
-            _, negvol, _, l, h, dep, score, status, lbv, cvv = heapq.heappop(heap)
+            _, _negvol, _, l, h, dep, score, status, lbv, cvv = heapq.heappop(heap)
             if dep >= max_depth or not free.any():
                 leaves.append((l, h, status, lbv, cvv, dep))
                 continue
@@ -330,51 +330,16 @@ def certify_cells(
 
 
 def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
-    """``M_output(θ)`` rewritten for tight enclosures (same values as ``system.function``).
+    """``M_output(θ)`` in the form written for tight enclosures (same values as ``system.function``).
 
-    For a camera with the desired interaction matrix (eq. 15, 17), with
-    ``L̂ = L̂₁ D`` (``L̂₁`` at ``depth_scale = 0``; the translational columns
-    of eq. 16 scale with ``1/ẑ``, so ``D = diag(I₃/(1+δ_z), I₃)``),
-    ``Δ₁ = L W − L̂₁ Ŵ`` and a constant ``R₀`` (QR of the nominal ``L̂``):
-
-    .. math:: M = Ŵ^{-1} L̂^+ L W = Ŵ^{-1} D^{-1} (Ŵ + R_0^{-1} \\tilde L^+ Δ_1),
-              \\qquad \\tilde L = L̂_1 R_0^{-1},
-
-    since ``(L̂₁ D)⁺ = D⁻¹ L̂₁⁺``, ``L̂₁⁺ L̂₁ = I`` and ``L̂₁⁺ = R₀⁻¹ L̃⁺``.
-    ``D⁻¹ = diag((1+δ_z) I₃, I₃)`` is linear in the depth error (no ``1/ẑ``
-    left to linearise); the normal matrix ``L̃ᵀL̃`` is close to the identity
-    instead of having the squared condition number of ``L̂`` (≈ 2.6·10⁵ on
-    the default system); ``Δ₁`` is small near θ = 0. The affine enclosures
-    of :class:`CellBounder` are much tighter. Force sensors and other
-    interaction choices use ``M`` as built by the subsystem. Equality with
-    ``system.function`` is checked in ``tests/test_robust_certify.py``.
+    The cameras' ``certified`` form of :meth:`toolkit.paper.subsystem.CameraSubsystem.M`
+    (``Ŵ⁻¹ D⁻¹ (Ŵ + R₀⁻¹ L̃⁺ Δ₁)``, algebraically equal to eq. 15/17 for the
+    desired interaction matrix; its derivation is in that method's docstring),
+    force sensors (eq. 26) as they are, combinations by eq. 14
+    (:meth:`toolkit.paper.system.System.matrices`). Equality with
+    ``system.function`` is checked in ``tests/analysis/robust/test_certify.py``.
     """
-    errs = system.split(theta)
-    weights = {output: 1.0} if output in system.subsystems else system.combinations[output]
-    total = None
-    for name, w in weights.items():
-        sub = system.subsystems[name]
-        if sub.kind == "camera" and sub.interaction == "desired":
-            e = errs[name]
-            m = sub.matrices(e)
-            e1 = dict(e)
-            e1["depth_scale"] = 0.0
-            L1 = sub.matrices(e1)["L_hat"]
-            L0 = np.asarray(sub.matrices({})["L_hat"], float)
-            _, R0 = np.linalg.qr(L0)
-            R0i = ca.DM(np.linalg.inv(R0))
-            Lt = ca.mtimes(L1, R0i)
-            What = ca.DM(np.asarray(m["W_hat"], float))
-            Delta = ca.mtimes(m["L_true"], m["W"]) - ca.mtimes(L1, What)
-            g = 1.0 + (e["depth_scale"] if "depth_scale" in e else 0.0) * sub.errors["depth_scale"][1]
-            Dinv = ca.diag(ca.vertcat(g, g, g, 1.0, 1.0, 1.0))
-            X = ca.mtimes(R0i, bk.cholesky_solve(ca.mtimes(Lt.T, Lt), ca.mtimes(Lt.T, Delta)))
-            Wi = ca.DM(twist_transform(inv_transform(sub.eTc)))
-            Mi = ca.mtimes(ca.mtimes(Wi, Dinv), What + X)
-        else:
-            Mi = ca.SX(sub.M(errs[name]))
-        total = w * Mi if total is None else total + w * Mi
-    return total
+    return ca.SX(system.matrices(theta, form="certified", outputs=[output])[output])
 
 
 def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth) -> Certificate | None:
@@ -400,7 +365,7 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
     pos = [n for n, (_, v) in vals.items() if v > 0]
     neg = [n for n in vals if n not in pos]
     A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
-    if not A > margin:
+    if not holds(A, margin):
         return None
     targets = {n: vals[n][1] / 4.0 for n in pos}
     targets.update({n: -(A - margin) / (2.0 * len(neg) * weights[n]) for n in neg})
@@ -419,7 +384,7 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
         if not c.complete:
             return None
         total += weights[name] * t
-    if not total > margin:
+    if not holds(total, margin):
         return None
     box = system.box
     sb = box.scaled(scale)
@@ -434,6 +399,31 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
     )
 
 
+def _check_keys(box, output: str, rel: list[str], keys: list[str], fixed: Mapping[str, float]) -> None:
+    """Every varied and fixed parameter exists and affects ``output``."""
+    for k in keys:
+        box.index(k)
+        if k not in rel:
+            raise InputError(f"certify: {output!r} does not depend on {k!r}")
+    for k in fixed:
+        if k not in rel:
+            raise InputError(f"certify: {output!r} does not depend on {k!r}")
+
+
+def _cells_of(leaves, lo_u: np.ndarray, hi_u: np.ndarray, span: np.ndarray) -> tuple[list, dict]:
+    """The leaves as :class:`Cell` (file units, sorted by status) and the volume fraction of each status."""
+    free = hi_u > lo_u
+    vol0 = float(np.prod((hi_u - lo_u)[free])) if free.any() else 1.0
+    cells = []
+    fr = {s: 0.0 for s in STATUSES}
+    for l, h, st, lb, cv, dep in leaves:
+        vol = float(np.prod((h - l)[free])) / vol0 if free.any() else 1.0
+        fr[st] += vol
+        cells.append(Cell(tuple(float(x) for x in l * span), tuple(float(x) for x in h * span), st, lb, cv, dep))
+    cells.sort(key=lambda c: (STATUSES.index(c.status), c.lo))
+    return cells, fr
+
+
 def certify(
     system: System,
     output: str,
@@ -441,18 +431,18 @@ def certify(
     scale: float = 1.0,
     params: Sequence[str] | None = None,
     fixed: Mapping[str, float] | None = None,
-    margin: float = 0.0,
+    margin: float = DEFAULT_MARGIN,
     max_cells: int = DEFAULT_MAX_CELLS,
     max_depth: int = DEFAULT_MAX_DEPTH,
     compose: bool = True,
 ) -> Certificate:
-    """Certify ``λ_min(sym M_output(θ)) > margin`` over the box (or a slice of it).
+    """Certify ``λ_min(sym M_output(θ)) ≥ margin`` over the box (or a slice of it).
 
     For a combination, ``compose=True`` first tries the paper's argument made
     rigorous (§3: "the sum of positive matrices is a positive matrix"): the
     members depend on disjoint parameters, and by Weyl's inequality
     ``λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)``; each member is certified over
-    its own sub-box with margin ``t_i`` (``Σ κ_i t_i > margin``: a quarter of
+    its own sub-box with margin ``t_i`` (``Σ κ_i t_i ≥ margin``: a quarter of
     the worst case found for members found positive, a share of the rest,
     possibly negative, for the others, e.g. a semidefinite point contact). If every member is complete, the
     whole region is one certified cell (``method="composition"``);
@@ -477,6 +467,13 @@ def certify(
     Returns
     -------
     Certificate
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> c = certify(load_system(), "left", params=["left.fx_scale", "left.u0_px"])
+    >>> c.complete, c.fractions["certified"]
+    (True, 1.0)
     """
     t0 = time.perf_counter()
     if compose and output in system.combinations:
@@ -487,14 +484,8 @@ def certify(
     box = system.box
     rel = [box.keys[j] for j in P.index]
     keys = list(params) if params else rel
-    for k in keys:
-        box.index(k)
-        if k not in rel:
-            raise TaskfnError(f"certify: {output!r} does not depend on {k!r}")
     fixed = dict(fixed or {})
-    for k in fixed:
-        if k not in rel:
-            raise TaskfnError(f"certify: {output!r} does not depend on {k!r}")
+    _check_keys(box, output, rel, keys, fixed)
     sb = box.scaled(scale)
     lo_k = np.array([min(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
     hi_k = np.array([max(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
@@ -524,15 +515,7 @@ def certify(
 
     lo_u, hi_u = lo_k / span, hi_k / span
     leaves, nb = certify_cells(bounder, lo_u, hi_u, margin=margin, max_cells=max_cells, max_depth=max_depth, verify=verify)
-    free = hi_u > lo_u
-    vol0 = float(np.prod((hi_u - lo_u)[free])) if free.any() else 1.0
-    cells = []
-    fr = {s: 0.0 for s in STATUSES}
-    for l, h, st, lb, cv, dep in leaves:
-        vol = float(np.prod((h - l)[free])) / vol0 if free.any() else 1.0
-        fr[st] += vol
-        cells.append(Cell(tuple(float(x) for x in l * span), tuple(float(x) for x in h * span), st, lb, cv, dep))
-    cells.sort(key=lambda c: (STATUSES.index(c.status), c.lo))
+    cells, fr = _cells_of(leaves, lo_u, hi_u, span)
     return Certificate(
         output=output,
         margin=float(margin),

@@ -9,8 +9,8 @@ cameras, at a given calibration error θ:
    end-effector frame); each camera moves rigidly with its *true* hand-eye
    pose, so ``cTc* = eTc⁻¹ · e*Te⁻¹ · eTc``. ``M(pose) = Σ κ_i Ŵ_i⁻¹ L̂_i*⁺
    D_A L_i(s, z) W_i`` uses the interaction matrix of the current pose and
-   the controller's ``L̂*`` (``CameraSubsystem.matrices(err, cTcstar=…)``).
-2. **Region** ``R = {pose : λ_min(sym M(pose)) > margin}``, restricted to
+   the controller's ``L̂`` (the design's interaction choice; ``System.subsystem_M(name, err, cTcstar=…)``).
+2. **Region** ``R = {pose : λ_min(sym M(pose)) ≥ margin}``, restricted to
    poses where every point is in front of the camera (``z > Z_MIN``) and
    inside the image (the field of view); on 2-D slices, the connected
    component that contains the goal.
@@ -38,9 +38,11 @@ import casadi as ca
 import numpy as np
 from scipy import ndimage
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.models import camera as cam
 from toolkit.models.geometry import angvec2r, homogeneous, inv_transform, transform_point
+from toolkit.paper.combination import closed_loop_matrix
+from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
 
@@ -77,7 +79,7 @@ class PoseModel:
         elif output in system.combinations and all(k in system.cameras for k in system.combinations[output]):
             weights = dict(system.combinations[output])
         else:
-            raise TaskfnError(
+            raise InputError(
                 f"domain: {output!r} is not a camera or a combination of cameras "
                 f"(the convergence domain of §4.1.1 is defined over camera poses); cameras: {', '.join(system.cameras)}"
             )
@@ -87,22 +89,19 @@ class PoseModel:
         p = ca.SX.sym("p", 6)
         eTe = homogeneous(angvec2r(p[3:6]), p[0:3])  # e*Te: current end effector in the desired one
         Ms, es, uvs, zs = [], [], [], []
-        for name, w in weights.items():
+        for name in weights:
             c = system.cameras[name]
             err = {k: float(v) for k, v in errs[name].items()}
             eTc = np.asarray(c.true_eTc(err), float)
             cTcs = ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
-            m = c.matrices(err, cTcstar=cTcs)
-            Ms.append(w * m["M"])
-            es.append(c.task_function(err, cTcstar=cTcs))
+            Ms.append(system.subsystem_M(name, err, cTcstar=cTcs))
+            es.append(c.task_function(err, cTcstar=cTcs, interaction=system.law.interaction))
             A = np.asarray(c.true_intrinsic_matrix(err), float)
             for P in c.desired_points_camera():
                 Pc = transform_point(cTcs, ca.DM(P))
                 uvs.append(cam.normalized_to_pixel(ca.DM(A), cam.project(Pc)))
                 zs.append(Pc[2])
-        M = Ms[0]
-        for X in Ms[1:]:
-            M = M + X
+        M = closed_loop_matrix(list(weights.values()), Ms)
         e = sum((w * e_ for w, e_ in zip(weights.values(), es)), ca.SX.zeros(6, 1))
         self.sizes = [tuple(system.cameras[n].image_size) for n in weights for _ in range(system.cameras[n].n_points)]
         self.p = p
@@ -256,7 +255,7 @@ class Domain:
 
 
 def _fails(ev: dict, margin: float) -> np.ndarray:
-    return ~(ev["valid"] & (ev["lam"] > margin))
+    return ~(ev["valid"] & holds(ev["lam"], margin))
 
 
 def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndarray) -> tuple[float, np.ndarray | None]:
@@ -268,7 +267,7 @@ def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndar
     best, arg = np.inf, None
     for p0 in seeds:
         ev = model.evaluate(p0[None])
-        w, V = np.linalg.eigh(sym_part(ev["M"][0]))
+        _, V = np.linalg.eigh(sym_part(ev["M"][0]))
         try:
             r = S(x0=np.r_[p0, V[:, 0]], lbx=np.r_[-lim, -2 * np.ones(6)], ubx=np.r_[lim, 2 * np.ones(6)],
                   lbg=[-np.inf, 1.0], ubg=[0.0, 1.0])
@@ -333,64 +332,14 @@ def _local_minima(model: PoseModel, seeds: np.ndarray, lim: np.ndarray, margin: 
             "norm_e_hat": ne,
             "norm_e_parts": [float(np.linalg.norm(q)) for q in parts],
             "lambda_min_sym": float(ev["lam"][0]),
-            "in_region": bool(ev["valid"][0] and ev["lam"][0] > margin),
+            "in_region": bool(ev["valid"][0] and holds(ev["lam"][0], margin)),
             "in_domain": in_dom,
         })
     return out
 
 
-def convergence_domain(
-    system: System,
-    output: str,
-    theta: np.ndarray | None = None,
-    *,
-    margin: float = 0.0,
-    t_range_mm: float = DEFAULT_T_RANGE_MM,
-    r_range_deg: float = DEFAULT_R_RANGE_DEG,
-    n_grid: int = 61,
-    slices=DEFAULT_SLICES,
-    n_dirs: int = 200,
-    n_starts: int = 6,
-    seed: int = 0,
-) -> Domain:
-    """Estimate the convergence domain of a camera (or camera combination) at calibration error θ.
-
-    Parameters
-    ----------
-    system : System
-    output : str
-        A camera or a combination of cameras.
-    theta : (dim,) array, optional
-        Calibration error (file units); default θ = 0.
-    margin : float
-        The region is ``λ_min(sym M(pose)) > margin``.
-    t_range_mm, r_range_deg : float
-        Half-ranges of the search (translations, rotations).
-    n_grid : int
-        Points per axis of each 2-D slice.
-    slices : sequence of (axis, axis)
-        From ``tx ty tz`` [mm], ``rx ry rz`` [deg].
-    n_dirs : int
-        Sampled directions for the overall radii.
-    n_starts : int
-        IPOPT starts for ``c*`` and for the local minima.
-    seed : int
-
-    Returns
-    -------
-    Domain
-    """
-    t0 = time.perf_counter()
-    th = system.box.nominal() if theta is None else np.asarray(theta, float)
-    model = PoseModel(system, output, th)
-    lim_user = np.array([t_range_mm] * 3 + [r_range_deg] * 3, float)
-    lim = _to_si(lim_user)
-    rng = np.random.default_rng(seed)
-    for sl in slices:
-        for a in sl:
-            if a not in AXES:
-                raise TaskfnError(f"domain: unknown axis {a!r}; axes: {', '.join(AXES)}")
-    # -- grids ------------------------------------------------------------
+def _sample_poses(model: PoseModel, slices, lim_user: np.ndarray, n_grid: int, rng: np.random.Generator):
+    """The 2-D slice grids and 4000 random 6-D poses: ``(grids, R6, ev6, (P, ‖ê‖, λ, valid) of all)``."""
     grids = []
     pts_all, ev_all = [], []
     for a, b in slices:
@@ -404,15 +353,19 @@ def convergence_domain(
         grids.append((a, b, x, y, ev))
         pts_all.append(U)
         ev_all.append(ev)
-    # random 6-D poses
     R6 = rng.uniform(-1, 1, (4000, 6)) * lim_user
     ev6 = model.evaluate(_to_si(R6))
-    P_all = np.vstack(pts_all + [R6])
-    ne_all = np.concatenate([e["norm_e"] for e in ev_all] + [ev6["norm_e"]])
-    lam_all = np.concatenate([e["lam"] for e in ev_all] + [ev6["lam"]])
-    val_all = np.concatenate([e["valid"] for e in ev_all] + [ev6["valid"]])
-    # -- c*: condition (NLP), field of view (samples), search range (samples on the faces) --------
-    cond_fail = val_all & ~(lam_all > margin)
+    evs = [*ev_all, ev6]
+    samples = (np.vstack([*pts_all, R6]), np.concatenate([e["norm_e"] for e in evs]),
+               np.concatenate([e["lam"] for e in evs]), np.concatenate([e["valid"] for e in evs]))
+    return grids, R6, ev6, samples
+
+
+def _c_star(model: PoseModel, samples, margin: float, lim: np.ndarray, lim_user: np.ndarray, n_starts: int,
+            rng: np.random.Generator) -> tuple[float, np.ndarray, str]:
+    """``c*``: the smallest ‖ê‖ where the condition (NLP), the field of view or the search range fails."""
+    P_all, ne_all, lam_all, val_all = samples
+    cond_fail = val_all & ~holds(lam_all, margin)
     cands = []
     if cond_fail.any():
         idx = np.flatnonzero(cond_fail)
@@ -433,20 +386,26 @@ def convergence_domain(
     evF = model.evaluate(_to_si(F))
     j = int(np.argmin(evF["norm_e"]))
     cands.append((float(evF["norm_e"][j]), F[j], "search_range"))
-    c_star, fpose, src = min(cands, key=lambda t: t[0])
-    # -- slices: region (goal component) and domain -----------------------
-    out_slices = []
-    for a, b, x, y, ev in grids:
-        ok = (ev["valid"] & (ev["lam"] > margin)).reshape(n_grid, n_grid)
-        lab, _ = ndimage.label(ok)
-        mid = n_grid // 2
-        region = lab == lab[mid, mid] if ok[mid, mid] else np.zeros_like(ok)
-        inside = (ev["norm_e"] < c_star).reshape(n_grid, n_grid) & region
-        lab2, _ = ndimage.label(inside)
-        dom = lab2 == lab2[mid, mid] if inside[mid, mid] else np.zeros_like(inside)
-        out_slices.append(Slice((a, b), x, y, ev["lam"].reshape(n_grid, n_grid), ev["norm_e"].reshape(n_grid, n_grid),
-                                ev["valid"].reshape(n_grid, n_grid), region, dom))
-    # -- extents ----------------------------------------------------------
+    return min(cands, key=lambda c: c[0])
+
+
+def _slice_domain(grid, c_star: float, margin: float, n_grid: int) -> Slice:
+    """One 2-D slice: the region (goal component of the condition) and the domain (‖ê‖ < c* inside it)."""
+    a, b, x, y, ev = grid
+    ok = (ev["valid"] & holds(ev["lam"], margin)).reshape(n_grid, n_grid)
+    lab, _ = ndimage.label(ok)
+    mid = n_grid // 2
+    region = lab == lab[mid, mid] if ok[mid, mid] else np.zeros_like(ok)
+    inside = (ev["norm_e"] < c_star).reshape(n_grid, n_grid) & region
+    lab2, _ = ndimage.label(inside)
+    dom = lab2 == lab2[mid, mid] if inside[mid, mid] else np.zeros_like(inside)
+    return Slice((a, b), x, y, ev["lam"].reshape(n_grid, n_grid), ev["norm_e"].reshape(n_grid, n_grid),
+                 ev["valid"].reshape(n_grid, n_grid), region, dom)
+
+
+def _extents(model: PoseModel, c_star: float, margin: float, lim: np.ndarray, lim_user: np.ndarray,
+             t_range_mm: float, r_range_deg: float, n_dirs: int, rng: np.random.Generator):
+    """Domain extents: per axis, the translation/rotation radii and the combined 6-D factor."""
     axis_extent = {}
     ext_pos = _ray_exit(model, np.eye(6) * _to_si(lim_user)[None, :], 1.0, c_star, margin)
     ext_neg = _ray_exit(model, -np.eye(6) * _to_si(lim_user)[None, :], 1.0, c_star, margin)
@@ -465,6 +424,71 @@ def convergence_domain(
     scale6 = np.array([max(rho_t, 1e-9) * MM] * 3 + [max(rho_r, 1e-9) * DEG] * 3)
     smax6 = float(np.min(lim / scale6))
     alpha = float(_ray_exit(model, d6 * scale6, smax6, c_star, margin).min())
+    return axis_extent, rho_t, rho_r, alpha
+
+
+def convergence_domain(
+    system: System,
+    output: str,
+    theta: np.ndarray | None = None,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    t_range_mm: float = DEFAULT_T_RANGE_MM,
+    r_range_deg: float = DEFAULT_R_RANGE_DEG,
+    n_grid: int = 61,
+    slices=DEFAULT_SLICES,
+    n_dirs: int = 200,
+    n_starts: int = 6,
+    seed: int = 0,
+) -> Domain:
+    """Estimate the convergence domain of a camera (or camera combination) at calibration error θ.
+
+    Parameters
+    ----------
+    system : System
+    output : str
+        A camera or a combination of cameras.
+    theta : (dim,) array, optional
+        Calibration error (file units); default θ = 0.
+    margin : float
+        The region is ``λ_min(sym M(pose)) ≥ margin`` (the positivity rule).
+    t_range_mm, r_range_deg : float
+        Half-ranges of the search (translations, rotations).
+    n_grid : int
+        Points per axis of each 2-D slice.
+    slices : sequence of (axis, axis)
+        From ``tx ty tz`` [mm], ``rx ry rz`` [deg].
+    n_dirs : int
+        Sampled directions for the overall radii.
+    n_starts : int
+        IPOPT starts for ``c*`` and for the local minima.
+    seed : int
+
+    Returns
+    -------
+    Domain
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> d = convergence_domain(load_system(), "left", n_grid=11, n_dirs=20, n_starts=2)
+    >>> d.translation_radius_mm > 10.0
+    True
+    """
+    t0 = time.perf_counter()
+    th = system.box.nominal() if theta is None else np.asarray(theta, float)
+    model = PoseModel(system, output, th)
+    lim_user = np.array([t_range_mm] * 3 + [r_range_deg] * 3, float)
+    lim = _to_si(lim_user)
+    rng = np.random.default_rng(seed)
+    for sl in slices:
+        for a in sl:
+            if a not in AXES:
+                raise InputError(f"domain: unknown axis {a!r}; axes: {', '.join(AXES)}")
+    grids, R6, ev6, samples = _sample_poses(model, slices, lim_user, n_grid, rng)
+    c_star, fpose, src = _c_star(model, samples, margin, lim, lim_user, n_starts, rng)
+    out_slices = [_slice_domain(model_slice, c_star, margin, n_grid) for model_slice in grids]
+    axis_extent, rho_t, rho_r, alpha = _extents(model, c_star, margin, lim, lim_user, t_range_mm, r_range_deg, n_dirs, rng)
     # -- local minima -----------------------------------------------------
     seeds = _to_si(R6[np.argsort(ev6["norm_e"] / (np.linalg.norm(R6 / lim_user, axis=1) + 1e-12))[:n_starts]])
     seeds = np.vstack([seeds, _to_si(rng.uniform(-0.5, 0.5, (n_starts, 6)) * lim_user)])

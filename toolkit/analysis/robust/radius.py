@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
+from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.system import System
 
 from .worstcase import WorstCaseProblem, condition_value, worst_case
@@ -132,7 +133,7 @@ class Radius:
     ----------
     output, condition : str
     margin : float
-        The condition is ``value > margin``.
+        The condition holds where ``value ≥ margin`` (the positivity rule, :func:`toolkit.paper.positivity.holds`).
     status : {"breaks", "holds_to_limit", "fails_at_nominal"}
     scale : float
         Largest box scaling found to hold (``s*``; 0 if it fails at θ = 0).
@@ -203,7 +204,7 @@ def parameter_radius(
     key: str,
     *,
     condition: str = "sym",
-    margin: float = 0.0,
+    margin: float = DEFAULT_MARGIN,
     max_scale: float = DEFAULT_MAX_SCALE,
     problem: WorstCaseProblem | None = None,
 ) -> tuple[ParamRadius, ParamRadius]:
@@ -255,7 +256,7 @@ def robustness_radius(
     output: str,
     *,
     condition: str = "sym",
-    margin: float = 0.0,
+    margin: float = DEFAULT_MARGIN,
     max_scale: float = DEFAULT_MAX_SCALE,
     rtol: float = SCALE_RTOL,
     per_parameter: bool = True,
@@ -271,7 +272,7 @@ def robustness_radius(
     output : str
     condition : {"sym", "eig"}
     margin : float
-        The condition is ``value > margin`` (units of ``M``).
+        The condition holds where ``value ≥ margin`` (units of ``M``; :func:`toolkit.paper.positivity.holds`).
     max_scale : float
         Search up to this multiple of the box (or the physical limit of
         relative parameters, whichever is smaller).
@@ -285,9 +286,16 @@ def robustness_radius(
     Returns
     -------
     Radius
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> r = robustness_radius(load_system(), "left", per_parameter=False)
+    >>> r.status, round(r.scale_break, 2)       # the box can grow ×2.23 before eq. 17 fails
+    ('breaks', 2.23)
     """
     if not margin == margin:
-        raise TaskfnError("margin must be a number")
+        raise InputError(f"margin must be a number, got {margin!r}")
     t0 = time.perf_counter()
     P = WorstCaseProblem(system, output)
     box = system.box
@@ -301,13 +309,13 @@ def robustness_radius(
 
     w0 = test(0.0)
     lo_s, hi_s, hi_wc = 0.0, None, None
-    if not w0.value > margin:
+    if not holds(w0.value, margin):
         status, hi_s, hi_wc = "fails_at_nominal", 0.0, w0
     else:
         s = 1.0 if smax >= 1.0 else smax
         while True:
             w = test(s)
-            if w.value > margin:
+            if holds(w.value, margin):
                 lo_s = s
                 if s >= smax:
                     break
@@ -322,7 +330,7 @@ def robustness_radius(
             while hi_s - lo_s > rtol * hi_s:
                 mid = 0.5 * (lo_s + hi_s)
                 w = test(mid)
-                if w.value > margin:
+                if holds(w.value, margin):
                     lo_s = mid
                 else:
                     hi_s, hi_wc = mid, w

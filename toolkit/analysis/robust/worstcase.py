@@ -36,9 +36,9 @@ import casadi as ca
 import numpy as np
 from scipy.stats import qmc
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError, NumericsError
 from toolkit.paper.combination import closed_loop_matrix
-from toolkit.paper.positivity import classify
+from toolkit.paper.positivity import DEFAULT_MARGIN, classify, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
 
@@ -75,12 +75,12 @@ def condition_value(M: np.ndarray, condition: str) -> np.ndarray:
         return np.linalg.eigvalsh(sym_part(M))[..., 0]
     if condition == "eig":
         return np.linalg.eigvals(np.asarray(M, float)).real.min(axis=-1)
-    raise TaskfnError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+    raise InputError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
 
 
 def _check_output(system: System, output: str) -> None:
     if output not in system.output_names:
-        raise TaskfnError(f"unknown subsystem or combination {output!r}; known: {', '.join(system.output_names)}")
+        raise InputError(f"unknown subsystem or combination {output!r}; known: {', '.join(system.output_names)}")
 
 
 def numeric_matrix(system: System, output: str, theta: np.ndarray) -> np.ndarray:
@@ -88,9 +88,9 @@ def numeric_matrix(system: System, output: str, theta: np.ndarray) -> np.ndarray
     errs = system.split(np.asarray(theta, float))
     subs = system.subsystems
     if output in subs:
-        return np.asarray(subs[output].M(errs[output]), float)
+        return np.asarray(system.subsystem_M(output, errs[output]), float)
     w = system.combinations[output]
-    return np.asarray(closed_loop_matrix([w[k] for k in w], [np.asarray(subs[k].M(errs[k]), float) for k in w]), float)
+    return np.asarray(closed_loop_matrix([w[k] for k in w], [np.asarray(system.subsystem_M(k, errs[k]), float) for k in w]), float)
 
 
 class WorstCaseProblem:
@@ -261,9 +261,9 @@ class WorstCase:
     lo: tuple = field(default=(), repr=False)
     hi: tuple = field(default=(), repr=False)
 
-    def holds(self, margin: float = 0.0) -> bool:
+    def holds(self, margin: float = DEFAULT_MARGIN) -> bool:
         """No error in the box brings the condition to ``margin`` or below (as far as found)."""
-        return self.value > margin
+        return holds(self.value, margin)
 
     def worst_errors(self, rel_tol: float = 1e-9) -> dict:
         """Non-zero components of ``theta``: ``key → {value, unit, lo, hi, at_bound}``."""
@@ -327,6 +327,49 @@ def _pick_starts(U: np.ndarray, vals: np.ndarray, k: int) -> list[int]:
     return chosen
 
 
+def _nlp_from(P: WorstCaseProblem, condition: str, u0: np.ndarray, M0: np.ndarray, lo_u: np.ndarray,
+              hi_u: np.ndarray) -> tuple[tuple[np.ndarray, float, str] | None, str]:
+    """One IPOPT local search from seed ``u0`` (``M0`` = M there): the candidate and the solver status."""
+    try:
+        if condition == "sym":
+            _, V = np.linalg.eigh(sym_part(M0))
+            solver = P.sym_solver()
+            res = solver(x0=np.r_[u0, V[:, 0]], lbx=np.r_[lo_u, -2 * np.ones(6)], ubx=np.r_[hi_u, 2 * np.ones(6)], lbg=1.0, ubg=1.0)
+        else:
+            w, V = np.linalg.eig(M0)
+            j = int(np.argmin(w.real))
+            v = V[:, j]
+            kk = int(np.argmax(np.abs(v)))
+            v = v * np.exp(-1j * np.angle(v[kk]))
+            v = v / np.linalg.norm(v)
+            solver = P.eig_solver()
+            big = 1e6
+            x0 = np.r_[u0, v.real, v.imag, w[j].real, w[j].imag]
+            lbx = np.r_[lo_u, -2 * np.ones(12), -big, -big]
+            ubx = np.r_[hi_u, 2 * np.ones(12), big, big]
+            res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0, p=np.eye(6)[kk])
+        status = solver.stats()["return_status"]
+        z = np.asarray(res["x"]).reshape(-1)
+        return (np.clip(z[:P.n], lo_u, hi_u), float(res["f"]), "nlp"), status
+    except RuntimeError as exc:  # IPOPT evaluation error (e.g. NaN): keep the seeds
+        return None, f"error: {exc}".splitlines()[0][:80]
+
+
+def _best_verified(P: WorstCaseProblem, condition: str,
+                   candidates: list[tuple[np.ndarray, float, str]]) -> tuple[np.ndarray, float, str, bool] | None:
+    """Independent re-verification of every candidate (numpy); the smallest, or None if none is finite."""
+    best = None
+    for u, fval, src in candidates:
+        th = P.theta_full(u)[0]
+        v = P.verify(th, condition)
+        if not np.isfinite(v):
+            continue
+        ok = src == "sample" or abs(v - fval) <= VERIFY_TOL * max(1.0, abs(v))
+        if best is None or v < best[1]:
+            best = (th, v, src, ok)
+    return best
+
+
 def worst_case(
     system: System,
     output: str,
@@ -370,13 +413,13 @@ def worst_case(
     True
     """
     if condition not in CONDITIONS:
-        raise TaskfnError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+        raise InputError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
     if not scale >= 0:
-        raise TaskfnError(f"scale must be ≥ 0, got {scale}")
+        raise InputError(f"scale must be ≥ 0, got {scale}")
     t0 = time.perf_counter()
     P = problem if problem is not None else WorstCaseProblem(system, output)
     if P.output != output or P.system is not system:
-        raise TaskfnError("worst_case: the problem given was built for another system or output")
+        raise InputError("worst_case: the problem given was built for another system or output")
     box = system.box
     lo_u = np.minimum(box.lo[P.index], box.hi[P.index]) * scale / P.span
     hi_u = np.maximum(box.lo[P.index], box.hi[P.index]) * scale / P.span
@@ -387,48 +430,16 @@ def worst_case(
     starts = _pick_starts(U, vals, n_starts) if P.n > 0 else [0]
     candidates: list[tuple[np.ndarray, float, str]] = [(U[int(np.argmin(vals))], float(np.min(vals)), "sample")]
     statuses: list[str] = []
-    nlp_best = np.nan
     for i in starts if P.n > 0 else []:
-        u0 = U[i]
-        M0 = Ms[i]
-        try:
-            if condition == "sym":
-                w, V = np.linalg.eigh(sym_part(M0))
-                solver = P.sym_solver()
-                res = solver(x0=np.r_[u0, V[:, 0]], lbx=np.r_[lo_u, -2 * np.ones(6)], ubx=np.r_[hi_u, 2 * np.ones(6)], lbg=1.0, ubg=1.0)
-            else:
-                w, V = np.linalg.eig(M0)
-                j = int(np.argmin(w.real))
-                v = V[:, j]
-                kk = int(np.argmax(np.abs(v)))
-                v = v * np.exp(-1j * np.angle(v[kk]))
-                v = v / np.linalg.norm(v)
-                solver = P.eig_solver()
-                big = 1e6
-                x0 = np.r_[u0, v.real, v.imag, w[j].real, w[j].imag]
-                lbx = np.r_[lo_u, -2 * np.ones(12), -big, -big]
-                ubx = np.r_[hi_u, 2 * np.ones(12), big, big]
-                res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0, p=np.eye(6)[kk])
-            statuses.append(solver.stats()["return_status"])
-            z = np.asarray(res["x"]).reshape(-1)
-            u = np.clip(z[:P.n], lo_u, hi_u)
-            fval = float(res["f"])
-            nlp_best = fval if not np.isfinite(nlp_best) else min(nlp_best, fval)
-            candidates.append((u, fval, "nlp"))
-        except RuntimeError as exc:  # IPOPT evaluation error (e.g. NaN): keep the seeds
-            statuses.append(f"error: {exc}".splitlines()[0][:80])
-    # independent re-verification of every candidate; keep the smallest
-    best = None
-    for u, fval, src in candidates:
-        th = P.theta_full(u)[0]
-        v = P.verify(th, condition)
-        if not np.isfinite(v):
-            continue
-        ok = src == "sample" or abs(v - fval) <= VERIFY_TOL * max(1.0, abs(v))
-        if best is None or v < best[1]:
-            best = (th, v, src, ok)
+        cand, status = _nlp_from(P, condition, U[i], Ms[i], lo_u, hi_u)
+        statuses.append(status)
+        if cand is not None:
+            candidates.append(cand)
+    nlp_vals = [f for _, f, src in candidates if src == "nlp"]
+    nlp_best = min(nlp_vals) if nlp_vals else np.nan
+    best = _best_verified(P, condition, candidates)
     if best is None:
-        raise TaskfnError(f"worst case of {output!r}: M is not finite anywhere tried in the box scaled by {scale}")
+        raise NumericsError(f"worst case of {output!r}: M is not finite anywhere tried in the box scaled by {scale}")
     th, v, src, ok = best
     definiteness = classify(numeric_matrix(system, output, th)).definiteness
     return WorstCase(

@@ -9,7 +9,7 @@ the robustness and tuning analyses):
     The same as a reusable callable ``thetas → {quantity: (N, K)}``.
 ``grid_design(params, counts, fixed=None)`` / ``sample_design(n, method="sobol", seed=0)``
     Full-factorial grids and seeded quasi-random designs (scipy.stats.qmc).
-``run_sweep(system, design, out="results.nc", ...) -> xarray.Dataset``
+``run_sweep(system, design, out="results.nc", ...) -> xarray.Dataset | None``
     Chunked evaluation with an on-the-fly summary, per-chunk checkpoints,
     ``resume=True``, and Dask (``workers=N`` or ``scheduler=ADDRESS``).
 ``summary_of(ds)``, ``open_results(path)``, ``plot_slice(ds, path, output, ...)``

@@ -92,10 +92,10 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
             lib = codegen.compile_variant(system, "exact" if b == "compiled-exact" else "fast")
             if lib is not None:
                 timed.append(((b, "M only", "model alone (no eigenvalues)"),
-                              lambda x, lib=lib: lib.evaluate(x, threads=threads, what=0), n))
+                              lambda x, lib=lib: lib.evaluate(x, threads=threads, lambda_min=False, min_re=False), n))
                 timed.append(((b, "margins, lane QR", "min Re eig of every output by the lane QR (the previous "
                                "algorithm), λ_min as in 'margins'"),
-                              lambda x, lib=lib: lib.evaluate(x, threads=threads, what=3 | 8), n))
+                              lambda x, lib=lib: lib.evaluate(x, threads=threads, min_re_method="qr-lanes"), n))
     rr = [i for i, t in enumerate(timed) if t[0][0].startswith("compiled")]
     walls = {i: ([], []) for i in rr}
     for i in rr:

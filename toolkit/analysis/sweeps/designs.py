@@ -32,7 +32,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import qmc
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.paper.calibration import ErrorBox
 
 KINDS = ("grid", "sobol", "lhs", "random")
@@ -75,35 +75,43 @@ class SweepDesign:
 
     # -- construction ----------------------------------------------------
     def validate(self, box: ErrorBox) -> SweepDesign:
-        """Raise :class:`TaskfnError` unless the design fits ``box``; returns self."""
+        """Raise :class:`~toolkit.errors.InputError` unless the design fits ``box``; returns self."""
         if self.kind not in KINDS:
-            raise TaskfnError(f"design kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+            raise InputError(f"design kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        self._check_params(box)
+        self._check_size()
+        return self
+
+    def _check_params(self, box: ErrorBox) -> None:
+        """Varied, fixed and ranged parameters exist in ``box``, once each, ranges finite."""
         for k in self.params:
             box.index(k)
         for k, _ in self.fixed:
             box.index(k)
             if k in self.params:
-                raise TaskfnError(f"parameter {k!r} is both varied and fixed")
+                raise InputError(f"parameter {k!r} is both varied and fixed")
         for k, lo, hi in self.ranges:
             if k not in self.varied(box):
-                raise TaskfnError(f"range given for {k!r}, which does not vary")
+                raise InputError(f"range given for {k!r}, which does not vary")
             if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
-                raise TaskfnError(f"range of {k!r} must be finite with lo ≤ hi, got [{lo}, {hi}]")
+                raise InputError(f"range of {k!r} must be finite with lo ≤ hi, got [{lo}, {hi}]")
         if len(set(self.params)) != len(self.params):
-            raise TaskfnError(f"parameters repeat: {list(self.params)}")
+            raise InputError(f"parameters repeat: {list(self.params)}")
+
+    def _check_size(self) -> None:
+        """Grid counts match the parameters and are ≥ 1; a sample size is ≥ 1 (≤ :data:`LHS_MAX` for lhs)."""
         if self.kind == "grid":
             if not self.params:
-                raise TaskfnError("a grid needs at least one parameter")
+                raise InputError("a grid needs at least one parameter")
             if len(self.counts) != len(self.params):
-                raise TaskfnError(f"grid: {len(self.params)} parameters but {len(self.counts)} counts")
+                raise InputError(f"grid: {len(self.params)} parameters but {len(self.counts)} counts")
             if any(int(c) < 1 for c in self.counts):
-                raise TaskfnError(f"grid counts must be ≥ 1, got {list(self.counts)}")
+                raise InputError(f"grid counts must be ≥ 1, got {list(self.counts)}")
         else:
             if self.n < 1:
-                raise TaskfnError(f"number of samples must be ≥ 1, got {self.n}")
+                raise InputError(f"number of samples must be ≥ 1, got {self.n}")
             if self.kind == "lhs" and self.n > LHS_MAX:
-                raise TaskfnError(f"a Latin hypercube is generated whole; n ≤ {LHS_MAX} (got {self.n}); use sobol")
-        return self
+                raise InputError(f"a Latin hypercube is generated whole; n ≤ {LHS_MAX} (got {self.n}); use sobol")
 
     def varied(self, box: ErrorBox) -> tuple[str, ...]:
         """Keys of the varied parameters (all of the box for samples without ``params``)."""
@@ -134,7 +142,7 @@ class SweepDesign:
     def axes(self, box: ErrorBox) -> dict[str, np.ndarray]:
         """Grid only: coordinate values along each varied parameter."""
         if self.kind != "grid":
-            raise TaskfnError("axes are defined for grid designs only")
+            raise InputError("axes are defined for grid designs only")
         lo, hi = self.bounds(box)
         return {k: np.linspace(lo[i], hi[i], int(c)) for i, (k, c) in enumerate(zip(self.params, self.counts))}
 
@@ -152,7 +160,7 @@ class SweepDesign:
         stop = N if stop is None else min(int(stop), N)
         start = int(start)
         if not 0 <= start <= stop:
-            raise TaskfnError(f"point range [{start}, {stop}) outside [0, {N})")
+            raise InputError(f"point range [{start}, {stop}) outside [0, {N})")
         m = stop - start
         keys = self.varied(box)
         idx = [box.index(k) for k in keys]
@@ -238,7 +246,14 @@ def _lhs(d: int, n: int, seed: int) -> np.ndarray:
 
 def grid_design(params: Sequence[str], counts: Sequence[int] | int, fixed: Mapping[str, float] | None = None,
                 ranges: Mapping[str, tuple[float, float]] | None = None) -> SweepDesign:
-    """Full-factorial grid over ``params`` (``counts`` per parameter, or one count for all)."""
+    """Full-factorial grid over ``params`` (``counts`` per parameter, or one count for all).
+
+    Examples
+    --------
+    >>> d = grid_design(["left.fx_scale", "left.u0_px"], [5, 3])
+    >>> d.kind, d.counts
+    ('grid', (5, 3))
+    """
     params = tuple(params)
     if isinstance(counts, (int, np.integer)):
         counts = (int(counts),) * len(params)
@@ -248,7 +263,14 @@ def grid_design(params: Sequence[str], counts: Sequence[int] | int, fixed: Mappi
 
 def sample_design(n: int, method: str = "sobol", seed: int = 0, params: Sequence[str] = (),
                   fixed: Mapping[str, float] | None = None) -> SweepDesign:
-    """``n`` quasi-random (``sobol``, ``lhs``) or random points over ``params`` (default all)."""
+    """``n`` quasi-random (``sobol``, ``lhs``) or random points over ``params`` (default all).
+
+    Examples
+    --------
+    >>> d = sample_design(1024, seed=1)
+    >>> d.kind, d.n
+    ('sobol', 1024)
+    """
     if method not in SAMPLE_KINDS:
-        raise TaskfnError(f"sampling method must be one of {', '.join(SAMPLE_KINDS)}, got {method!r}")
+        raise InputError(f"sampling method must be one of {', '.join(SAMPLE_KINDS)}, got {method!r}")
     return SweepDesign(method, tuple(params), (), int(n), int(seed), tuple((fixed or {}).items()))

@@ -12,7 +12,7 @@ directory is removed (NetCDF-4 via ``netCDF4``). Memory stays at a few chunks wh
 
 Summary, reduced chunk by chunk: for every output and quantity, the minimum,
 its flat index and θ, the number of NaNs and the fraction of points where
-the condition holds (``quantity > margin``; the paper's eq. 13 for
+the condition holds (``quantity ≥ margin``, the positivity rule; the paper's eq. 13 for
 ``lambda_min_sym``, stability of eq. 12 for ``min_real_eig``).
 
 A process-level cache keeps one evaluator per (system hash, backend,
@@ -25,7 +25,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,17 +33,18 @@ import numpy as np
 import xarray as xr
 
 from toolkit._version import __version__
-from toolkit.errors import TaskfnError
+from toolkit.errors import InputError
 from toolkit.io import atomic_path, write_text_atomic
 from toolkit.native.evaluate import QUANTITIES, get_evaluator
+from toolkit.paper.positivity import DEFAULT_MARGIN as _DEFAULT_MARGIN
 
 from .designs import SweepDesign
 
 #: default points per chunk (θ of a chunk: 25 × 2¹⁷ × 8 B = 26 MB)
 DEFAULT_CHUNK = 1 << 17
-#: default margin: a condition "holds" where quantity > DEFAULT_MARGIN (never test strict positivity:
-#: a point contact's semidefinite M_f has λ_min(sym) = 0 up to ~1e-13 of rounding)
-DEFAULT_MARGIN = 1e-9
+#: the positivity rule's default margin (a condition holds where quantity ≥ DEFAULT_MARGIN; a point
+#: contact's semidefinite M_f has λ_min(sym) = 0 up to ~1e-13 of rounding, so it never "holds")
+DEFAULT_MARGIN = _DEFAULT_MARGIN
 MANIFEST = "manifest.json"
 SCHEMA = "taskfn.sweep/1"
 
@@ -120,7 +121,7 @@ def _chunk_stats(res: dict[str, np.ndarray], theta: np.ndarray, start: int, marg
             "min": [float(lo_[k, i]) for k, i in enumerate(imin)],
             "argmin": [int(start + i) for i in imin],
             "theta": [theta[i].tolist() for i in imin],
-            "holds": [int(c) for c in np.count_nonzero(aT > margin, axis=1)],
+            "holds": [int(c) for c in np.count_nonzero(aT >= margin, axis=1)],
             "nan": [int(c) for c in nan],
             "max": [float(x) for x in amax],
         }
@@ -252,17 +253,17 @@ def _flat_boxes(shape: tuple[int, ...], a: int, b: int):
     i1, r1 = divmod(b, inner)
     if i0 == i1:
         for sl, off, n in _flat_boxes(shape[1:], r0, r1):
-            yield (slice(i0, i0 + 1),) + sl, i0 * inner + off, n
+            yield (slice(i0, i0 + 1), *sl), i0 * inner + off, n
         return
     if r0:
         for sl, off, n in _flat_boxes(shape[1:], r0, inner):
-            yield (slice(i0, i0 + 1),) + sl, i0 * inner + off, n
+            yield (slice(i0, i0 + 1), *sl), i0 * inner + off, n
         i0 += 1
     if i1 > i0:
-        yield (slice(i0, i1),) + tuple(slice(0, s) for s in shape[1:]), i0 * inner, (i1 - i0) * inner
+        yield (slice(i0, i1), *(slice(0, s) for s in shape[1:])), i0 * inner, (i1 - i0) * inner
     if r1:
         for sl, off, n in _flat_boxes(shape[1:], 0, r1):
-            yield (slice(i1, i1 + 1),) + sl, i1 * inner + off, n
+            yield (slice(i1, i1 + 1), *sl), i1 * inner + off, n
 
 
 def _units(system) -> list[str]:
@@ -275,8 +276,8 @@ def _units(system) -> list[str]:
 
 
 _QDOC = {
-    "lambda_min_sym": "lambda_min((M + M^T)/2); > margin: the paper's M > 0 (eq. 13, 17, 27)",
-    "min_real_eig": "min Re eig(M); > margin: exponential stability of de/dt = -lambda M e (eq. 12)",
+    "lambda_min_sym": "lambda_min((M + M^T)/2); >= margin: the paper's M > 0 (eq. 13, 17, 27)",
+    "min_real_eig": "min Re eig(M); >= margin: exponential stability of de/dt = -lambda M e (eq. 12)",
 }
 
 
@@ -348,11 +349,11 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
                 cvars[k].set_var_chunk_cache(size=1 << 20, nelems=17, preemption=1.0)
                 cvars[k].setncatts({"units": p.unit, "long_name": p.description or k})
             qvars = {}
-            vchunks = list(min(s_, c) for s_, c in zip(shape, _nc_chunks(shape))) + [K]
+            vchunks = [*(min(s_, c) for s_, c in zip(shape, _nc_chunks(shape))), K]
             for q in spec.quantities:
-                qv = f.createVariable(q, "f8", dims + ("output",), chunksizes=vchunks, fill_value=np.nan)
+                qv = f.createVariable(q, "f8", (*dims, "output"), chunksizes=vchunks, fill_value=np.nan)
                 qv.setncatts({"long_name": _QDOC[q], "units": "units of M (see output_units)",
-                              "coordinates": " ".join(["output_units"] + sample_keys)})
+                              "coordinates": " ".join(["output_units", *sample_keys])})
                 qv.set_auto_mask(False)
                 qv.set_var_chunk_cache(size=3 * 8 * K * int(np.prod(vchunks[:-1])), nelems=37, preemption=1.0)
                 qvars[q] = qv
@@ -362,7 +363,7 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
                 for sl, off, cnt in _flat_boxes(shape, start, start + n):
                     box_shape = tuple(x.stop - x.start for x in sl)
                     for q in spec.quantities:
-                        qvars[q][sl + (slice(0, K),)] = arrays[q][off - start:off - start + cnt].reshape(box_shape + (K,))
+                        qvars[q][(*sl, slice(0, K))] = arrays[q][off - start:off - start + cnt].reshape((*box_shape, K))
                 for j, k in enumerate(sample_keys):
                     cvars[k][start:start + n] = theta[:, bidx[j]]
             fixed = dict(design.fixed)
@@ -390,7 +391,7 @@ def _in_memory(system, spec: SweepSpec, summary: dict, backends, run: dict, part
     order = sorted(parts)
     for q in spec.quantities:
         a = np.concatenate([parts[i]["arrays"][q] for i in order], axis=0) if order else np.empty((0, len(names)))
-        data[q] = (dims + ("output",), a.reshape(shape + (len(names),)), {"long_name": _QDOC[q], "units": "units of M (see output_units)"})
+        data[q] = ((*dims, "output"), a.reshape((*shape, len(names))), {"long_name": _QDOC[q], "units": "units of M (see output_units)"})
     ds_coords = {"output": names, "output_units": ("output", _units(system))}
     for k, (d, vals, at) in coords.items():
         ds_coords[k] = (d, vals, at)
@@ -424,8 +425,8 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
               threads: int = 0, workers: int | None = None, scheduler: str | None = None,
               processes: bool = True, resume: bool = False, overwrite: bool = False,
               progress: Callable[[int, int, Summary], None] | None = None,
-              max_chunks: int | None = None) -> xr.Dataset:
-    """Run a sweep; return its results as an xarray Dataset.
+              max_chunks: int | None = None) -> xr.Dataset | None:
+    """Run a sweep; return its results as an xarray Dataset (``None`` if stopped by ``max_chunks``).
 
     Parameters
     ----------
@@ -441,9 +442,10 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     backend : str
         See :func:`toolkit.analysis.sweeps.get_evaluator`.
     quantities : sequence of str
-        ``lambda_min_sym`` and/or ``min_real_eig``.
+        ``lambda_min_sym`` (the paper's M > 0, eq. 13) and/or ``min_real_eig``
+        (stability of eq. 12).
     margin : float
-        A condition holds where ``quantity > margin`` (units of ``M``;
+        A condition holds where ``quantity ≥ margin`` (units of ``M``; the positivity rule,
         default :data:`DEFAULT_MARGIN`).
     threads : int
         Threads per chunk (0: all cores in-process, 1 on a cluster).
@@ -460,31 +462,84 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     overwrite : bool
         Discard an existing ``out`` / checkpoint directory.
     progress : callable(done_points, total_points, summary), optional
+        Called once before the first new chunk and after every chunk.
     max_chunks : int, optional
         Compute at most this many new chunks, then stop (leaving a resumable
-        checkpoint; for tests and staged runs). The returned Dataset is then
-        ``None``.
+        checkpoint; for tests and staged runs); needs ``out``.
 
     Returns
     -------
-    xarray.Dataset
+    xarray.Dataset or None
         Variables ``lambda_min_sym`` / ``min_real_eig`` with dims
         ``(*grid parameters, output)`` or ``(sample, output)`` (parameters as
         coordinates); attrs: provenance (``system_sha256``,
         ``taskfn_version``, ``backend``, ``seed``, ``design``) and
         ``summary`` (JSON, see :class:`Summary`) and ``run`` (JSON: chunks
         computed / reused, seconds, points/s). Opened lazily from ``out``
-        when given.
+        when given (the caller closes it; ``resume=True`` on a finished
+        ``out`` of the same sweep returns it, computing nothing), built in
+        memory otherwise. ``None`` when ``max_chunks`` stopped the run before
+        the last chunk (the checkpoints stay in ``<out>.parts/``).
+
+    Raises
+    ------
+    toolkit.errors.InputError
+        Bad arguments, an existing ``out`` or checkpoint directory without
+        ``resume``/``overwrite``, or a resume of a different sweep.
+
+    Examples
+    --------
+    >>> from toolkit.spec import load_system
+    >>> from toolkit.analysis.sweeps import grid_design, summary_of
+    >>> system = load_system()
+    >>> ds = run_sweep(system, grid_design(["left.handeye_yaw_deg"], 11), backend="numpy")
+    >>> float(ds["lambda_min_sym"].sel(output="left").min()) > 0.6
+    True
     """
     t_start = time.perf_counter()
     design = design.validate(system.box)
+    plan = _plan(system, design, out, chunk, backend, quantities, margin, threads, workers, scheduler, resume)
+    done: list[int] = []
+    if plan.out is not None:
+        done, finished = _open_checkpoints(system, plan, resume, overwrite)
+        if finished is not None:
+            return finished
+    tally = _Tally(Summary(list(system.output_names), plan.spec.quantities, system.box.keys, margin, design.size),
+                   keep_arrays=plan.partdir is None, progress=progress)
+    for i in done:
+        tally.reuse(_read_stats(plan.partdir, i))
+    todo = _todo(plan, done, max_chunks)
+    tally.report()
+    t_comp = time.perf_counter()
+    _compute(system, plan, todo, tally, workers, scheduler, processes)
+    t_done = time.perf_counter()
+    if plan.partdir is not None and len(_done_chunks(plan.partdir, plan.spec.n_chunks)) < plan.spec.n_chunks:
+        return None   # stopped by max_chunks: the checkpoints stay, to resume
+    run = _run_record(plan, tally, len(done), len(todo), t_done - t_comp, workers, scheduler)
+    return _finish(system, design, plan, tally, run, t_start)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What :func:`run_sweep` computes and where: the spec, the output file, the checkpoint directory."""
+
+    spec: SweepSpec
+    out: Path | None
+    partdir: Path | None
+    #: the checkpoint directory's manifest found on disk (before any ``overwrite``)
+    manifest: dict | None
+
+
+def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, threads, workers, scheduler,
+          resume) -> _Plan:
+    """Check the arguments of :func:`run_sweep` and fix the sweep's spec (reads an existing manifest)."""
     quantities = tuple(q for q in QUANTITIES if q in tuple(quantities))
     if not quantities:
-        raise TaskfnError(f"quantities must be among {', '.join(QUANTITIES)}")
+        raise InputError(f"quantities must be among {', '.join(QUANTITIES)}; none of those given is")
     if workers is not None and scheduler is not None:
-        raise TaskfnError("give either workers or scheduler, not both")
+        raise InputError("give either workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
-        raise TaskfnError(f"workers must be ≥ 1, got {workers}")
+        raise InputError(f"workers must be ≥ 1, got {workers}")
     N = design.size
     out = Path(out) if out is not None else None
     partdir = Path(str(out) + ".parts") if out is not None else None
@@ -495,106 +550,159 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
         chunk = int(manifest["identity"]["chunk"]) if (manifest and resume) else min(DEFAULT_CHUNK, max(N, 1))
     chunk = int(chunk)
     if chunk < 1:
-        raise TaskfnError(f"chunk must be ≥ 1, got {chunk}")
+        raise InputError(f"chunk must be ≥ 1, got {chunk}")
     cluster_threads = threads if threads else 1
     spec = SweepSpec(system.raw, system.source, system.source_sha256, design.to_dict(), chunk, backend, quantities,
                      cluster_threads if (workers or scheduler) else threads, float(margin))
-    done: list[int] = []
-    if out is not None:
-        if overwrite:
-            shutil.rmtree(partdir, ignore_errors=True)
-            if out.exists():
-                out.unlink()
-            manifest = None
-        if manifest is not None:
-            if not resume:
-                raise TaskfnError(f"{partdir}: an interrupted sweep is there; pass --resume to continue it or --overwrite to start again")
-            if manifest["identity"] != spec.identity():
-                diff = [k for k in spec.identity() if manifest["identity"].get(k) != spec.identity()[k]]
-                raise TaskfnError(f"{partdir}: cannot resume, the sweep differs in: {', '.join(diff)}")
-            done = _done_chunks(partdir, spec.n_chunks)
-        elif out.exists() and resume:
-            # already complete: nothing to compute, if it is the same sweep
-            ds = open_results(out)
-            same = (ds.attrs.get("system_sha256") == str(system.source_sha256 or "")
-                    and json.loads(ds.attrs.get("design", "{}")) == spec.design
-                    and all(q in ds.data_vars for q in quantities) and float(ds.attrs.get("margin")) == float(margin))
-            if not same:
-                ds.close()
-                raise TaskfnError(f"{out}: exists and holds a different sweep; pass --overwrite to replace it")
-            return ds
-        elif out.exists() and not overwrite:
-            raise TaskfnError(f"{out}: exists; pass --overwrite to replace it (or --resume to keep it)")
-        else:
-            partdir.mkdir(parents=True, exist_ok=True)
-            _atomic_text(partdir / MANIFEST, json.dumps({"identity": spec.identity(), "system_source": system.source,
-                                                          "taskfn_version": __version__}, indent=1))
-    names = list(system.output_names)
-    summ = Summary(names, quantities, system.box.keys, margin, N)
-    backends: list[str] = []
-    for i in done:
-        st = _read_stats(partdir, i)
-        summ.add(st)
-        backends.append(st["backend"])
-    todo = [i for i in range(spec.n_chunks) if i not in set(done)]
+    return _Plan(spec, out, partdir, manifest)
+
+
+def _open_checkpoints(system, plan: _Plan, resume: bool, overwrite: bool) -> tuple[list[int], xr.Dataset | None]:
+    """Resume bookkeeping of a sweep written to ``plan.out``.
+
+    Returns ``(done, None)``: the chunks already in the checkpoint directory
+    (none for a new sweep, whose directory and manifest it creates), or
+    ``([], ds)``: the finished result when resuming a sweep already written.
+    """
+    out, partdir, spec, manifest = plan.out, plan.partdir, plan.spec, plan.manifest
+    if overwrite:
+        shutil.rmtree(partdir, ignore_errors=True)
+        if out.exists():
+            out.unlink()
+        manifest = None
+    if manifest is not None:
+        if not resume:
+            raise InputError(f"{partdir}: an interrupted sweep is there; pass --resume to continue it or --overwrite to start again")
+        if manifest["identity"] != spec.identity():
+            diff = [k for k in spec.identity() if manifest["identity"].get(k) != spec.identity()[k]]
+            raise InputError(f"{partdir}: cannot resume, the sweep differs in: {', '.join(diff)}")
+        return _done_chunks(partdir, spec.n_chunks), None
+    if out.exists() and resume:
+        return [], _finished_result(system, spec, out)
+    if out.exists() and not overwrite:
+        raise InputError(f"{out}: exists; pass --overwrite to replace it (or --resume to keep it)")
+    partdir.mkdir(parents=True, exist_ok=True)
+    _atomic_text(partdir / MANIFEST, json.dumps({"identity": spec.identity(), "system_source": system.source,
+                                                  "taskfn_version": __version__}, indent=1))
+    return [], None
+
+
+def _finished_result(system, spec: SweepSpec, out: Path) -> xr.Dataset:
+    """``out`` opened, if it holds the same sweep as ``spec`` (a resume then computes nothing)."""
+    ds = open_results(out)
+    same = (ds.attrs.get("system_sha256") == str(system.source_sha256 or "")
+            and json.loads(ds.attrs.get("design", "{}")) == spec.design
+            and all(q in ds.data_vars for q in spec.quantities) and float(ds.attrs.get("margin")) == spec.margin)
+    if not same:
+        ds.close()
+        raise InputError(f"{out}: exists and holds a different sweep; pass --overwrite to replace it")
+    return ds
+
+
+@dataclass
+class _Tally:
+    """Bookkeeping of one run: the running :class:`Summary`, the back ends used, the chunks kept in memory."""
+
+    summ: Summary
+    keep_arrays: bool
+    progress: Callable[[int, int, Summary], None] | None
+    backends: list[str] = field(default_factory=list)
+    parts: dict[int, dict] = field(default_factory=dict)
+    computed_points: int = 0
+
+    def reuse(self, st: Mapping) -> None:
+        """Count a chunk found in the checkpoints (computed by an earlier run)."""
+        self.summ.add(st)
+        self.backends.append(st["backend"])
+
+    def took(self, st: dict) -> None:
+        """Count a chunk just computed (``st`` from :func:`compute_chunk`) and report progress."""
+        self.reuse(st)
+        self.computed_points += st["n"]
+        if self.keep_arrays:
+            self.parts[st["index"]] = st
+        self.report()
+
+    def report(self) -> None:
+        """Call the progress callback with ``(points done, points in total, summary)``."""
+        if self.progress:
+            self.progress(self.summ.n, self.summ.n_total, self.summ)
+
+
+def _todo(plan: _Plan, done: Sequence[int], max_chunks: int | None) -> list[int]:
+    """Indices of the chunks to compute now: the missing ones, at most ``max_chunks``."""
+    skip = set(done)
+    todo = [i for i in range(plan.spec.n_chunks) if i not in skip]
     if max_chunks is not None:
-        if partdir is None:
-            raise TaskfnError("max_chunks needs an output file (checkpoints)")
+        if plan.partdir is None:
+            raise InputError("max_chunks needs an output file (checkpoints)")
         todo = todo[:int(max_chunks)]
-    if progress:
-        progress(summ.n, N, summ)
-    parts: dict[int, dict] = {}
-    t_comp = time.perf_counter()
-    computed_points = 0
+    return todo
 
-    def _took(st):
-        nonlocal computed_points
-        summ.add(st)
-        backends.append(st["backend"])
-        computed_points += st["n"]
-        if partdir is None:
-            parts[st["index"]] = st
-        if progress:
-            progress(summ.n, N, summ)
 
+def _compute(system, plan: _Plan, todo: Sequence[int], tally: _Tally, workers: int | None, scheduler: str | None,
+             processes: bool) -> None:
+    """Compute chunks ``todo`` in this process or on Dask, each into ``tally``."""
+    partdir = str(plan.partdir) if plan.partdir else None
     if workers is None and scheduler is None:
-        for i in todo:
-            _took(compute_chunk(spec, i, str(partdir) if partdir else None, system))
+        _run_local(system, plan.spec, todo, partdir, tally)
     else:
-        from dask.distributed import as_completed
+        _run_dask(plan.spec, todo, partdir, tally, workers, scheduler, processes)
 
-        client, cluster = _client(workers, scheduler, processes)
-        try:
-            futs = client.map(compute_chunk, [spec] * len(todo), todo, [str(partdir) if partdir else None] * len(todo),
-                              pure=False)
-            for fut in as_completed(futs):
-                _took(fut.result())
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    t_done = time.perf_counter()
-    if partdir is not None and len(_done_chunks(partdir, spec.n_chunks)) < spec.n_chunks:
-        return None
-    run = {"chunks_total": spec.n_chunks, "chunks_reused": len(done), "chunks_computed": len(todo),
-           "points_computed": computed_points, "compute_seconds": t_done - t_comp,
-           "points_per_second": computed_points / (t_done - t_comp) if t_done > t_comp and computed_points else None,
-           "workers": workers, "scheduler": scheduler}
-    summary = summ.as_dict()
-    if out is None:
-        run["total_seconds"] = time.perf_counter() - t_start
-        return _in_memory(system, spec, summary, backends, run, parts)
 
-    def source():
-        for i in range(spec.n_chunks):
-            st, arrays = _read_part(partdir, i)
-            theta = design.points(system.box, st["start"], st["start"] + st["n"]) if design.kind != "grid" else None
-            yield st["start"], theta, arrays
+def _run_local(system, spec: SweepSpec, todo: Sequence[int], partdir: str | None, tally: _Tally) -> None:
+    """The in-process chunk loop, in index order."""
+    for i in todo:
+        tally.took(compute_chunk(spec, i, partdir, system))
 
+
+def _run_dask(spec: SweepSpec, todo: Sequence[int], partdir: str | None, tally: _Tally, workers: int | None,
+              scheduler: str | None, processes: bool) -> None:
+    """The Dask chunk loop: one task per chunk, counted as they complete; the client (and cluster) closed after."""
+    from dask.distributed import as_completed
+
+    client, cluster = _client(workers, scheduler, processes)
+    try:
+        futs = client.map(compute_chunk, [spec] * len(todo), list(todo), [partdir] * len(todo), pure=False)
+        for fut in as_completed(futs):
+            tally.took(fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_record(plan: _Plan, tally: _Tally, n_reused: int, n_computed: int, seconds: float, workers: int | None,
+                scheduler: str | None) -> dict:
+    """The ``run`` attribute (before ``total_seconds``): chunks reused / computed, compute time (s), points/s."""
+    pts = tally.computed_points
+    return {"chunks_total": plan.spec.n_chunks, "chunks_reused": n_reused, "chunks_computed": n_computed,
+            "points_computed": pts, "compute_seconds": seconds,
+            "points_per_second": pts / seconds if seconds > 0 and pts else None,
+            "workers": workers, "scheduler": scheduler}
+
+
+def _finish(system, design: SweepDesign, plan: _Plan, tally: _Tally, run: dict, t_start: float) -> xr.Dataset:
+    """The result of a complete sweep: in memory, or streamed from the checkpoints into ``plan.out``.
+
+    The NetCDF file is written atomically, then the checkpoint directory is removed.
+    """
+    summary = tally.summ.as_dict()
     run["total_seconds"] = time.perf_counter() - t_start
-    _write_netcdf(out, system, spec, summary, backends, run, source)
-    shutil.rmtree(partdir, ignore_errors=True)
-    return xr.open_dataset(out, engine="netcdf4")
+    if plan.out is None:
+        return _in_memory(system, plan.spec, summary, tally.backends, run, tally.parts)
+    _write_netcdf(plan.out, system, plan.spec, summary, tally.backends, run,
+                  lambda: _checkpointed_chunks(system, design, plan))
+    shutil.rmtree(plan.partdir, ignore_errors=True)
+    return xr.open_dataset(plan.out, engine="netcdf4")
+
+
+def _checkpointed_chunks(system, design: SweepDesign, plan: _Plan):
+    """Chunks ``(start, theta, arrays)`` read back from the checkpoints, in order (θ: samples only)."""
+    for i in range(plan.spec.n_chunks):
+        st, arrays = _read_part(plan.partdir, i)
+        theta = design.points(system.box, st["start"], st["start"] + st["n"]) if design.kind != "grid" else None
+        yield st["start"], theta, arrays
 
 
 def _atomic_text(path: Path, text: str) -> None:
@@ -606,18 +714,18 @@ def summary_of(ds: xr.Dataset) -> dict:
     try:
         return json.loads(ds.attrs["summary"])
     except KeyError:
-        raise TaskfnError("not a taskfn sweep result (no summary attribute)") from None
+        raise InputError("not a taskfn sweep result (no summary attribute)") from None
 
 
 def open_results(path: str | Path) -> xr.Dataset:
-    """Open a saved sweep (NetCDF) lazily; raise a :class:`TaskfnError` if it is not one."""
+    """Open a saved sweep (NetCDF) lazily; raise a :class:`~toolkit.errors.InputError` if it is not one."""
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(2, "not found", str(p))
     try:
         ds = xr.open_dataset(p, engine="netcdf4")
     except Exception as exc:
-        raise TaskfnError(f"{p}: not a readable NetCDF file ({exc.__class__.__name__})") from None
+        raise InputError(f"{p}: not a readable NetCDF file ({exc.__class__.__name__})") from None
     if ds.attrs.get("schema") != SCHEMA:
-        raise TaskfnError(f"{p}: not a taskfn sweep result")
+        raise InputError(f"{p}: not a taskfn sweep result")
     return ds

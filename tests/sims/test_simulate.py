@@ -1,0 +1,79 @@
+"""sims.simulate: the library face of ``taskfn simulate`` (build_jobs → run_campaign
+→ summarize → write_scenario), on episodes shortened to a fraction of a second."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+import sims
+from sims import scenarios
+from sims.campaign import run_campaign
+from sims.design import load_sim_design
+from toolkit.errors import InputError
+
+T_MAX = 0.3  # [s] of simulated time per episode: enough to exercise the pipeline
+REAL_BUILD_JOBS = scenarios.build_jobs
+#: per-episode numbers that depend on the machine's speed, not on the physics
+TIMING = {"realtime_factor"}
+
+
+@pytest.fixture(scope="module")
+def design():
+    return load_sim_design()
+
+
+@pytest.fixture
+def tiny_jobs(monkeypatch):
+    """The scenario's first two episodes, ``T_MAX`` long."""
+
+    def tiny(name, d, seeds, short=False, calib_scale=1.0):
+        jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale)[:2]
+        return [(label, replace(cfg, t_max=T_MAX), keep) for label, cfg, keep in jobs]
+
+    monkeypatch.setattr(scenarios, "build_jobs", tiny)
+    return tiny
+
+
+def _physics(summary: dict) -> dict:
+    """The summary's variants without the timing statistics."""
+    return {label: {k: v for k, v in var.items() if k not in TIMING} for label, var in summary["variants"].items()}
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"scenario": "nope"}, "unknown scenario 'nope'"),
+    ({"scenario": "cover", "workers": 0}, "workers must be ≥ 1"),
+    ({"scenario": "cover", "calib_scale": -1.0}, "calib_scale must be ≥ 0"),
+    ({"scenario": "cover", "seeds": 0}, "seeds must be ≥ 1"),
+])
+def test_simulate_rejects_bad_arguments(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        sims.simulate(None, **kwargs)
+
+
+def test_simulate_is_the_cli_pipeline(design, tiny_jobs, tmp_path):
+    calls = []
+    s = sims.simulate(design, "insertion", seeds=1, short=True, outdir=tmp_path,
+                      progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(0, 2), (1, 2), (2, 2)]
+    assert s["scenario"] == "insertion" and set(s["variants"]) == {"vision", "combined"}
+    # the same steps by hand give the same physics
+    jobs = tiny_jobs("insertion", design, 1, short=True)
+    ref = scenarios.summarize("insertion", design, jobs, run_campaign(None, jobs, 1, design=design))
+    assert _physics(s) == _physics(ref)
+    # the files written: the metrics JSON is the summary (JSON-normalised)
+    assert str(tmp_path / "insertion_metrics.json") in s["files"]
+    metrics = json.loads((tmp_path / "insertion_metrics.json").read_text())
+    assert metrics["variants"]["combined"]["peak_force_10ms_N"] == s["variants"]["combined"]["peak_force_10ms_N"]
+    assert len(json.loads((tmp_path / "insertion_episodes.json").read_text())) == 2
+
+
+def test_simulate_without_outdir_writes_nothing_and_workers_do_not_change_results(design, tiny_jobs, tmp_path,
+                                                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    one = sims.simulate(design, "cover", seeds=1, short=True)
+    two = sims.simulate(design, "cover", seeds=1, short=True, workers=2)
+    assert one["files"] == [] and list(tmp_path.iterdir()) == []
+    assert _physics(one) == _physics(two)

@@ -1,0 +1,109 @@
+"""Plumbing shared by the ``taskfn`` commands: option definitions, JSON output, parsing of lists.
+
+Not a command module (its name does not start with ``cmd_``, so
+:mod:`toolkit.cli` does not register it). Everything here is presentation:
+no validation that the library does itself.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from toolkit.errors import InputError
+from toolkit.io import write_text_atomic
+from toolkit.paper.positivity import DEFAULT_MARGIN
+
+# ---------------------------------------------------------------------------
+# option definitions used by several commands (typer reads them as defaults)
+# ---------------------------------------------------------------------------
+
+#: the optional system file of most commands
+SYSTEM_ARG = typer.Argument(None, help="System TOML file (default: the shipped paper set-up).")
+#: ``--output NAME`` (repeatable) of the robustness commands
+OUTPUTS_OPT = typer.Option(None, "--output", help="Subsystem or combination (repeatable; default: all).")
+#: ``--json`` without a help line
+JSON_OPT = typer.Option(False, "--json")
+#: ``-o/--json-file PATH`` without a help line
+JSON_FILE_OPT = typer.Option(None, "-o", "--json-file")
+#: ``--margin``: the positivity rule's margin (a condition holds where ``value ≥ margin``, units of ``M``)
+MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", help="A condition holds where value ≥ margin (units of M).")
+
+
+def emit_json(result: dict, json_out: bool, path: Path | None, default: Any = float) -> bool:
+    """Write ``result`` as indented JSON to ``path`` (atomically) and/or print it.
+
+    Parameters
+    ----------
+    result : dict
+        JSON-serialisable result of a command.
+    json_out : bool
+        Print the JSON on stdout (``--json``).
+    path : Path, optional
+        Also write the JSON, with a final newline, to this file.
+    default : callable, optional
+        ``json.dumps`` fallback for non-JSON values (numpy scalars → ``float``).
+
+    Returns
+    -------
+    bool
+        ``json_out``: True when the command is done (no table to print).
+    """
+    text = json.dumps(result, indent=2, default=default)
+    if path is not None:
+        write_text_atomic(path, text + "\n")
+    if json_out:
+        print(text)
+    return json_out
+
+
+def console(stderr: bool = False):
+    """A :class:`rich.console.Console` (imported lazily: ``taskfn --help`` stays fast)."""
+    from rich.console import Console
+
+    return Console(stderr=stderr)
+
+
+def fmt(x) -> str:
+    """A table cell: ``—`` for None, 4 significant digits for floats."""
+    if x is None:
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return str(x)
+
+
+def split_list(s: str | None) -> list[str]:
+    """``"a, b,,c"`` → ``["a", "b", "c"]`` (None or empty → ``[]``)."""
+    return [x.strip() for x in (s or "").split(",") if x.strip()]
+
+
+def key_values(items: list[str] | None, what: str) -> dict[str, float]:
+    """Parse repeatable ``key=value[,key=value]`` options into ``{key: float}``.
+
+    Parameters
+    ----------
+    items : list of str, optional
+        The option's values as typed.
+    what : str
+        The option's name for error messages (``--fix``, ``--at``).
+
+    Raises
+    ------
+    InputError
+        A part without ``=`` or a value that is not a number.
+    """
+    out = {}
+    for it in items or []:
+        for part in split_list(it):
+            if "=" not in part:
+                raise InputError(f"{what}: expected key=value, got {part!r}")
+            k, v = part.split("=", 1)
+            try:
+                out[k.strip()] = float(v)
+            except ValueError:
+                raise InputError(f"{what}: {k.strip()}: not a number: {v!r}") from None
+    return out

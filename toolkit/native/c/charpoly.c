@@ -1,0 +1,602 @@
+/* taskfn margins library: min Re eig (eq. 12) from the characteristic
+   polynomial, certified by Routh-Hurwitz tests. Needs vec.h, qr_point.c,
+   qr_lanes.c and CPK (generated: matrices per call). */
+/* min Re eig of nk general 6x6 matrices at once (nk <= 8 matrices, 8 lanes
+   each), from the characteristic polynomial: A = (M - L I)/s with L =
+   lambda_min(sym M) <= min Re eig (field of values), so every root of
+   det(zI - A) has Re z >= 0 and they are O(1); Householder Hessenberg
+   form of A, its characteristic polynomial by the Hessenberg recurrence,
+   roots by Laguerre's method (starts: cp_start) with forward deflation
+   (linear for a real root, quadratic for a complex pair; each lane has its
+   own degree), min Re. The result is certified by Routh-Hurwitz tests on
+   p(alpha - s): no root left of best - CP_TAU, some root left of best +
+   CP_TAU. minre_cp_a does the first search of a call's matrices (their
+   iterations interleaved, capped at CP_K1); the lanes it leaves go to a
+   pool (cp_pool) that cp_flush finishes in passes over full vectors. Lanes
+   that do not converge or fail the test are recomputed by the QR
+   iteration (min_re_eig6_v on packed lanes, or min_re_eig6 for one or
+   two). */
+#define CP_MAXIT 8      /* Laguerre iterations per stage */
+#define CP_TOLL 1e-5    /* last Laguerre step (relative): cubic, so the error after it is ~1e-15 */
+#define CP_TOLN 1e-7    /* last Newton step: quadratic, error after it ~1e-14 (the certificate checks) */
+#define CP_NEAR 1e-2    /* switch to Newton when every live lane's step is below this (relative) */
+#define CP_TINY 1e-13   /* |M - L I| below this (relative to 1 + |L|): min Re eig = L */
+#define CP_TAU 1e-12    /* certificate tolerance, units of s */
+#define CP_K1 6         /* iterations of the first search in the block pass (the slower lanes go on in the pool) */
+#define CP_G 4          /* pool vectors whose searches are interleaved */
+#define CP_KX (CPK > CP_G ? CPK : CP_G)
+#define CP_PV (4 * CP_KX)   /* pool capacity, vectors */
+long taskfn_cp_fallbacks_ = 0;
+#ifdef TASKFN_CP_STATS
+long taskfn_cp_stats_[12];   /* matrices, lock-step iterations, lane iterations, stages */
+long taskfn_cp_stat(int i) { return taskfn_cp_stats_[i]; }
+#define CP_STAT(i, x) __atomic_fetch_add(&taskfn_cp_stats_[i], (x), __ATOMIC_RELAXED)
+#else
+#define CP_STAT(i, x) ((void)0)
+#endif
+#ifdef TASKFN_CP_TIMERS
+#include <x86intrin.h>
+unsigned long long cp_t_[8];
+#define CP_T0() unsigned long long cp_t0_ = __rdtsc()
+#define CP_T(i) do { unsigned long long t_ = __rdtsc(); cp_t_[i] += t_ - cp_t0_; cp_t0_ = t_; } while (0)
+#else
+#define CP_T0() ((void)0)
+#define CP_T(i) ((void)0)
+#endif
+
+/* hess6 for nk matrices at once, every step done for all nk before the
+   next, so that their dependency chains overlap */
+static EIG_FN void hess6_k(vd a[][6][6], int nk)
+{
+    /* A <- P A P with P = I - beta v v^T applied as one rank-2 update,
+       a_ij -= v_i r'_j + w_i v_j (r = beta v^T A, w = beta A v,
+       r' = r - (beta v^T w) v), each element written once per step; the
+       zeros below the subdiagonal are not stored (only the Hessenberg part
+       is read afterwards) */
+    enum { n = 6, KX = 8 };
+    #pragma GCC unroll 8
+    for (int k = 0; k < n - 2; k++) {
+        vd v[KX][n], beta[KX], alpha[KX], x0s[KX];
+        vl oks[KX];
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
+            vd sig = vbc(0.0);
+            #pragma GCC unroll 8
+            for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
+            vl ok = sig > 0.0;
+            vd x0 = a[m][k + 1][k];
+            vd nrm = vsqrtf(x0 * x0 + sig);
+            vd al = vsel(x0 >= 0.0, -nrm, nrm);
+            v[m][k + 1] = x0 - al;
+            #pragma GCC unroll 8
+            for (int i = k + 2; i < n; i++) v[m][i] = a[m][i][k];
+            vd vtv = v[m][k + 1] * v[m][k + 1] + sig;
+            beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
+            alpha[m] = al; x0s[m] = x0; oks[m] = ok;
+        }
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) {
+            vd r[n], w[n], g = vbc(0.0);
+            #pragma GCC unroll 8
+            for (int j = k + 1; j < n; j++) {
+                vd t = vbc(0.0);
+                #pragma GCC unroll 8
+                for (int i = k + 1; i < n; i++) t += v[m][i] * a[m][i][j];
+                r[j] = beta[m] * t;
+            }
+            #pragma GCC unroll 8
+            for (int i = 0; i < n; i++) {
+                vd t = vbc(0.0);
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) t += a[m][i][j] * v[m][j];
+                w[i] = beta[m] * t;
+            }
+            #pragma GCC unroll 8
+            for (int i = k + 1; i < n; i++) g += v[m][i] * w[i];
+            g *= beta[m];
+            #pragma GCC unroll 8
+            for (int j = k + 1; j < n; j++) r[j] -= g * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = 0; i <= k; i++)
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) a[m][i][j] -= w[i] * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = k + 1; i < n; i++)
+                #pragma GCC unroll 8
+                for (int j = k + 1; j < n; j++) a[m][i][j] = (a[m][i][j] - v[m][i] * r[j]) - w[i] * v[m][j];   /* two fused multiply-subtracts */
+            a[m][k + 1][k] = vsel(oks[m], alpha[m], x0s[m]);
+        }
+    }
+}
+
+
+/* charpoly6 for nk matrices, interleaved */
+static EIG_FN void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
+{
+    enum { KX = 8 };
+    vd P[7][7][KX];
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) P[0][0][m] = vbc(1.0);
+    #pragma GCC unroll 8
+    for (int k = 1; k <= 6; k++) {
+        #pragma GCC unroll 8
+        for (int j = 0; j <= k; j++)
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) P[k][j][m] = vbc(0.0);
+        #pragma GCC unroll 8
+        for (int j = 0; j < k; j++)
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) {
+                P[k][j + 1][m] += P[k - 1][j][m];
+                P[k][j][m] -= a[m][k - 1][k - 1] * P[k - 1][j][m];
+            }
+        vd prod[KX];
+        #pragma GCC unroll 8
+        for (int m = 0; m < CPK; m++) prod[m] = vbc(1.0);
+        #pragma GCC unroll 8
+        for (int i = k - 1; i >= 1; i--)
+            #pragma GCC unroll 8
+            for (int m = 0; m < CPK; m++) {
+                prod[m] *= a[m][i][i - 1];
+                vd f = prod[m] * a[m][i - 1][k - 1];
+                #pragma GCC unroll 8
+                for (int j = 0; j < i; j++) P[k][j][m] -= f * P[i - 1][j][m];
+            }
+    }
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++)
+        #pragma GCC unroll 8
+        for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
+}
+
+/* Hurwitz tests of q(s) = p(alpha - s) (p ascending, degree 6, monic) at
+   alpha = best[m] -+ CP_TAU for the NK polynomials c[m]: ok_[2m] (minus) and
+   ok_[2m+1] (plus) = all roots of p have Re > alpha. One Taylor shift to
+   best (t_k = p^(k)(best)/k!), then each side to first order in CP_TAU
+   (t_k + (k+1) t_(k+1) (-+CP_TAU); the second-order term, ~CP_TAU^2, is far
+   below rounding); the Routh array division-free (each new row scaled by
+   the previous pivot, which is positive whenever the test can still pass,
+   so that the signs are those of the classical array; the magnitudes stay
+   far from overflow for O(1) roots). The 2 NK chains are interleaved. */
+static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7], const vd *best, vl *ok_, const int NK)
+{
+    enum { KX = CP_KX, TX = 2 * CP_KX };
+    vd t[KX][7], r0[TX][4], r1[TX][4];
+    vl ok[TX];
+    #pragma GCC unroll 8
+    for (int m = 0; m < NK; m++)
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) t[m][k] = c[m][k];
+    #pragma GCC unroll 6
+    for (int i = 0; i < 6; i++)
+        #pragma GCC unroll 6
+        for (int k = 5; k >= i; k--)
+            #pragma GCC unroll 8
+            for (int m = 0; m < NK; m++) t[m][k] += best[m] * t[m][k + 1];
+    /* t: p(best + s); descending coefficients of p(best -+ tau - s) */
+    #pragma GCC unroll 16
+    for (int q = 0; q < 2 * NK; q++) {
+        int m = q >> 1;
+        vd d = vbc((q & 1) ? CP_TAU : -CP_TAU);
+        vd a[7];
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) {
+            vd tk = k < 6 ? t[m][k] + (double)(k + 1) * t[m][k + 1] * d : t[m][6];
+            a[6 - k] = (k & 1) ? -tk : tk;
+        }
+        vl o = a[0] > 0.0;
+        #pragma GCC unroll 7
+        for (int k = 1; k < 7; k++) o &= a[k] > 0.0;
+        ok[q] = o;
+        r0[q][0] = a[0]; r0[q][1] = a[2]; r0[q][2] = a[4]; r0[q][3] = a[6];
+        r1[q][0] = a[1]; r1[q][1] = a[3]; r1[q][2] = a[5]; r1[q][3] = vbc(0.0);
+    }
+    #pragma GCC unroll 5
+    for (int row = 2; row < 7; row++)
+        #pragma GCC unroll 16
+        for (int q = 0; q < 2 * NK; q++) {
+            ok[q] &= r1[q][0] > 0.0;
+            vd r2[4];
+            #pragma GCC unroll 3
+            for (int j = 0; j < 3; j++) r2[j] = r1[q][0] * r0[q][j + 1] - r0[q][0] * r1[q][j + 1];
+            r2[3] = vbc(0.0);
+            #pragma GCC unroll 4
+            for (int j = 0; j < 4; j++) { r0[q][j] = r1[q][j]; r1[q][j] = r2[j]; }
+        }
+    #pragma GCC unroll 16
+    for (int q = 0; q < 2 * NK; q++) ok_[q] = ok[q] & (r1[q][0] > 0.0);
+}
+
+/* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
+   of the distance to the nearest root. A polynomial's first search starts
+   from r (-1 + i): the leftmost root is reached first on 85-89 % of lanes
+   (79-84 % from 0); later searches, on the deflated polynomial, from 2 i r:
+   93-98 % of the remaining lanes (89-90 % from i |z1|) (numpy prototype,
+   default system) */
+static EIG_FN inline __attribute__((always_inline)) void cp_start(const vd c[7], int first, vl fresh, vd *zr, vd *zi)
+{
+    const vd one = vbc(1.0);
+    vd c1 = vabs(c[1]);
+    vd r = vabs(c[0]) * vrcp(vsel(c1 > 0.0, c1, one));
+    r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
+    *zr = vsel(fresh, first ? -r : vbc(0.0), *zr);
+    *zi = vsel(fresh, first ? r : 2.0 * r, *zi);
+}
+
+#define CP_FOR _Pragma("GCC unroll 8") for (int m = 0; m < NK; m++)
+/* One root search by Laguerre's method on NK vectors of polynomials, from
+   (zr, zi), in the lanes of degree > 2, at most maxit iterations, the NK
+   vectors' iterations interleaved (branch-free: every vector steps until
+   all have converged). A lane whose step has converged deflates its root
+   (linearly for a real root, quadratically for a complex pair), updates its
+   smallest root found and stops (cert) if no root of the original
+   polynomial c0 lies left of it (two Routh-Hurwitz tests, +-CP_TAU). A lane
+   still moving after maxit is a failure (bad) unless `keep`, in which case
+   it keeps its polynomial and its iterate for a later call (moving). */
+static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert,
+                                                           vd *zr, vd *zi, vl *moving, const int NK, const int maxit, const int keep)
+{
+    enum { KX = CP_KX };
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    vl done[KX], near[KX], act[KX];
+    CP_FOR { act[m] = deg[m] > 2.0; done[m] = ~act[m]; near[m] = done[m] & ~done[m]; }
+    CP_STAT(3, NK);
+    for (int it = 0; it < maxit; it++) {
+        vl alive = zero > one, far = zero > one;
+        CP_FOR { alive |= ~done[m]; far |= ~done[m] & ~near[m]; }
+        if (!anyl(alive)) break;
+        CP_STAT(1, NK);
+#ifdef TASKFN_CP_STATS
+        CP_FOR for (int l = 0; l < W; l++) CP_STAT(2, !done[m][l]);
+#endif
+        vd u[KX], v[KX], stepr[KX], stepi[KX], tol;
+        vl dz[KX], pz[KX];
+        CP_FOR { u[m] = 2.0 * zr[m]; v[m] = -(zr[m] * zr[m] + zi[m] * zi[m]); }
+        if (!anyl(far)) {
+            /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
+            vd b0[KX], b1[KX], b2[KX], d1[KX], d2[KX];
+            CP_FOR { b1[m] = zero; b2[m] = zero; d1[m] = zero; d2[m] = zero; }
+            #pragma GCC unroll 7
+            for (int k = 6; k >= 0; k--)
+                CP_FOR {
+                    vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m];
+                    if (k >= 2) { vd d0 = bk + u[m] * d1[m] + v[m] * d2[m]; d2[m] = d1[m]; d1[m] = d0; }
+                    b2[m] = b1[m]; b1[m] = bk; b0[m] = bk;
+                }
+            /* p(z) = b_0 - b_1 zbar... with B1 = b_1 (b2 after the loop), Q(z) from d */
+            CP_FOR {
+                vd B1 = b2[m], D0 = d1[m], D1 = d2[m];
+                vd pr = b0[m] - B1 * zr[m], pi = B1 * zi[m];
+                vd qr = D0 - D1 * zr[m], qi = D1 * zi[m];
+                vd tz = 2.0 * zi[m];
+                vd dpr = B1 - tz * qi, dpi = tz * qr;
+                vd dd = dpr * dpr + dpi * dpi;
+                dz[m] = ~(dd > 0.0) | ~(dd < INFINITY);
+                vd idd = vrcp1(vsel(dz[m], one, dd));
+                stepr[m] = (pr * dpr + pi * dpi) * idd;
+                stepi[m] = (pi * dpr - pr * dpi) * idd;
+                pz[m] = (pr == 0.0) & (pi == 0.0);
+            }
+            tol = vbc(CP_TOLN * CP_TOLN);
+        } else {
+            /* p, p', p'' at z by repeated division by x^2 - u x - v (real) */
+            vd b[KX][7], d[KX][5], b1[KX], b2[KX], e1[KX], e2[KX];
+            CP_FOR { b1[m] = zero; b2[m] = zero; }
+            #pragma GCC unroll 7
+            for (int k = 6; k >= 0; k--)
+                CP_FOR { vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m]; b[m][k] = bk; b2[m] = b1[m]; b1[m] = bk; }
+            CP_FOR { b1[m] = zero; b2[m] = zero; }
+            #pragma GCC unroll 5
+            for (int k = 4; k >= 0; k--)
+                CP_FOR { vd dk = b[m][k + 2] + u[m] * b1[m] + v[m] * b2[m]; d[m][k] = dk; b2[m] = b1[m]; b1[m] = dk; }
+            CP_FOR { e1[m] = zero; e2[m] = zero; }
+            #pragma GCC unroll 3
+            for (int k = 2; k >= 0; k--)
+                CP_FOR { vd ek = d[m][k + 2] + u[m] * e1[m] + v[m] * e2[m]; e2[m] = e1[m]; e1[m] = ek; }
+            vd Gr[KX], Gi[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
+            CP_FOR {
+                vd E0 = e1[m], E1 = e2[m];
+                vd pr = b[m][0] - b[m][1] * zr[m], pi = b[m][1] * zi[m];
+                vd qr = d[m][0] - d[m][1] * zr[m], qi = d[m][1] * zi[m];
+                vd q2r = E0 - E1 * zr[m], q2i = E1 * zi[m];
+                vd tz = 2.0 * zi[m];                              /* 2z - u = i tz */
+                vd dpr = b[m][1] - tz * qi, dpi = tz * qr;        /* p' = i tz Q + b1 */
+                vd qpr = d[m][1] - tz * q2i, qpi = tz * q2r;      /* Q' = i tz Q2 + d1 */
+                vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
+                vd pp = pr * pr + pi * pi;
+                pz[m] = pp == 0.0;
+                vd ipp = vrcp1(vsel(pz[m], one, pp));
+                Gr[m] = (dpr * pr + dpi * pi) * ipp; Gi[m] = (dpi * pr - dpr * pi) * ipp;      /* p'/p */
+                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;        /* p''/p */
+                vd n = deg[m], n1 = n - 1.0;
+                vd GGr = Gr[m] * Gr[m] - Gi[m] * Gi[m], GGi = 2.0 * Gr[m] * Gi[m];
+                Wr[m] = n1 * (n1 * GGr - n * Fr); Wi[m] = n1 * (n1 * GGi - n * Fi);
+            }
+            /* complex sqrt of W */
+            CP_FOR rw[m] = vsqrt1(Wr[m] * Wr[m] + Wi[m] * Wi[m]);
+            CP_FOR t[m] = vsqrt1(0.5 * (rw[m] + vabs(Wr[m])));
+            CP_FOR {
+                vl tz0 = t[m] == 0.0;
+                vd h = Wi[m] * 0.5 * vrcp1(vsel(tz0, one, t[m]));
+                vd sr = vsel(Wr[m] >= 0.0, t[m], vabs(h)), si = vsel(Wr[m] >= 0.0, h, vsel(Wi[m] >= 0.0, t[m], -t[m]));
+                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
+                vd ar = Gr[m] + sr, ai = Gi[m] + si, br = Gr[m] - sr, bi = Gi[m] - si;
+                vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
+                vl usea = na >= nb;
+                vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
+                dz[m] = ~(DD > 0.0) | ~(DD < INFINITY);
+                vd iD = deg[m] * vrcp1(vsel(dz[m], one, DD));
+                stepr[m] = Dr * iD; stepi[m] = -Di * iD;
+            }
+            tol = vbc(CP_TOLL * CP_TOLL);
+        }
+        CP_FOR {
+            /* degenerate: a jump away from the stationary point */
+            vd az = vabs(zr[m]) + vabs(zi[m]);
+            vd sr = vsel(dz[m], -(0.5 + az), stepr[m]), si = vsel(dz[m], 0.25 * (0.5 + az), stepi[m]);
+            vl live = ~done[m] & ~pz[m];
+            sr = vsel(live, sr, zero); si = vsel(live, si, zero);
+            zr[m] -= sr; zi[m] -= si;
+            vd zz = vmax(zr[m] * zr[m] + zi[m] * zi[m], vbc(1e-6));
+            vd ss = sr * sr + si * si;
+            done[m] |= pz[m] | ((ss <= tol * zz) & ~dz[m]);
+            near[m] = ss <= (CP_NEAR * CP_NEAR) * zz;
+        }
+    }
+    vl fin[KX];
+    CP_FOR {
+        fin[m] = act[m] & done[m];
+        moving[m] = act[m] & ~done[m];
+        if (!keep) bad[m] |= moving[m];
+        vd az2 = zr[m] * zr[m] + zi[m] * zi[m];
+        vl real = zi[m] * zi[m] <= 1e-18 * vmax(az2, vbc(1e-6));
+        best[m] = vsel(fin[m], vmin(best[m], zr[m]), best[m]);
+        vd ql[7], qq[7];
+        vd b = zero;
+        #pragma GCC unroll 6
+        for (int k = 6; k >= 1; k--) { b = c[m][k] + zr[m] * b; ql[k - 1] = b; }
+        ql[6] = zero;
+        vd u = 2.0 * zr[m], v = -az2, b1 = zero, b2 = zero;
+        #pragma GCC unroll 5
+        for (int k = 6; k >= 2; k--) { vd bk = c[m][k] + u * b1 + v * b2; qq[k - 2] = bk; b2 = b1; b1 = bk; }
+        qq[5] = zero; qq[6] = zero;
+        vl lin = fin[m] & real, quad = fin[m] & ~real;
+        #pragma GCC unroll 7
+        for (int k = 0; k < 7; k++) c[m][k] = vsel(lin, ql[k], vsel(quad, qq[k], c[m][k]));
+        deg[m] = deg[m] - vsel(lin, one, zero) - vsel(quad, vbc(2.0), zero);
+    }
+    /* done as soon as no root of p lies left of the smallest found */
+    vl rok[2 * KX];
+    right_of6_pm(c0, best, rok, NK);
+    CP_FOR {
+        vl ok = fin[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
+        cert[m] |= ok;
+        deg[m] = vsel(ok | bad[m], zero, deg[m]);
+    }
+}
+
+/* the last linear or quadratic factor, and the certificate of the result */
+static EIG_FN inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd c0[][7], vd *best, vd *deg, vl *bad, vl *cert, const int NK)
+{
+    enum { KX = CP_KX };
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    vl fin2[KX], rok[2 * KX];
+    CP_FOR {
+        vd c0_ = c[m][0], c1 = c[m][1];
+        vd disc = c1 * c1 - 4.0 * c0_;
+        vd sq = vsqrt(vabs(disc));
+        vd q = -0.5 * (c1 + vsel(c1 >= 0.0, sq, -sq));
+        vl qz = q == 0.0;
+        vd r1 = q, r2 = vsel(qz, zero, c0_ / vsel(qz, one, q));
+        vd m2 = vsel(disc >= 0.0, vmin(r1, r2), -0.5 * c1);
+        vd m1 = -c0_;
+        fin2[m] = (deg[m] == 2.0) | (deg[m] == 1.0);
+        best[m] = vsel(fin2[m], vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
+    }
+    right_of6_pm(c0, best, rok, NK);
+    CP_FOR {
+        cert[m] |= fin2[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
+        deg[m] = vsel(fin2[m], zero, deg[m]);
+    }
+}
+
+/* Lanes whose search goes on after the block pass (their first search did
+   not converge within CP_K1 iterations, or the root it found is not the
+   leftmost), gathered over several blocks so that their vectors are full
+   and several are interleaved; and the lanes for the QR (fallback). A lane
+   is (vector slot, lane) of the arrays; its result goes to (*dst)[dl]. */
+typedef struct {
+    int n, nf;
+    vd c[CP_PV][7], c0[CP_PV][7], best[CP_PV], deg[CP_PV], zr[CP_PV], zi[CP_PV], L[CP_PV], s[CP_PV];
+    vl fresh[CP_PV], bad[CP_PV], cert[CP_PV];
+    vd *dst[CP_PV * W]; int dl[CP_PV * W];
+    const vd *fM[CP_PV * W]; int fl[CP_PV * W]; vd *fdst[CP_PV * W]; int fdl[CP_PV * W];
+    const vd *pM[CP_PV * W]; int pl[CP_PV * W];
+} cp_pool;
+
+static EIG_FN inline void cp_pool_fallback(cp_pool *P, const vd *M, int l, vd *dst, int dl)
+{
+    int q = P->nf++;
+    P->fM[q] = M; P->fl[q] = l; P->fdst[q] = dst; P->fdl[q] = dl;
+}
+
+/* one search (one stage) for the pool's vectors v0 .. v0+NK-1, and the last
+   factor of the lanes it leaves at degree 1 or 2 */
+static EIG_FN inline __attribute__((always_inline)) void cp_pool_pass(cp_pool *P, int v0, const int NK)
+{
+    enum { KX = CP_G };
+    vd (*c)[7] = P->c + v0, (*c0)[7] = P->c0 + v0;
+    vd *best = P->best + v0, *deg = P->deg + v0, *zr = P->zr + v0, *zi = P->zi + v0;
+    vl *bad = P->bad + v0, *cert = P->cert + v0, moving[KX];
+    CP_FOR cp_start(c[m], 0, P->fresh[v0 + m], zr + m, zi + m);
+    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, NK, CP_MAXIT, 0);
+    vl fin2 = P->fresh[v0] & ~P->fresh[v0];
+    CP_FOR fin2 |= (deg[m] == 1.0) | (deg[m] == 2.0);
+    if (anyl(fin2)) cp_finish(c, c0, best, deg, bad, cert, NK);
+}
+
+/* finish every lane of the pool and empty it: passes of one search over all
+   its vectors, after each of which the finished lanes leave (their result,
+   or the QR list) and the others are packed to the front, so that the
+   vectors stay full */
+static EIG_FN void cp_flush(cp_pool *P)
+{
+    CP_T0();
+    const vd zero = vbc(0.0);
+    while (P->n > 0) {
+        int nv = (P->n + W - 1) / W;
+        for (int q = P->n; q < nv * W; q++) P->deg[q / W][q % W] = 0.0;   /* unused lanes of the last vector */
+        for (int v0 = 0; v0 < nv; v0 += CP_G) {
+            int g = nv - v0 < CP_G ? nv - v0 : CP_G;
+            switch (g) {   /* compile-time vector counts (unrolled, interleaved) */
+            case 1: cp_pool_pass(P, v0, 1); break;
+            case 2: cp_pool_pass(P, v0, 2); break;
+            case 3: cp_pool_pass(P, v0, 3); break;
+            default: cp_pool_pass(P, v0, CP_G); break;
+            }
+        }
+        int n2 = 0;
+        for (int q = 0; q < P->n; q++) {
+            int v = q / W, l = q % W;
+            if (P->bad[v][l] || P->cert[v][l] || !(P->deg[v][l] > 2.0)) {
+                if (P->cert[v][l] && !P->bad[v][l]) (*P->dst[q])[P->dl[q]] = P->L[v][l] + P->s[v][l] * P->best[v][l];
+                else cp_pool_fallback(P, P->pM[q], P->pl[q], P->dst[q], P->dl[q]);
+                continue;
+            }
+            if (q != n2) {
+                int v2 = n2 / W, l2 = n2 % W;
+                for (int k = 0; k < 7; k++) { P->c[v2][k][l2] = P->c[v][k][l]; P->c0[v2][k][l2] = P->c0[v][k][l]; }
+                P->best[v2][l2] = P->best[v][l]; P->deg[v2][l2] = P->deg[v][l];
+                P->L[v2][l2] = P->L[v][l]; P->s[v2][l2] = P->s[v][l];
+                P->dst[n2] = P->dst[q]; P->dl[n2] = P->dl[q]; P->pM[n2] = P->pM[q]; P->pl[n2] = P->pl[q];
+            }
+            n2++;
+        }
+        P->n = n2;
+        /* every lane left has deflated its last root: fresh starts */
+        for (int v = 0; v < (n2 + W - 1) / W; v++) { P->fresh[v] = zero == zero; P->bad[v] = zero > zero; P->cert[v] = P->bad[v]; }
+    }
+    CP_T(4);
+    /* lanes without a certified result (clustered or multiple eigenvalues,
+       where the roots of the characteristic polynomial are ill-conditioned):
+       the QR algorithm on the matrix, packed 8 per vector when there are
+       several, else one point at a time */
+    int nf = P->nf;
+    if (nf) __atomic_fetch_add(&taskfn_cp_fallbacks_, nf, __ATOMIC_RELAXED);
+    if (nf <= 2) {
+        for (int q = 0; q < nf; q++) {
+            double Ml[36];
+            for (int q2 = 0; q2 < 36; q2++) Ml[q2] = P->fM[q][q2][P->fl[q]];
+            (*P->fdst[q])[P->fdl[q]] = min_re_eig6(Ml);
+        }
+    } else {
+        for (int q0 = 0; q0 < nf; q0 += W) {
+            vd Mp[36];
+            int cnt = nf - q0 < W ? nf - q0 : W;
+            for (int l = 0; l < W; l++) {
+                int q = q0 + (l < cnt ? l : 0);
+                for (int q2 = 0; q2 < 36; q2++) Mp[q2][l] = P->fM[q][q2][P->fl[q]];
+            }
+            vd r = min_re_eig6_v(Mp);
+            for (int l = 0; l < cnt; l++) {
+                int q = q0 + l;
+                double v = r[l];
+                if (v != v) {   /* the lane QR did not converge: the one-point QR */
+                    double Ml[36];
+                    for (int q2 = 0; q2 < 36; q2++) Ml[q2] = P->fM[q][q2][P->fl[q]];
+                    v = min_re_eig6(Ml);
+                }
+                (*P->fdst[q])[P->fdl[q]] = v;
+            }
+        }
+    }
+    P->nf = 0;
+    CP_T(5);
+}
+
+/* min Re eig of the nk <= CPK matrices Ms (8 lanes each; Ms[nk..CPK-1] are
+   read but not used) with Lm = lambda_min(sym M): the block pass
+   (reduction, characteristic polynomial, first search); the results it
+   certifies go to *res[m], the other lanes to the pool P, whose cp_flush
+   writes theirs. P is flushed here when it could overflow, so the matrices
+   and the res vectors must stay valid until the caller's last cp_flush. */
+static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
+{
+    enum { KX = CPK };
+    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX], zr[KX], zi[KX];
+    vl bad[KX], cert[KX], moving[KX];
+    const vd zero = vbc(0.0), one = vbc(1.0);
+    if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
+    CP_T0();
+    vd a[KX][6][6];
+    vl zA[KX], fin[KX];
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
+        vd s = zero;
+        #pragma GCC unroll 8
+        for (int i = 0; i < 6; i++)
+            #pragma GCC unroll 8
+            for (int j = 0; j < 6; j++) {
+                a[m][i][j] = Ms[m][6 * i + j] - (i == j ? Lm[m] : zero);
+                s += vabs(a[m][i][j]);
+            }
+        s *= 1.0 / 6.0;
+        fin[m] = s == s;
+        /* |lambda - L| <= |M - L I|_2 <= 6 s for every eigenvalue lambda of M:
+           when that is below rounding, min Re eig = L (e.g. M = I at zero error) */
+        zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
+        sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
+    }
+    CP_T(0);
+    /* the reduction and the characteristic polynomial of M - L I, whose
+       coefficients are then scaled to those of A = (M - L I)/s:
+       c_k(A) = c_k(M - L I) s^(k-6) (both are homogeneous in the matrix) */
+    hess6_k(a, CPK);
+    CP_T(1);
+    charpoly6_k(a, c, CPK);
+    #pragma GCC unroll 8
+    for (int m = 0; m < CPK; m++) {
+        vd is = vrcp(sc[m]), f = is;
+        #pragma GCC unroll 6
+        for (int k = 5; k >= 0; k--) { c[m][k] = vsel(fin[m], c[m][k] * f, zero); f *= is; }
+        #pragma GCC unroll 8
+        for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
+        best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
+        cert[m] = zA[m];
+        cp_start(c[m], 1, zero == zero, zr + m, zi + m);
+        CP_STAT(0, 1);
+    }
+    CP_T(2);
+    /* the first search, capped at CP_K1 iterations: most lanes converge in
+       4-5, and the slow ones would hold up all CPK x 8 */
+    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
+    CP_T(3);
+    for (int m = 0; m < nk; m++) {
+        vl ok = cert[m] & ~bad[m];
+        *res[m] = vsel(ok, Lm[m] + sc[m] * best[m], vbc(NAN));
+        if (!anyl(~ok)) continue;
+        for (int l = 0; l < W; l++) {
+            if (ok[l]) continue;
+            if (bad[m][l] || !(deg[m][l] > 0.0)) { cp_pool_fallback(P, Ms[m], l, res[m], l); continue; }
+            int q = P->n++, v = q / W, pl = q % W;
+            for (int k = 0; k < 7; k++) { P->c[v][k][pl] = c[m][k][l]; P->c0[v][k][pl] = c0[m][k][l]; }
+            P->best[v][pl] = best[m][l]; P->deg[v][pl] = deg[m][l];
+            P->zr[v][pl] = zr[m][l]; P->zi[v][pl] = zi[m][l];
+            P->fresh[v][pl] = moving[m][l] ? 0 : -1;
+            P->bad[v][pl] = 0; P->cert[v][pl] = 0;
+            P->L[v][pl] = Lm[m][l]; P->s[v][pl] = sc[m][l];
+            P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = Ms[m]; P->pl[q] = l;
+        }
+    }
+}
+
+/* min Re eig of nk matrices, every lane finished on return */
+static EIG_FN void minre_cp_k(const vd *const *Ms, int nk, const vd *Lm, vd *res)
+{
+    cp_pool P;
+    P.n = 0; P.nf = 0;
+    vd *rp[CPK];
+    for (int m = 0; m < CPK; m++) rp[m] = res + m;
+    minre_cp_a(Ms, nk, Lm, rp, &P);
+    cp_flush(&P);
+}

@@ -1,0 +1,73 @@
+"""The calibration-error sets of the study: samples of the error box and worst cases.
+
+Every verdict of :mod:`toolkit.study.tune` and :mod:`toolkit.study.check` holds
+on such a set θ_j (nominal point + samples + worst cases), not on the whole box.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from toolkit.analysis import lmi
+from toolkit.paper.calibration import ErrorBox
+from toolkit.paper.positivity import lambda_min_sym
+from toolkit.paper.system import System
+
+__all__ = ["robust_worst_cases", "sample_set", "worst_cases"]
+
+
+def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) -> np.ndarray:
+    """Nominal point + ``n`` samples of the box (file units), shape ``(n + 1, box.dim)``."""
+    return np.vstack([box.nominal(), box.sample(n, method=method, seed=seed)]) if n > 0 else box.nominal()[None]
+
+
+def robust_worst_cases(system: System, outputs, seed: int = 0) -> np.ndarray:
+    """Worst calibration errors of ``λ_min(sym M)`` and ``min Re eig M`` per output (toolkit.analysis.robust, IPOPT).
+
+    Returns an empty array when the robustness module is unavailable or the
+    system's box differs from the one to verify.
+    """
+    try:
+        from toolkit.analysis.robust import worst_case
+    except ImportError:  # pragma: no cover - robust is a sibling feature
+        return np.zeros((0, system.box.dim))
+    out = []
+    for o in outputs:
+        for cond in ("sym", "eig"):
+            wc = worst_case(system, o, cond, seed=seed)
+            out.append(np.asarray(wc.theta, float))
+    return np.array(out) if out else np.zeros((0, system.box.dim))
+
+
+def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict, k: int) -> np.ndarray:
+    """Worst cases of every camera and combination: :mod:`toolkit.analysis.robust` (when the
+    box is the system's) plus a local minimisation (L-BFGS-B in the box) of
+    ``λ_min(sym M_c(θ))`` (eq. 13-14) from the ``k`` worst samples of each combination.
+
+    Returns the points found (file units).
+    """
+    if k <= 0 or box.dim == 0:
+        return np.zeros((0, box.dim))
+    extra = np.zeros((0, box.dim))
+    if np.array_equal(box.lo, system.box.lo) and np.array_equal(box.hi, system.box.hi):
+        extra = robust_worst_cases(system, list(system.cameras) + list(combos))
+    F = system.function
+    names = system.output_names
+    M = system.evaluate(thetas)
+    lo, hi = box.lo, box.hi
+    out = []
+    for w in combos.values():
+        marg = lmi.combined_margin(M, w)
+        idx = np.argsort(marg)[:k]
+
+        def f(th, w=w):
+            res = F(th)
+            res = res if isinstance(res, (list, tuple)) else [res]
+            Ms = {n_: np.asarray(r.full()) for n_, r in zip(names, res)}
+            return float(lambda_min_sym(sum(kk * Ms[s] for s, kk in w.items())))
+
+        for i in idx:
+            r = minimize(f, thetas[i], method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": 30})
+            out.append(np.clip(r.x, lo, hi))
+    return np.vstack([extra, np.array(out)]) if out else extra
