@@ -19,8 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.errors import ConfigError, InputError
-from toolkit.paper import ControlLaw, Rates, System
+from toolkit.paper import ControlLaw, System
 from toolkit.spec import Design, default_system_path, load_design
+
+#: attributes of :class:`SimDesign` that read the design's controller (``design.<name>``)
+_DESIGN_VIEWS = ("gain", "adaptive", "damping", "dead_zone", "rates")
 
 #: Calibration error: ``{sensor: {parameter: value}}`` in file units.
 Errors = Mapping[str, Mapping[str, float]]
@@ -55,31 +58,15 @@ class SimDesign:
         return self.design.law
 
     @property
-    def gain(self) -> float:
-        """λ [1/s]."""
-        return self.law.gain
-
-    @property
-    def adaptive(self) -> dict | None:
-        return self.law.adaptive
-
-    @property
     def combinations(self) -> dict[str, dict[str, float]]:
+        """``{combination: {sensor: κ}}`` (the law's weight sets)."""
         return self.law.weights
 
-    @property
-    def damping(self) -> dict[str, np.ndarray]:
-        """B diagonal per force sensor [N·s/m ×3, N·m·s/rad ×3]."""
-        return self.law.damping
-
-    @property
-    def dead_zone(self) -> dict[str, np.ndarray]:
-        """Dead-zone thresholds per force sensor [N ×3, N·m ×3]."""
-        return self.law.dead_zone
-
-    @property
-    def rates(self) -> Rates:
-        return self.law.rates
+    def __getattr__(self, name: str):
+        # gain, adaptive, damping, dead_zone, rates: the design's views of its law
+        if name in _DESIGN_VIEWS:
+            return getattr(self.design, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def with_gain(self, gain: float) -> SimDesign:
         """The same design with another fixed λ (and no adaptive law)."""

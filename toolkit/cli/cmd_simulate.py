@@ -11,8 +11,6 @@ from pathlib import Path
 
 import typer
 
-from toolkit.errors import TaskfnError
-
 
 def simulate(
     design: Path | None = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
@@ -27,29 +25,27 @@ def simulate(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from sims.campaign import run_campaign
-    from sims.design import load_sim_design
-    from sims.outputs import write_scenario
-    from sims.scenarios import SCENARIOS, build_jobs, summarize
+    import sims
 
-    if scenario not in SCENARIOS:
-        raise TaskfnError(f"--scenario: unknown scenario {scenario!r} (expected one of: {', '.join(SCENARIOS)})")
-    if workers < 1:
-        raise TaskfnError(f"--workers must be ≥ 1, got {workers}")
-    if calib_scale < 0:
-        raise TaskfnError(f"--calib-scale must be ≥ 0, got {calib_scale}")
     if design is not None and not design.exists():
         raise FileNotFoundError(2, "No such file", str(design))
-    d = load_sim_design(design)
-    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale)
-    console = Console(stderr=True)
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=console) as prog:
-        task = prog.add_task(f"{scenario}", total=len(jobs))
-        results = run_campaign(str(design) if design else None, jobs, workers,
-                               progress=lambda i, r: prog.advance(task), design=d if workers <= 1 else None)
-    summary = summarize(scenario, d, jobs, results)
-    files = write_scenario(outdir, scenario, summary, jobs, results)
+    prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), console=Console(stderr=True))
+    task = None
+
+    def advance(done: int, total: int) -> None:  # the bar starts once the design and the jobs are valid
+        nonlocal task
+        if task is None:
+            prog.start()
+            task = prog.add_task(scenario, total=total)
+        prog.update(task, completed=done)
+
+    try:
+        summary = sims.simulate(design, scenario, seeds=seeds, short=short, calib_scale=calib_scale, workers=workers,
+                                outdir=outdir, progress=advance)
+    finally:
+        prog.stop()
+    files = summary["files"]
     out = Console()
     for label, v in summary["variants"].items():
         tr, rot = v["final_translation_mm"], v["final_rotation_deg"]
