@@ -2,7 +2,9 @@
 
 It sees only measured pixels and wrenches and the design's estimates:
 
-* per camera ``ê_i = Ŵ_i⁻¹ L̂_i*⁺ (ŝ_i − ŝ_i*)`` with ``ŝ = Â⁻¹ (u, v, 1)``
+* per camera ``ê_i = Ŵ_i⁻¹ L̂_i⁺ (ŝ_i − ŝ_i*)`` with ``ŝ = Â⁻¹ (u, v, 1)``
+  (``L̂_i = L̂_i*`` as in the paper, or the current / mean one: the design's
+  interaction choice)
   and ``ŝ*`` taught by showing (:class:`toolkit.paper.law.CameraLaw`);
 * the force task ``ê_f = Ŵ_f⁻¹ B⁻¹ dz(τ)`` (:class:`toolkit.paper.law.ForceLaw`);
 * ``v_r = −λ Σ κ_i ê_i`` with the design's κ
@@ -84,16 +86,25 @@ class Controller:
     adaptive : dict or None
         ``{"lambda_0", "lambda_inf", "slope_0"}``: the design's adaptive gain
         λ(‖ê‖∞) (:func:`toolkit.paper.adaptive_gain`) replaces ``gain``.
+    law : toolkit.paper.ControlLaw, optional
+        The design's control law (its gain or adaptive law; ``gain`` and
+        ``adaptive`` are then ignored). The simulation passes the design's own
+        ``design.law`` (or a copy with an overridden fixed gain).
     """
 
-    def __init__(self, cameras: dict, force: dict, weights: dict, gain: float,
-                 epsilon_px: float = 1.0, selection: str = "fov", adaptive: dict | None = None):
+    def __init__(self, cameras: dict, force: dict, weights: dict, gain: float | None = None,
+                 epsilon_px: float = 1.0, selection: str = "fov", adaptive: dict | None = None,
+                 law: ControlLaw | None = None):
         if selection not in SELECTION_MODES:
             raise InputError(f"selection must be one of {SELECTION_MODES}, got {selection!r}")
         self.cameras = {n: c for n, c in cameras.items() if weights.get(n, 0.0) > 0}
         self.force = {n: f for n, f in force.items() if weights.get(n, 0.0) > 0}
         self.weights = {n: float(k) for n, k in weights.items() if k > 0}
-        self.law = ControlLaw(gain=float(gain), weights={}, adaptive=dict(adaptive) if adaptive else None)
+        if law is None:
+            if gain is None:
+                raise InputError("Controller: give the design's law, or a gain")
+            law = ControlLaw(gain=float(gain), weights={}, adaptive=dict(adaptive) if adaptive else None)
+        self.law = law
         self.eps = float(epsilon_px)
         self.selection = selection
         self.state = ControllerState()

@@ -30,7 +30,7 @@ from scipy.linalg.lapack import dposv
 
 from toolkit.errors import InputError
 from toolkit.models import inv_transform, r2thetau
-from toolkit.paper import CameraLaw
+from toolkit.paper import CameraLaw, renormalize
 
 from .controller import CameraChannel, Controller, make_force_law
 from .design import SimDesign
@@ -198,10 +198,9 @@ def parse_weights(design: SimDesign, combination: str) -> dict:
                 out[k.strip()] = float(v)
             except ValueError:
                 raise InputError(f"combination {combination!r}: expected 'sensor=κ,sensor=κ', got {part!r}") from None
-        s = sum(out.values())
-        if not s > 0:
-            raise InputError(f"combination {combination!r}: the weights must sum to > 0")
-        return {k: v / s for k, v in out.items()}
+        if any(v < 0 for v in out.values()) or not sum(out.values()) > 0:
+            raise InputError(f"combination {combination!r}: the weights must be ≥ 0 and sum to > 0")
+        return renormalize(out)
     return design.weights(combination)
 
 
@@ -918,7 +917,8 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     flaws = {n: make_force_law(design.damping[n], dz[n], np.asarray(sysm.force_sensors[n].eTf, float),
                                cfg.use_dead_zone) for n in forces_used}
     adaptive = design.adaptive if cfg.gain is None else None  # an explicit λ override is a fixed gain
-    ctrl = Controller(channels, flaws, weights, gain, cfg.epsilon_px, cfg.selection, adaptive)
+    law = design.law if cfg.gain is None else design.law.replace(gain=float(cfg.gain), adaptive=None)
+    ctrl = Controller(channels, flaws, weights, epsilon_px=cfg.epsilon_px, selection=cfg.selection, law=law)
     tr0, rot0 = _pose_error(_initial_configuration(plant, cfg, wTe_star))
     return Episode(
         cfg=cfg, plant=plant, sched=_schedule(design, cfg, cams_used), weights=weights, gain=gain,

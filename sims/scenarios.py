@@ -249,10 +249,11 @@ def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
 
     Uses the foundation's ``M_i`` (eq. 15/17, :class:`toolkit.paper.CameraSubsystem`) at the
     episode's calibration error, ``Σ κ_i M_i`` (eq. 14), the paper's
-    sufficient condition ``λ_min(sym M) > 0``, the continuous-time
-    ``min Re eig M > 0`` and the sampled-data check at the vision period.
+    sufficient condition ``λ_min(sym M) ≥ margin``, the continuous-time
+    ``min Re eig M ≥ margin`` (the positivity rule, :func:`toolkit.paper.holds`)
+    and the sampled-data check at the vision period.
     """
-    from toolkit.paper import lambda_min_sym, min_real_eig
+    from toolkit.paper import holds, lambda_min_sym, min_real_eig
 
     from .loop import parse_weights
 
@@ -265,7 +266,7 @@ def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
     mre = float(min_real_eig(M))
     sd = sampled_data_stable(M, gain, design.rates.vision_period, 0)
     return {"lambda_min_sym": lmin, "min_real_eig": mre, "sampled_data_stable": sd,
-            "stable_sufficient": bool(lmin > 0 and sd), "stable_eig": bool(mre > 0 and sd)}
+            "stable_sufficient": bool(holds(lmin) and sd), "stable_eig": bool(holds(mre) and sd)}
 
 
 # ---------------------------------------------------------------- summaries

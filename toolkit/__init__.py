@@ -7,7 +7,7 @@ v_r = -λ ê (eq. 10) and the per-subsystem positivity conditions (eq. 13-17,
 26-27).
 
 The public API is this module's ``__all__``; the sub-packages are the layers
-of ``ARCHITECTURE.md`` (``models`` → ``paper`` → ``spec`` → ``native`` →
+of ``docs/architecture.md`` (``models`` → ``paper`` → ``spec`` → ``native`` →
 ``analysis`` → ``study`` → ``present`` → ``cli``), each importing only the
 ones before it. Names are loaded on first use, so ``import toolkit`` is cheap.
 
@@ -76,6 +76,7 @@ _API: dict[str, str] = {
     "NumericsError": "toolkit.errors:NumericsError",
     "SolverError": "toolkit.errors:SolverError",
     "SimulationError": "toolkit.errors:SimulationError",
+    "CodegenError": "toolkit.errors:CodegenError",
 }
 
 __all__ = ["__version__", *sorted(_API), "simulate"]

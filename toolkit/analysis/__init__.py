@@ -1,4 +1,4 @@
-"""Layer 3 — analyses: what the paper's matrices ``M_i`` (eq. 15, 17, 26)
+"""Layer 5 — analyses: what the paper's matrices ``M_i`` (eq. 15, 17, 26)
 imply for a real controller, over the whole calibration-error box.
 
 * :mod:`.sampled` — sampled-data limits of the gain λ and the damping ``B``

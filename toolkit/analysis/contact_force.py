@@ -40,7 +40,7 @@ tool keeps moving into the compliant mount (stiffness ``k_max``):
 
 (the quasi-static force the residual ``e_a`` would hold, plus the overshoot
 of the reaction time; tested against a discrete-time simulation of the
-1-D multi-rate contact loop with the robot lag, ``tests/test_contact_force.py``).
+1-D multi-rate contact loop with the robot lag, ``tests/analysis/test_contact_force.py``).
 Requiring ``F_imp ≤ F_max`` bounds the gain of contact tasks:
 
     λ ≤ λ_imp = (F_max − F_qs(e_a)) / (k_max κ_c m_n e_a t_r)          [1/s]

@@ -31,7 +31,7 @@ import numpy as np
 
 from toolkit._version import __version__
 from toolkit.io import write_bytes_atomic, write_text_atomic
-from toolkit.paper.positivity import lambda_min_sym
+from toolkit.paper.positivity import holds, lambda_min_sym
 from toolkit.paper.system import System
 
 from .report import build_report
@@ -167,7 +167,7 @@ def _report_sections(rep: dict) -> str:
         "",
         "These verdicts are *sampled* (evidence, not proof).",
         "",
-        _md_table(["matrix", "min λmin(sym)", "> 0", "≥ 0 (semi-definite)", "min Re eig", "main drivers (one at a time)"], srows),
+        _md_table(["matrix", "min λmin(sym)", "holds (≥ 1e-9)", "≥ 0 (semi-definite)", "min Re eig", "main drivers (one at a time)"], srows),
         "",
     ])
 
@@ -222,7 +222,7 @@ def _maps_section(system: System, rep: dict, figures: dict[str, bytes]) -> str:
         figures[fname] = _plot_map(m, f"{name}: λmin(sym M) over {keys[0]}, {keys[1]}")
         lo = float(m["lambda_min_sym"].min())
         lines += [f"![{name}](figures/{fname})", "",
-                  f"*{name}*: smallest value on the map {lo:.4g} ({'condition fails somewhere on it' if lo < 0 else 'condition holds on the whole map'}).", ""]
+                  f"*{name}*: smallest value on the map {lo:.4g} ({'condition holds on the whole map' if holds(lo) else 'condition fails somewhere on it'}).", ""]
     return "\n".join(lines)
 
 
@@ -239,7 +239,7 @@ def _robustness_md(rep: dict) -> str:
                      "fails at θ = 0" if fails0 else r.get("scale", "—"),
                      "—" if fails0 or r.get("scale_break") is None else r["scale_break"]])
     lines = ["## 5b. Worst case and robustness radius", "",
-             f"Condition λ_min(sym M) > 0; {sec['label']}. The box scale s* is the largest factor by which the whole "
+             f"Condition λ_min(sym M) ≥ 1e-9 (the positivity rule); {sec['label']}. The box scale s* is the largest factor by which the whole "
              "error box can be scaled with the condition still holding.", "",
              _md_table(["matrix", "worst λmin(sym)", "sym M there", "box scale s*", "breaks at scale"], rows), ""]
     for r in sec["radius"]:

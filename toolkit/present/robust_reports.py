@@ -112,7 +112,7 @@ def robustness_section(system: System, *, n_samples: int = 1024, per_parameter: 
     """Worst case and robustness radius of every output, for ``taskfn report``.
 
     Returns a JSON-able dict ``{"worst_case": [...], "radius": [...]}`` (condition
-    ``λ_min(sym M) > 0``); see :func:`worst_case_report` and :func:`radius_report`.
+    ``λ_min(sym M) ≥ margin``, the positivity rule); see :func:`worst_case_report` and :func:`radius_report`.
     """
     t0 = time.perf_counter()
     wc = worst_case_report(system, condition="sym", n_samples=n_samples)["results"]
@@ -132,7 +132,7 @@ def render_robustness(section: dict, console=None) -> None:
     from rich.table import Table
 
     con = console or Console()
-    t = Table(title="Worst case and robustness radius, λmin(sym M) > 0 (NLP + bisection, re-verified; not proofs)")
+    t = Table(title="Worst case and robustness radius, λmin(sym M) ≥ 1e-9 (NLP + bisection, re-verified; not proofs)")
     for c in ("output", "worst λmin(sym)", "sym M there", "box scale s*", "breaks at"):
         t.add_column(c)
     rad = {r["output"]: r for r in section["radius"]}

@@ -19,6 +19,7 @@ import xarray as xr
 
 from toolkit.errors import InputError
 from toolkit.io import atomic_path
+from toolkit.paper.positivity import holds
 
 #: largest number of grid points per axis used to trace the contour
 CONTOUR_MAX = 1024
@@ -105,4 +106,4 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
         plt.close(fig)
     return {"path": str(path), "output": output, "quantity": quantity, "x": xk, "y": yk, "held": held,
             "min": float(np.nanmin(Z)), "max": float(np.nanmax(Z)), "margin": m,
-            "fraction_holding": float(np.mean(Z > m)), "units": unit}
+            "fraction_holding": float(np.mean(holds(Z, m))), "units": unit}

@@ -1,12 +1,12 @@
-"""Layer 4 — specifications: the system file (sensors, targets, the
+"""Layer 3 — specifications: the system file (sensors, targets, the
 calibration-error box) and the design file (the controller's parameters, the
 assumptions they were verified under, the verdicts and provenance), their
 TOML schema and validation with key-path errors.
 
 May import: :mod:`toolkit.paper`, :mod:`toolkit.models`, :mod:`toolkit.errors`,
 :mod:`toolkit.io`. It parses files into the paper's objects and knows no
-analysis (so the analyses, below it in ``ARCHITECTURE.md``'s table but above it
-in the import order, can read files for remote workers).
+analysis; the analyses (layer 5) may read files, e.g. for remote sweep
+workers. Layer numbers follow the import order of ``docs/architecture.md``.
 """
 
 from .design_file import Design, design_from_system, load_design, parse_design, save_design
