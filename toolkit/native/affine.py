@@ -31,7 +31,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import CodegenError, InputError
 from toolkit.native.walker import Apply, Const, Input, walk
 
 #: rounding allowance per operation, relative to the magnitude of the result
@@ -210,14 +210,14 @@ class AffineFunction:
         if not f.is_a("SXFunction"):
             f = f.expand()
         if f.n_in() != 1:
-            raise TaskfnError("affine evaluation needs a Function of one vector input")
+            raise InputError("affine evaluation needs a Function of one vector input")
         self.f = f
         self.d = f.nnz_in(0)
         self.n_w = f.sz_w()
         self.prog = list(walk(f))
         for op in self.prog:
             if isinstance(op, Apply) and op.op not in AFFINE_OPS:
-                raise TaskfnError(f"affine evaluation: operation {op.op} is not supported")
+                raise CodegenError(f"affine evaluation: operation {op.op} is not supported")
         self.out_nnz = [f.nnz_out(i) for i in range(f.n_out())]
 
     def __call__(self, c: np.ndarray, r: np.ndarray) -> list[AffineForm]:

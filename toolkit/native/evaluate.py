@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from toolkit.errors import TaskfnError
+from toolkit.errors import CodegenError, InputError
 from toolkit.native.walker import Const, Input, Op, Output, output_positions, walk
 from toolkit.paper import positivity as conditions
 
@@ -94,11 +94,11 @@ def _eig_numpy(Ms: np.ndarray, quantities) -> dict[str, np.ndarray]:
 
 
 def check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
-    """The quantities in canonical :data:`QUANTITIES` order; raise :class:`TaskfnError` on an unknown or empty list."""
+    """The quantities in canonical :data:`QUANTITIES` order; raise :class:`~toolkit.errors.InputError` on an unknown or empty list."""
     q = tuple(quantities)
     bad = [x for x in q if x not in QUANTITIES]
     if bad or not q:
-        raise TaskfnError(f"quantities must be among {', '.join(QUANTITIES)}, got {list(q)}")
+        raise InputError(f"quantities must be among {', '.join(QUANTITIES)}, got {list(q)}")
     return tuple(x for x in QUANTITIES if x in q)
 
 
@@ -213,7 +213,7 @@ def _numpy_step(op: Op, rowcol: list) -> Callable[[list, np.ndarray, np.ndarray]
         def step(w, th, out):
             w[o] = f(w[a])
     else:
-        raise TaskfnError(f"operation {op.op} is not supported by the numpy backend")
+        raise CodegenError(f"operation {op.op} is not supported by the numpy backend")
     return step
 
 
@@ -302,14 +302,14 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUA
     q = check_quantities(quantities)
     backend = _ALIASES.get(backend, backend)
     if backend not in BACKENDS:
-        raise TaskfnError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend in ("auto", "compiled", "compiled-exact"):
         ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
         if ev is not None:
             return ev
         msg = "taskfn: no C compiler found; using the CasADi map backend (slower)"
         if backend != "auto":
-            raise TaskfnError("the compiled backend needs a C compiler (set $CC or install cc)")
+            raise CodegenError("the compiled backend needs a C compiler (set $CC or install cc)")
         (notice or (lambda s: print(s, file=sys.stderr)))(msg)
         return _casadi(system, q, threads)
     if backend == "casadi":
@@ -351,6 +351,6 @@ def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantiti
     ev = get_evaluator(system, backend, quantities, threads)
     th = np.atleast_2d(np.asarray(thetas, float))
     if th.shape[1] != system.box.dim:
-        raise TaskfnError(f"thetas must be (N, {system.box.dim}), got {th.shape}")
+        raise InputError(f"thetas must be (N, {system.box.dim}), got {th.shape}")
     res = ev(th)
     return {n: {q: res[q][:, k] for q in ev.quantities} for k, n in enumerate(ev.names)}

@@ -35,7 +35,7 @@ from toolkit.analysis import contact_force as cfm
 from toolkit.analysis import friction as fr
 from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
-from toolkit.errors import InputError, SolverError, TaskfnError
+from toolkit.errors import InputError, SolverError
 from toolkit.paper.positivity import lambda_min_sym
 from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
@@ -176,7 +176,7 @@ def _design_one(st: _Study, c: str, w: dict) -> lmi.WeightDesign:
             st.M0 = st.system.evaluate(st.thetas)
             wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio)
     if not wd.verified:
-        raise TaskfnError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
+        raise SolverError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
     return wd
 
 
@@ -211,7 +211,7 @@ def _vision_gain(st: _Study, weights: dict) -> float:
         st.tables["gain"][c] = {"vision_part": g.as_dict()}
         lam_candidates.append(min(g.lambda_fast, g.lambda_max / st.o.gain_margin))
     if not lam_candidates:
-        raise TaskfnError("tune: no camera in any combination; the gain study needs a vision loop")
+        raise InputError("tune: no camera in any combination; the gain study needs a vision loop")
     return float(min(lam_candidates))
 
 
@@ -259,7 +259,7 @@ def _contact_gain(st: _Study, weights: dict, dz_pre: dict, lam_vision: float) ->
                         f"{f_target:.3g} N (F_max / force_margin)")
         st.tables["contact_gain"]["lambda_impact_design_per_s"] = lam
     if lam <= 0:
-        raise TaskfnError("tune: no gain λ > 0 keeps the contact force below max_contact_force_N "
+        raise InputError("tune: no gain λ > 0 keeps the contact force below max_contact_force_N "
                           "(the dead-zone or the quasi-static force alone exceeds it)")
     return lam
 
@@ -308,7 +308,7 @@ def _damping_for(st: _Study, weights: dict, lam: float) -> tuple[dict, Design, d
             st.tables["damping"][n]["b_design_Ns_per_m"] = float(np.min(damping[n][:3]))
             st.tables["damping"][n]["raised_for_coupled_gain_margin"] = True
     else:
-        raise TaskfnError("tune: no damping found that gives the coupled vision + force loop its gain margin")
+        raise InputError("tune: no damping found that gives the coupled vision + force loop its gain margin")
     return damping, design, M
 
 
@@ -324,7 +324,7 @@ def _settle_gain(st: _Study, weights: dict, dz_pre: dict, lam: float) -> tuple[f
         st.progress(f"B raised for the coupled loop: impact force {f_imp:.3g} N > {f_target:.3g} N; λ × 0.9")
         lam *= 0.9
     else:
-        raise TaskfnError("tune: no λ found that keeps the impact force below the target with the coupled-loop damping")
+        raise InputError("tune: no λ found that keeps the impact force below the target with the coupled-loop damping")
     st.tables["contact_gain"].update({"lambda_per_s": lam, "impact_force_N": f_imp, **({"worst": info} if info else {})})
     return lam, damping, design, M
 
