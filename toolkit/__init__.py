@@ -65,6 +65,8 @@ _API: dict[str, str] = {
     "tune": "toolkit.study.tune:tune",
     "TuneOptions": "toolkit.study.options:TuneOptions",
     "check": "toolkit.study.check:check",
+    "insertion_study": "toolkit.study.contact:insertion_study",
+    "predict_insertion": "toolkit.analysis.contact_phase:predict",
     # presentation
     "report": "toolkit.present.report:build_report",
     "render_report": "toolkit.present.report:render_report",

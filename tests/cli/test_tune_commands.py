@@ -88,7 +88,9 @@ def test_check_rejects_kappa_not_summing_to_one(tuned, capsys):
 
 @pytest.mark.slow
 def test_check_of_the_plain_system_file_names_the_dead_zone():
-    # the shipped system: 2 N dead-zone < μ F_n = 0.3 · 10 N (friction can block); λ = 0.1 is far below the limit
+    # the shipped system: B = 500 N·s/m pushes N_face ≈ 19 N on the top face, so the 2 N dead-zone is below
+    # μ_max·N_face (friction drives the force loop) and the peg rests on the face (the insertion region misses
+    # Fig. 9's envelope, as the DART large-error scenario shows); λ = 0.1 is far below the limit
     rep = check(load_design(default_system_path()))
     assert rep["verdicts"]["gain"]["holds"]
     assert rep["verdicts"]["damping_wrist"]["holds"]
@@ -96,6 +98,8 @@ def test_check_of_the_plain_system_file_names_the_dead_zone():
     # (the bound is conservative: the DART insertion measured ≈ 15 N peaks, docs/tuning.md §3b)
     assert rep["failed"] == ["dead_zone_wrist", "contact_impact_insertion"]
     assert rep["verdicts"]["contact_static_insertion"]["holds"]
+    ins = rep["verdicts"]["insertion_insertion"]
+    assert ins["kind"] == "claim" and not ins["holds"] and "blocked" in ins["note"]
 
 
 def test_tune_rejects_unknown_options():
@@ -151,6 +155,12 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
         v = d.verdicts[f"lyapunov_{c}"]
         assert v["kind"] == "certificate"
         assert v["holds"] or v["note"] == "not found" or v["note"].startswith("lyapunov: not certified (solver failed: ")
+    # the design states Fig. 9's approach envelope and its contact-phase claim (docs/contact.md: with μ up to
+    # 0.45 the face and the entrance conditions exclude each other, so the claim does not hold on the box)
+    assert d.assumptions["approach_envelope"] == {"lateral_mm": 40.0, "height_mm": 85.0, "tilt_deg": 6.0}
+    ins = d.verdicts["insertion_insertion"]
+    assert ins["kind"] == "claim" and ins["value"] <= ins["bound"] and "starts insert" in ins["note"]
+    assert d.verdicts["dead_zone_wrist"]["holds"]
     capsys.readouterr()
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err

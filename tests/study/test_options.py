@@ -7,18 +7,20 @@ import pytest
 from toolkit.errors import InputError
 from toolkit.study.options import DEFAULTS, TuneOptions
 
-#: the defaults of the former ``tune(**opts)`` (its DEFAULTS dict, before the dataclass)
-FORMER_DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
-                       damping_margin=2.0, normal_force_N=10.0, initial_error_px=50.0, convergence_px=1.0,
-                       friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, compute_delay_steps=0,
-                       adaptive_ratio=4.0, adaptive_half_error=0.02, max_contact_force_N=20.0,
-                       position_mismatch_mm=5.0, approach_error_mm=35.0, force_margin=1.25)
+#: the documented defaults (docs/tuning.md); the normal force is no longer an option (it follows from the
+#: design, toolkit.analysis.contact_phase) and e_a defaults to the work piece's insertion depth (None)
+EXPECTED_DEFAULTS = dict(samples=256, seed=0, method="sobol", worst_cases=8, kappa_min=0.05, gain_margin=2.0,
+                         damping_margin=2.0, initial_error_px=50.0, convergence_px=1.0,
+                         friction_spread=0.5, lyapunov_samples=8, kappa_tie=0.01, compute_delay_steps=0,
+                         adaptive_ratio=4.0, adaptive_half_error=0.02, max_contact_force_N=20.0,
+                         position_mismatch_mm=5.0, approach_error_mm=None, force_margin=1.25,
+                         envelope_lateral_mm=40.0, envelope_height_mm=85.0, envelope_tilt_deg=6.0)
 
 
-def test_defaults_are_the_former_ones():
-    assert TuneOptions().as_dict() == FORMER_DEFAULTS
-    assert DEFAULTS == FORMER_DEFAULTS
-    for k, v in FORMER_DEFAULTS.items():
+def test_defaults_are_the_documented_ones():
+    assert TuneOptions().as_dict() == EXPECTED_DEFAULTS
+    assert DEFAULTS == EXPECTED_DEFAULTS
+    for k, v in EXPECTED_DEFAULTS.items():
         assert type(getattr(TuneOptions(), k)) is type(v), k
 
 
@@ -58,7 +60,7 @@ def test_numbers_are_coerced_to_the_field_type():
     ({"adaptive_ratio": 0.5}, "adaptive_ratio must be ≥ 1, got 0.5"),
     ({"kappa_min": 1.5}, "kappa_min must be in [0, 1], got 1.5"),
     ({"friction_spread": 1.0}, "friction_spread must be in [0, 1), got 1"),
-    ({"normal_force_N": -1.0}, "normal_force_N must be ≥ 0, got -1"),
+    ({"envelope_height_mm": -1.0}, "envelope_height_mm must be ≥ 0, got -1"),
     ({"max_contact_force_N": 0.0}, "max_contact_force_N must be > 0, got 0"),
     ({"adaptive_half_error": 0.0}, "adaptive_half_error must be > 0, got 0"),
     ({"convergence_px": 60.0}, "initial_error_px must be > convergence_px = 60, got 50"),

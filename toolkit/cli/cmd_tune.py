@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from toolkit.io import write_text_atomic
@@ -56,14 +57,29 @@ def _json_default(o):
     return str(o)
 
 
+def _envelope(text: str) -> tuple[float, float, float]:
+    """``LATERAL,HEIGHT,TILT`` [mm, mm, deg] of ``--envelope``."""
+    from toolkit.errors import InputError
+
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3:
+        raise InputError(f"--envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG (three numbers), got {text!r}")
+    return vals
+
+
 def _options(samples: int, seed: int, worst: int, kappa_min: float, gain_margin: float, damping_margin: float,
-             normal_force: float, delay: int, f_max: float, mismatch: float, approach: float, force_margin: float,
+             envelope: str, delay: int, f_max: float, mismatch: float, approach: float | None, force_margin: float,
              lyapunov: int):
     """The study's options from the flags (validated by :class:`toolkit.study.options.TuneOptions`)."""
     from toolkit.study.options import TuneOptions
 
+    lat, height, tilt = _envelope(envelope)
     return TuneOptions(samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min, gain_margin=gain_margin,
-                       damping_margin=damping_margin, normal_force_N=normal_force, lyapunov_samples=lyapunov,
+                       damping_margin=damping_margin, envelope_lateral_mm=lat, envelope_height_mm=height,
+                       envelope_tilt_deg=tilt, lyapunov_samples=lyapunov,
                        compute_delay_steps=delay, max_contact_force_N=f_max, position_mismatch_mm=mismatch,
                        approach_error_mm=approach, force_margin=force_margin)
 
@@ -117,14 +133,16 @@ def tune_command(
     kappa_min: float = typer.Option(0.05, "--kappa-min", help="Lower bound of every κ_i."),
     gain_margin: float = typer.Option(2.0, "--gain-margin", help="λ ≤ λ_max / gain_margin."),
     damping_margin: float = typer.Option(2.0, "--damping-margin", help="b = damping_margin · b_safe."),
-    normal_force: float = typer.Option(10.0, "--normal-force", help="Normal contact force F_n while sliding [N]."),
+    envelope: str = typer.Option("40,85,6", "--envelope",
+                                 help="Approach envelope LATERAL,HEIGHT,TILT the design must insert from (mm, mm, deg)."),
     delay: int = typer.Option(0, "--compute-delay", help="Computation delay between a sample and its use [force ticks]."),
     f_max: float = typer.Option(20.0, "--max-contact-force",
                                 help="Largest contact force allowed F_max [N] (quasi-static and impact)."),
     mismatch: float = typer.Option(5.0, "--position-mismatch",
                                    help="Vision goal beyond the true contact δ (calibration positioning error) [mm]."),
-    approach: float = typer.Option(35.0, "--approach-error",
-                                   help="Vision residual along the contact normal at first contact (≤ initial error) [mm]."),
+    approach: float | None = typer.Option(None, "--approach-error",
+                                          help="Vision residual along the contact normal at first contact [mm] "
+                                               "(default: the work piece's insertion depth)."),
     force_margin: float = typer.Option(1.25, "--force-margin", help="Impact force ≤ F_max / force_margin."),
     lyapunov: int = typer.Option(8, "--lyapunov-samples",
                                  help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
@@ -133,7 +151,7 @@ def tune_command(
     from toolkit.present.tuning_plots import all_plots
     from toolkit.study.tune import tune
 
-    opts = _options(samples, seed, worst, kappa_min, gain_margin, damping_margin, normal_force, delay, f_max,
+    opts = _options(samples, seed, worst, kappa_min, gain_margin, damping_margin, envelope, delay, f_max,
                     mismatch, approach, force_margin, lyapunov)
     sysobj = load_system(system)
     res = tune(sysobj, opts, progress=_progress())
@@ -146,8 +164,13 @@ def tune_command(
     for n, f in tb.get("friction", {}).items():
         console.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
                       f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
-    bad_val = [k for k, x in tb["validation"].items() if not x["holds"]]
-    console.print(f"independent validation sample: {'all conditions hold' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
+    bad_val = [k for k, x in tb["validation"].items() if not x["holds"] and d.verdicts.get(k, {}).get("kind") == "required"]
+    console.print(f"independent validation sample: "
+                  f"{'every required condition holds' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
+    claims = [k for k, v in d.verdicts.items() if v.get("kind") == "claim"]
+    for k in claims:
+        v = d.verdicts[k]
+        console.print(escape(f"claim {k}: {'holds' if v['holds'] else 'NOT CERTIFIED'} — {v.get('note', '')}"))
     if plots is not None:
         paths = all_plots(res.curves, plots, d.gain, d.assumptions.get("convergence_px", 1.0))
         console.print("plots: " + ", ".join(str(p) for p in paths))

@@ -47,6 +47,47 @@ class ContactPoint:
 
 
 @dataclass(frozen=True)
+class PegInHole:
+    """The work piece of the insertion task (§5.2): a square peg into a chamfered square hole.
+
+    One description for the contact-phase analysis
+    (:mod:`toolkit.analysis.contact_phase`) and the DART world (``sims/world.py``).
+    Lengths in metres; the peg's axis is the force sensor's z axis, which is the
+    hole's axis at the desired (taught) pose.
+
+    Parameters
+    ----------
+    peg_side : float
+        Side of the square peg [m].
+    tip_offset : float
+        Distance from the force sensor's origin to the peg's tip along its axis [m].
+    chamfer : float
+        Size of the 45° chamfer at the hole's entrance [m].
+    clearance : float
+        Hole side minus peg side [m].
+    insertion_depth : float
+        Depth of the peg's tip below the hole's top face at the desired pose [m].
+    hole_depth : float
+        Depth of the hole [m].
+    """
+
+    peg_side: float = 0.030
+    tip_offset: float = 0.100
+    chamfer: float = 0.003
+    clearance: float = 0.1e-3
+    insertion_depth: float = 0.025
+    hole_depth: float = 0.040
+
+    @property
+    def lead_in(self) -> float:
+        """Largest lateral offset of the peg's axis that still lands on the chamfer [m].
+
+        ``chamfer + clearance / 2``: beyond it the peg's edge lands on the top face.
+        """
+        return self.chamfer + 0.5 * self.clearance
+
+
+@dataclass(frozen=True)
 class ContactModel:
     """The world's contact (a *true* quantity; the controller never uses it).
 
@@ -58,11 +99,14 @@ class ContactModel:
     points : tuple of ContactPoint
     friction : float
         Coulomb coefficient μ [-] (used by the dead-zone analysis, eq. 28).
+    work_piece : PegInHole
+        The insertion's peg and hole (the contact-phase analysis and the simulation).
     """
 
     kind: str
     points: tuple[ContactPoint, ...] = field(default_factory=tuple)
     friction: float = 0.0
+    work_piece: PegInHole = field(default_factory=PegInHole)
 
 
 def point_wrench_map(p: Any) -> Any:
@@ -95,3 +139,4 @@ def damping_matrix(b: Any) -> Any:
 
         return ca.diag(b)
     return np.diag(np.asarray(b, float))
+

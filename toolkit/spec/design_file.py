@@ -56,8 +56,9 @@ _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_
              "assumptions", "verdicts", "provenance", "system"}
 _ASSUMPTION_KEYS = {"error_box", "samples", "method", "seed", "worst_cases", "stiffness_N_per_m", "friction",
                     "normal_force_N", "initial_error_px", "convergence_px", "compute_delay_steps", "kappa_min",
-                    "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "notes"}
-_VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note"}
+                    "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "approach_envelope", "notes"}
+_VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note",
+                 "peak_force_N", "force_margin_N"}
 _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_system_sha256", "created",
                     "command", "solver"}
 
@@ -406,6 +407,10 @@ def _assumptions(r: _Reader, a: dict, base: System) -> dict:
             out[k] = r.number(a, k, p, nonneg=True)
     if "max_contact_force_N" in a:
         out["max_contact_force_N"] = r.number(a, "max_contact_force_N", p, positive=True)
+    if "approach_envelope" in a:
+        env, ep = r.table(a, "approach_envelope", p), f"{p}.approach_envelope"
+        r.keys(env, ep, {"lateral_mm", "height_mm", "tilt_deg"})
+        out["approach_envelope"] = {k: r.number(env, k, ep, nonneg=True) for k in env}
     if "notes" in a:
         if not isinstance(a["notes"], list) or not all(isinstance(s, str) for s in a["notes"]):
             raise r.fail(f"{p}.notes", "must be a list of strings")
@@ -425,7 +430,7 @@ def _verdicts(r: _Reader, v: dict) -> dict:
         if not isinstance(t["holds"], bool):
             raise r.fail(f"{path}.holds", f"must be true or false, got {t['holds']!r}")
         d: dict[str, Any] = {"condition": t["condition"], "holds": t["holds"]}
-        for k in ("value", "bound", "margin", "relative_margin"):
+        for k in ("value", "bound", "margin", "relative_margin", "peak_force_N", "force_margin_N"):
             if k in t:
                 d[k] = r.number(t, k, path)
         for k in ("unit", "kind", "note"):

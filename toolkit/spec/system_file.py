@@ -19,7 +19,7 @@ import numpy as np
 
 from toolkit.errors import ConfigError, InputError
 from toolkit.models.camera import Intrinsics, normalized_to_pixel, project
-from toolkit.models.contact import ContactModel, ContactPoint
+from toolkit.models.contact import ContactModel, ContactPoint, PegInHole
 from toolkit.models.geometry import pose
 from toolkit.paper.calibration import ErrorBox, ErrorParam
 from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates, validate_weights
@@ -296,16 +296,17 @@ def _force(r: _Reader, name: str, f: Any, params: list) -> tuple[ForceSubsystem,
     noise = six("noise", ("force_N", "torque_Nm"), False, False)
     ct = r.table(f, "contact", path)
     cp = f"{path}.contact"
-    r.keys(ct, cp, {"model", "normal", "stiffness_N_per_m", "points", "friction"}, {"model"})
+    r.keys(ct, cp, {"model", "normal", "stiffness_N_per_m", "points", "friction", "work_piece"}, {"model"})
     model = ct["model"]
     mu = r.number(ct, "friction", cp, 0.0, nonneg=True)
+    wp = _work_piece(r, r.table(ct, "work_piece", cp, required=False), f"{cp}.work_piece")
     if model == "point":
-        r.keys(ct, cp, {"model", "normal", "stiffness_N_per_m", "friction"}, {"normal", "stiffness_N_per_m"})
+        r.keys(ct, cp, {"model", "normal", "stiffness_N_per_m", "friction", "work_piece"}, {"normal", "stiffness_N_per_m"})
         n = r.unit_vector(ct["normal"], f"{cp}.normal")
         k = r.number(ct, "stiffness_N_per_m", cp, positive=True)
-        contact = ContactModel("point", (ContactPoint((0.0, 0.0, 0.0), tuple(n), k),), mu)
+        contact = ContactModel("point", (ContactPoint((0.0, 0.0, 0.0), tuple(n), k),), mu, wp)
     elif model == "multi-point":
-        r.keys(ct, cp, {"model", "points", "friction"}, {"points"})
+        r.keys(ct, cp, {"model", "points", "friction", "work_piece"}, {"points"})
         pts = ct["points"]
         if not isinstance(pts, list) or not pts:
             raise r.fail(f"{cp}.points", "must be a non-empty list of { position_mm, normal, stiffness_N_per_m }")
@@ -318,8 +319,24 @@ def _force(r: _Reader, name: str, f: Any, params: list) -> tuple[ForceSubsystem,
             cps.append(ContactPoint(tuple(r.vector(q["position_mm"], f"{qp}.position_mm", 3) * 1e-3),
                                     tuple(r.unit_vector(q["normal"], f"{qp}.normal")),
                                     r.number(q, "stiffness_N_per_m", qp, positive=True)))
-        contact = ContactModel("multi-point", tuple(cps), mu)
+        contact = ContactModel("multi-point", tuple(cps), mu, wp)
     else:
         raise r.fail(f"{cp}.model", f"must be 'point' or 'multi-point', got {model!r}")
     params.extend(r.errors(r.table(f, "errors", path, required=False), f"{path}.errors", name, FORCE_ERRORS))
     return ForceSubsystem(name, eTf, contact, tuple(noise)), B, dz
+
+
+#: keys of ``contact.work_piece`` [mm] and the :class:`PegInHole` fields they set
+_WORK_PIECE_KEYS = {"peg_side_mm": "peg_side", "tip_offset_mm": "tip_offset", "chamfer_mm": "chamfer",
+                    "clearance_mm": "clearance", "insertion_depth_mm": "insertion_depth", "hole_depth_mm": "hole_depth"}
+
+
+def _work_piece(r: _Reader, t: dict, path: str) -> PegInHole:
+    """The optional ``contact.work_piece`` table (mm); missing keys keep :class:`PegInHole`'s defaults (§5.2)."""
+    r.keys(t, path, set(_WORK_PIECE_KEYS))
+    vals = {f: r.number(t, k, path, positive=(k != "clearance_mm"), nonneg=True) * 1e-3
+            for k, f in _WORK_PIECE_KEYS.items() if k in t}
+    wp = PegInHole(**vals)
+    if wp.insertion_depth > wp.hole_depth:
+        raise r.fail(f"{path}.insertion_depth_mm", f"must be ≤ hole_depth_mm = {wp.hole_depth * 1e3:g}")
+    return wp

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from toolkit.analysis import contact_force as cfm
-from toolkit.analysis import friction as fr
 from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
 from toolkit.errors import SolverError
@@ -30,6 +29,7 @@ from toolkit.paper.law import Rates
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
+from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
 from toolkit.study.samples import sample_set, worst_cases
 
@@ -119,7 +119,21 @@ def contact_inputs(system: System, w: dict, sensor: str, M: dict, damping: np.nd
             "t_r": cfm.reaction_time(force_period, robot_lag, delay),
             "f_max": float(assumptions.get("max_contact_force_N", DEFAULTS["max_contact_force_N"])),
             "delta": float(assumptions.get("position_mismatch_mm", DEFAULTS["position_mismatch_mm"])) * 1e-3,
-            "e_a": float(assumptions.get("approach_error_mm", DEFAULTS["approach_error_mm"])) * 1e-3}
+            "e_a": approach_error(system, sensor, assumptions)}
+
+
+def approach_error(system: System, sensor: str, assumptions: dict) -> float:
+    """Vision residual e_a along the normal at first contact [m].
+
+    The design's ``approach_error_mm`` if it states one, else the work piece's
+    insertion depth: every error decays at the rate of the vision loop, so the
+    tip meets the top face when the residual along the axis is the depth
+    (:func:`toolkit.analysis.contact_phase.landing`).
+    """
+    v = assumptions.get("approach_error_mm")
+    if v is not None:
+        return float(v) * 1e-3
+    return float(system.force_sensors[sensor].contact.work_piece.insertion_depth)
 
 
 def contact_conditions(ci: dict, lam_top: float) -> dict:
@@ -142,7 +156,7 @@ def contact_conditions(ci: dict, lam_top: float) -> dict:
                     f"m_n = {ci['m_n']:.4g}, δ = {ci['delta'] * 1e3:g} mm, k_max = {ci['k']:.3g} N/m, δ_dz = {ci['dead_zone']:.3g} N)"},
         "impact": {
             "condition": "F_imp = F_qs(e_a) + k_max·v_a·t_r ≤ F_max with v_a = λ κ_c m_n e_a, t_r = (1+d)T_f + τ_r: "
-                         "peak force at first contact (approach_error_mm)",
+                         "peak force at first contact (e_a: approach_error_mm, default the insertion depth)",
             "holds": bool(f_imp <= ci["f_max"]), "value": f_imp, "bound": ci["f_max"], "margin": ci["f_max"] - f_imp,
             "unit": "N", "kind": "required",
             "note": f"λ = {lam_top:.4g} vs λ_imp = {lam_imp:.4g} 1/s; v_a = {v_a * 1e3:.3g} mm/s, e_a = {ci['e_a'] * 1e3:g} mm, "
@@ -314,7 +328,7 @@ def _force_curves(L: _Loop, n: str, kf: float, lam_top: float, k_range: tuple[fl
 def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
     """``damping_<n>`` (eq. 26, force loop with robot lag) and ``dead_zone_<n>`` (eq. 28) per used force sensor."""
     a = L.assumptions
-    for n, f in L.system.force_sensors.items():
+    for n in L.system.force_sensors:
         kf = kappa_force(L.design.weights, n)
         if kf == 0.0:
             continue
@@ -324,15 +338,27 @@ def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
                                                    L.tau, L.delay)
         if curves is not None:
             curves.setdefault("force", {})[n] = _force_curves(L, n, kf, lam_top, (klo, khi))
-        mus = a.get("friction", [f.contact.friction, f.contact.friction])
-        fn = float(a.get("normal_force_N", DEFAULTS["normal_force_N"]))
-        dz = fr.smallest_dead_zone(max(mus), fn, 0.0, 1.0)
         val = float(np.min(L.design.dead_zone[n][:3]))
+        bound, fn = face_friction_bound(L, n)
         verdicts[f"dead_zone_{n}"] = {
-            "condition": "min(δ_force) ≥ μ_max·F_n: friction cannot block the vision loop (eq. 28 with the dead-zone)",
-            "holds": bool(val >= dz["bound"]), "value": val, "bound": dz["bound"], "margin": val - dz["bound"],
+            "condition": "min(δ_force) ≥ μ_max·N_face: friction on the top face cannot drive the force loop "
+                         "(eq. 28 with the dead-zone; N_face the quasi-static normal force of the design)",
+            "holds": bool(val >= bound), "value": val, "bound": bound, "margin": val - bound,
             "unit": "N", "kind": "required",
-            "note": f"residual contact force allowed: up to {val:.3g} N per axis (≈ {val / klo * 1e3:.3g} mm at k_min)"}
+            "note": f"N_face = {fn:.3g} N; residual contact force allowed: up to {val:.3g} N per axis "
+                    f"(≈ {val / klo * 1e3:.3g} mm at k_min)"}
+
+
+def face_friction_bound(L: _Loop, sensor: str) -> tuple[float, float]:
+    """``(μ_max·N_face, N_face)`` [N] of the first combination weighting the sensor with a camera."""
+    _, khi = stiffness_range(L.system, sensor, L.assumptions)
+    for c, n in contact_pairs(L.system, L.design.weights):
+        if n == sensor:
+            g, _ = contact_gains(L.design, c, n, L.M, khi)
+            wp = L.system.force_sensors[n].contact.work_piece
+            N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, 0.0)
+            return g.mu * N, N
+    return 0.0, 0.0
 
 
 def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:
@@ -344,9 +370,22 @@ def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:
         cc = contact_conditions(ci, L.lam_top)
         verdicts[f"contact_static_{c}"] = cc["static"]
         verdicts[f"contact_impact_{c}"] = cc["impact"]
+        verdicts[f"insertion_{c}"] = _insertion_verdict(L, c, ci)
         limits.setdefault("contact", {})[c] = {"lambda_impact_per_s": cc["lambda_impact"], "r_min": cc["r_min"],
                                                "kappa_ratio": cc["ratio"], "approach_speed_m_per_s": cc["v_a_m_per_s"],
                                                **{k: v for k, v in ci.items() if k != "cameras"}}
+
+
+def _insertion_verdict(L: _Loop, combination: str, ci: dict) -> dict:
+    """``insertion_<c>``: the approach envelope lies inside the insertion region (:mod:`toolkit.study.contact`)."""
+    ph = contact_phase(L.design, L.M, ci["k"], ci["t_r"])[combination]
+    v = dict(ph["verdict"])
+    f, ch = ph["face"], ph["chamfer"]
+    v["note"] += (f"; face: N = {f.normal_force:.3g} N, rests ≤ {f.x_rest * 1e3:.2g} mm off (lead-in "
+                  f"{f.lead_in * 1e3:.3g} mm); chamfer: tilt {ch['tilt_deg']:.2g}°, at the torque dead-zone "
+                  f"{ch['threshold_tilt_deg']:.2g}° (limit {ch['entry_tilt_limit_deg']:.2g}°); "
+                  "wedging of a tilted peg in the hole is not analysed")
+    return v
 
 
 def _assumed_samples(design: Design) -> np.ndarray:

@@ -61,8 +61,6 @@ class TuneOptions:
         λ ≤ λ_max / gain_margin, λ_max the multi-rate sampled-data limit (≥ 1). [-]
     damping_margin : float
         Force-axis damping b = damping_margin · b_safe (eq. 26, ≥ 1). [-]
-    normal_force_N : float
-        Normal contact force F_n while sliding (friction μ·F_n, eq. 28). [N]
     initial_error_px : float
         Initial feature error of the convergence verdict. [px]
     convergence_px : float
@@ -85,8 +83,17 @@ class TuneOptions:
         Largest contact force allowed F_max (quasi-static and impact bounds, > 0). [N]
     position_mismatch_mm : float
         Vision goal beyond the true contact δ (calibration positioning error). [mm]
-    approach_error_mm : float
-        Vision residual e_a along the contact normal at first contact. [mm]
+    approach_error_mm : float | None
+        Vision residual e_a along the contact normal at first contact; None:
+        the work piece's insertion depth (the residual when the tip reaches the
+        top face, :func:`toolkit.analysis.contact_phase.landing`). [mm]
+    envelope_lateral_mm : float
+        Approach envelope the design must insert from (the ``insertion_<combination>``
+        verdict; default Fig. 9's): largest lateral offset of the start. [mm]
+    envelope_height_mm : float
+        … largest height of the flange's start above its goal. [mm]
+    envelope_tilt_deg : float
+        … largest tilt of the start. [deg]
     force_margin : float
         λ is chosen so that the impact force ≤ F_max / force_margin (≥ 1). [-]
     """
@@ -98,7 +105,6 @@ class TuneOptions:
     kappa_min: float = 0.05
     gain_margin: float = 2.0
     damping_margin: float = 2.0
-    normal_force_N: float = 10.0
     initial_error_px: float = 50.0
     convergence_px: float = 1.0
     friction_spread: float = 0.5
@@ -109,8 +115,11 @@ class TuneOptions:
     adaptive_half_error: float = 0.02
     max_contact_force_N: float = 20.0
     position_mismatch_mm: float = 5.0
-    approach_error_mm: float = 35.0
+    approach_error_mm: float | None = None
     force_margin: float = 1.25
+    envelope_lateral_mm: float = 40.0
+    envelope_height_mm: float = 85.0
+    envelope_tilt_deg: float = 6.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -125,7 +134,10 @@ class TuneOptions:
             _at_least(name, getattr(self, name), 0)
         for name in ("gain_margin", "damping_margin", "force_margin", "adaptive_ratio"):
             _at_least(name, getattr(self, name), 1)
-        for name in ("normal_force_N", "kappa_tie", "position_mismatch_mm", "approach_error_mm"):
+        if self.approach_error_mm is not None:
+            object.__setattr__(self, "approach_error_mm", _as_float("approach_error_mm", self.approach_error_mm))
+        for name in ("kappa_tie", "position_mismatch_mm", "envelope_lateral_mm", "envelope_height_mm",
+                     "envelope_tilt_deg") + (("approach_error_mm",) if self.approach_error_mm is not None else ()):
             _at_least(name, getattr(self, name), 0)
         for name in ("max_contact_force_N", "adaptive_half_error", "convergence_px"):
             if not getattr(self, name) > 0:

@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import datetime as _dt
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from toolkit._version import __version__
 from toolkit.analysis import contact_force as cfm
+from toolkit.analysis import contact_phase as cp
 from toolkit.analysis import friction as fr
 from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
@@ -52,6 +53,7 @@ from toolkit.study.check import (
     verify,
     vision_part,
 )
+from toolkit.study.contact import contact_gains
 from toolkit.study.options import DEFAULTS, TuneOptions
 from toolkit.study.samples import robust_worst_cases, sample_set, worst_cases
 
@@ -129,10 +131,18 @@ class _Study:
         return self.o.compute_delay_steps
 
 
+def _envelope(o: TuneOptions) -> dict:
+    """The approach envelope of the options (``assumptions.approach_envelope``)."""
+    return {"lateral_mm": o.envelope_lateral_mm, "height_mm": o.envelope_height_mm, "tilt_deg": o.envelope_tilt_deg}
+
+
 def _setup(system: System, o: TuneOptions, progress: Progress) -> _Study:
     base = design_from_system(system)
-    assume = {**base.assumptions, "max_contact_force_N": o.max_contact_force_N,
-              "position_mismatch_mm": o.position_mismatch_mm, "approach_error_mm": o.approach_error_mm}
+    mus = [f.contact.friction for f in system.force_sensors.values()]
+    spread = {"friction": [min(mus) * (1 - o.friction_spread), max(mus) * (1 + o.friction_spread)]} if mus else {}
+    assume = {**base.assumptions, **spread, "max_contact_force_N": o.max_contact_force_N,
+              "position_mismatch_mm": o.position_mismatch_mm, "approach_envelope": _envelope(o),
+              **({"approach_error_mm": o.approach_error_mm} if o.approach_error_mm is not None else {})}
     return _Study(system, o, progress, base, assume, sched=tu.schedule(system))
 
 
@@ -216,10 +226,9 @@ def _vision_gain(st: _Study, weights: dict) -> float:
 
 
 def _pre_dead_zones(st: _Study) -> dict:
-    """The dead-zone depends on friction only (step 6); known before λ for the contact bounds [N]."""
-    o = st.o
-    return {n: fr.smallest_dead_zone(f.contact.friction * (1 + o.friction_spread), o.normal_force_N,
-                                     float(f.noise[0]))["value"] for n, f in st.system.force_sensors.items()}
+    """The noise floor of the force dead-zone (3σ) [N], known before B: the dead-zone itself follows from the
+    face's normal force, which follows from B (step 6); the impact bound only needs the floor."""
+    return {n: fr.NOISE_SIGMAS * float(f.noise[0]) for n, f in st.system.force_sensors.items()}
 
 
 def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict | None, Ms: dict) -> tuple[float, dict]:
@@ -332,8 +341,10 @@ def _settle_gain(st: _Study, weights: dict, dz_pre: dict, lam: float) -> tuple[f
 # ---------------------------------------------------------------------------
 # 6. dead-zone from friction, 7. adaptive law
 # ---------------------------------------------------------------------------
-def _friction_study(st: _Study, weights: dict, damping: dict, M: dict, n: str, f: Any, kf: float) -> Any:
-    """Friction trade-off of one force sensor (eq. 28): the dead-zone that keeps the vision loop unblocked."""
+def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: float) -> tuple[Any, dict]:
+    """Friction trade-off of one force sensor (eq. 28) with the normal force the design itself produces on the
+    hole's top face (:func:`toolkit.analysis.contact_phase.face_equilibrium`)."""
+    weights = design.weights
     mu = f.contact.friction
     mu_range = (mu * (1 - st.o.friction_spread), mu * (1 + st.o.friction_spread))
     cands = [(c, w) for c, w in weights.items() if w.get(n, 0) > 0 and vision_part(st.system, w)]
@@ -346,28 +357,85 @@ def _friction_study(st: _Study, weights: dict, damping: dict, M: dict, n: str, f
     nrm = np.asarray(f.contact.points[0].normal, float)
     tang = np.linalg.svd(nrm[None])[2][1:]
     px_per_m = max(float(np.abs(pm[s][:, :3] @ t).max()) for s in wv for t in tang) if wv else float("nan")
-    klo, _ = stiffness_range(st.system, n, st.base.assumptions)
-    b_t = float(np.min(damping[n][:3]))
-    stdy = fr.study(n, mu_range, st.o.normal_force_N, b_t, kf, kv, m_v, px_per_m, klo, float(f.noise[0]))
-    st.tables["friction"][n] = {"combination": c, **stdy.as_dict()}
+    klo, khi = stiffness_range(st.system, n, st.base.assumptions)
+    b_t = float(np.min(design.damping[n][:3]))
+    wp = f.contact.work_piece
+    if c is not None:
+        g, _ = contact_gains(design.replace(assumptions=st.assume), c, n, M, khi)
+        N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, 0.0)
+    else:
+        g, N = None, 0.0
+    stdy = fr.study(n, mu_range, N, b_t, kf, kv, m_v, px_per_m, klo, float(f.noise[0]))
+    st.tables["friction"][n] = {"combination": c, "normal_force_source": "face equilibrium of the design (N_face)",
+                                **stdy.as_dict()}
     st.curves.setdefault("friction", {})[n] = {**fr.tradeoff_curve(
-        stdy, np.linspace(0, 2 * stdy.dead_zone_N, 200), np.linspace(mu_range[0], mu_range[1], 3)),
+        stdy, np.linspace(0, 2 * max(stdy.dead_zone_N, 1e-3), 200), np.linspace(mu_range[0], mu_range[1], 3)),
         "design_N": stdy.dead_zone_N}
-    return stdy
+    return stdy, {"gains": g, "normal_force_N": N, "work_piece": wp}
 
 
-def _dead_zones(st: _Study, weights: dict, damping: dict, M: dict) -> dict:
+def _torque_dead_zone(st: _Study, f: Any, fs: dict, dz_force: float) -> float:
+    """Torque dead-zone above the moments of the quasi-static contacts (face, chamfer) [N·m].
+
+    With the force dead-zone ``δ_f`` the face's normal force is ``max(N_face, δ_f)``; its moment about the sensor
+    (lever: the peg's corner, plus μ_max × the tip's distance) and the chamfer's
+    (:func:`toolkit.analysis.contact_phase.chamfer_equilibrium`) must not drive the torque loop, else it tilts the
+    peg and holds its tip off the hole. ``DEADZONE_FACTOR`` above the largest, and at least 3σ of the noise.
+    """
+    g, wp = fs["gains"], fs["work_piece"]
+    floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
+    if g is None:
+        return floor
+    N = max(fs["normal_force_N"], dz_force)
+    m_face = N * (wp.peg_side / cp.SQRT2 + g.mu * wp.tip_offset)
+    g1 = replace(g, dz_force=dz_force, dz_torque=np.inf)
+    m_ch = cp.chamfer_equilibrium(g1, wp)["moment_Nm"]
+    return float(max(fr.DEADZONE_FACTOR * max(m_face, m_ch), floor))
+
+
+#: the torque loop may hold the peg at most 1/TILT_SAFETY of the entry tilt limit at its dead-zone's edge
+TILT_SAFETY = 2.0
+
+
+def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
+    """6. Dead-zones: force ≥ 1.25·μ_max·N_face (eq. 28), torque above the contacts' moments; both ≥ 3σ noise.
+    Then the torque damping: the tilt held at the torque dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)``
+    (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the entry tilt limit / TILT_SAFETY."""
     dz = {n: np.asarray(v, float).copy() for n, v in st.base.dead_zone.items()}
+    damping = {n: np.asarray(v, float).copy() for n, v in design.damping.items()}
     st.tables["friction"] = {}
     for n, f in st.system.force_sensors.items():
-        kf = kappa_force(weights, n)
+        kf = kappa_force(design.weights, n)
         if kf == 0.0:
             continue
-        stdy = _friction_study(st, weights, damping, M, n, f, kf)
-        dz[n] = dz[n].copy()
+        stdy, fs = _friction_study(st, design, M, n, f, kf)
         dz[n][:3] = stdy.dead_zone_N
-        dz[n][3:] = np.maximum(dz[n][3:], fr.NOISE_SIGMAS * np.asarray(f.noise[3:], float))
-    return dz
+        dz[n][3:] = _torque_dead_zone(st, f, fs, stdy.dead_zone_N)
+        tab = st.tables["friction"][n]
+        tab["torque_dead_zone_Nm"] = float(dz[n][3])
+        g = fs["gains"]
+        if g is not None:
+            th = cp.entry_tilt_limit(fs["work_piece"]) / TILT_SAFETY
+            br_min = g.kappa_f * float(dz[n][3]) / (g.kappa_c * g.m_r * th)
+            tab["torque_damping_min_Nms_per_rad"] = br_min
+            tab["torque_damping_rule"] = (f"b_r ≥ κ_f δ_r / (κ_c m_r θ), θ = entry tilt limit / {TILT_SAFETY:g} = "
+                                          f"{np.degrees(th):.3g}°: the tilt the torque loop holds at its dead-zone")
+            damping[n][3:] = np.maximum(damping[n][3:], br_min)
+            _entrance(st, tab, replace(g, dz_force=float(dz[n][0]), dz_torque=float(dz[n][3]),
+                                       b_torque=float(damping[n][3])), fs["work_piece"])
+    return dz, damping
+
+
+def _entrance(st: _Study, tab: dict, g: cp.ContactGains, wp: Any) -> None:
+    """Report whether the push at the hole's entrance beats the friction of the unanswered lateral forces
+    (:func:`toolkit.analysis.contact_phase.entry_push`), and the force dead-zone it would need."""
+    e = cp.entry_push(g, wp)
+    need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)
+    tab["entrance"] = {**e, "largest_force_dead_zone_N": need, "face_needs_force_dead_zone_N": g.dz_force}
+    if not e["enters"]:
+        st.progress(f"contact: the entrance needs a force dead-zone ≤ {need:.3g} N (push {e['push_N']:.3g} N at the "
+                    f"weakest vision gain, μ_max = {g.mu:.3g}) but friction on the face needs ≥ {g.dz_force:.3g} N: "
+                    "the envelope claim is not certified (docs/contact.md)")
 
 
 def _adaptive(o: TuneOptions, lam: float) -> dict:
@@ -390,8 +458,13 @@ def _notes(st: _Study) -> list[str]:
         f"gain_margin = {o.gain_margin:g} (λ ≤ λ_max / gain_margin), damping_margin = {o.damping_margin:g} (b = damping_margin · b_safe)",
         f"contact forces (toolkit.analysis.contact_force): F_max = {o.max_contact_force_N:g} N (the robot maker's recommended maximum, ASSUMPTION); "
         f"the vision goal may lie δ = {o.position_mismatch_mm:g} mm beyond the true contact (ASSUMPTION: calibration-induced "
-        f"positioning error); first contact with a vision residual ≤ e_a = {o.approach_error_mm:g} mm along the normal "
-        f"(the initial error); λ chosen so the impact force ≤ F_max / {o.force_margin:g}",
+        f"positioning error); first contact with a vision residual ≤ e_a = "
+        + (f"{o.approach_error_mm:g} mm" if o.approach_error_mm is not None else "the insertion depth")
+        + f" along the normal; λ chosen so the impact force ≤ F_max / {o.force_margin:g}",
+        "contact phase (toolkit.analysis.contact_phase): the normal force on the top face follows from B, κ and the "
+        "insertion depth; dead-zones above μ_max × that force and above the contacts' moments, so that friction "
+        f"neither blocks the slide nor tilts the peg; approach envelope {o.envelope_lateral_mm:g} mm lateral, "
+        f"{o.envelope_height_mm:g} mm above, {o.envelope_tilt_deg:g}° (Fig. 9 by default)",
     ]
 
 
@@ -401,10 +474,11 @@ def _assumptions(st: _Study) -> dict:
         "error_box": {p.key: [p.lo, p.hi] for p in system.box.params},
         "samples": o.samples, "method": o.method, "seed": o.seed,
         "worst_cases": o.worst_cases, "kappa_min": o.kappa_min,
-        "normal_force_N": o.normal_force_N, "initial_error_px": o.initial_error_px,
+        "initial_error_px": o.initial_error_px,
         "convergence_px": o.convergence_px, "compute_delay_steps": st.dly,
         "max_contact_force_N": o.max_contact_force_N, "position_mismatch_mm": o.position_mismatch_mm,
-        "approach_error_mm": o.approach_error_mm,
+        **({"approach_error_mm": o.approach_error_mm} if o.approach_error_mm is not None else {}),
+        "approach_envelope": _envelope(o),
         "notes": _notes(st),
     }
     if system.force_sensors:
@@ -557,8 +631,9 @@ def tune(system: System, options: TuneOptions | None = None, *, progress: Progre
     lam_vision = _vision_gain(st, weights)                            # 3.
     dz_pre = _pre_dead_zones(st)
     lam = _contact_gain(st, weights, dz_pre, lam_vision)
-    lam, damping, design, M = _settle_gain(st, weights, dz_pre, lam)  # 4.-5.
-    design = design.replace(dead_zone=_dead_zones(st, weights, damping, M))   # 6.
+    lam, _, design, M = _settle_gain(st, weights, dz_pre, lam)        # 4.-5.
+    dz, damping = _dead_zones(st, design, M)                          # 6.
+    design = design.replace(dead_zone=dz, damping=damping)
     design = design.replace(adaptive=_adaptive(o, lam))               # 7.
     design = design.replace(assumptions=_assumptions(st), provenance=_provenance(system),     # 8.
                             description=f"Tuned by taskfn {__version__} from {system.name}")

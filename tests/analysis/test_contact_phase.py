@@ -1,0 +1,112 @@
+"""The contact-phase equilibria (toolkit.analysis.contact_phase) against an independent planar simulation.
+
+The reference integrates the combined law (eq. 10, 26, with the §5.2 dead-zone)
+for a flange carrying a rigid peg whose corner touches a face (penalty
+contact, regularised Coulomb friction) in the plane (t, n, θ), and reads where
+the tip comes to rest; nothing of the module under test is used in it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolkit.analysis import contact_force as cfm
+from toolkit.analysis import contact_phase as cp
+from toolkit.models.contact import PegInHole
+
+WP = PegInHole()
+
+
+def gains(b=500.0, dzf=2.0, dzr=0.2, mu=0.3, k=2e5, lam=0.1, br=5.0):
+    return cp.ContactGains(lam=lam, kappa_c=0.5, kappa_f=0.5, b_force=b, b_torque=br, dz_force=dzf, dz_torque=dzr,
+                           m_t=1.0, m_n=1.0, m_r=1.0, mu=mu, k=k)
+
+
+def planar_face(g: cp.ContactGains, wp: PegInHole, x0: float, rho: float, t_end: float = 250.0, dt: float = 1e-3):
+    """Independent planar model: returns (tip offset from the axis [m], normal force [N], tilt [rad]) at rest.
+
+    Flange error x = (p_t, p_n, θ) (goal 0), its velocity v = −λ(κ_c x + κ_f B⁻¹ dz(τ)); the contact
+    point c = (ρ, r) in the flange frame (far side from the hole, r = tip offset), the face at n = r − d;
+    τ = (f_t, f_n, m) the tool's force on the face at the sensor, m = c_t f_n − c_n f_t.
+    """
+    r, d = wp.tip_offset, wp.insertion_depth
+    p = np.array([x0, -d, 0.0])
+    v_eps = 1e-6
+    vc_t = 0.0
+    b = np.array([g.b_t, g.b_force, g.b_torque])
+    dz = np.array([g.dz_force, g.dz_force, g.dz_torque])
+    for _ in range(int(t_end / dt)):
+        c, s = np.cos(p[2]), np.sin(p[2])
+        cw = np.array([rho * c - r * s, rho * s + r * c])          # R(θ)·(ρ, r)
+        pen = p[1] + cw[1] - (r - d)
+        N = g.k * pen if pen > 0 else 0.0
+        ft = g.mu * N * np.tanh(vc_t / v_eps)                      # along the motion of the contact point
+        tau = np.array([ft, N, cw[0] * N - cw[1] * ft])
+        tau = np.where(np.abs(tau) > dz, tau, 0.0)
+        v = -g.lam * (g.kappa_c * p + g.kappa_f * tau / b)
+        vc_t = v[0] - v[2] * cw[1]                                  # t-velocity of the contact point
+        p = p + dt * v
+    tip_t = p[0] - r * np.sin(p[2])
+    return tip_t, N, p[2]
+
+
+def test_eq28_face_normal_force_is_the_quasi_static_force():
+    g = gains()
+    f = cp.face_equilibrium(g, WP)
+    assert f.normal_force == pytest.approx(cfm.quasi_static_force(0.5, 0.5, 500.0, 1.0, WP.insertion_depth, 2e5, 2.0))
+    assert f.friction_force == pytest.approx(0.3 * f.normal_force)
+
+
+@pytest.mark.parametrize("b, dzf, dzr", [(500.0, 2.0, 0.2), (500.0, 4.5, 0.2), (150.0, 2.0, 0.3)])
+def test_eq28_face_rest_offset_matches_the_planar_simulation(b, dzf, dzr):
+    g = gains(b=b, dzf=dzf, dzr=dzr)
+    rho = 0.015
+    f = cp.face_equilibrium(g, WP, lever=rho)
+    tip, N, tilt = planar_face(g, WP, x0=0.030, rho=rho)
+    assert N == pytest.approx(f.normal_force, rel=0.05)
+    # the rest offset lies between the bounds (friction relaxed … at its limit), to the planar model's creep
+    assert f.x_rest_min - 0.3e-3 <= tip <= f.x_rest + 0.3e-3
+    assert -tilt <= f.tilt + np.radians(0.1)
+    if f.slides_in or f.x_rest_min >= WP.lead_in:      # the bounds agree: the verdict is the simulation's
+        assert f.slides_in == (tip < WP.lead_in)
+
+
+def test_tip_offset_uses_the_rodrigues_rotation_of_the_geometry_module():
+    from toolkit.models.geometry import angvec2r
+
+    x = np.array([0.01, -0.02, -0.05, 0.05, -0.08, 0.02])
+    r = np.array([0.0, 0.0, WP.tip_offset])
+    ref = x[:3] + np.asarray(angvec2r(x[3:]), float) @ r - r
+    assert np.allclose(cp.tip_offset_error(x, WP), ref, atol=1e-15)
+
+
+def test_threshold_tilt_and_entry_push_formulas():
+    g = gains(b=500.0, dzf=4.5, dzr=0.7)
+    # κ_f δ_r / (κ_c m_r b_r) = 0.5·0.7 / (0.5·1·5) = 0.14 rad > asin(3/30) = 5.74°: tilted at the chamfer
+    assert cp.threshold_tilt(g) == pytest.approx(0.14)
+    assert np.degrees(cp.entry_tilt_limit(WP)) == pytest.approx(np.degrees(np.arcsin(0.1)))
+    assert not cp.chamfer_equilibrium(g, WP)["enters"]
+    assert cp.chamfer_equilibrium(gains(), WP)["enters"]          # δ_r = 0.2 N·m: 0.04 rad
+    # entrance: push F_qs(d) against 2 μ min(δ_f, δ_r / r)
+    e = cp.entry_push(gains(b=150.0), WP)
+    assert e["push_N"] == pytest.approx(cfm.quasi_static_force(0.5, 0.5, 150.0, 1.0, 0.025, 2e5, 2.0))
+    assert e["unanswered_lateral_N"] == pytest.approx(2.0) and e["friction_N"] == pytest.approx(1.2)
+    assert e["enters"]
+    weak = cp.ContactGains(lam=0.03, kappa_c=0.835, kappa_f=0.165, b_force=19.7, b_torque=1.67, dz_force=2.1,
+                           dz_torque=0.37, m_t=1.0, m_n=1.0, m_r=1.0, mu=0.3, k=2e5)
+    assert not cp.entry_push(weak, WP)["enters"]                  # DART: stalls 1–2.5 mm deep (docs/contact.md)
+
+
+def test_region_routes_direct_face_and_blocked_and_the_straight_line_landing():
+    lat, hts, tilts = np.array([0.0, 0.03]), np.array([0.085]), np.array([0.0])
+    hand = cp.insertion_region(gains(), WP, lat, hts, tilts)
+    assert [p.route for p in hand["points"]] == ["direct", "blocked"]
+    soft = cp.insertion_region(gains(b=150.0), WP, lat, hts, tilts)
+    assert [p.route for p in soft["points"]] == ["direct", "face"]
+    v = cp.envelope_verdict(soft, f_max=100.0)
+    assert v["holds"] and v["kind"] == "claim" and v["value"] == v["bound"] == 2
+    assert not cp.envelope_verdict(hand, f_max=100.0)["holds"]
+    # the straight-line approach: the landing offset is about x_lat · d / z for an untilted start
+    land = cp.landing(gains(), WP, cp.initial_error(0.03, 0.085, 0.0))
+    assert land["offset_m"] == pytest.approx(0.03 * 0.025 / 0.085, rel=1e-3)

@@ -1,0 +1,505 @@
+"""The contact phase of the combined vision + force insertion (§5.2, eq. 10, 26, 28).
+
+Stability (eq. 13-17) says the combined law converges near the goal; an
+insertion also needs the peg to *get into* the hole. This module computes,
+from the design's numbers only (κ, λ, B, dead-zones, the vision gains
+``M_v`` over the error box, μ, the contact stiffness and the work piece), the
+quasi-static equilibria of the law
+
+    v_r = −λ (κ_c M_v x + κ_f B⁻¹ dz(τ))                          (eq. 10, 26, 28)
+
+in contact, and from them the set of initial errors from which the design
+inserts (:func:`insertion_region`). Conventions: ``x`` is the flange's pose
+error in the desired flange frame, ``[t; θu]`` [m, rad], z along the hole's
+axis (into the hole); ``τ = [f; m]`` is the wrench the tool exerts on the
+environment at the sensor (velocity = force / damping, eq. 26); κ_c = Σ κ of
+the cameras, κ_f the force sensor's; the dead-zone passes a component
+unchanged above its threshold and gives 0 below (§5.2). Teaching by showing
+puts the vision goal exactly at the taught pose (the peg in the hole), so
+calibration errors change the *path* (through ``M_v``), not the goal.
+
+**Approach** (:func:`landing`). In free space the force loop is idle and
+``ẋ = −λ κ_c M_v x`` (first order, at rate λ for the paper's λ): every
+component decays together, so the tip moves along an almost straight line to
+its goal. It reaches the hole's top face with the lateral offset
+``x_land ≈ x_lat · d / z`` (``d`` the insertion depth, ``z`` the height of
+the start above the goal): it enters directly when ``x_land`` is below the
+lead-in ``c + clearance/2`` (the chamfer).
+
+**On the top face** (:func:`face_equilibrium`). The vision loop still wants
+to go ``d`` deeper, so the normal force settles where the force loop cancels
+it: ``N = F_qs(κ_c, κ_f, b_n, m_n, d, k, δ_n)``
+(:func:`toolkit.analysis.contact_force.quasi_static_force`: about
+``(κ_c/κ_f) m_n b_n d``, at least the dead-zone δ_n). Sliding towards the
+hole, friction ``μN`` acts on the tool at its tip:
+
+* the force loop sees ``μN`` when it exceeds the tangential dead-zone and
+  stops the flange at ``x_block = κ_f μN / (κ_c m_t b_t)`` (eq. 28);
+* the moment about the sensor, ``m = ρN + r μN`` (``ρ`` the lever of the
+  normal force, at most half the peg's side; ``r`` the tip's distance from
+  the sensor), drives the torque loop when it exceeds the torque dead-zone;
+  the flange then tilts until the vision loop balances it,
+  ``θ = κ_f m / (κ_c m_r b_r)``, which holds the tip ``r·θ`` back from the
+  axis (the torque loop yields to the friction by rotating the peg's tip
+  away from the hole).
+
+The peg rests on the face at most ``x_rest = x_block + r θ`` from the axis
+(friction at its limit) and at least ``r sin θ_N`` (friction relaxed once the
+tip sticks, the tilt ``θ_N`` of the normal force's moment ``ρN`` alone); it
+slides onto the chamfer (and in) when ``x_rest`` is below the lead-in (the
+verdict uses the upper bound).
+
+**On the chamfer** (:func:`chamfer_equilibrium`). The 45° surface turns the
+vision loop's push into a centring force; friction blocks the slide only if
+``μ ≥ tan 45° = 1`` (the normal reaction, yielded to by the force loop,
+has no component along the chamfer); the contact force is the quasi-static
+force along the chamfer's normal.
+
+**Against a wall** (:func:`wall_equilibrium`). Inside the hole, a flange
+offset ``x_w`` from the axis presses the peg on a wall with
+``N_w = F_qs(…, b_t, m_t, x_w, …)``; the friction ``μN_w`` stops the descent
+(when the force loop sees it) within ``μ (b_t/b_n)(m_t/m_n) x_w`` of the
+bottom.
+
+Not modelled: the peg's tilt changing the lever arms, wedging of a tilted
+peg at the hole's entrance (two-point contact), the dynamics between the
+equilibria (impact: :mod:`toolkit.analysis.contact_force`). The DART
+simulation is the judge of these; ``analyses/contact_region.py`` compares the
+region with it. Units: SI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.spatial.transform import Rotation
+
+from toolkit.models.contact import PegInHole
+from toolkit.models.geometry import angvec2r
+
+from . import contact_force as cfm
+
+SQRT2 = float(np.sqrt(2.0))
+
+
+@dataclass(frozen=True)
+class ContactGains:
+    """The combined law's numbers in contact (SI units).
+
+    Parameters
+    ----------
+    lam : float
+        Gain λ [1/s] (eq. 10).
+    kappa_c, kappa_f : float
+        Σ κ of the cameras and κ of the force sensor [-].
+    b_force : float
+        Damping along the axis [N·s/m] (eq. 26; laterally ``b_force_lateral``).
+    b_torque : float
+        Damping about a lateral axis [N·m·s/rad] (eq. 26).
+    dz_force, dz_torque : float
+        Dead-zones of a force and a torque component [N], [N·m] (§5.2).
+    m_t, m_n, m_r : float
+        Gains of the vision part ``M_v`` laterally, along the axis and about a
+        lateral axis [-] (worst over the error box: the smallest ``m_t``,
+        ``m_r``; the largest ``m_n``).
+    mu : float
+        Largest friction coefficient [-].
+    k : float
+        Largest contact stiffness [N/m].
+    b_force_lateral : float or None
+        Lateral damping [N·s/m] (None: ``b_force``).
+    m_n_min : float or None
+        Smallest vision gain along the axis over the box [-] (None: ``m_n``);
+        the weakest push at the hole's entrance (:func:`entry_push`).
+    """
+
+    lam: float
+    kappa_c: float
+    kappa_f: float
+    b_force: float
+    b_torque: float
+    dz_force: float
+    dz_torque: float
+    m_t: float
+    m_n: float
+    m_r: float
+    mu: float
+    k: float
+    b_force_lateral: float | None = None
+    m_n_min: float | None = None
+
+    @property
+    def b_t(self) -> float:
+        """Lateral damping [N·s/m]."""
+        return self.b_force if self.b_force_lateral is None else self.b_force_lateral
+
+
+@dataclass(frozen=True)
+class FaceEquilibrium:
+    """Where the peg rests on the hole's top face (module docstring), SI units."""
+
+    normal_force: float
+    friction_force: float
+    force_loop_blocks: bool
+    x_block: float
+    moment: float
+    torque_loop_active: bool
+    tilt: float
+    x_rest: float
+    x_rest_min: float
+    lead_in: float
+    slides_in: bool
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        return {"normal_force_N": d["normal_force"], "friction_force_N": d["friction_force"],
+                "force_loop_blocks": d["force_loop_blocks"], "x_block_mm": d["x_block"] * 1e3,
+                "moment_Nm": d["moment"], "torque_loop_active": d["torque_loop_active"],
+                "tilt_deg": float(np.degrees(d["tilt"])), "x_rest_mm": d["x_rest"] * 1e3,
+                "x_rest_min_mm": d["x_rest_min"] * 1e3,
+                "lead_in_mm": d["lead_in"] * 1e3, "slides_in": d["slides_in"]}
+
+
+def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None) -> FaceEquilibrium:
+    """The peg on the top face: normal force, blocking (eq. 28), tilt and rest offset.
+
+    Parameters
+    ----------
+    g : ContactGains
+    wp : PegInHole
+    lever : float, optional
+        Lever ``ρ`` of the normal force about the peg's axis [m]; default
+        ``D/√2``, a corner of the peg (it lands tilted; the largest, the worst case).
+    """
+    rho = wp.peg_side / SQRT2 if lever is None else float(lever)
+    r = wp.tip_offset
+    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, g.dz_force)
+    Ft = g.mu * N
+    blocks = bool(Ft > g.dz_force and g.kappa_f > 0)
+    x_block = g.kappa_f * Ft / (g.kappa_c * g.m_t * g.b_t) if blocks else 0.0
+    m = rho * N + r * Ft
+    active = bool(m > g.dz_torque and g.kappa_f > 0)
+    tilt = g.kappa_f * m / (g.kappa_c * g.m_r * g.b_torque) if active else 0.0
+    x_rest = x_block + r * np.sin(tilt)
+    mN = rho * N                      # the normal force's moment alone: friction relaxed at rest
+    tilt_min = g.kappa_f * mN / (g.kappa_c * g.m_r * g.b_torque) if (mN > g.dz_torque and g.kappa_f > 0) else 0.0
+    return FaceEquilibrium(float(N), float(Ft), blocks, float(x_block), float(m), active, float(tilt),
+                           float(x_rest), float(r * np.sin(tilt_min)), wp.lead_in, bool(x_rest < wp.lead_in))
+
+
+def entry_tilt_limit(wp: PegInHole) -> float:
+    """Largest tilt of the peg with which it enters the hole from the chamfer [rad].
+
+    A peg tilted by θ has the two edges of its end ``D sin θ`` apart in
+    height; beyond the chamfer's depth ``c`` the lower edge meets the wall
+    below the chamfer while the upper one is still on the chamfer or the face
+    (two-point contact, jamming): ``θ < asin(c / D)``.
+    """
+    return float(np.arcsin(min(1.0, wp.chamfer / wp.peg_side)))
+
+
+def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | None = None,
+                        approach_tilt: float = 0.0) -> dict:
+    """The peg's edge on the 45° chamfer: contact force, friction, the tilt it enters with [SI].
+
+    The force along the chamfer's normal is the quasi-static force of the
+    vision push ``m_n d / √2`` against the damping ``2/(1/b_n + 1/b_t)`` along
+    that normal, with the dead-zone of a component (``√2 δ`` along the
+    normal). Friction blocks the slide down the chamfer iff ``μ ≥ 1``. The
+    chamfer's reaction at the peg's edge ``p = (ρ, 0, r)`` (the tool pushes
+    ``N (1, 0, 1)/√2`` outwards and down, friction ``μN (−1, 0, 1)/√2`` along
+    its slide) gives the moment ``|m| = N |(r − ρ) − μ (r + ρ)| / √2`` about
+    the sensor (it turns the tip towards the axis); above the torque
+    dead-zone the torque loop tilts the peg towards ``θ_eq = κ_f m / (κ_c m_r b_r)``
+    at the rate of the vision loop's rotation, ``θ(T) = θ_eq (1 − exp(−λ κ_c m_r T))``,
+    during the time ``T = x_e / (λ κ_c m_n d)`` the peg takes to slide the
+    offset ``x_e`` down the chamfer (default: the whole lead-in). It enters
+    when the larger of ``θ(T)`` and the tilt held at the torque dead-zone's edge
+    (:func:`threshold_tilt`), plus the tilt left from the approach
+    (``approach_tilt`` [rad], :func:`landing`), is below ``asin(c / D)``
+    (:func:`entry_tilt_limit`).
+    """
+    d = wp.insertion_depth
+    b_c = 2.0 / (1.0 / g.b_force + 1.0 / g.b_t)
+    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, b_c, g.m_n, d / SQRT2, g.k, SQRT2 * g.dz_force)
+    rho = 0.5 * wp.peg_side
+    r = wp.tip_offset
+    m = abs(N * ((r - rho) - g.mu * (r + rho)) / SQRT2)
+    active = bool(m > g.dz_torque and g.kappa_f > 0)
+    tilt_eq = g.kappa_f * m / (g.kappa_c * g.m_r * g.b_torque) if active else 0.0
+    xe = wp.lead_in if entry_offset is None else float(min(entry_offset, wp.lead_in))
+    T = xe / (g.lam * g.kappa_c * g.m_n * d)
+    tilt = tilt_eq * (1.0 - np.exp(-g.lam * g.kappa_c * g.m_r * T))
+    limit = entry_tilt_limit(wp)
+    th = threshold_tilt(g)
+    total = max(tilt, th) + abs(float(approach_tilt))
+    return {"normal_force_N": float(N), "blocks": bool(g.mu >= 1.0), "moment_Nm": float(m),
+            "torque_loop_active": active, "tilt_equilibrium_deg": float(np.degrees(tilt_eq)),
+            "time_on_chamfer_s": float(T), "tilt_deg": float(np.degrees(tilt)),
+            "threshold_tilt_deg": float(np.degrees(th)), "approach_tilt_deg": float(np.degrees(approach_tilt)),
+            "entry_tilt_deg": float(np.degrees(total)), "entry_tilt_limit_deg": float(np.degrees(limit)),
+            "enters": bool(g.mu < 1.0 and total < limit)}
+
+
+#: the entrance's push must exceed the friction of the unanswered lateral contact forces this many times
+ENTRY_PUSH_SAFETY = 2.0
+
+
+def entry_push(g: ContactGains, wp: PegInHole) -> dict:
+    """Whether the vision loop pushes the peg past the hole's entrance [SI].
+
+    Entering, a slightly tilted peg touches two walls; lateral contact forces
+    go unanswered by the force loop up to ``F_lat = min(δ_f, δ_r / r)`` (below
+    the force dead-zone, and below the torque dead-zone at the sensor, lever
+    ``r`` = the tip's distance). Their friction ``2 μ F_lat`` opposes the
+    descent; the push is at most the quasi-static axial force with the weakest
+    vision gain, ``N = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_f)``. The peg goes
+    in when ``N ≥ ENTRY_PUSH_SAFETY · 2 μ F_lat``. (The factor is fitted to the
+    DART campaigns of docs/contact.md, at μ = 0.3 and the nominal gains: a ratio
+    of 1.98 stalled at 1–2.5 mm depth, 3.1 inserted — one point on each side;
+    an approximation, not a wedging analysis.)
+    """
+    m_n = g.m_n if g.m_n_min is None else g.m_n_min
+    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, g.dz_force)
+    f_lat = min(g.dz_force, g.dz_torque / wp.tip_offset)
+    resist = 2.0 * g.mu * f_lat
+    ratio = N / resist if resist > 0 else float("inf")
+    return {"push_N": float(N), "unanswered_lateral_N": float(f_lat), "friction_N": float(resist),
+            "ratio": float(ratio), "enters": bool(ratio >= ENTRY_PUSH_SAFETY)}
+
+
+def threshold_tilt(g: ContactGains) -> float:
+    """Tilt the torque loop can hold at its dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)`` [rad].
+
+    Contact moments hover near the torque dead-zone ``δ_r`` (the dead-zone is
+    set just above them, noise and impacts cross it); each crossing passes the
+    whole moment (§5.2), and the vision loop's rotation balances the torque
+    loop's at this tilt. A peg held tilted beyond :func:`entry_tilt_limit`
+    does not enter (the DART campaigns of docs/contact.md: B_r = 5 N·m·s/rad
+    with δ_r = 0.2 N·m inserts, δ_r = 0.7–1.0 N·m does not).
+    """
+    if g.kappa_f <= 0:
+        return 0.0
+    return float(g.kappa_f * g.dz_torque / (g.kappa_c * g.m_r * g.b_torque))
+
+
+def wall_equilibrium(g: ContactGains, wp: PegInHole, offset: float | None = None) -> dict:
+    """The peg against a wall of the hole: lateral force and where friction stops the descent [SI].
+
+    ``offset`` is the flange's lateral offset from the hole's axis [m]
+    (default: the lead-in, the largest with which the peg enters).
+    """
+    xw = wp.lead_in if offset is None else float(offset)
+    Nw = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_t, g.m_t, xw, g.k, g.dz_force)
+    sees = bool(g.mu * Nw > g.dz_force and g.kappa_f > 0)
+    stall = g.kappa_f * g.mu * Nw / (g.kappa_c * g.m_n * g.b_force) if sees else 0.0
+    return {"lateral_force_N": float(Nw), "friction_seen_by_force_loop": sees, "stall_above_bottom_mm": float(stall * 1e3),
+            "stall_fraction_of_depth": float(stall / wp.insertion_depth)}
+
+
+def tip_offset_error(x: np.ndarray, wp: PegInHole, fRp: np.ndarray | None = None) -> np.ndarray:
+    """Tip position relative to its desired position for flange errors ``x`` (…, 6), in the hole's frame [m].
+
+    ``q = Rpᵀ (t + (R(θu) − I) r)`` with ``r = Rp (0, 0, tip_offset)``; ``Rp`` (``fRp``, default ``I``)
+    is the peg's axis in the sensor frame (the true normal, ``normal_tilt_*``), which is the hole's axis at
+    the taught pose.
+    """
+    x = np.asarray(x, float)
+    Rp = np.eye(3) if fRp is None else np.asarray(fRp, float)
+    r = Rp @ np.array([0.0, 0.0, wp.tip_offset])
+    X = x.reshape(-1, 6)
+    R = Rotation.from_rotvec(X[:, 3:]).as_matrix()     # R(θu), the same map as toolkit.models.geometry.angvec2r
+    q = (X[:, :3] + np.einsum("nij,j->ni", R, r) - r) @ Rp
+    return q.reshape((*x.shape[:-1], 3))
+
+
+def landing(g: ContactGains, wp: PegInHole, x0: np.ndarray, Mv: np.ndarray | None = None,
+            t_end: float | None = None, steps: int = 2000, fRp: np.ndarray | None = None) -> dict:
+    """The approach in free space: where the tip reaches the top face's level [SI].
+
+    ``x(t) = exp(−λ κ_c M_v t) x0`` (the force loop idle); the tip reaches the
+    face when its height above the goal falls to ``d``.
+
+    Parameters
+    ----------
+    g : ContactGains
+    wp : PegInHole
+    x0 : (6,) array
+        Initial flange error ``[t; θu]`` [m, rad] (z < 0: above the goal).
+    Mv : (6, 6) array, optional
+        Vision part ``Σ κ_i M_i / κ_c`` (default: ``I``, the nominal).
+    t_end : float, optional
+        Horizon [s] (default ``8 / (λ κ_c)``).
+    fRp : (3, 3) array, optional
+        The peg's axis in the sensor frame (:func:`tip_offset_error`; default ``I``).
+
+    Returns
+    -------
+    dict
+        ``t_s`` (time to reach the face; 0 if the tip starts below it),
+        ``offset_m`` (lateral tip offset then), ``x`` (the flange error then).
+    """
+    Mv = np.eye(6) if Mv is None else np.asarray(Mv, float)
+    a = g.lam * g.kappa_c
+    t_end = 8.0 / a if t_end is None else t_end
+    ts = np.linspace(0.0, t_end, steps)
+    E = expm(-a * Mv * (ts[1] - ts[0]))
+    xs = np.empty((steps, 6))
+    xs[0] = np.asarray(x0, float)
+    for i in range(1, steps):
+        xs[i] = E @ xs[i - 1]
+    q = tip_offset_error(xs, wp, fRp)
+    h = -q[:, 2]                       # height of the tip above its goal, along the hole's axis
+    d = wp.insertion_depth
+    if h[0] <= d:
+        return {"t_s": 0.0, "offset_m": float(np.hypot(q[0, 0], q[0, 1])), "x": xs[0]}
+    i = int(np.argmax(h <= d)) if np.any(h <= d) else steps - 1
+    s = (h[i - 1] - d) / (h[i - 1] - h[i]) if h[i - 1] != h[i] else 1.0
+    qi = q[i - 1] + s * (q[i] - q[i - 1])
+    return {"t_s": float(ts[i - 1] + s * (ts[i] - ts[i - 1])), "offset_m": float(np.hypot(qi[0], qi[1])),
+            "x": xs[i - 1] + s * (xs[i] - xs[i - 1])}
+
+
+def initial_error(lateral: float, height: float, tilt: float, azimuth: float = 0.0) -> np.ndarray:
+    """Flange error of a start ``lateral`` [m] off the axis, ``height`` [m] above the goal, tilted ``tilt`` [rad].
+
+    The tilt is about the lateral axis that moves the tip *away* from the
+    axis (the worst sign); ``azimuth`` [rad] is the lateral direction.
+    """
+    u = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    axis = np.cross(np.array([0.0, 0.0, 1.0]), u)          # rotating about it moves the tip along +u
+    return np.concatenate([lateral * u + np.array([0.0, 0.0, -height]), tilt * axis])
+
+
+@dataclass(frozen=True)
+class RegionPoint:
+    """One initial error of the region grid and what the analysis says of it (SI)."""
+
+    lateral: float
+    height: float
+    tilt: float
+    landing_offset: float
+    t_land: float
+    route: str   # "direct" (lands on the chamfer), "face" (slides in from the face), "blocked" (rests on the face),
+    #              "tilted" (reaches the chamfer but tilts beyond the entry limit), "stalled" (too weak a push at
+    #              the entrance, :func:`entry_push`)
+    inserts: bool
+    peak_force: float
+
+
+def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibrium, Mv: np.ndarray | None = None,
+            t_r: float = 0.0, fRp: np.ndarray | None = None) -> dict:
+    """The analysis' verdict for one initial flange error ``x0 = [t; θu]`` [m, rad] (desired flange frame).
+
+    ``fRp``: the peg's axis in the sensor frame (the true normal; default ``I``).
+
+    Returns ``route`` (``direct``, ``face``, ``blocked``, ``tilted``, ``stalled``), ``inserts``,
+    ``landing_offset_m``, ``t_land_s``, ``peak_force_N`` and ``entry_tilt_deg`` (see :func:`insertion_region`).
+    """
+    land = landing(g, wp, x0, Mv, fRp=fRp)
+    v_a = g.lam * g.kappa_c * g.m_n * wp.insertion_depth
+    f_imp = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, g.dz_force) \
+        + g.k * v_a * t_r
+    pushes = entry_push(g, wp)["enters"]
+    tilt0 = float(np.hypot(land["x"][3], land["x"][4]))     # the approach's tilt left at the face
+    if land["offset_m"] < wp.lead_in:
+        ch = chamfer_equilibrium(g, wp, land["offset_m"], tilt0)
+        route = "tilted" if not ch["enters"] else "direct" if pushes else "stalled"
+        peak = max(ch["normal_force_N"], f_imp)
+    else:
+        ch = chamfer_equilibrium(g, wp, None, tilt0)
+        route = ("blocked" if not face.slides_in else "tilted" if not ch["enters"] else
+                 "face" if pushes else "stalled")
+        peak = max(face.normal_force, ch["normal_force_N"], f_imp)
+    return {"route": route, "inserts": route in ("direct", "face"), "landing_offset_m": land["offset_m"],
+            "t_land_s": land["t_s"], "peak_force_N": float(peak), "entry_tilt_deg": ch["entry_tilt_deg"]}
+
+
+def region_point(g: ContactGains, wp: PegInHole, lateral: float, height: float, tilt: float,
+                 face: FaceEquilibrium, Mv: np.ndarray | None = None, t_r: float = 0.0,
+                 normal_tilt: float = 0.0) -> RegionPoint:
+    """The analysis' verdict for one start of the grid (see :func:`insertion_region`).
+
+    ``normal_tilt`` [rad]: the largest tilt of the peg's axis in the sensor frame (the true normal); it is
+    applied with the sign that moves the landing away from the axis (the worst of ±).
+    """
+    x0 = initial_error(lateral, height, tilt)
+    ps = [predict(g, wp, x0, face, Mv, t_r, fRp=np.asarray(angvec2r(np.array([0.0, sgn * normal_tilt, 0.0])), float))
+          for sgn in ((1.0, -1.0) if normal_tilt else (0.0,))]
+    p = max(ps, key=lambda q: q["landing_offset_m"])
+    return RegionPoint(float(lateral), float(height), float(tilt), p["landing_offset_m"], p["t_land_s"], p["route"],
+                       p["inserts"], p["peak_force_N"])
+
+
+def insertion_region(g: ContactGains, wp: PegInHole, laterals: np.ndarray, heights: np.ndarray,
+                     tilts: np.ndarray, Mv: np.ndarray | None = None, t_r: float = 0.0,
+                     normal_tilt: float = 0.0) -> dict:
+    """The set of initial errors from which the design inserts, on a grid [SI].
+
+    A start inserts when its approach lands within the lead-in (``direct``)
+    or when the peg resting on the face slides in (``face``,
+    :func:`face_equilibrium`), and it then enters from the chamfer with a
+    tilt below the entry limit (:func:`chamfer_equilibrium`) and a push that
+    beats the entrance's friction (:func:`entry_push`); otherwise it is
+    ``blocked`` on the face, ``tilted`` at the chamfer or ``stalled`` at the
+    entrance.
+
+    Parameters
+    ----------
+    laterals, heights, tilts : 1-D arrays
+        Lateral offsets [m], heights of the start above the goal [m] and tilts [rad].
+    Mv : (6, 6) array, optional
+        Vision part for the approach (default ``I``).
+    t_r : float
+        Reaction time of the force loop [s] (impact term of the peak force).
+    normal_tilt : float
+        Largest tilt of the peg's axis in the sensor frame over the error box [rad]
+        (``normal_tilt_*``; the worst sign at each start).
+
+    Returns
+    -------
+    dict
+        ``points`` (list of :class:`RegionPoint`), ``inserts`` (bool array
+        lateral × height × tilt), ``face`` (:class:`FaceEquilibrium`),
+        ``chamfer`` and ``wall`` (dicts), ``lead_in_m``.
+    """
+    face = face_equilibrium(g, wp)
+    ch = chamfer_equilibrium(g, wp)
+    pts = [region_point(g, wp, a, h, t, face, Mv, t_r, normal_tilt)
+           for a in laterals for h in heights for t in tilts]
+    ins = np.array([p.inserts for p in pts]).reshape(len(laterals), len(heights), len(tilts))
+    return {"points": pts, "inserts": ins, "face": face, "chamfer": ch, "wall": wall_equilibrium(g, wp),
+            "entry": entry_push(g, wp), "lead_in_m": wp.lead_in}
+
+
+def envelope_verdict(region: dict, f_max: float) -> dict:
+    """Whether every grid point of a region inserts with a peak force below ``f_max`` (a verdict dict).
+
+    Its kind is ``claim``: what the design claims of the contact phase, judged by ``taskfn contact`` (exit 1
+    when it does not hold) and by the simulation (``taskfn simulate``'s "insertion region"), not one of the
+    stability and force conditions that make ``taskfn check`` fail.
+    """
+    pts = region["points"]
+    bad = [p for p in pts if not p.inserts]
+    peak = max((p.peak_force for p in pts), default=0.0)
+    worst = max(bad, key=lambda p: p.landing_offset) if bad else None
+    count = f"{len(pts) - len(bad)}/{len(pts)} starts insert"
+    force = f"peak force {peak:.3g} N ({'≤' if peak <= f_max else '>'} F_max {f_max:.3g} N)"
+    note = f"{force}; {count}" if peak > f_max and not bad else f"{count}; {force}"
+    if worst is not None:
+        face, ch, e = region["face"], region["chamfer"], region["entry"]
+        why = {"blocked": f"on the face the peg rests {face.x_rest * 1e3:.1f} mm off (lead-in "
+                          f"{region['lead_in_m'] * 1e3:.2f} mm)",
+               "tilted": f"tilted {max(ch['tilt_deg'], ch['threshold_tilt_deg']):.1f}° at the chamfer "
+                         f"(entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
+               "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × friction {e['friction_N']:.3g} N "
+                          "at the entrance"}[worst.route]
+        note += (f"; {worst.route}, e.g. from {worst.lateral * 1e3:.0f} mm lateral, {worst.height * 1e3:.0f} mm "
+                 f"above, {np.degrees(worst.tilt):.0f}° (lands {worst.landing_offset * 1e3:.1f} mm off): {why}")
+    return {"condition": "every start of the approach envelope inserts (direct or sliding from the face) "
+                         "with the peak contact force ≤ F_max",
+            "holds": bool(not bad and peak <= f_max), "value": float(len(pts) - len(bad)), "bound": float(len(pts)),
+            "margin": float(-len(bad)), "unit": "starts", "kind": "claim", "note": note,
+            "peak_force_N": float(peak), "force_margin_N": float(f_max - peak)}

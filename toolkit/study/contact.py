@@ -1,0 +1,211 @@
+"""The contact-phase study of a design: equilibria in contact and the insertion region (§5.2).
+
+Gathers the numbers of :mod:`toolkit.analysis.contact_phase` from a design
+(κ, λ, B, dead-zones, the vision gains over its error box, μ, the contact
+stiffness, the work piece) and answers: from which initial errors does the
+design insert, with which peak force, and does the approach envelope the
+design states (default: Fig. 9's, 40 mm lateral, 85 mm above the goal, 6°)
+lie inside? Used by ``taskfn contact``, by :func:`toolkit.study.check.verify`
+(the ``insertion_<combination>`` verdict) and by :func:`toolkit.study.tune.tune`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from toolkit.analysis import contact_force as cfm
+from toolkit.analysis import contact_phase as cp
+from toolkit.errors import InputError
+from toolkit.paper.positivity import lambda_min_sym
+from toolkit.paper.system import System
+from toolkit.spec.design_file import Design
+
+#: Fig. 9's approach envelope (§5.2.2): flange start up to this far from the goal.
+DEFAULT_ENVELOPE = {"lateral_mm": 40.0, "height_mm": 85.0, "tilt_deg": 6.0}
+#: grid of the region: lateral × height × tilt points
+DEFAULT_GRID = (9, 5, 3)
+#: friction spread of a system file's μ when the design states none [-]
+DEFAULT_FRICTION_SPREAD = 0.5
+
+
+def envelope_of(assumptions: dict) -> dict:
+    """The approach envelope a design states (``assumptions.approach_envelope``), else Fig. 9's."""
+    env = dict(DEFAULT_ENVELOPE)
+    env.update({k: float(v) for k, v in (assumptions.get("approach_envelope") or {}).items()})
+    for k, v in env.items():
+        if k not in DEFAULT_ENVELOPE or not np.isfinite(v) or v < 0:
+            raise InputError(f"approach_envelope.{k} must be one of {', '.join(DEFAULT_ENVELOPE)} and ≥ 0, got {v}")
+    return env
+
+
+def friction_max(system: System, sensor: str, assumptions: dict) -> float:
+    """Largest friction coefficient of the design's μ range [-]."""
+    mus = assumptions.get("friction")
+    if mus:
+        return float(max(mus))
+    return float(system.force_sensors[sensor].contact.friction) * (1.0 + DEFAULT_FRICTION_SPREAD)
+
+
+def vision_gains(system: System, w: dict, M: dict, sensor: str) -> dict:
+    """Gains of the vision part ``M_v = Σ κ_i M_i / κ_c`` over the samples [-].
+
+    ``m_t``: smallest λ_min(sym) of the lateral translation block; ``m_n``:
+    largest ``nᵀ M_v n`` along the contact normal; ``m_r``: smallest
+    λ_min(sym) of the lateral rotation block; ``Mv_nominal``: ``M_v`` at the
+    first sample (the nominal point).
+    """
+    cams = {s: k for s, k in w.items() if s in system.cameras and k > 0}
+    kc = float(sum(cams.values()))
+    Mv = sum(k * np.asarray(M[s], float) for s, k in cams.items()) / kc
+    Mv = Mv.reshape(-1, 6, 6)
+    n = np.asarray(system.force_sensors[sensor].contact.points[0].normal, float)
+    return {"kappa_c": kc, "m_t": float(lambda_min_sym(Mv[:, :2, :2]).min()),
+            "m_n": float(cfm.normal_gain(Mv, n).max()), "m_n_min": float(cfm.normal_gain(Mv, n).min()),
+            "m_r": float(lambda_min_sym(Mv[:, 3:5, 3:5]).min()),
+            "Mv_nominal": Mv[0]}
+
+
+def contact_gains(design: Design, combination: str, sensor: str, M: dict, k_max: float) -> tuple[cp.ContactGains, dict]:
+    """The :class:`~toolkit.analysis.contact_phase.ContactGains` of one (combination, force sensor) pair."""
+    w = design.weights[combination]
+    vg = vision_gains(design.system, w, M, sensor)
+    B = np.asarray(design.damping[sensor], float)
+    dz = np.asarray(design.dead_zone[sensor], float)
+    lam = design.gain if not design.adaptive else max(design.adaptive["lambda_0"], design.adaptive["lambda_inf"])
+    g = cp.ContactGains(lam=float(lam), kappa_c=vg["kappa_c"], kappa_f=float(w.get(sensor, 0.0)),
+                        b_force=float(B[2]), b_torque=float(np.min(B[3:5])), dz_force=float(np.min(dz[:3])),
+                        dz_torque=float(np.min(dz[3:5])), m_t=vg["m_t"], m_n=vg["m_n"], m_r=vg["m_r"],
+                        mu=friction_max(design.system, sensor, design.assumptions), k=float(k_max),
+                        b_force_lateral=float(np.min(B[:2])), m_n_min=vg["m_n_min"])
+    return g, vg
+
+
+def normal_tilt_max(design: Design, sensor: str) -> float:
+    """Largest tilt of the true contact normal over the design's error box [rad] (``normal_tilt_x/y_deg``)."""
+    t = {p.name: max(abs(p.lo), abs(p.hi)) for p in design.error_box().params
+         if p.sensor == sensor and p.name in ("normal_tilt_x_deg", "normal_tilt_y_deg")}
+    return float(np.radians(np.hypot(t.get("normal_tilt_x_deg", 0.0), t.get("normal_tilt_y_deg", 0.0))))
+
+
+def grid_of(env: dict, grid: tuple[int, int, int] = DEFAULT_GRID) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lateral [m], height [m] and tilt [rad] points of the envelope's grid (from 0 / the insertion depth's start)."""
+    nl, nh, nt = grid
+    lat = np.linspace(0.0, env["lateral_mm"], nl) * 1e-3
+    hts = np.linspace(max(env["height_mm"] * 0.5, 1.0), env["height_mm"], nh) * 1e-3
+    tilts = np.radians(np.linspace(0.0, env["tilt_deg"], nt))
+    return lat, hts, tilts
+
+
+def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope: dict | None = None,
+                  grid: tuple[int, int, int] = DEFAULT_GRID, normal_tilt: bool = True) -> dict[str, Any]:
+    """Contact equilibria and insertion region of every (combination, force sensor) pair of a design.
+
+    Parameters
+    ----------
+    design : Design
+    M : dict sensor → (N, 6, 6)
+        ``M_i(θ_j)`` over the samples (``System.evaluate``).
+    k_max : float
+        Largest contact stiffness [N/m].
+    t_r : float
+        Reaction time of the force loop [s] (:func:`toolkit.analysis.contact_force.reaction_time`).
+    envelope : dict, optional
+        ``lateral_mm``, ``height_mm``, ``tilt_deg`` (default: the design's, else Fig. 9's).
+    grid : (int, int, int)
+        Points of the region's grid (lateral, height, tilt).
+    normal_tilt : bool
+        Approach along the peg's axis tilted by the largest ``normal_tilt_*`` of the box, worst sign
+        (the simulated world's truth); False: the nominal axis.
+
+    Returns
+    -------
+    dict combination → dict
+        ``sensor``, ``gains`` (ContactGains), ``face``, ``chamfer``, ``wall``,
+        ``region`` (:func:`toolkit.analysis.contact_phase.insertion_region`),
+        ``verdict`` (the ``insertion_<combination>`` verdict) and ``envelope``.
+    """
+    env = envelope_of(design.assumptions) if envelope is None else envelope
+    f_max = float(design.assumptions.get("max_contact_force_N", 20.0))
+    out = {}
+    for c, w in design.weights.items():
+        for n in design.system.force_sensors:
+            if w.get(n, 0) <= 0 or not any(w.get(s, 0) > 0 for s in design.system.cameras):
+                continue
+            g, vg = contact_gains(design, c, n, M, k_max)
+            wp = design.system.force_sensors[n].contact.work_piece
+            lat, hts, tilts = grid_of(env, grid)
+            nt = normal_tilt_max(design, n) if normal_tilt else 0.0
+            region = cp.insertion_region(g, wp, lat, hts, tilts, vg["Mv_nominal"], t_r, nt)
+            verdict = cp.envelope_verdict(region, f_max)
+            verdict["condition"] += (f" (envelope {env['lateral_mm']:g} mm lateral, {env['height_mm']:g} mm above, "
+                                     f"{env['tilt_deg']:g}°; peg axis tilted up to {np.degrees(nt):.3g}° in the sensor)")
+            out[c] = {"sensor": n, "gains": g, "face": region["face"], "chamfer": region["chamfer"],
+                      "wall": region["wall"], "entry": region["entry"], "region": region, "verdict": verdict, "envelope": env,
+                      "work_piece": wp, "Mv_nominal": vg["Mv_nominal"]}
+    return out
+
+
+def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple[int, int, int] = DEFAULT_GRID,
+                    samples: int | None = None, worst_case: bool = True) -> dict[str, Any]:
+    """The contact phase of a design on its own sample set (what ``taskfn contact`` prints).
+
+    Parameters
+    ----------
+    design : Design
+        A tuned design or a system file's own values.
+    envelope : dict, optional
+        ``lateral_mm``, ``height_mm``, ``tilt_deg`` (default: the design's, else Fig. 9's).
+    grid : (int, int, int)
+        Points of the region's grid (lateral, height, tilt).
+    samples : int, optional
+        Calibration errors for the vision gains (default: the design's, else 256).
+    worst_case : bool
+        True: the worst vision gains over the samples and the largest μ of the
+        design's range (the design's claim). False: the nominal calibration and
+        the system's μ (to compare with a simulation at perfect calibration).
+
+    Returns
+    -------
+    dict
+        ``pairs`` (:func:`contact_phase`), ``ok`` (every pair's verdict
+        holds), ``samples``, ``k_max_N_per_m``, ``t_r_s``.
+
+    Raises
+    ------
+    InputError
+        The design has no combination weighting a camera and a force sensor.
+
+    Examples
+    --------
+    >>> import toolkit as tf
+    >>> from toolkit.study.contact import insertion_study
+    >>> rep = insertion_study(tf.load_design(tf.default_system_path()), samples=8, grid=(3, 2, 2))
+    >>> rep["pairs"]["insertion"]["face"].slides_in   # B = 500 N·s/m: friction holds the peg on the face
+    False
+    """
+    from toolkit.analysis.contact_force import reaction_time
+    from toolkit.study.check import stiffness_range
+    from toolkit.study.samples import sample_set
+
+    a = design.assumptions
+    n = int(a.get("samples", 256)) if samples is None else int(samples)
+    if not worst_case:
+        n = 0
+        fs = list(design.system.force_sensors.values())
+        design = design.replace(assumptions={**a, "friction": [f.contact.friction for f in fs],
+                                             "stiffness_N_per_m": [min(f.contact.points[0].stiffness for f in fs),
+                                                                   max(f.contact.points[0].stiffness for f in fs)]})
+    thetas = sample_set(design.system, design.error_box(), n, a.get("method", "sobol"), int(a.get("seed", 0)))
+    M = design.system.evaluate(thetas)
+    names = list(design.system.force_sensors)
+    if not names:
+        raise InputError(f"{design.source or design.name}: the design has no force sensor (no contact phase)")
+    k_max = max(stiffness_range(design.system, s, a)[1] for s in names)
+    t_r = reaction_time(design.rates.force_period, design.rates.robot_lag, int(a.get("compute_delay_steps", 0)))
+    pairs = contact_phase(design, M, k_max, t_r, envelope=envelope, grid=grid, normal_tilt=worst_case)
+    if not pairs:
+        raise InputError(f"{design.source or design.name}: no combination weights both a camera and a force sensor")
+    return {"pairs": pairs, "ok": all(p["verdict"]["holds"] for p in pairs.values()), "samples": len(thetas),
+            "k_max_N_per_m": k_max, "t_r_s": t_r}
