@@ -7,6 +7,7 @@ true cameras, a wrist force/torque sensor and tight-clearance contact (see
 ``taskfn simulate``. Modules:
 
 * :mod:`sims.scenarios`: the four scenarios as lists of episodes, and their summaries;
+* :mod:`sims.claims`: the verdict (CONFIRMED / REFUTED / UNDECIDED) on each claim a scenario tests;
 * :mod:`sims.campaign`: many episodes, in parallel processes;
 * :mod:`sims.loop`: one episode (world + sensors + controller at 1 kHz);
 * :mod:`sims.world`, :mod:`sims.pa10`, :mod:`sims.sensors`: the truth;
@@ -39,12 +40,14 @@ def simulate(
     workers: int = 1,
     outdir: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
+    elastic_arm: bool = False,
 ) -> dict[str, Any]:
     """Run a simulation scenario on a design (what ``taskfn simulate`` does).
 
     Builds the scenario's episodes (:func:`sims.scenarios.build_jobs`), runs
     them (:func:`sims.campaign.run_campaign`), summarises them
-    (:func:`sims.scenarios.summarize`) and, with ``outdir``, writes the
+    (:func:`sims.scenarios.summarize`), judges the design's claims
+    (:func:`sims.claims.judge`, :func:`sims.claims.overall`) and, with ``outdir``, writes the
     metrics, per-episode results, traces and figures
     (:func:`sims.outputs.write_scenario`).
 
@@ -73,6 +76,9 @@ def simulate(
     progress : callable(done, total), optional
         Called with ``(0, total)`` once the episodes are built, then after
         each finished episode.
+    elastic_arm : bool
+        The arm's joint elasticity (harmonic drives, an ESTIMATE) in series
+        with the sensor mount (:func:`sims.loop.elastic_mount`); default rigid.
 
     Returns
     -------
@@ -80,8 +86,10 @@ def simulate(
         The scenario summary, the content of ``<scenario>_metrics.json``
         (``scenario``, ``design``, ``gain``, ``variants`` → per-variant
         ``success_rate``, ``final_translation_mm``, ``peak_force_10ms_N``, …,
-        plus the scenario's own tables), and ``files``: the paths written
-        (empty without ``outdir``).
+        plus the scenario's own tables), ``claims`` (one
+        ``{"claim", "statement", "verdict", "detail", …}`` per claim tested),
+        ``verdict`` (CONFIRMED, REFUTED or UNDECIDED: :func:`sims.claims.overall`),
+        and ``files``: the paths written (empty without ``outdir``).
 
     Raises
     ------
@@ -118,12 +126,13 @@ def simulate(
         raise InputError(f"calib_scale must be ≥ 0, got {calib_scale}")
 
     from .campaign import run_campaign
+    from .claims import judge, overall
     from .design import SimDesign, load_sim_design
     from .outputs import write_scenario
     from .scenarios import build_jobs, summarize
 
     d = design if isinstance(design, SimDesign) else load_sim_design(design)
-    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale)
+    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm)
     done = 0
 
     def _advance(_i: int, _result: dict) -> None:
@@ -135,5 +144,7 @@ def simulate(
         progress(0, len(jobs))
     results = run_campaign(None, jobs, workers, progress=_advance if progress is not None else None, design=d)
     summary = summarize(scenario, d, jobs, results)
+    summary["claims"] = judge(scenario, d, jobs, results, summary)
+    summary["verdict"] = overall(summary["claims"])
     files = write_scenario(Path(outdir), scenario, summary, jobs, results) if outdir is not None else []
     return {**summary, "files": [str(p) for p in files]}

@@ -34,7 +34,7 @@ from toolkit.paper import CameraLaw, renormalize
 
 from .controller import CameraChannel, Controller, make_force_law
 from .design import SimDesign
-from .pa10 import DART_TO_PAPER, build_pa10
+from .pa10 import DART_TO_PAPER, JOINT_STIFFNESS_ESTIMATE, build_pa10
 from .sensors import CameraSensor, ForceSensor
 from .world import DEFAULT_FRICTION, Q_NOMINAL, MountSpec, PegHoleSpec, Plant, build_plant, ik
 
@@ -143,6 +143,10 @@ class EpisodeConfig:
         The peg counts as engaged beyond this fraction of the insertion depth [-].
     settle_s : float
         Engaged this long without the image converging: success "engaged" [s].
+    elastic_arm : bool
+        Joint elasticity of the arm (harmonic drives, :data:`sims.pa10.JOINT_STIFFNESS_ESTIMATE`) as a
+        quasi-static compliance ``J K⁻¹ Jᵀ`` at the start, in series with the sensor mount
+        (:func:`elastic_mount`); False: the rigid arm.
     """
 
     combination: str
@@ -171,6 +175,7 @@ class EpisodeConfig:
     local_min_recovery: bool = False
     engaged_fraction: float = 0.8
     settle_s: float = 10.0
+    elastic_arm: bool = False
 
 
 def desired_flange_pose() -> np.ndarray:
@@ -878,9 +883,63 @@ def _initial_configuration(plant: Plant, cfg: EpisodeConfig, wTe_star: np.ndarra
 
 
 def _hole_frame(cfg: EpisodeConfig, wTe_star: np.ndarray, eTf_true: np.ndarray) -> HoleFrame:
-    fTh = np.eye(4)
-    fTh[2, 3] = cfg.peg.tip_z - cfg.peg.insertion_depth
-    return HoleFrame(inv_transform(wTe_star @ eTf_true @ fTh), np.array([0.0, 0.0, cfg.peg.tip_z, 1.0]))
+    return HoleFrame(inv_transform(wTe_star @ eTf_true @ cfg.peg.fTh()), np.append(cfg.peg.tip(), 1.0))
+
+
+def elastic_mount(J: np.ndarray, mount: MountSpec, joint_stiffness: np.ndarray = JOINT_STIFFNESS_ESTIMATE) -> MountSpec:
+    """The mount in series with the arm's joint compliance at the flange [N/m, N·m/rad].
+
+    ``C = J K⁻¹ Jᵀ`` (flange Jacobian ``[v; ω]``, ``K`` the joints' torsional stiffness): the mean
+    translational and rotational compliances are added to the mount's (springs in series), the
+    damping scaled to keep the damping ratio. Quasi-static: the joints' own dynamics are not modelled.
+    """
+    C = np.asarray(J, float) @ np.diag(1.0 / np.asarray(joint_stiffness, float)) @ np.asarray(J, float).T
+    c_lin, c_rot = float(np.trace(C[:3, :3]) / 3), float(np.trace(C[3:, 3:]) / 3)
+    k_lin = 1.0 / (1.0 / mount.k_lin + c_lin)
+    k_rot = 1.0 / (1.0 / mount.k_rot + c_rot)
+    return replace(mount, k_lin=k_lin, k_rot=k_rot, c_lin=mount.c_lin * float(np.sqrt(k_lin / mount.k_lin)),
+                   c_rot=mount.c_rot * float(np.sqrt(k_rot / mount.k_rot)))
+
+
+def _apply_mount(plant: Plant, mount: MountSpec, k6: np.ndarray) -> None:
+    """Set the mount's springs (DART FreeJoint: rotations first) and the sensors' stiffness ``k6`` in place."""
+    for i in range(3):
+        plant.mount.setSpringStiffness(i, mount.k_rot)
+        plant.mount.setDampingCoefficient(i, mount.c_rot)
+        plant.mount.setSpringStiffness(3 + i, mount.k_lin)
+        plant.mount.setDampingCoefficient(3 + i, mount.c_lin)
+    k6[:] = [mount.k_lin] * 3 + [mount.k_rot] * 3
+
+
+def true_world(design: SimDesign, cfg: EpisodeConfig) -> EpisodeConfig:
+    """The episode's work piece and mount drawn from the design's TRUE contact (one error model).
+
+    * peg and hole: the force sensor's ``contact.work_piece`` (side, tip
+      offset, chamfer, clearance, depths; :class:`toolkit.models.contact.PegInHole`)
+      and its μ (when ``cfg.peg.friction`` is None);
+    * the peg's axis in the sensor frame tilted by the error's
+      ``normal_tilt_x_deg`` / ``normal_tilt_y_deg`` (the true contact normal,
+      :meth:`toolkit.paper.ForceSubsystem.stiffness`), the hole aligned with it;
+    * the mount's linear stiffness ``stiffness_N_per_m · (1 + stiffness_scale)``
+      of a point contact (its damping scaled to keep the damping ratio).
+
+    A system without a force sensor keeps ``cfg``'s own peg and mount.
+    """
+    name = next(iter(design.system.force_sensors), None)
+    if name is None:
+        return cfg
+    f = design.system.force_sensors[name]
+    wp = f.contact.work_piece
+    err = (cfg.errors or {}).get(name, {})
+    peg = replace(cfg.peg, peg_side=wp.peg_side, peg_length=wp.tip_offset - cfg.peg.peg_offset, chamfer=wp.chamfer,
+                  clearance=wp.clearance, insertion_depth=wp.insertion_depth, hole_depth=wp.hole_depth,
+                  axis_tilt_deg=(float(err.get("normal_tilt_x_deg", 0.0)), float(err.get("normal_tilt_y_deg", 0.0))),
+                  friction=tool_friction(design) if cfg.peg.friction is None else cfg.peg.friction)
+    mount = cfg.mount
+    if f.contact.kind == "point":
+        k = f.contact.points[0].stiffness * (1.0 + float(err.get("stiffness_scale", 0.0)))
+        mount = replace(mount, k_lin=k, c_lin=mount.c_lin * float(np.sqrt(k / mount.k_lin)))
+    return replace(cfg, peg=peg, mount=mount)
 
 
 def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
@@ -903,8 +962,7 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     forces_used = [n for n in sysm.force_sensors if weights.get(n, 0.0) > 0]
     fname = next(iter(sysm.force_sensors), None)  # the sensor carrying the tool
     eTf_true = design.true_eTf(fname, cfg.errors) if fname else np.eye(4)
-    if cfg.peg.friction is None:
-        cfg = replace(cfg, peg=replace(cfg.peg, friction=tool_friction(design)))
+    cfg = true_world(design, cfg)
     with_hole = cfg.task == "insertion"
     plant = build_plant(eTf_true, wTe_star, with_hole=with_hole, peg=cfg.peg, mount=cfg.mount,
                         dt=cfg.dt, detector=cfg.detector)
@@ -920,6 +978,9 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     law = design.law if cfg.gain is None else design.law.replace(gain=float(cfg.gain), adaptive=None)
     ctrl = Controller(channels, flaws, weights, epsilon_px=cfg.epsilon_px, selection=cfg.selection, law=law)
     tr0, rot0 = _pose_error(_initial_configuration(plant, cfg, wTe_star))
+    if cfg.elastic_arm:
+        cfg = replace(cfg, mount=elastic_mount(plant.jacobian_paper(), cfg.mount))
+        _apply_mount(plant, cfg.mount, k6)
     return Episode(
         cfg=cfg, plant=plant, sched=_schedule(design, cfg, cams_used), weights=weights, gain=gain,
         adaptive=adaptive, cams_used=cams_used, forces_used=forces_used, sensors=sensors, fsens=fsens,

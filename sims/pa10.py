@@ -23,6 +23,12 @@ from dataclasses import dataclass, field
 import dartpy as dart
 import numpy as np
 
+#: Torsional stiffness of the seven joints' harmonic drives [N·m/rad], S1 … W2. ESTIMATE: no PA-10
+#: datasheet figure was found; these are the order of magnitude of harmonic-drive catalogue stiffnesses
+#: (K3 region) for units of the PA-10's torque classes (200, 200, 80, 80, 15, 15, 10 N·m), used by the
+#: ``elastic_arm`` option of an episode only.
+JOINT_STIFFNESS_ESTIMATE = np.array([5.4e4, 5.4e4, 2.5e4, 2.5e4, 6.7e3, 6.7e3, 4.7e3])
+
 #: Permutation turning DART's spatial [ω; v] rows into the paper's [v; ω].
 DART_TO_PAPER = np.array([3, 4, 5, 0, 1, 2])
 

@@ -63,13 +63,16 @@ def displacement(xyz_mm, rpy_deg) -> np.ndarray:
 
 
 def sample_errors(design: SimDesign, seed: int, scale: float = 1.0) -> dict:
-    """A calibration error drawn uniformly in the design's box (scaled), per seed."""
-    box = design.system.box
-    if box.dim == 0 or scale == 0:
+    """A calibration error drawn uniformly in the design's box scaled about 0 by ``scale``, per seed.
+
+    The box is :meth:`toolkit.paper.calibration.ErrorBox.scaled` (the analysis' box): ``scale = 0`` is
+    perfect calibration, ``0.5`` halves every range about zero (``depth_scale`` [−0.3, 0.5] → [−0.15, 0.25]).
+    """
+    if design.system.box.dim == 0 or scale == 0:
         return {}
+    box = design.system.box.scaled(scale)
     rng = np.random.default_rng(10_000 + seed)
-    mid = 0.5 * (box.lo + box.hi)
-    th = mid + scale * (box.hi - box.lo) * (rng.random(box.dim) - 0.5)
+    th = box.lo + (box.hi - box.lo) * rng.random(box.dim)
     out: dict = {}
     for p, v in zip(box.params, th):
         out.setdefault(p.sensor, {})[p.name] = float(v)
@@ -105,6 +108,27 @@ def _cover_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) 
     return jobs
 
 
+#: an insertion episode lasts at least this many time constants of its vision loop …
+INSERTION_TIME_CONSTANTS = 8.0
+
+
+def insertion_t_max(design: SimDesign, combination: str, base: float) -> float:
+    """Timeout of an insertion episode [s]: ``base``, or longer for a slow design.
+
+    At least :data:`INSERTION_TIME_CONSTANTS` time constants ``1 / (λ(d) κ_c)`` of the
+    vision loop, with ``λ(d)`` the design's gain at an error of the insertion depth
+    (its adaptive law if any) and ``κ_c`` the cameras' weight: a design slower than
+    the paper's λ = 0.1 gets the time its own rate needs (a timeout is then a
+    real failure, not a run too short to decide).
+    """
+    w = design.weights(combination)
+    kc = sum(k for n, k in w.items() if n in design.system.cameras)
+    f = next(iter(design.system.force_sensors.values()), None)
+    d = f.contact.work_piece.insertion_depth if f is not None else 0.025
+    rate = design.law.gain_at(d) * kc
+    return float(max(base, INSERTION_TIME_CONSTANTS / rate)) if rate > 0 else float(base)
+
+
 def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
     """Scenario 2: pure vision, combined, combined without dead-zone."""
     comb = _combination(design, "insertion")
@@ -113,7 +137,7 @@ def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: flo
     for s in range(seeds):
         err = sample_errors(design, s, calib_scale)
         base = EpisodeConfig(combination=comb, eTe0=displacement((0, 0, -35.0), (0, 0, 0)), errors=err,
-                             seed=s, t_max=20.0 if short else 90.0, task="insertion")
+                             seed=s, t_max=20.0 if short else insertion_t_max(design, comb, 90.0), task="insertion")
         jobs.append(("vision", replace(base, combination=vision), s == 0))
         jobs.append(("combined", base, s == 0))
         if not short:
@@ -140,7 +164,7 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
             t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
             r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
             cfg = EpisodeConfig(combination=comb, eTe0=displacement(t, r), errors=err,
-                                seed=s, t_max=60.0 if short else 300.0, task="insertion")
+                                seed=s, t_max=60.0 if short else insertion_t_max(design, comb, 300.0), task="insertion")
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))
@@ -176,7 +200,8 @@ _BUILDERS = {"cover": _cover_jobs, "insertion": _insertion_jobs, "large-error": 
              "refute": _refute_jobs}
 
 
-def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0) -> list[Job]:
+def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0,
+               elastic_arm: bool = False) -> list[Job]:
     """Episodes of a scenario: ``(variant, config, keep_traces)``.
 
     Parameters
@@ -189,6 +214,8 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         The CI versions (fewer displacements, shorter runs).
     calib_scale : float
         Scale of the calibration errors drawn in the design's box (0: perfect).
+    elastic_arm : bool
+        Every episode with the arm's joint elasticity (:func:`sims.loop.elastic_mount`).
 
     Raises
     ------
@@ -199,7 +226,10 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         raise InputError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
     if seeds < 1:
         raise InputError(f"--seeds must be ≥ 1, got {seeds}")
-    return _BUILDERS[name](design, seeds, short, calib_scale)
+    jobs = _BUILDERS[name](design, seeds, short, calib_scale)
+    if elastic_arm:
+        jobs = [(label, replace(cfg, elastic_arm=True), keep) for label, cfg, keep in jobs]
+    return jobs
 
 
 def visible_at_start(design: SimDesign, cfg: EpisodeConfig, margin_px: float = 0.0) -> bool:
@@ -282,7 +312,8 @@ def summarize(name: str, design: SimDesign, jobs: list, results: list[dict]) -> 
     by: dict[str, list] = {}
     for (label, cfg, _), r in zip(jobs, results):
         by.setdefault(label, []).append((cfg, r))
-    out: dict[str, Any] = {"scenario": name, "design": design.source, "gain": design.gain, "variants": {}}
+    out: dict[str, Any] = {"scenario": name, "design": design.source, "gain": design.gain, "variants": {},
+                           "elastic_arm": bool(jobs and jobs[0][1].elastic_arm)}
     for label, rs in by.items():
         res = [r for _, r in rs]
         ok = [r for r in res if r["status"] == "success"]
@@ -340,14 +371,38 @@ def summarize(name: str, design: SimDesign, jobs: list, results: list[dict]) -> 
         out["clearance_mm"] = jobs[0][1].peg.clearance * 1e3
         out["friction"] = results[0].get("friction")
     if name == "refute":
-        rows = []
-        for (label, cfg, _), r in zip(jobs, results):
-            a = analysis_verdict(design, cfg)
-            sim_ok = r["status"] == "success"
-            rows.append({"variant": label, "seed": cfg.seed, "simulation": "converged" if sim_ok else f"failed: {r['reason']}",
-                         "t_fail": r.get("t_fail"), **a,
-                         "agree_sufficient": sim_ok == a["stable_sufficient"], "agree_eig": sim_ok == a["stable_eig"]})
+        rows = refutation_rows(design, jobs, results)
+        decided = [x for x in rows if x["outcome"] != "undecided"]
         out["refutation"] = rows
-        out["agreement_rate_sufficient"] = float(np.mean([x["agree_sufficient"] for x in rows]))
-        out["agreement_rate_eig"] = float(np.mean([x["agree_eig"] for x in rows]))
+        # agreement over the decided episodes only (None: none decided); undecided ones counted apart
+        out["agreement_rate_sufficient"] = float(np.mean([x["agree_sufficient"] for x in decided])) if decided else None
+        out["agreement_rate_eig"] = float(np.mean([x["agree_eig"] for x in decided])) if decided else None
+        out["decided"] = len(decided)
+        out["undecided"] = len(rows) - len(decided)
     return out
+
+
+def refutation_rows(design: SimDesign, jobs: list, results: list[dict]) -> list[dict]:
+    """Scenario 4, per episode: the analysis' verdicts against the simulated outcome.
+
+    ``outcome`` is :func:`sims.claims.episode_outcome` for ``convergence`` with
+    the rate ``λ·min Re eig(Σκ M)`` (supports / refutes / undecided, and
+    ``outcome_reason``); ``agree_*`` compares a decided outcome with the
+    analysis (stable ↔ supports) and is None for an undecided one.
+    """
+    from .claims import UNDECIDED, episode_outcome
+
+    rows = []
+    for (label, cfg, _), r in zip(jobs, results):
+        a = analysis_verdict(design, cfg)
+        gain = design.gain if cfg.gain is None else cfg.gain
+        rate = gain * a["min_real_eig"] if a["min_real_eig"] > 0 else 0.0
+        outcome, why = episode_outcome(r, cfg, "convergence", rate=rate)
+        sim_ok = outcome == "supports"
+        decided = outcome != UNDECIDED
+        rows.append({"variant": label, "seed": cfg.seed,
+                     "simulation": "converged" if r["status"] == "success" else f"failed: {r['reason']}",
+                     "t_fail": r.get("t_fail"), "outcome": outcome, "outcome_reason": why, **a,
+                     "agree_sufficient": (sim_ok == a["stable_sufficient"]) if decided else None,
+                     "agree_eig": (sim_ok == a["stable_eig"]) if decided else None})
+    return rows

@@ -23,6 +23,7 @@ import dartpy as dart
 import numpy as np
 
 from toolkit.errors import SimulationError
+from toolkit.models import rotx, roty
 
 from .pa10 import DART_TO_PAPER, PA10Spec, _iso, box_inertia, build_pa10
 
@@ -80,6 +81,12 @@ class PegHoleSpec:
         world built directly.
     tool_mass : float
         Mass of the tool (peg and sensor half) [kg].
+    axis_tilt_deg : (float, float)
+        Rotation of the peg's axis about the sensor's x then y axis [deg]:
+        the TRUE contact normal in the sensor frame, ``R = Rx·Ry`` as in
+        :meth:`toolkit.paper.ForceSubsystem.stiffness` (``normal_tilt_*``).
+        The hole is aligned with the tilted peg at the desired pose (the
+        desired pose is taught with the peg inserted).
     """
 
     peg_side: float = 0.030
@@ -92,6 +99,7 @@ class PegHoleSpec:
     insertion_depth: float = 0.025
     friction: float | None = None
     tool_mass: float = 0.4
+    axis_tilt_deg: tuple[float, float] = (0.0, 0.0)
 
     @property
     def mu(self) -> float:
@@ -100,8 +108,23 @@ class PegHoleSpec:
 
     @property
     def tip_z(self) -> float:
-        """Peg tip along the sensor z axis [m]."""
+        """Peg tip along the peg's axis from the sensor origin [m]."""
         return self.peg_offset + self.peg_length
+
+    def fRp(self) -> np.ndarray:
+        """Rotation of the peg's frame in the sensor frame (``axis_tilt_deg``)."""
+        return rotx(np.radians(self.axis_tilt_deg[0])) @ roty(np.radians(self.axis_tilt_deg[1]))
+
+    def tip(self) -> np.ndarray:
+        """Peg tip in the sensor frame [m]."""
+        return self.fRp() @ np.array([0.0, 0.0, self.tip_z])
+
+    def fTh(self) -> np.ndarray:
+        """The hole frame in the sensor frame when the peg is inserted ``insertion_depth`` deep."""
+        T = np.eye(4)
+        T[:3, :3] = self.fRp()
+        T[:3, 3] = self.fRp() @ np.array([0.0, 0.0, self.tip_z - self.insertion_depth])
+        return T
 
 
 def _collide(sn, mu: float) -> None:
@@ -133,12 +156,13 @@ def add_tool(skel, flange, eTf: np.ndarray, mount: MountSpec, peg: PegHoleSpec):
         j.setRestPosition(3 + i, 0.0)
     j.setActuatorType(dart.dynamics.ActuatorType.PASSIVE)
     size = (peg.peg_side, peg.peg_side, peg.peg_length)
-    com = [0.0, 0.0, peg.peg_offset + 0.5 * peg.peg_length]
-    tool.setInertia(dart.dynamics.Inertia(peg.tool_mass, com, box_inertia(peg.tool_mass, size)))
+    R = peg.fRp()
+    com = R @ np.array([0.0, 0.0, peg.peg_offset + 0.5 * peg.peg_length])
+    tool.setInertia(dart.dynamics.Inertia(peg.tool_mass, com, R @ box_inertia(peg.tool_mass, size) @ R.T))
     # perfect gravity compensation of the sensor reading: the tool has no weight
     tool.setGravityMode(False)
     sn = tool.createShapeNode(dart.dynamics.BoxShape(np.array(size)))
-    sn.setRelativeTransform(_iso(com))
+    sn.setRelativeTransform(_iso(com, R))
     _collide(sn, peg.mu)
     return j, tool
 
@@ -295,9 +319,7 @@ def build_plant(eTf_true: np.ndarray, wTe_desired: np.ndarray | None = None, wit
     if with_hole:
         if wTe_desired is None:
             raise SimulationError("build_plant: wTe_desired (where the hole goes) is required with a hole")
-        fTh = np.eye(4)
-        fTh[2, 3] = peg.tip_z - peg.insertion_depth
-        hole = build_hole(wTe_desired @ eTf_true @ fTh, peg)
+        hole = build_hole(wTe_desired @ eTf_true @ peg.fTh(), peg)
         world.addSkeleton(hole)
     det = {
         "dart": dart.collision.DARTCollisionDetector,

@@ -162,6 +162,17 @@ class FaceEquilibrium:
                 "lead_in_mm": d["lead_in"] * 1e3, "slides_in": d["slides_in"]}
 
 
+def face_normal_force(g: ContactGains, wp: PegInHole, dead_zone: bool = True) -> float:
+    """Quasi-static normal force on the top face [N]: the vision push ``m_n d`` against the force loop.
+
+    ``F_qs(κ_c, κ_f, b_n, m_n, d, k, δ)`` (:func:`toolkit.analysis.contact_force.quasi_static_force`);
+    ``dead_zone=False`` leaves out the dead-zone floor (the force of the damping law alone, the one a
+    dead-zone must exceed to keep friction out of the force loop).
+    """
+    return cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k,
+                                  g.dz_force if dead_zone else 0.0)
+
+
 def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None) -> FaceEquilibrium:
     """The peg on the top face: normal force, blocking (eq. 28), tilt and rest offset.
 
@@ -175,7 +186,7 @@ def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None)
     """
     rho = wp.peg_side / SQRT2 if lever is None else float(lever)
     r = wp.tip_offset
-    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, g.dz_force)
+    N = face_normal_force(g, wp)
     Ft = g.mu * N
     blocks = bool(Ft > g.dz_force and g.kappa_f > 0)
     x_block = g.kappa_f * Ft / (g.kappa_c * g.m_t * g.b_t) if blocks else 0.0
@@ -400,8 +411,7 @@ def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibriu
     """
     land = landing(g, wp, x0, Mv, fRp=fRp)
     v_a = g.lam * g.kappa_c * g.m_n * wp.insertion_depth
-    f_imp = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, g.dz_force) \
-        + g.k * v_a * t_r
+    f_imp = face_normal_force(g, wp) + g.k * v_a * t_r
     pushes = entry_push(g, wp)["enters"]
     tilt0 = float(np.hypot(land["x"][3], land["x"][4]))     # the approach's tilt left at the face
     if land["offset_m"] < wp.lead_in:

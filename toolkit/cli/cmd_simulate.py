@@ -1,6 +1,10 @@
 """``taskfn simulate``: run a DART PA-10 scenario with a design.
 
-Thin: parse, call :mod:`sims`, print. Metrics, traces and figures go to
+Thin: parse, call :mod:`sims`, print: a table per variant (episodes,
+successes, failure reasons counted, final error of the successes, peak
+10 ms force), one verdict line per claim (:mod:`sims.claims`) and the
+overall verdict. Exit code 0 when every claim is CONFIRMED, 1 when one is
+REFUTED or UNDECIDED, 2 on bad input. Metrics, traces and figures go to
 ``OUTDIR`` (atomic writes). :func:`simulate` is importable; :func:`register`
 adds it to the ``taskfn`` application.
 """
@@ -20,6 +24,8 @@ def simulate(
     outdir: Path = typer.Option(Path("sim-out"), "-o", "--outdir", help="Output directory."),
     short: bool = typer.Option(False, "--short", help="CI-sized version of the scenario."),
     calib_scale: float = typer.Option(1.0, "--calib-scale", help="Scale of the sampled calibration errors (0: perfect)."),
+    elastic_arm: bool = typer.Option(False, "--elastic-arm",
+                                     help="Joint elasticity of the arm (harmonic drives, estimate) in series with the mount."),
 ) -> None:
     """Run a simulation scenario and report whether it confirms the design."""
     from rich.console import Console
@@ -42,26 +48,61 @@ def simulate(
 
     try:
         summary = sims.simulate(design, scenario, seeds=seeds, short=short, calib_scale=calib_scale, workers=workers,
+                                elastic_arm=elastic_arm,
                                 outdir=outdir, progress=advance)
     finally:
         prog.stop()
-    files = summary["files"]
     out = Console()
-    for label, v in summary["variants"].items():
-        tr, rot = v["final_translation_mm"], v["final_rotation_deg"]
-        fr = v["peak_force_10ms_N"]
-        out.print(f"{label:28s} success {v['success_rate'] * 100:5.1f}%  "
-                  f"final {tr['mean'] if tr['mean'] is not None else float('nan'):7.3f} mm "
-                  f"{rot['mean'] if rot['mean'] is not None else float('nan'):6.3f}°  "
-                  f"peak F(10 ms) {fr['mean'] if fr['mean'] is not None else float('nan'):8.2f} N  "
-                  f"RT×{v['realtime_factor']['mean'] or float('nan'):5.1f}")
+    out.print(variant_table(summary))
     if "force_ratio_vision_over_combined" in summary:
-        r = summary["force_ratio_vision_over_combined"]
-        out.print(f"force ratio vision/combined (10 ms peaks): {r['peak_force_10ms_N']:.1f} (paper ≈ 9)")
-    if "agreement_rate_eig" in summary:
-        out.print(f"analysis/simulation agreement: {summary['agreement_rate_eig'] * 100:.0f}% (eig test), "
-                  f"{summary['agreement_rate_sufficient'] * 100:.0f}% (λmin sym test)")
-    out.print(f"wrote {len(files)} files to {outdir}")
+        r = summary["force_ratio_vision_over_combined"]["peak_force_10ms_N"]
+        out.print(f"force ratio vision/combined (10 ms peaks): {_num(r, '.1f')} (paper ≈ 9)")
+    if summary.get("agreement_rate_eig") is not None:
+        out.print(f"analysis/simulation agreement: {summary['agreement_rate_eig'] * 100:.0f}% eig test, "
+                  f"{summary['agreement_rate_sufficient'] * 100:.0f}% λmin sym test "
+                  f"({summary['decided']} decided, {summary['undecided']} undecided)")
+    out.print(f"wrote {len(summary['files'])} files to {outdir}", markup=False)
+    for c in summary["claims"]:
+        out.print(f"{c['verdict']:10s} {c['claim']}: {c['detail']}", markup=False, highlight=False)
+    verdict = summary["verdict"]
+    counts = [c["verdict"] for c in summary["claims"]]
+    out.print(f"verdict: {verdict} (claims: {counts.count('CONFIRMED')} confirmed, "
+              f"{counts.count('REFUTED')} refuted, {counts.count('UNDECIDED')} undecided)", highlight=False)
+    raise typer.Exit(0 if verdict == "CONFIRMED" else 1)
+
+
+def _num(x, spec: str) -> str:
+    """``x`` formatted, ``—`` for None / NaN."""
+    return "—" if x is None or x != x else format(x, spec)
+
+
+def _failures(v: dict, sep: str = ", ") -> str:
+    """The failure reasons of a variant counted: ``"2 jam, 1 timeout"`` (``—`` for none)."""
+    reasons = [f["reason"] for f in v["failures"]]
+    names = sorted(set(reasons), key=lambda x: (-reasons.count(x), x))
+    return sep.join(f"{reasons.count(x)} {x}" for x in names) or "—"
+
+
+def variant_table(summary: dict):
+    """Per variant: episodes, successes, failure reasons counted (one a line), mean final error of
+    the successes [mm, °], largest 10 ms-averaged force [N] (a :class:`rich.table.Table`)."""
+    from rich import box
+    from rich.table import Table
+
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False, title=f"{summary['scenario']}: {summary['design']}",
+              title_justify="left", caption="err: mean of successes; F10ms: max 10 ms-mean force",
+              caption_justify="left")
+    t.add_column("variant", no_wrap=True)
+    t.add_column("n", justify="right")
+    t.add_column("ok", justify="right")
+    t.add_column("failures", no_wrap=True)  # one reason a line: "2 jam" never splits
+    for head in ("err mm", "err °", "F10ms N"):
+        t.add_column(head, justify="right", no_wrap=True)
+    for label, v in summary["variants"].items():
+        t.add_row(label, str(v["episodes"]), str(round(v["success_rate"] * v["episodes"])), _failures(v, "\n"),
+                  _num(v["final_translation_mm"]["mean"], ".3f"), _num(v["final_rotation_deg"]["mean"], ".3f"),
+                  _num(v["peak_force_10ms_N"].get("max"), ".2f"))
+    return t
 
 
 def register(app: typer.Typer) -> None:

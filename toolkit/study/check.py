@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.analysis import contact_force as cfm
+from toolkit.analysis import contact_phase as cp
 from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
 from toolkit.errors import SolverError
@@ -356,7 +357,7 @@ def face_friction_bound(L: _Loop, sensor: str) -> tuple[float, float]:
         if n == sensor:
             g, _ = contact_gains(L.design, c, n, L.M, khi)
             wp = L.system.force_sensors[n].contact.work_piece
-            N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, 0.0)
+            N = cp.face_normal_force(g, wp, dead_zone=False)
             return g.mu * N, N
     return 0.0, 0.0
 

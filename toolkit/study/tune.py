@@ -362,7 +362,7 @@ def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: flo
     wp = f.contact.work_piece
     if c is not None:
         g, _ = contact_gains(design.replace(assumptions=st.assume), c, n, M, khi)
-        N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k, 0.0)
+        N = cp.face_normal_force(g, wp, dead_zone=False)
     else:
         g, N = None, 0.0
     stdy = fr.study(n, mu_range, N, b_t, kf, kv, m_v, px_per_m, klo, float(f.noise[0]))
@@ -430,12 +430,15 @@ def _entrance(st: _Study, tab: dict, g: cp.ContactGains, wp: Any) -> None:
     """Report whether the push at the hole's entrance beats the friction of the unanswered lateral forces
     (:func:`toolkit.analysis.contact_phase.entry_push`), and the force dead-zone it would need."""
     e = cp.entry_push(g, wp)
-    need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)
-    tab["entrance"] = {**e, "largest_force_dead_zone_N": need, "face_needs_force_dead_zone_N": g.dz_force}
+    need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)        # the largest unanswered lateral force [N]
+    tab["entrance"] = {**e, "largest_unanswered_lateral_force_N": need, "face_needs_force_dead_zone_N": g.dz_force}
     if not e["enters"]:
-        st.progress(f"contact: the entrance needs a force dead-zone ≤ {need:.3g} N (push {e['push_N']:.3g} N at the "
-                    f"weakest vision gain, μ_max = {g.mu:.3g}) but friction on the face needs ≥ {g.dz_force:.3g} N: "
-                    "the envelope claim is not certified (docs/contact.md)")
+        which = (f"a force dead-zone ≤ {need:.3g} N, but friction on the face needs ≥ {g.dz_force:.3g} N"
+                 if g.dz_force <= g.dz_torque / wp.tip_offset else
+                 f"a torque dead-zone ≤ {need * wp.tip_offset:.3g} N·m, but the contacts' moments need "
+                 f"≥ {g.dz_torque:.3g} N·m")
+        st.progress(f"contact: the entrance (push {e['push_N']:.3g} N at the weakest vision gain, μ_max = "
+                    f"{g.mu:.3g}) needs {which}: the envelope claim is not certified (docs/contact.md)")
 
 
 def _adaptive(o: TuneOptions, lam: float) -> dict:

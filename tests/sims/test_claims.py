@@ -1,0 +1,286 @@
+"""sims.claims: per-episode outcomes and the verdict on each claim of a design.
+
+Unit tests on result dicts written by hand with the fields of
+:meth:`sims.loop.Episode.result` (no DART), and one run of the real command
+``taskfn simulate --scenario refute --short`` (about 15-30 s of DART on one core).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sims import claims
+from sims.claims import Context, episode_outcome, judge, overall
+from sims.design import load_sim_design
+from sims.loop import EpisodeConfig
+from sims.scenarios import build_jobs, summarize
+from toolkit.errors import InputError
+
+VISION_PERIOD = 0.08  # [s], the default system's
+
+
+def _result(status="failure", reason="timeout", *, t_end=20.0, gain=0.1, e0=39.0, rate=None, e_final=None,
+            trace=True, plateau_from=None, **kw):
+    """A position-task result with a max pixel error ``e0·exp(−rate t)`` (flat from ``plateau_from``)."""
+    r = {"status": status, "reason": reason, "detail": kw.pop("detail", None), "t_end": t_end,
+         "t_fail": t_end if status == "failure" else None, "seed": 0, "gain": gain, "adaptive_gain": None,
+         "weights": {"left": 0.5, "right": 0.5}, "initial_pixel_error": e0, "events": []}
+    rate = gain if rate is None else rate
+    t = np.arange(0.0, t_end, VISION_PERIOD)
+    e = e0 * np.exp(-rate * (np.minimum(t, plateau_from) if plateau_from is not None else t))
+    last = float(e[-1]) if e_final is None else e_final
+    r["final_pixel_error"] = {"left": last, "right": 0.6 * last}
+    if trace:
+        r["traces"] = {"vision_t": t, "pixel_error_left": e, "pixel_error_right": 0.6 * e}
+    r.update(kw)
+    return r
+
+
+def _cfg(t_max=20.0, gain=0.1, task="position"):
+    return EpisodeConfig(combination="cover", t_max=t_max, gain=gain, task=task)
+
+
+# ---------------------------------------------------------------- episodes
+def test_success_supports_and_diverged_refutes():
+    assert episode_outcome(_result("success", "converged", t_end=4.0), _cfg())[0] == "supports"
+    out, why = episode_outcome(_result(reason="diverged", t_end=1.5, gain=40.0, detail="pose error 74 mm, 5°"),
+                               _cfg(gain=40.0))
+    assert out == "refutes"
+    assert "diverged at 1.5 s" in why and "74 mm" in why
+    for concerns in ("stability", "convergence", "insertion"):
+        assert episode_outcome(_result(reason="nan"), _cfg(), concerns)[0] == "refutes"
+
+
+def test_short_timeout_at_lambda_01_is_undecided():
+    """λ = 0.1 s⁻¹ from 39 px: ln(39)/0.1 = 36.6 s to 1 px > t_max 20 s, error still falling."""
+    for trace in (True, False):
+        out, why = episode_outcome(_result(trace=trace), _cfg())
+        assert out == "undecided", why
+        assert "too short" in why and "37 s" in why and "t_max 20 s" in why
+
+
+def test_timeout_with_the_error_stopped_refutes_convergence_not_stability():
+    r = _result(t_end=60.0, plateau_from=20.0)  # flat at 39·e⁻² ≈ 5.3 px over the last 40 s
+    out, why = episode_outcome(r, _cfg(t_max=60.0))
+    assert out == "refutes" and "stopped decreasing" in why
+    assert episode_outcome(r, _cfg(t_max=60.0), "stability")[0] == "undecided"
+
+
+def test_timeout_still_falling_but_slower_than_lambda_is_undecided():
+    """λ = 1 predicts 1 px after 3.7 s; the error falls at 0.1 s⁻¹: slower, not a disagreement."""
+    out, why = episode_outcome(_result(gain=1.0, rate=0.1), _cfg(gain=1.0))
+    assert out == "undecided" and "slower" in why
+
+
+def test_timeout_too_short_to_see_a_fall_is_undecided():
+    """0.3 s at λ = 0.1: the expected fall over the window (≈ 1 %) is below the 5 % the test resolves."""
+    r = _result(t_end=0.3, trace=False, e_final=39.0)
+    out, why = episode_outcome(r, _cfg(t_max=0.3))
+    assert out == "undecided" and "too short" in why
+
+
+def test_the_rate_a_caller_passes_replaces_lambda_kappa():
+    """A rate of 0 (the analysis: no positive eigenvalue) never refutes a timeout."""
+    r = _result(t_end=60.0, plateau_from=20.0)
+    assert episode_outcome(r, _cfg(t_max=60.0), rate=0.0)[0] == "undecided"
+
+
+def test_lost_target_is_outside_the_assumptions_and_jam_concerns_insertion():
+    out, why = episode_outcome(_result(reason="lost_target", t_end=8.3), _cfg())
+    assert out == "undecided" and "targets visible" in why
+    jam = _result(reason="jam", detail="peg stuck at 0.4 mm depth with 8 N for 10 s")
+    assert episode_outcome(jam, _cfg(task="insertion"))[0] == "refutes"  # default concern: insertion
+    assert episode_outcome(jam, _cfg(task="insertion"), "stability")[0] == "undecided"
+    assert episode_outcome(_result(reason="local_minimum"), _cfg())[0] == "refutes"
+
+
+def test_insertion_timeout_with_the_image_converged_refutes_the_insertion_only():
+    r = _result(image_converged=True, final_depth_mm=-0.5)
+    assert episode_outcome(r, _cfg(task="insertion"))[0] == "refutes"
+    assert episode_outcome(r, _cfg(task="insertion"), "stability")[0] == "supports"
+
+
+def test_insertion_timeout_with_the_peg_still_moving_is_undecided():
+    """In contact the image error may grow while the force loop slides the peg in (the short
+    insertion run: 82 → 103 px over the last 5 s, the peg 0.2 mm deeper): too short, not a jam."""
+    t = np.arange(0.0, 20.0, 0.01)
+    for deeper, expected in ((0.2e-3, "undecided"), (0.0, "refutes")):
+        r = _result(gain=0.1, e0=19.0, rate=-0.1, weights={"right": 0.5, "ati": 0.5})
+        r["final_pixel_error"] = {"right": r["final_pixel_error"]["left"]}
+        r["traces"] = {"vision_t": r["traces"]["vision_t"], "pixel_error_right": r["traces"]["pixel_error_left"],
+                       "t": t, "tip": np.column_stack([np.full_like(t, -5e-3), np.full_like(t, 1e-3),
+                                                       np.clip(t - 15.0, 0.0, None) / 5.0 * deeper])}
+        out, why = episode_outcome(r, _cfg(task="insertion"))
+        assert out == expected, why
+    assert "peg not moving" in why
+
+
+def test_unknown_kind_of_claim_is_rejected():
+    with pytest.raises(InputError, match="kind of claim"):
+        episode_outcome(_result(), _cfg(), "speed")
+
+
+# ---------------------------------------------------------------- claims
+def _jobs(*items):
+    """``[(label, result), …]`` → jobs and results (position task unless the label says insertion)."""
+    jobs, results = [], []
+    for i, (label, r) in enumerate(items):
+        task = "insertion" if label.startswith("combined") or label == "vision" else "position"
+        jobs.append((label, EpisodeConfig(combination="cover", seed=i, t_max=r["t_end"], task=task), False))
+        results.append({**r, "seed": i})
+    return jobs, results
+
+
+def _design(**assumptions):
+    return SimpleNamespace(design=SimpleNamespace(assumptions=assumptions), source="stub.toml")
+
+
+def _verdicts(cs):
+    return {c["claim"]: c["verdict"] for c in cs}
+
+
+def test_cover_stable_over_the_box():
+    ok = _result("success", "converged", t_end=5.0)
+    jobs, res = _jobs(("D1/one", _result(reason="diverged")), ("D1/two", ok), ("D2/two", ok))
+    cs = judge("cover", _design(), jobs, res, {})
+    assert [c["claim"] for c in cs] == ["stable over the box"]  # one camera vs two is information
+    assert cs[0]["verdict"] == "CONFIRMED" and cs[0]["detail"].startswith("2/2 converged")
+    jobs, res = _jobs(("D1/two", ok), ("D2/two", _result())) # λ = 0.1, 20 s: too short
+    assert judge("cover", _design(), jobs, res, {})[0]["verdict"] == "UNDECIDED"
+    jobs, res = _jobs(("D1/two", ok), ("D2/two", _result(reason="diverged")), ("D3/two", _result()))
+    c = judge("cover", _design(), jobs, res, {})[0]
+    assert c["verdict"] == "REFUTED" and "1 refute" in c["detail"] and "1 undecided" in c["detail"]
+
+
+def _ins(status="success", reason="inserted", force=3.0, **kw):
+    return _result(status, reason, t_end=30.0, peak_force_10ms_N=force, peak_force_N=3 * force,
+                   initial_translation_mm=35.0, initial_rotation_deg=0.0, **kw)
+
+
+def test_insertion_claims_and_the_force_bound():
+    jobs, res = _jobs(("vision", _ins(force=40.0)), ("combined", _ins()), ("combined", _ins(force=4.0)))
+    cs = judge("insertion", _design(max_contact_force_N=20.0), jobs, res, {})
+    assert _verdicts(cs) == {"stable": "CONFIRMED", "inserts": "CONFIRMED", "force ≤ F_max": "CONFIRMED"}
+    force = cs[-1]
+    assert force["peak_N"] == 4.0 and "4.0 N ≤ 20 N" in force["detail"]  # the vision variant is not the design
+    assert overall(cs) == "CONFIRMED"
+    # a jam refutes the insertion, not stability; a force above the bound refutes the bound
+    jobs, res = _jobs(("combined", _ins("failure", "jam", force=25.0, detail="peg stuck")), ("combined", _ins()))
+    cs = judge("insertion", _design(max_contact_force_N=20.0), jobs, res, {})
+    assert _verdicts(cs) == {"stable": "UNDECIDED", "inserts": "REFUTED", "force ≤ F_max": "REFUTED"}
+    assert overall(cs) == "REFUTED"
+    # a system file states no bound
+    f = judge("insertion", _design(), jobs, res, {})[-1]
+    assert f["verdict"] == "UNDECIDED" and "states no force bound" in f["detail"]
+
+
+def test_large_error_needs_four_out_of_five():
+    jam = _ins("failure", "jam", detail="peg stuck")
+    five = [("combined", _ins())] * 4 + [("combined", jam)]
+    c = judge("large-error", _design(), *_jobs(*five), {})[0]
+    assert c["verdict"] == "CONFIRMED" and c["detail"].startswith("4/5 inserted (80% vs ≥ 80%)")
+    assert "1 jam" in c["detail"] and c["threshold"] == 0.8
+    three = [("combined", _ins())] * 3 + [("combined", jam)] * 2
+    assert judge("large-error", _design(), *_jobs(*three), {})[0]["verdict"] == "REFUTED"
+    # 3 inserted + 1 undecided could still reach 4/5: undecided
+    maybe = [("combined", _ins())] * 3 + [("combined", jam), ("combined", _ins("failure", "lost_target"))]
+    assert judge("large-error", _design(), *_jobs(*maybe), {})[0]["verdict"] == "UNDECIDED"
+
+
+def _row(variant, outcome, stable, reason="r"):
+    decided = outcome != "undecided"
+    return {"variant": variant, "seed": 0, "outcome": outcome, "outcome_reason": reason, "stable_eig": stable,
+            "agree_eig": ((outcome == "supports") == stable) if decided else None}
+
+
+def test_refute_agreement_counts_decided_episodes_only():
+    rows = [_row("gain=0.1", "undecided", True, "timeout, too short: …"), _row("gain=5", "supports", True),
+            _row("gain=40", "refutes", False)]
+    c = judge("refute", _design(), [], [], {"refutation": rows})[0]
+    assert c["verdict"] == "CONFIRMED" and c["detail"].startswith("2/2 decided episodes agree")
+    assert "1 undecided: 1 timeout, too short (gain=0.1)" in c["detail"]
+    rows.append(_row("yaw=100", "supports", False))
+    c = judge("refute", _design(), [], [], {"refutation": rows})[0]
+    assert c["verdict"] == "REFUTED" and "disagrees: yaw=100" in c["detail"]
+    c = judge("refute", _design(), [], [], {"refutation": rows[:1]})[0]
+    assert c["verdict"] == "UNDECIDED"
+
+
+def test_summarize_refute_marks_the_short_lambda_01_episode_undecided():
+    """summarize's refute rows on hand-written results of the short scenario's jobs (no DART)."""
+    d = load_sim_design()
+    jobs = build_jobs("refute", d, 1, short=True)
+    by = {"gain=0.1": _result(), "gain=5": _result("success", "converged", t_end=0.6, gain=5.0),
+          "gain=40": _result(reason="diverged", t_end=1.5, gain=40.0),
+          "yaw=0": _result("success", "converged", t_end=4.1, gain=1.0),
+          "yaw=100": _result(reason="lost_target", t_end=8.3, gain=1.0)}
+    res = [by[label] for label, _, _ in jobs]
+    s = summarize("refute", d, jobs, res)
+    rows = {x["variant"]: x for x in s["refutation"]}
+    assert rows["gain=0.1"]["outcome"] == "undecided" and rows["gain=0.1"]["agree_eig"] is None
+    assert rows["gain=40"]["outcome"] == "refutes" and rows["gain=40"]["agree_eig"] is True
+    assert (s["decided"], s["undecided"]) == (3, 2)
+    assert s["agreement_rate_eig"] == 1.0 and s["agreement_rate_sufficient"] == 1.0
+    assert overall(judge("refute", d, jobs, res, s)) == "CONFIRMED"
+
+
+def test_extra_and_registered_claim_functions():
+    def region(ctx):
+        return claims.claim("insertion region", "stub", "UNDECIDED", f"{len(ctx.results)} episodes")
+
+    jobs, res = _jobs(("combined", _ins()))
+    cs = judge("insertion", _design(max_contact_force_N=20.0), jobs, res, {}, extra=[region])
+    assert cs[-1] == {"claim": "insertion region", "statement": "stub", "verdict": "UNDECIDED",
+                      "detail": "1 episodes"}
+    assert overall(cs) == "UNDECIDED"
+    before = list(claims.CLAIMS["insertion"])
+    try:
+        claims.register("insertion")(lambda ctx: None)  # None: not tested by this run
+        assert len(judge("insertion", _design(), jobs, res, {})) == 3
+    finally:
+        claims.CLAIMS["insertion"] = before
+    assert overall([]) == "UNDECIDED"
+
+
+# ---------------------------------------------------------------- the command
+def test_cli_refute_short_no_false_disagreement_and_exit_code(tmp_path):
+    env = {**os.environ, "COLUMNS": "80", "MPLBACKEND": "Agg"}
+    p = subprocess.run([sys.executable, "-m", "toolkit", "simulate", "--scenario", "refute", "--short",
+                        "-o", str(tmp_path)], capture_output=True, text=True, env=env)
+    assert p.returncode in (0, 1), p.stderr
+    lines = p.stdout.splitlines()
+    assert all(len(line) <= 80 for line in lines), [line for line in lines if len(line) > 80]
+    m = json.loads((tmp_path / "refute_metrics.json").read_text())
+    decided = [x for x in m["refutation"] if x["outcome"] != "undecided"]
+    assert decided and all(x["agree_eig"] for x in decided), m["refutation"]
+    rows = {x["variant"]: x for x in m["refutation"]}
+    assert rows["gain=0.1"]["outcome"] == "undecided"  # 20 s cannot converge at λ = 0.1: not a disagreement
+    assert m["verdict"] == overall(m["claims"])
+    assert lines[-1].startswith(f"verdict: {m['verdict']}")
+    assert any(line.startswith(f"{c['verdict']:10s} {c['claim']}:") for c in m["claims"] for line in lines)
+    assert p.returncode == (0 if m["verdict"] == "CONFIRMED" else 1)
+    assert "1 timeout" in p.stdout and "1 diverged" in p.stdout  # failure reasons in the table
+
+
+def test_insertion_region_claim_compares_each_start_with_the_analysis():
+    from sims.claims import insertion_region_agrees
+    from sims.design import load_sim_design
+    from sims.scenarios import build_jobs
+
+    d = load_sim_design()                     # B = 500 N·s/m: the analysis predicts "blocked" from Fig. 9's starts
+    jobs = build_jobs("large-error", d, 2, short=True, calib_scale=0.5)
+    jam = _ins("failure", "jam", force=12.0, detail="peg stuck at 0.5 mm depth")
+    ctx = Context("large-error", d, jobs, [{**jam, "seed": 0}, {**jam, "seed": 1}], {})
+    c = insertion_region_agrees(ctx)
+    assert c["verdict"] == "CONFIRMED" and c["detail"].startswith("2/2 decided episodes as predicted")
+    assert {e["predicted"] for e in c["episodes"]} == {"blocked"}
+    ok = _ins("success", "engaged")
+    ctx = Context("large-error", d, jobs, [{**jam, "seed": 0}, {**ok, "seed": 1}], {})
+    assert insertion_region_agrees(ctx)["verdict"] == "REFUTED"
