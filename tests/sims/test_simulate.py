@@ -29,8 +29,8 @@ def design():
 def tiny_jobs(monkeypatch):
     """The scenario's first two episodes, ``T_MAX`` long."""
 
-    def tiny(name, d, seeds, short=False, calib_scale=1.0):
-        jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale)[:2]
+    def tiny(name, d, seeds, short=False, calib_scale=1.0, elastic_arm=False):
+        jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm)[:2]
         return [(label, replace(cfg, t_max=T_MAX), keep) for label, cfg, keep in jobs]
 
     monkeypatch.setattr(scenarios, "build_jobs", tiny)
