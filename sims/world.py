@@ -23,7 +23,7 @@ import dartpy as dart
 import numpy as np
 
 from toolkit.errors import SimulationError
-from toolkit.models import rotx, roty
+from toolkit.models import PegInHole, rotx, roty
 
 from .pa10 import DART_TO_PAPER, PA10Spec, _iso, box_inertia, build_pa10
 
@@ -50,6 +50,10 @@ class MountSpec:
     k_rot: float = 2.0e3
     c_lin: float = 300.0
     c_rot: float = 1.5
+
+
+#: the system file's default work piece (one description with the analysis, toolkit.models.PegInHole)
+_WP = PegInHole()
 
 
 @dataclass(frozen=True)
@@ -89,14 +93,14 @@ class PegHoleSpec:
         desired pose is taught with the peg inserted).
     """
 
-    peg_side: float = 0.030
-    peg_length: float = 0.080
+    peg_side: float = _WP.peg_side
+    peg_length: float = _WP.tip_offset - 0.020
     peg_offset: float = 0.020
-    clearance: float = 0.1e-3
-    hole_depth: float = 0.040
-    chamfer: float = 0.003
+    clearance: float = _WP.clearance
+    hole_depth: float = _WP.hole_depth
+    chamfer: float = _WP.chamfer
     wall: float = 0.050
-    insertion_depth: float = 0.025
+    insertion_depth: float = _WP.insertion_depth
     friction: float | None = None
     tool_mass: float = 0.4
     axis_tilt_deg: tuple[float, float] = (0.0, 0.0)

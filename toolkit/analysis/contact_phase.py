@@ -398,6 +398,7 @@ class RegionPoint:
     #              the entrance, :func:`entry_push`)
     inserts: bool
     peak_force: float
+    entry_tilt: float = 0.0   # tilt at the chamfer: contacts + torque dead-zone + what the approach left [rad]
 
 
 def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibrium, Mv: np.ndarray | None = None,
@@ -440,7 +441,7 @@ def region_point(g: ContactGains, wp: PegInHole, lateral: float, height: float, 
           for sgn in ((1.0, -1.0) if normal_tilt else (0.0,))]
     p = max(ps, key=lambda q: q["landing_offset_m"])
     return RegionPoint(float(lateral), float(height), float(tilt), p["landing_offset_m"], p["t_land_s"], p["route"],
-                       p["inserts"], p["peak_force_N"])
+                       p["inserts"], p["peak_force_N"], float(np.radians(p["entry_tilt_deg"])))
 
 
 def insertion_region(g: ContactGains, wp: PegInHole, laterals: np.ndarray, heights: np.ndarray,
@@ -502,8 +503,8 @@ def envelope_verdict(region: dict, f_max: float) -> dict:
         face, ch, e = region["face"], region["chamfer"], region["entry"]
         why = {"blocked": f"on the face the peg rests {face.x_rest * 1e3:.1f} mm off (lead-in "
                           f"{region['lead_in_m'] * 1e3:.2f} mm)",
-               "tilted": f"tilted {max(ch['tilt_deg'], ch['threshold_tilt_deg']):.1f}° at the chamfer "
-                         f"(entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
+               "tilted": f"tilted {np.degrees(worst.entry_tilt):.1f}° at the chamfer (contacts, torque dead-zone "
+                         f"and the approach's tilt; entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
                "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × friction {e['friction_N']:.3g} N "
                           "at the entrance"}[worst.route]
         note += (f"; {worst.route}, e.g. from {worst.lateral * 1e3:.0f} mm lateral, {worst.height * 1e3:.0f} mm "

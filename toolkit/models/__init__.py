@@ -9,6 +9,7 @@ Twists are ``[v; ω]`` (the paper's order); frames are in the names
 """
 
 from .camera import Intrinsics, intrinsic_matrix, measurement_map, normalized_to_pixel, pixel_to_normalized, project
+from .contact import PegInHole
 from .geometry import (
     angvec2r,
     homogeneous,
@@ -29,6 +30,7 @@ from .geometry import (
 
 __all__ = [
     "Intrinsics",
+    "PegInHole",
     "angvec2r",
     "homogeneous",
     "intrinsic_matrix",
