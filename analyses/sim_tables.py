@@ -61,7 +61,10 @@ def main(dirs: list[str]) -> None:
                 for x in m["refutation"]:
                     print(f"| {x['variant']} | {x['seed']} | {x['simulation']} | {f(x['t_fail'], 1)} | {f(x['lambda_min_sym'], 3)} | "
                           f"{f(x['min_real_eig'], 3)} | {x['sampled_data_stable']} | {x['agree_eig']} |")
-                print(f"\nagreement: {m['agreement_rate_eig'] * 100:.0f} % (eig), {m['agreement_rate_sufficient'] * 100:.0f} % (λmin sym)")
+                pct = {k: "—" if m.get(k) is None else f"{m[k] * 100:.0f} %"
+                       for k in ("agreement_rate_eig", "agreement_rate_sufficient")}
+                print(f"\nagreement: {pct['agreement_rate_eig']} (eig), {pct['agreement_rate_sufficient']} (λmin sym) "
+                      "of the decided episodes")
 
 
 if __name__ == "__main__":
