@@ -9,15 +9,16 @@ from pathlib import Path
 import pytest
 import typer.main
 
-from toolkit.cli import _common, app, cmd_document, cmd_report, cmd_simulate, main
+from toolkit.cli import _common, app, cmd_contact, cmd_document, cmd_report, cmd_simulate, main
 from toolkit.cli.cmd_robust import certify, domain, radius, worst_case
 from toolkit.cli.cmd_sweep import bench, plot, sweep
 from toolkit.errors import InputError, TaskfnError
 
 CLI_DIR = Path(_common.__file__).parent
 
-#: ``taskfn --help`` before the commands became module-level functions (same order)
-COMMANDS = ["document", "report", "worst-case", "radius", "certify", "domain", "simulate", "sweep", "bench", "plot",
+#: ``taskfn --help`` before the commands became module-level functions (same order), and ``contact``
+#: (registered first: the command modules are registered in the order of their names)
+COMMANDS = ["contact", "document", "report", "worst-case", "radius", "certify", "domain", "simulate", "sweep", "bench", "plot",
             "tune", "check"]
 
 #: (option strings, default, required) of every parameter, as before the restructure (but --margin:
@@ -50,7 +51,10 @@ FLAGS = {
              ("--quantity", "lambda_min_sym", False), ("--x", None, False), ("--y", None, False), ("--at", None, False),
              ("--margin", None, False), ("--json", False, False)],
     "simulate": [("design", None, False), ("--scenario -s", None, True), ("--seeds", 3, False), ("--workers", 1, False),
-                 ("-o --outdir", "sim-out", False), ("--short", False, False), ("--calib-scale", 1.0, False)],
+                 ("-o --outdir", "sim-out", False), ("--short", False, False), ("--calib-scale", 1.0, False),
+                 ("--elastic-arm", False, False)],
+    "contact": [("design", None, False), ("--envelope", None, False), ("--grid", "9,5,3", False), ("--plot", None, False),
+                ("--json", False, False), ("-o --json-file", None, False)],
     "document": [("source", None, False), ("-o --output", "design-document", False), ("--sim", [], False),
                  ("--samples", 4096, False), ("--seed", 0, False)],
 }
@@ -59,7 +63,7 @@ FLAGS = {
 FUNCTIONS = {
     "document": cmd_document.document, "report": cmd_report.report, "worst-case": worst_case, "radius": radius,
     "certify": certify, "domain": domain, "simulate": cmd_simulate.simulate, "sweep": sweep, "bench": bench,
-    "plot": plot,
+    "plot": plot, "contact": cmd_contact.contact,
 }
 
 
