@@ -42,8 +42,10 @@ def test_doc_example_passes_check_and_a_hand_edit_fails():
     # the bounds quoted in the example are what check recomputes (rounded by hand)
     assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
     assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
-    assert rep["verdicts"]["dead_zone_wrist"]["bound"] == pytest.approx(3.0, rel=1e-9)
-    assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(16.0, rel=0.05)
+    # μ_max · N_face: the example's μ range tops at 0.3 and its B, κ give N_face = 2.67 N on the top face
+    dz = rep["verdicts"]["dead_zone_wrist"]
+    assert dz["bound"] == pytest.approx(0.80, rel=0.01) and "N_face = 2.67 N" in dz["note"]
+    assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(12.5, rel=0.05)   # e_a = 25 mm
     doc["control"]["gain"] = 25.0
     rep = check(parse_design(doc, "docs/design-file.md"))
     assert "gain" in rep["failed"]
