@@ -107,3 +107,26 @@ def key_values(items: list[str] | None, what: str) -> dict[str, float]:
             except ValueError:
                 raise InputError(f"{what}: {k.strip()}: not a number: {v!r}") from None
     return out
+
+
+#: keys of an approach envelope (``--envelope LATERAL,HEIGHT,TILT``) in the order of the flag
+ENVELOPE_KEYS = ("lateral_mm", "height_mm", "tilt_deg")
+
+
+def parse_envelope(text: str) -> dict[str, float]:
+    """``--envelope LATERAL,HEIGHT,TILT`` [mm, mm, deg] → ``{lateral_mm, height_mm, tilt_deg}``.
+
+    Raises
+    ------
+    InputError
+        Not three finite numbers ≥ 0.
+    """
+    import math
+
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not all(math.isfinite(v) and v >= 0 for v in vals):
+        raise InputError(f"--envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG (three numbers ≥ 0), got {text!r}")
+    return dict(zip(ENVELOPE_KEYS, vals))

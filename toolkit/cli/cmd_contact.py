@@ -18,22 +18,10 @@ from rich.markup import escape
 from rich.table import Table
 
 from toolkit.analysis import contact_phase as cp
-from toolkit.cli._common import emit_json
+from toolkit.cli._common import emit_json, parse_envelope
 from toolkit.errors import InputError
 
 console = Console()
-
-
-def _envelope(text: str | None) -> dict | None:
-    if text is None:
-        return None
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 3 or not all(np.isfinite(v) and v >= 0 for v in vals):
-        raise InputError(f"--envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG (three numbers ≥ 0), got {text!r}")
-    return dict(zip(("lateral_mm", "height_mm", "tilt_deg"), vals))
 
 
 def _grid(text: str) -> tuple[int, int, int]:
@@ -99,7 +87,7 @@ def contact(
     from toolkit.spec.system_file import default_system_path
     from toolkit.study.contact import insertion_study
 
-    env, grd = _envelope(envelope), _grid(grid)
+    env, grd = (parse_envelope(envelope) if envelope is not None else None), _grid(grid)
     d = load_design(design if design is not None else default_system_path())
     rep = insertion_study(d, envelope=env, grid=grd)
     if plot is not None:

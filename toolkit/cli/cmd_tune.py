@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from toolkit.cli._common import parse_envelope
 from toolkit.io import write_text_atomic
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
@@ -57,29 +58,16 @@ def _json_default(o):
     return str(o)
 
 
-def _envelope(text: str) -> tuple[float, float, float]:
-    """``LATERAL,HEIGHT,TILT`` [mm, mm, deg] of ``--envelope``."""
-    from toolkit.errors import InputError
-
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3:
-        raise InputError(f"--envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG (three numbers), got {text!r}")
-    return vals
-
-
 def _options(samples: int, seed: int, worst: int, kappa_min: float, gain_margin: float, damping_margin: float,
              envelope: str, delay: int, f_max: float, mismatch: float, approach: float | None, force_margin: float,
              lyapunov: int):
     """The study's options from the flags (validated by :class:`toolkit.study.options.TuneOptions`)."""
     from toolkit.study.options import TuneOptions
 
-    lat, height, tilt = _envelope(envelope)
+    env = parse_envelope(envelope)
     return TuneOptions(samples=samples, seed=seed, worst_cases=worst, kappa_min=kappa_min, gain_margin=gain_margin,
-                       damping_margin=damping_margin, envelope_lateral_mm=lat, envelope_height_mm=height,
-                       envelope_tilt_deg=tilt, lyapunov_samples=lyapunov,
+                       damping_margin=damping_margin, envelope_lateral_mm=env["lateral_mm"],
+                       envelope_height_mm=env["height_mm"], envelope_tilt_deg=env["tilt_deg"], lyapunov_samples=lyapunov,
                        compute_delay_steps=delay, max_contact_force_N=f_max, position_mismatch_mm=mismatch,
                        approach_error_mm=approach, force_margin=force_margin)
 

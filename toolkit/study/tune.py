@@ -386,9 +386,8 @@ def _torque_dead_zone(st: _Study, f: Any, fs: dict, dz_force: float) -> float:
     floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
     if g is None:
         return floor
-    N = max(fs["normal_force_N"], dz_force)
-    m_face = N * (wp.peg_side / cp.SQRT2 + g.mu * wp.tip_offset)
     g1 = replace(g, dz_force=dz_force, dz_torque=np.inf)
+    m_face = cp.face_equilibrium(g1, wp).moment          # N = max(N_face, δ_f) at the peg's corner
     m_ch = cp.chamfer_equilibrium(g1, wp)["moment_Nm"]
     return float(max(fr.DEADZONE_FACTOR * max(m_face, m_ch), floor))
 
