@@ -103,6 +103,13 @@ def eye(n: int, like: Any = None) -> Any:
     return np.eye(n)
 
 
+def solve(A: Any, b: Any) -> Any:
+    """``A⁻¹ b`` for a square non-singular ``A`` (CasADi ``solve`` symbolically, numpy's otherwise)."""
+    if is_symbolic(A, b):
+        return ca.solve(A, b)
+    return np.linalg.solve(np.asarray(A, float), np.asarray(b, float))
+
+
 def cholesky_solve(G: Any, R: Any) -> Any:
     """Solve ``G X = R`` for symmetric positive-definite ``G``.
 

@@ -89,8 +89,25 @@ def angvec2r(thetau: Any) -> Any:
     return np.eye(3) + np.sin(th) / th * K + (1 - np.cos(th)) / th**2 * (K @ K)
 
 
-def r2thetau(R: np.ndarray) -> np.ndarray:
-    """Axis-angle vector ``θu`` [rad] of a numeric rotation matrix (θ ∈ [0, π])."""
+#: symbolic :func:`r2thetau`: below ``1 − cos θ`` of this, ``θ/sin θ = 1 + (1 − cos θ)/3`` (error < 1e-13)
+_R2THETAU_SERIES = 1e-6
+
+
+def r2thetau(R: Any) -> Any:
+    """Axis-angle vector ``θu`` [rad] of a rotation matrix (θ ∈ [0, π]).
+
+    Numbers: also near θ = π (the axis from the symmetric part). Symbols (CasADi): ``θu = θ/(2 sin θ) w``
+    with ``w`` the skew part's vector, and its series near θ = 0 (differentiable there); not valid near
+    θ = π.
+    """
+    if bk.is_symbolic(R):
+        import casadi as ca
+
+        c = ca.fmin(ca.fmax((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+        w = ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
+        th = ca.acos(c)
+        k = ca.if_else(1.0 - c < _R2THETAU_SERIES, 0.5 * (1.0 + (1.0 - c) / 3.0), th / (2.0 * ca.sin(th)), True)
+        return k * w
     R = np.asarray(R, float)
     c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
     th = float(np.arccos(c))

@@ -43,8 +43,12 @@ __all__ = [
     "HomographySolution",
     "decompose_homography",
     "features_25d",
+    "features_25d_expr",
     "homography_dlt",
+    "measured_homography",
+    "middle_singular_value",
     "select_solution",
+    "select_solution_expr",
 ]
 
 #: smallest admissible ``n*ᵀ m*`` of a reference point (``= d*/Z*`` [-]) for a solution to be "in front"
@@ -55,6 +59,8 @@ PURE_ROTATION_TOL = 1e-8
 _DLT_RANK_TOL = 1e-12
 #: guard of the scalings at S = 0 (pure rotation); far below any meaningful |S|
 _TINY = 1e-300
+#: middle_singular_value (symbols): the three singular values count as equal below this spread p/q [-]
+_EQUAL_SV = 1e-15
 
 
 class HomographySolution(NamedTuple):
@@ -210,9 +216,9 @@ def _row_candidates(s11, s12, s13, s22, s23, s33):
     minor of ``S``, ≥ 0) and the relative sign of the two off-diagonal terms
     is ``sign(s_ij s_ik − s_ii s_jk)``.
     """
-    m11 = bk.sqrt(_fmax(s23 * s23 - s22 * s33, 0.0))
-    m22 = bk.sqrt(_fmax(s13 * s13 - s11 * s33, 0.0))
-    m33 = bk.sqrt(_fmax(s12 * s12 - s11 * s22, 0.0))
+    m11 = bk.sqrt(_fmax(s23 * s23 - s22 * s33, _TINY))
+    m22 = bk.sqrt(_fmax(s13 * s13 - s11 * s33, _TINY))
+    m33 = bk.sqrt(_fmax(s12 * s12 - s11 * s22, _TINY))
     e1 = _sign(s12 * s13 - s11 * s23)
     e2 = _sign(s12 * s23 - s22 * s13)
     e3 = _sign(s13 * s23 - s33 * s12)
@@ -427,3 +433,148 @@ def features_25d(p: Any, p_star: Any, ref_index: int, n_prior: Any, strict: bool
     if not rho > 0.0:
         raise NumericsError(f"features_25d: depth ratio Z/Z* = {rho:.3g} of point {ref_index} is not positive")
     return Features25D(p_arr[int(ref_index)].copy(), float(np.log(rho)), r2thetau(sol.cRc_star.T), sol)
+
+
+# -- the same pipeline as one expression (CasADi), for the derivatives of the analysis ----------------------------
+
+def _cubic(H: Any) -> tuple[Any, Any, Any]:
+    """``(q, p, r)`` of the trigonometric solution of ``HᵀH``'s characteristic cubic (CasADi)."""
+    import casadi as ca
+
+    B = H.T @ H
+    q = (B[0, 0] + B[1, 1] + B[2, 2]) / 3.0
+    C = B - q * (ca.SX.eye(3) if isinstance(B, ca.SX) else ca.MX.eye(3))
+    p = ca.sqrt(ca.sumsqr(C) / 6.0)
+    # clamped inside ±1: acos' is finite there, so a clamped r (rounding at a double root) has derivative 0, not NaN
+    r = ca.fmin(ca.fmax(ca.det(C / ca.fmax(p, _TINY)) / 2.0, -1.0 + 1e-15), 1.0 - 1e-15)
+    return q, p, r
+
+
+def middle_singular_value(H: Any) -> Any:
+    """Middle singular value of a 3×3 ``H`` [-], any backend.
+
+    Numbers: numpy's SVD. Symbols: the middle eigenvalue of ``B = HᵀH``. The trigonometric solution of
+    its characteristic cubic (``q = tr B/3``, ``p = ‖B − qI‖_F/√6``, ``r = det((B − qI)/p)/2``,
+    ``λ = q + 2p cos(acos(r)/3 + 2πk/3)``) gives the eigenvalue farthest from the other two accurately
+    (the largest for ``r ≥ 0``, the smallest otherwise: ``cos`` is flat where ``acos`` is not), but the
+    other two only to ≈ √ε near a double root. So that one's eigenvector ``v`` is taken (the largest
+    cross product of two rows of ``B − λI``) and the two others are those of ``B`` on ``v⊥`` (a 2×2
+    symmetric problem, accurate to ε‖B‖): the middle one is the larger (``r ≥ 0``) or the smaller of them.
+    Differentiable where the singular values are distinct: not at the goal ``H = I`` (three equal
+    values) nor where two are equal (e.g. a translation along the target's normal).
+    """
+    if not bk.is_symbolic(H):
+        return float(np.linalg.svd(np.asarray(H, float), compute_uv=False)[1])
+    import casadi as ca
+
+    B = H.T @ H
+    q, p, r = _cubic(H)
+    phi = ca.acos(r) / 3.0
+    up = r >= 0
+    lam = ca.if_else(up, q + 2.0 * p * ca.cos(phi), q + 2.0 * p * ca.cos(phi + 2.0 * np.pi / 3.0))
+    C = B - lam * ca.SX.eye(3)
+    rows = [C[0, :].T, C[1, :].T, C[2, :].T]
+    cands = [ca.cross(rows[0], rows[1]), ca.cross(rows[0], rows[2]), ca.cross(rows[1], rows[2])]
+    norms = [ca.sumsqr(c) for c in cands]
+    v = ca.if_else(norms[0] >= ca.fmax(norms[1], norms[2]), cands[0], ca.if_else(norms[1] >= norms[2], cands[1], cands[2]))
+    v = v / ca.sqrt(ca.sumsqr(v) + _TINY)
+    # an orthonormal basis of v⊥: from the axis least aligned with v
+    a = ca.if_else(ca.fabs(v[0]) <= ca.fmin(ca.fabs(v[1]), ca.fabs(v[2])), ca.DM([1.0, 0.0, 0.0]),
+                   ca.if_else(ca.fabs(v[1]) <= ca.fabs(v[2]), ca.DM([0.0, 1.0, 0.0]), ca.DM([0.0, 0.0, 1.0])))
+    u1 = ca.cross(v, a)
+    u1 = u1 / ca.sqrt(ca.sumsqr(u1))
+    u2 = ca.cross(v, u1)
+    b11, b12, b22 = ca.dot(u1, B @ u1), ca.dot(u1, B @ u2), ca.dot(u2, B @ u2)
+    half = ca.sqrt(((b11 - b22) / 2.0) ** 2 + b12 ** 2)
+    mid = ca.if_else(up, (b11 + b22) / 2.0 + half, (b11 + b22) / 2.0 - half)
+    # three equal values (H = I at the goal, a pure rotation): p = 0, the deflation is 0/0
+    return ca.if_else(p <= _EQUAL_SV * q, ca.sqrt(q), ca.sqrt(mid), True)
+
+
+def measured_homography(G: Any, cRc_star: Any, ctc_star: Any, n_star: Any, d_star: float, m_star: Any) -> Any:
+    """The Euclidean homography a camera measures from exact pixels of a planar target, as an expression.
+
+    The true points obey ``m ∝ H m*`` with ``H = cRc* + ctc* n*ᵀ/d*`` (:mod:`toolkit.models.homography`);
+    read with the estimated intrinsics, ``m̂ = G m`` with ``G = Â⁻¹A``, so ``m̂ ∝ G H G⁻¹ m̂*``: for exact,
+    coplanar points this is what :func:`homography_dlt` returns (up to rounding), and it is scaled the same
+    way (middle singular value 1, ``Σ_i e₃ᵀ H m̂*_i > 0``).
+
+    Parameters
+    ----------
+    G : (3, 3)
+        ``Â⁻¹ A`` [-] (identity with exact intrinsics).
+    cRc_star, ctc_star : (3, 3), (3,)
+        TRUE pose of *c** in *c* [-, m] (any backend).
+    n_star, d_star : (3,), float
+        TRUE plane of the target in *c** (``n*ᵀ c*P = d*``) [-, m].
+    m_star : (N, 2)
+        Measured desired normalised points ``m̂*`` [-] (the sign convention).
+    """
+    G = np.asarray(G, float)
+    n = np.asarray(n_star, float).reshape(3, 1)
+    if bk.is_symbolic(cRc_star, ctc_star):
+        import casadi as ca
+
+        t = ca.reshape(ctc_star, 3, 1)
+        Hp = ca.DM(G) @ (cRc_star + (t / float(d_star)) @ ca.DM(n).T) @ ca.DM(np.linalg.inv(G))
+    else:
+        t = np.asarray(ctc_star, float).reshape(3, 1)
+        Hp = G @ (np.asarray(cRc_star, float) + (t / float(d_star)) @ n.T) @ np.linalg.inv(G)
+    Hp = Hp / middle_singular_value(Hp)
+    ms = np.column_stack([np.asarray(m_star, float), np.ones(len(m_star))])
+    side = sum(Hp[2, 0] * x + Hp[2, 1] * y + Hp[2, 2] for x, y, _ in ms)
+    return Hp * _sign(side)
+
+
+def select_solution_expr(solutions: list[HomographySolution], n_prior: Any, points_star: Any,
+                         margin: float = VISIBILITY_MARGIN) -> HomographySolution:
+    """:func:`select_solution` as an expression: the valid solution whose normal is closest to the prior.
+
+    The choice is made by ``if_else`` (CasADi) on the same tests: every ``n*ᵀ m*_i ≥ margin`` and the
+    largest ``n*ᵀ n_prior`` among the valid ones (the first solution if none is valid, as ``strict=False``).
+    The pure-rotation branch of :func:`select_solution` is not needed: at ``t = 0`` the four rotations
+    agree and the normal enters the features only through ``t n*ᵀ``.
+    """
+    import casadi as ca
+
+    npr = np.asarray(n_prior, float).reshape(3)
+    npr = npr / np.linalg.norm(npr)
+    ms = np.column_stack([np.asarray(points_star, float), np.ones(len(points_star))])
+    best = solutions[0]
+    best_score = -np.inf
+    for s in solutions:
+        n = s.n_star
+        vis = ca.mmin(ca.vertcat(*[n[0] * x + n[1] * y + n[2] * z for x, y, z in ms]))
+        score = ca.if_else(vis >= margin, n[0] * npr[0] + n[1] * npr[1] + n[2] * npr[2], -1e9)
+        better = score > best_score
+        best = HomographySolution(ca.if_else(better, s.cRc_star, best.cRc_star, True),
+                                  ca.if_else(better, s.t, best.t, True),
+                                  ca.if_else(better, s.n_star, best.n_star, True))
+        best_score = ca.if_else(better, score, best_score, True)
+    return best
+
+
+def features_25d_expr(H: Any, xy: Any, p_star: Any, ref_index: int, n_prior: Any) -> tuple[Any, Any, Any, Any]:
+    """:func:`features_25d` from a homography expression: ``(x, y)``, ``log ρ``, ``θu`` of ``c*Rc``, conditioning.
+
+    ``H`` from :func:`measured_homography` (CasADi), ``xy`` the measured current normalised coordinates of
+    the reference point, ``p_star`` the measured desired points (N×2). The same formulas as
+    :func:`features_25d` (decomposition, selection by the prior, ``ρ = e₃ᵀ(R + t n*ᵀ) m*``, ``θu``).
+
+    The fourth output says how far the expression is from the sets where it has no reliable derivative
+    (the derivative of a square root at 0, ``acos`` at ±1): ``min(|M_ii| / ‖S‖²_F, 1 − |r|)`` over the
+    decomposition's minors ``M_ii`` (:func:`decompose_homography`) and the cubic of the scaling
+    (:func:`middle_singular_value`; ``r = ±1`` at two equal singular values). It is 0 at the goal, and on
+    these sets the measured features of a miscalibrated camera are in general not differentiable.
+    """
+    import casadi as ca
+
+    sol = select_solution_expr(decompose_homography(H), n_prior, p_star)
+    xs, ys = np.asarray(p_star, float)[int(ref_index)]
+    m_star = ca.DM([xs, ys, 1.0])
+    rho = (sol.cRc_star[2, :] + sol.t[2] * sol.n_star.T) @ m_star
+    S = H.T @ H - ca.SX.eye(3)
+    s2 = ca.sumsqr(S) + _TINY
+    minors = [S[1, 2] ** 2 - S[1, 1] * S[2, 2], S[0, 2] ** 2 - S[0, 0] * S[2, 2], S[0, 1] ** 2 - S[0, 0] * S[1, 1]]
+    cond = ca.fmin(ca.mmin(ca.vertcat(*[ca.fabs(m) for m in minors])) / s2, 1.0 - ca.fabs(_cubic(H)[2]))
+    return xy, ca.log(rho), r2thetau(sol.cRc_star.T), cond

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.errors import InputError
+from toolkit.models import backend as bk
 from toolkit.models.features import interaction_for_control, stacked_interaction_matrix
 from toolkit.models.features25d import interaction_25d, reference_depth
 from toolkit.models.geometry import inv_transform, twist_transform
@@ -291,11 +292,21 @@ class Camera25DLaw:
         """``(ŝ − ŝ*, L̂)`` at the normalised points ``s`` (2p,)."""
         P, P_star = np.asarray(s, float).reshape(-1, 2), self.s_star.reshape(-1, 2)
         f = features_25d(P, P_star, self.ref, self.n_star, strict=False)
-        x_star, y_star = P_star[self.ref]
-        e = np.asarray(f.s, float) - np.array([x_star, y_star, 0.0, 0.0, 0.0, 0.0])
-        Z = float(reference_depth(f.log_rho, self.d_star, self.n_star, x_star, y_star))
-        L = np.asarray(interaction_25d(f.xy[0], f.xy[1], Z, np.asarray(f.thetau, float)), float)
-        return e, L
+        e, L = self.error_of_features(f.xy, f.log_rho, np.asarray(f.thetau, float))
+        return np.asarray(e, float).reshape(-1), np.asarray(L, float)
+
+    def error_of_features(self, xy: Any, log_rho: Any, thetau: Any) -> tuple[Any, Any]:
+        """``(ŝ − ŝ*, L̂(d̂*, ŝ))`` from measured features, any backend (the one formula of the numeric
+        controller and the analysis' expression, :meth:`toolkit.paper.CameraSubsystem.task_function_25d`)."""
+        x_star, y_star = self.s_star.reshape(-1, 2)[self.ref]
+        e = bk.vec(xy[0] - x_star, xy[1] - y_star, log_rho, thetau[0], thetau[1], thetau[2])
+        Z = reference_depth(log_rho, self.d_star, self.n_star, x_star, y_star)
+        return e, interaction_25d(xy[0], xy[1], Z, thetau)
+
+    def task_of_features(self, xy: Any, log_rho: Any, thetau: Any) -> Any:
+        """``ê_i = Ŵ⁻¹ L̂⁻¹ (ŝ − ŝ*)`` from measured features, any backend [m, rad]."""
+        e, L = self.error_of_features(xy, log_rho, thetau)
+        return self.W_hat_inv @ bk.solve(L, e)
 
     def task(self, s: np.ndarray, z_hat: np.ndarray | None = None) -> np.ndarray:
         """``ê_i`` (6,) in the end-effector frame ``[v; ω]`` [m, rad] (``z_hat`` is not used)."""

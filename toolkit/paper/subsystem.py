@@ -35,6 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from toolkit.errors import InputError
@@ -42,7 +43,19 @@ from toolkit.models import backend as bk
 from toolkit.models import camera as cam
 from toolkit.models.contact import ContactModel, damping_matrix, multipoint_contact_stiffness, point_contact_stiffness
 from toolkit.models.features import interaction_for_control, stacked_interaction_matrix
-from toolkit.models.geometry import inv_transform, pose, rotx, roty, transform_point, twist_transform
+from toolkit.models.features25d import interaction_25d, reference_depth
+from toolkit.models.geometry import (
+    angvec2r,
+    homogeneous,
+    inv_transform,
+    pose,
+    r2thetau,
+    rotx,
+    roty,
+    transform_point,
+    twist_transform,
+)
+from toolkit.models.homography import features_25d_expr, measured_homography
 
 DEG = np.pi / 180.0
 MM = 1e-3
@@ -289,6 +302,8 @@ class CameraSubsystem:
             other cases use ``direct``. All three agree to rounding
             (tests/native, tests/analysis/robust/test_certify.py).
         """
+        if self.features == "2.5d":
+            return self.M_25d(err, cTcstar)
         if form == "certified" and interaction == "desired" and cTcstar is None:
             return _certified_M(self, err or {})
         m = self.matrices(err, cTcstar, interaction)
@@ -353,8 +368,97 @@ class CameraSubsystem:
         law, read = self.law_25d(err)
         if cTcstar is None:
             return law.task(law.s_star)
+        if bk.is_symbolic(cTcstar):
+            return self._task_25d_expr(law, err, cTcstar)[0]
         T = np.asarray(cTcstar, float)
         return law.task(read((T[:3, :3] @ self.desired_points_camera().T).T + T[:3, 3]))
+
+    def _task_25d_expr(self, law: Any, err: Mapping[str, Any] | None, cTcstar: Any) -> tuple[Any, Any]:
+        """``(ê_i, conditioning)`` of a 2.5-D camera as CasADi expressions of the true pose ``cTcstar`` (SX 4×4).
+
+        With an intrinsic error: the controller's pipeline with the DLT replaced by the homography exact
+        pixels of the planar target give it (:func:`toolkit.models.homography.measured_homography`), the
+        selection of the solution by ``if_else`` (:func:`~toolkit.models.homography.features_25d_expr`, which
+        gives the conditioning) and the same law (:meth:`toolkit.paper.law.Camera25DLaw.task_of_features`).
+        With exact intrinsics the measured homography is the true ``R + t n*ᵀ/d*`` and its decomposition
+        returns the true motion, so the features are read from the pose itself (``ρ = Z/Z*`` of the reference
+        point, ``θu`` of ``c*Rc``): the same values (tests/paper/test_jacobian_25d.py), and an expression
+        differentiable everywhere but at ``θ = π`` (the decomposition's is not, e.g. at a translation along
+        the target's normal); conditioning 1.
+        """
+        R, t = cTcstar[0:3, 0:3], cTcstar[0:3, 3]
+        G = np.linalg.solve(np.asarray(self.intrinsics.matrix(), float), np.asarray(self.true_intrinsic_matrix(err), float))
+        P_ref = self.desired_points_camera()[law.ref]
+        cP = R @ ca.DM(P_ref) + t
+        mh = ca.DM(G) @ (cP / cP[2])
+        xy = mh[0:2] / mh[2]
+        if np.array_equal(G, np.eye(3)):
+            return law.task_of_features(xy, ca.log(cP[2] / float(P_ref[2])), r2thetau(R.T)), ca.SX(1.0)
+        n_star, d_star = self.plane_star()
+        p_star = law.s_star.reshape(-1, 2)
+        H = measured_homography(G, R, t, n_star, d_star, p_star)
+        xy, log_rho, thetau, cond = features_25d_expr(H, xy, p_star, law.ref, law.n_star)
+        return law.task_of_features(xy, log_rho, thetau), cond
+
+    def conditioning_25d(self, err: Mapping[str, Any] | None, cTcstar: Any) -> Any:
+        """How far the pose ``cTcstar`` (SX) is from where the 2.5-D task's expression has no reliable derivative
+        (:func:`toolkit.models.homography.features_25d_expr`; 1 with exact intrinsics)."""
+        law, _ = self.law_25d(err)
+        return self._task_25d_expr(law, err, cTcstar)[1]
+
+    def M_25d(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
+        """``M_i = ∂ê_i/∂ξ`` of a 2.5-D camera (6×6): the derivative of its estimated task along a flange twist.
+
+        ``ξ = [v; ω]`` in the current flange frame (the flange moves to ``e*Te · exp(ξ)``), so that, as for
+        2-D points, ``ė_i = M_i v`` and ``M_i = Ŵ⁻¹ L̂⁻¹ ∂ŝ/∂ξ``. Away from the goal (``cTcstar`` a pose, numbers or
+        a CasADi expression): CasADi's derivative of :meth:`_task_25d_expr`. At the goal (``cTcstar=None``)
+        the homography is ``I`` and the decomposition is not differentiable; with exact intrinsics the
+        measured features are the true ones and ``M_i = Ŵ⁻¹ L̂⁻¹(d̂*, s*) L(d*, s*) W`` (eq. 18). With an
+        intrinsic error the task has no Jacobian at the goal (its derivative depends on the direction):
+        :mod:`toolkit.analysis.directional` is the test there, and this raises.
+
+        Raises
+        ------
+        InputError
+            Symbolic calibration errors (the sweeps and certification of 2.5-D cameras are not
+            implemented), or an intrinsic error at the goal.
+        """
+        err = dict(err or {})
+        if bk.is_symbolic(*err.values()):
+            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): sweeps, worst cases and "
+                             "certification over symbolic calibration errors are not implemented for 2.5-D features "
+                             "(taskfn report, radius and domain are; docs/system-file.md)")
+        law, _ = self.law_25d(err)
+        eTc = np.asarray(self.true_eTc(err), float)
+        if cTcstar is None:
+            if any(float(err.get(k, 0.0)) != 0.0 for k in ("fx_scale", "fy_scale", "u0_px", "v0_px")):
+                raise InputError(f"camera {self.name!r}: with an intrinsic error the 2.5-D task has no Jacobian at the "
+                                 "goal (its derivative depends on the direction): use the directional test "
+                                 "(toolkit.analysis.directional, taskfn report)")
+            x, y = law.s_star.reshape(-1, 2)[law.ref]
+            n_star, d_star = self.plane_star()
+            Z_true = float(reference_depth(0.0, d_star, n_star, x, y))
+            Z_hat = float(reference_depth(0.0, law.d_star, law.n_star, x, y))
+            L = np.asarray(interaction_25d(x, y, Z_true, np.zeros(3)), float)
+            L_hat = np.asarray(interaction_25d(x, y, Z_hat, np.zeros(3)), float)
+            return law.W_hat_inv @ np.linalg.solve(L_hat, L @ twist_transform(eTc))
+        return self.task_jacobian(err, cTcstar)
+
+    def task_jacobian(self, err: Mapping[str, Any] | None, cTcstar: Any, interaction: str = "desired") -> Any:
+        """``∂ê_i/∂ξ`` (6×6) at a pose by CasADi's derivative of :meth:`task_function` (numeric ``err``).
+
+        The flange moves by the twist ``ξ = [v; ω]`` of its current frame, ``e*Te → e*Te · exp(ξ)``, so the
+        desired camera frame in the current one becomes ``cTe exp(−ξ) eTc · cTc*`` (true hand-eye ``eTc``).
+        For 2-D points with the desired ``L̂*`` this is :meth:`M` (eq. 17, a test); for 2.5-D features it
+        is :meth:`M_25d` away from the goal. ``cTcstar``: numbers (returns numbers) or an SX expression.
+        """
+        eTc = np.asarray(self.true_eTc(err), float)
+        xi = ca.SX.sym("xi", 6)
+        T_xi = ca.DM(inv_transform(eTc)) @ homogeneous(angvec2r(-xi[3:6]), -xi[0:3]) @ ca.DM(eTc)
+        base = cTcstar if bk.is_symbolic(cTcstar) else ca.DM(np.asarray(cTcstar, float))
+        J = ca.jacobian(self.task_function(err, T_xi @ base, interaction), xi)
+        J = ca.substitute(J, xi, ca.SX.zeros(6))
+        return J if bk.is_symbolic(cTcstar) else np.asarray(ca.evalf(J), float)
 
 
 def _certified_M(sub: CameraSubsystem, e: Mapping[str, Any]) -> Any:
