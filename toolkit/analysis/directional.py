@@ -55,47 +55,59 @@ def unit_directions(n: int = DEFAULT_DIRECTIONS, seed: int = 0) -> np.ndarray:
     return d[: 12 + n]
 
 
-def _sensor_g(system: System, name: str, err: Mapping[str, Any], h: float):
-    """``ξ ↦ g_i(ξ)`` of one sensor at its calibration error (flange twist ξ in the desired flange frame)."""
+def _sensor_g(system: System, name: str, err: Mapping[str, Any], h: float, eTe: np.ndarray | None = None):
+    """``ξ ↦ g_i(ξ)`` of one sensor at its calibration error: flange twist ξ in the current flange frame, at
+    the flange displacement ``eTe`` from its desired pose (``e*Te``, 4×4; default the goal)."""
     s = system.subsystems[name]
     if s.kind == "camera" and s.features == "2.5d":
         eTc = np.asarray(s.true_eTc(err), float)
         cTe = inv_transform(eTc)
         law, read = s.law_25d(err)
         Pstar = s.desired_points_camera()
-        e0 = law.task(law.s_star)
+        base = np.eye(4) if eTe is None else np.asarray(eTe, float)
+
+        def task(X: np.ndarray) -> np.ndarray:
+            T = inv_transform(cTe @ X @ eTc)       # the desired camera frame in the current one
+            return law.task(read((T[:3, :3] @ Pstar.T).T + T[:3, 3]))
+
+        e0 = task(base)
 
         def g(xi: np.ndarray) -> np.ndarray:
-            # the flange moved by h·ξ (a first-order retraction of exp: the same derivative at h → 0⁺);
-            # T: the desired camera frame in the current one
-            T = inv_transform(cTe @ np.asarray(homogeneous(angvec2r(h * xi[3:]), h * xi[:3]), float) @ eTc)
-            return (law.task(read((T[:3, :3] @ Pstar.T).T + T[:3, 3])) - e0) / h
+            # the flange moved by h·ξ (a first-order retraction of exp: the same derivative at h → 0⁺)
+            return (task(base @ np.asarray(homogeneous(angvec2r(h * xi[3:]), h * xi[:3]), float)) - e0) / h
 
         return g
-    M = np.asarray(system.subsystem_M(name, err), float)
+    if s.kind == "camera" and eTe is not None:
+        eTc = np.asarray(s.true_eTc(err), float)
+        M = np.asarray(system.subsystem_M(name, err, cTcstar=inv_transform(eTc) @ inv_transform(eTe) @ eTc), float)
+    else:
+        M = np.asarray(system.subsystem_M(name, err), float)
     return lambda xi: M @ xi
 
 
-def directional_function(system: System, output: str, theta: np.ndarray, h: float = STEP):
-    """``ξ ↦ g(ξ)`` of an output (a sensor or a combination ``Σ κ_i g_i``) at the calibration error ``theta``."""
+def directional_function(system: System, output: str, theta: np.ndarray, h: float = STEP,
+                         eTe: np.ndarray | None = None):
+    """``ξ ↦ g(ξ)`` of an output (a sensor or a combination ``Σ κ_i g_i``) at the calibration error ``theta``,
+    at the goal or at the flange displacement ``eTe`` (``e*Te``, 4×4; cameras only away from the goal)."""
     errs = system.split(np.asarray(theta, float))
     if output in system.subsystems:
-        return _sensor_g(system, output, errs[output], h)
+        return _sensor_g(system, output, errs[output], h, eTe)
     if output not in system.combinations:
         raise InputError(f"unknown output {output!r} (expected one of: {', '.join(system.output_names)})")
-    parts = [(float(k), _sensor_g(system, n, errs[n], h)) for n, k in system.combinations[output].items() if k > 0]
+    parts = [(float(k), _sensor_g(system, n, errs[n], h, eTe)) for n, k in system.combinations[output].items() if k > 0]
     return lambda xi: sum(k * g(xi) for k, g in parts)
 
 
 def directional_margin(system: System, output: str, theta: np.ndarray, directions: np.ndarray | None = None,
-                       refine: bool = True, h: float = STEP) -> dict:
+                       refine: bool = True, h: float = STEP, eTe: np.ndarray | None = None) -> dict:
     """``μ = min over unit ξ of ξᵀ g(ξ)`` of an output at ``theta`` and the direction that attains it.
 
     The minimum over ``directions`` (default :func:`unit_directions`), then a local refinement
-    (Nelder-Mead on the normalised twist) from the best one. Returns ``margin``, ``direction`` (6,) and
-    ``evaluations``.
+    (Nelder-Mead on the normalised twist) from the best one. At the goal, or at the flange displacement
+    ``eTe`` (``e*Te``, 4×4): there ``μ`` is the test of ``V = ½‖x‖²`` for a task that is not differentiable
+    at that pose, and ``λ_min(sym M)`` where it is. Returns ``margin``, ``direction`` (6,) and ``evaluations``.
     """
-    g = directional_function(system, output, theta, h)
+    g = directional_function(system, output, theta, h, eTe)
     D = unit_directions() if directions is None else np.asarray(directions, float)
     vals = np.array([xi @ g(xi) for xi in D])
     k = int(np.argmin(vals))
@@ -185,3 +197,20 @@ def directional_radius(system: System, output: str, *, margin: float = DEFAULT_M
                      "direction, a hold is found, not proven",
             "per_parameter": [r.as_dict() for r in per], "weakest": [r.as_dict() for r in br[:10]],
             "time_s": time.perf_counter() - t0}
+
+
+def directional_worst_case(system: System, output: str, n_samples: int = 64, seed: int = 0) -> dict:
+    """The calibration error of the box with the smallest directional margin of an output (found, not proven).
+
+    ``n_samples`` scrambled-Sobol samples of the box (the 2.5-D report's look), the worst one refined in
+    its directions (:func:`directional_margin`). Returns ``theta`` (file units), ``margin`` and
+    ``direction``. The worst case of a smooth ``M`` (:func:`toolkit.analysis.robust.worst_case`) is an NLP
+    over the box; the directional margin is not smooth in θ, so it is sampled.
+    """
+    D = unit_directions(seed=seed)
+    thetas = system.box.sample(int(n_samples), method="sobol", seed=seed)
+    vals = [directional_margin(system, output, th, D, refine=False)["margin"] for th in thetas]
+    i = int(np.argmin(vals))
+    r = directional_margin(system, output, thetas[i], D)
+    return {"theta": np.asarray(thetas[i], float), "margin": float(min(vals[i], r["margin"])),
+            "direction": r["direction"]}

@@ -303,18 +303,22 @@ def domain(
     t_range: float = typer.Option(250.0, "--t-range", min=1e-6, help="Translation half-range [mm]."),
     r_range: float = typer.Option(60.0, "--r-range", min=1e-6, help="Rotation half-range [deg]."),
     grid: int = typer.Option(61, "--grid", min=5, help="Points per axis of each slice."),
+    condition: str = typer.Option("sym", "--condition", help="The region's test: sym (λ_min(sym M) ≥ margin, whatever ê) or decrease (êᵀMê ≥ margin·‖ê‖², V decreasing at the pose)."),
     margin: float = MARGIN_OPT,
     json_out: bool = JSON_OPT,
     out_file: Path | None = JSON_FILE_OPT,
     plot: Path | None = typer.Option(None, "--plot", help="Slices of the first domain (PNG/SVG); one file per result with a suffix -<n>."),
 ) -> None:
-    """2-D visual servoing convergence domain (§4.1.1) in mm and degrees, with and without calibration errors."""
+    """Visual-servoing convergence domain (§4.1.1; 2-D points and 2.5-D features) in mm and degrees, with and without calibration errors."""
+    from toolkit.analysis.robust.domain import CONDITIONS
     from toolkit.present.robust_reports import domain_report
 
+    if condition not in CONDITIONS:
+        raise InputError(f"--condition: expected one of {', '.join(CONDITIONS)}, got {condition!r}")
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
     rep, doms = domain_report(sysobj, outputs, with_errors=with_errors, t_range_mm=t_range, r_range_deg=r_range,
-                              n_grid=grid, margin=margin)
+                              n_grid=grid, margin=margin, condition=condition)
     if plot is not None:
         from toolkit.present.robust_plots import plot_domain
 

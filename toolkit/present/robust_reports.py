@@ -111,9 +111,17 @@ def camera_outputs(system: System) -> list[str]:
     return list(system.cameras) + [c for c, w in system.combinations.items() if all(k in system.cameras for k in w)]
 
 
+def _has_25d(system: System, output: str) -> bool:
+    """Whether an output involves a camera that servoes 2.5-D features."""
+    names = system.combinations.get(output, {output: 1.0})
+    return any(n in system.cameras and system.cameras[n].features != "points" for n in names)
+
+
 def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_errors: bool = True, **kw):
     """Convergence domains at θ = 0 and at the worst calibration error of the box.
 
+    The worst error is :func:`worst_case`'s (condition sym) for 2-D cameras and the sampled directional
+    worst case (:func:`toolkit.analysis.directional.directional_worst_case`) for an output with 2.5-D ones.
     Returns ``({"results": [...]}, [Domain…])``; each result has ``calibration``
     ``"nominal"`` or ``"worst_case"`` (θ of :func:`worst_case`, condition sym).
     """
@@ -123,8 +131,12 @@ def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_
     for o in outs:
         cases = [("nominal", None)]
         if with_errors:
-            wc = worst_case(system, o, "sym")
-            cases.append(("worst_case", np.array(wc.theta)))
+            if _has_25d(system, o):      # no smooth M over the box: the sampled directional worst case
+                from toolkit.analysis.directional import directional_worst_case
+
+                cases.append(("worst_case", directional_worst_case(system, o)["theta"]))
+            else:
+                cases.append(("worst_case", np.array(worst_case(system, o, "sym").theta)))
         for label, th in cases:
             d = convergence_domain(system, o, th, **kw)
             doms.append(d)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 from scipy import ndimage
+from scipy.spatial.transform import Rotation
 
 from toolkit.errors import InputError
 from toolkit.models import camera as cam
@@ -58,6 +59,16 @@ DEFAULT_SLICES = (("tx", "ty"), ("tz", "rz"), ("tx", "ry"), ("ty", "rx"), ("rx",
 AXES = ("tx", "ty", "tz", "rx", "ry", "rz")
 #: an equilibrium: ‖ê‖ below this (task-function units)
 EQ_TOL = 1e-8
+#: the region's tests (convergence_domain)
+CONDITIONS = ("sym", "decrease")
+#: below this conditioning of a 2.5-D task's expression, the region's test at a pose is the directional one
+#: (PoseModel.directional_rows; toolkit.models.homography.features_25d_expr) [-]
+COND_MIN = 1e-8
+#: random unit twists (after the 12 axes) of the directional test at such a pose
+DIRECTIONAL_DIRECTIONS = 20
+#: scan points of a ray before its bisection (2-D; a 2.5-D output, whose rays along the axes are on the sets
+#: of PoseModel.directional_rows, scans fewer)
+RAY_POINTS, RAY_POINTS_25D = 200, 50
 #: an equilibrium this close to the goal is the goal [mm or deg]
 GOAL_TOL = 1e-3
 
@@ -73,7 +84,10 @@ class PoseModel:
     uv (2P, true pixels), z (P, depths [m])``.
     """
 
-    def __init__(self, system: System, output: str, theta: np.ndarray):
+    def __init__(self, system: System, output: str, theta: np.ndarray, condition: str = "sym"):
+        if condition not in CONDITIONS:
+            raise InputError(f"domain: condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+        self.condition = condition
         if output in system.cameras:
             weights = {output: 1.0}
         elif output in system.combinations and all(k in system.cameras for k in system.combinations[output]):
@@ -88,7 +102,7 @@ class PoseModel:
         errs = system.split(self.theta)
         p = ca.SX.sym("p", 6)
         eTe = homogeneous(angvec2r(p[3:6]), p[0:3])  # e*Te: current end effector in the desired one
-        Ms, es, uvs, zs = [], [], [], []
+        Ms, es, uvs, zs, conds = [], [], [], [], []
         for name in weights:
             c = system.cameras[name]
             err = {k: float(v) for k, v in errs[name].items()}
@@ -96,6 +110,8 @@ class PoseModel:
             cTcs = ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
             Ms.append(system.subsystem_M(name, err, cTcstar=cTcs))
             es.append(c.task_function(err, cTcstar=cTcs, interaction=system.law.interaction))
+            if c.features != "points":
+                conds.append(c.conditioning_25d(err, cTcs))
             A = np.asarray(c.true_intrinsic_matrix(err), float)
             for P in c.desired_points_camera():
                 Pc = transform_point(cTcs, ca.DM(P))
@@ -109,23 +125,86 @@ class PoseModel:
         self.e = e
         self.parts = es
         #: the named Function (the single crossing into numbers)
+        cond = ca.mmin(ca.vertcat(*conds)) if conds else ca.SX(1.0)
         self.function = ca.Function(
-            f"domain_{output}", [p], [M, e, ca.vertcat(*es), ca.vertcat(*uvs), ca.vertcat(*zs)],
-            ["p"], ["M", "e_hat", "e_parts", "uv", "z"],
+            f"domain_{output}", [p], [M, e, ca.vertcat(*es), ca.vertcat(*uvs), ca.vertcat(*zs), cond],
+            ["p"], ["M", "e_hat", "e_parts", "uv", "z", "cond"],
         )
-        self._map = None
+        #: ê alone (the directional rows' one-sided differences need no M)
+        self.task_function = ca.Function(f"domain_task_{output}", [p], [e], ["p"], ["e_hat"])
+        self._maps: dict = {}
+        #: a 2.5-D camera is involved: M where the expression has no derivative is its directional limit
+        self.has_25d = any(system.cameras[n].features != "points" for n in weights)
 
-    def evaluate(self, P: np.ndarray, chunk: int = 2048) -> dict[str, np.ndarray]:
-        """All outputs at poses ``P`` (N × 6, SI) plus ``lam`` (λ_min sym M) and ``valid`` (FOV)."""
+    def directional_rows(self, P: np.ndarray, E: np.ndarray) -> np.ndarray:
+        """``μ`` at poses ``P`` (n × 6, SI; ``E`` their ``ê``) where a 2.5-D task's expression has no reliable
+        derivative.
+
+        Where :func:`toolkit.models.homography.features_25d_expr`'s conditioning is below
+        :data:`COND_MIN` (the goal, where the homography is ``I``; two equal singular values, e.g. on the
+        approach axis of a fronto-parallel target; a minor of the decomposition at 0, e.g. on the axes of
+        a fronto-parallel target) the measured features of a camera with an intrinsic error are in general
+        not differentiable, and the expression's derivative is not reliable for any camera. There the
+        one-sided derivative ``g(ξ) = (ê(p·exp(hξ)) − ê(p))/h`` of the task's values is used
+        (``h`` = :data:`toolkit.analysis.directional.STEP`; the expression's values are accurate there,
+        its derivative is not): with the condition ``sym``, the smallest ``ξᵀ g(ξ)`` over
+        :data:`DIRECTIONAL_DIRECTIONS` + 12 unit twists (as ``λ_min(sym M)`` is over all unit vectors); with
+        ``decrease``, ``ξᵀ g(ξ)`` along the motion ``ξ = −ê/‖ê‖`` of the loop ``v = −λ ê``, the exact
+        condition for ``V = ‖ê‖²`` to decrease at that pose (``V̇ = −2λ‖ê‖² ξᵀ g(ξ)``), and the smallest
+        over the twists at the goal (``ê = 0``). (Checked against one-sided differences of the controller's
+        numeric pipeline in tests/analysis/robust/test_domain_25d.py.)
+        """
+        from toolkit.analysis.directional import STEP, unit_directions
+
+        P = np.atleast_2d(np.asarray(P, float))
+        E = np.atleast_2d(np.asarray(E, float))
+        D = unit_directions(DIRECTIONAL_DIRECTIONS)
+        ne = np.linalg.norm(E, axis=1)
+        along = (self.condition == "decrease") & (ne > 0) & np.any(P, axis=1)
+        # the twists tried per pose: the motion's direction, or all of D
+        xis = [(-E[i] / ne[i])[None, :] if along[i] else D for i in range(len(P))]
+        counts = np.array([len(x) for x in xis])
+        X = np.vstack(xis)
+        base = np.repeat(P, counts, axis=0)
+        Rb = Rotation.from_rotvec(base[:, 3:])
+        Q = np.hstack([base[:, :3] + Rb.apply(STEP * X[:, :3]),
+                       (Rb * Rotation.from_rotvec(STEP * X[:, 3:])).as_rotvec()])   # p · exp(hξ), first order
+        g = (self._task(Q) - np.repeat(E, counts, axis=0)) / STEP
+        vals = np.einsum("ij,ij->i", X, g)
+        vals = np.where(np.isfinite(vals), vals, -np.inf)
+        return np.minimum.reduceat(vals, np.r_[0, np.cumsum(counts)[:-1]])
+
+    def _mapped(self, f: ca.Function, N: int, chunk: int) -> tuple[ca.Function, int]:
+        """``f`` mapped over a block of poses (2 threads) of the power of two ≥ N (at most ``chunk``), cached."""
+        m = int(min(chunk, max(16, 1 << (max(N, 1) - 1).bit_length())))
+        key = (f.name(), m)
+        if key not in self._maps:
+            self._maps[key] = f.map(m, "thread", 2)
+        return self._maps[key], m
+
+    def _task(self, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
+        """``ê`` at poses ``P`` (N × 6, SI), without ``M`` (its own, smaller Function)."""
         P = np.atleast_2d(np.asarray(P, float))
         N = P.shape[0]
-        m = min(chunk, max(N, 1))
-        if self._map is None or self._map.size2_in(0) != m:
-            self._map = self.function.map(m, "thread", 2)
-        F = self._map
+        F, m = self._mapped(self.task_function, N, chunk)
+        out = np.empty((N, 6))
+        for s in range(0, N, m):
+            blk = P[s:s + m]
+            nb = blk.shape[0]
+            if nb < m:
+                blk = np.vstack([blk, np.zeros((m - nb, 6))])
+            out[s:s + nb] = np.asarray(F(blk.T).full()).T[:nb]
+        return out
+
+    def _raw(self, P: np.ndarray, chunk: int = 2048) -> dict[str, np.ndarray]:
+        """The Function's outputs at poses ``P`` (N × 6, SI)."""
+        P = np.atleast_2d(np.asarray(P, float))
+        N = P.shape[0]
+        F, m = self._mapped(self.function, N, chunk)
         k = len(self.weights)
         npts = len(self.sizes)
-        out = {"M": np.empty((N, 6, 6)), "e_hat": np.empty((N, 6)), "e_parts": np.empty((N, 6 * k)), "uv": np.empty((N, 2 * npts)), "z": np.empty((N, npts))}
+        out = {"M": np.empty((N, 6, 6)), "e_hat": np.empty((N, 6)), "e_parts": np.empty((N, 6 * k)),
+               "uv": np.empty((N, 2 * npts)), "z": np.empty((N, npts)), "cond": np.empty(N)}
         for s in range(0, N, m):
             blk = P[s:s + m]
             nb = blk.shape[0]
@@ -137,15 +216,36 @@ class PoseModel:
             out["e_parts"][s:s + nb] = np.asarray(r[2].full()).T[:nb]
             out["uv"][s:s + nb] = np.asarray(r[3].full()).T[:nb]
             out["z"][s:s + nb] = np.asarray(r[4].full()).T[:nb]
-        with np.errstate(invalid="ignore"):
-            out["lam"] = np.linalg.eigvalsh(sym_part(np.nan_to_num(out["M"], nan=0.0)))[:, 0]
+            out["cond"][s:s + nb] = np.asarray(r[5].full()).reshape(-1)[:nb]
+        return out
+
+    def evaluate(self, P: np.ndarray, chunk: int = 2048) -> dict[str, np.ndarray]:
+        """All outputs at poses ``P`` (N × 6, SI) plus ``lam`` (the region's test: λ_min sym M, or êᵀMê/‖ê‖²),
+        ``valid`` (FOV) and ``directional`` (the rows of :meth:`directional_rows`)."""
+        P = np.atleast_2d(np.asarray(P, float))
+        N = P.shape[0]
+        out = self._raw(P, chunk)
+        bad = np.flatnonzero(~np.isfinite(out["M"]).all(axis=(1, 2)) | (out["cond"] < COND_MIN)) if self.has_25d else []
+        if len(bad):    # the directional test there; M := μ I, so that both conditions read μ from it
+            mu = np.clip(self.directional_rows(P[bad], out["e_hat"][bad]), -1e12, 1e12)   # −∞: no finite value
+            out["M"][bad] = mu[:, None, None] * np.eye(6)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            Mz = np.nan_to_num(out["M"], nan=0.0)
+            out["lam"] = np.linalg.eigvalsh(sym_part(Mz))[:, 0]
+            if self.condition == "decrease":     # êᵀMê/‖ê‖², and λ_min(sym M) at the goal
+                ee = np.einsum("ni,ni->n", out["e_hat"], out["e_hat"])
+                q = np.einsum("ni,nij,nj->n", out["e_hat"], Mz, out["e_hat"]) / np.where(ee > 0, ee, 1.0)
+                out["lam"] = np.where(ee > 0, q, out["lam"])
             W = np.array([w for w, _ in self.sizes], float)
             H = np.array([h for _, h in self.sizes], float)
             u, v = out["uv"][:, 0::2], out["uv"][:, 1::2]
-            valid = (out["z"] > Z_MIN).all(axis=1) & (u >= 0).all(axis=1) & (u <= W).all(axis=1) & (v >= 0).all(axis=1) & (v <= H).all(axis=1)
-            valid &= np.isfinite(out["M"]).all(axis=(1, 2)) & np.isfinite(out["e_hat"]).all(axis=1)
+            in_view = (out["z"] > Z_MIN).all(axis=1) & (u >= 0).all(axis=1) & (u <= W).all(axis=1) & (v >= 0).all(axis=1) & (v <= H).all(axis=1)
+            valid = in_view & np.isfinite(out["M"]).all(axis=(1, 2)) & np.isfinite(out["e_hat"]).all(axis=1)
         out["lam"] = np.where(np.isfinite(out["M"]).all(axis=(1, 2)), out["lam"], -np.inf)
+        out["directional"] = np.zeros(N, bool)
+        out["directional"][bad] = True
         out["valid"] = valid
+        out["in_view"] = in_view
         out["norm_e"] = np.linalg.norm(out["e_hat"], axis=1)
         return out
 
@@ -214,6 +314,11 @@ class Domain:
     local_minima : list of dict
         Roots of ``ê`` away from the goal.
     slices : tuple of Slice
+    condition : str
+        The region's test (``sym`` or ``decrease``, :func:`convergence_domain`).
+    region_extent : dict {"condition", "view"} → axis → {"-": value, "+": value}
+        How far along each axis from the goal the condition holds and the targets stay in view (mm or
+        deg), without the level set (:func:`_region_extent`).
     """
 
     output: str
@@ -231,6 +336,8 @@ class Domain:
     r_range_deg: float
     slices: tuple = field(repr=False)
     time_s: float = 0.0
+    condition: str = "sym"
+    region_extent: dict = field(default_factory=dict)
 
     def as_dict(self, grids: bool = False) -> dict:
         return {
@@ -242,7 +349,9 @@ class Domain:
             "c_star_unit": "norm of ê (m and rad mixed, eq. 6)",
             "c_star_source": self.c_star_source,
             "failing_pose": self.failing_pose,
+            "condition": self.condition,
             "axis_extent": self.axis_extent,
+            "region_extent": self.region_extent,
             "axis_units": {a: ("mm" if a.startswith("t") else "deg") for a in AXES},
             "translation_radius_mm": self.translation_radius_mm,
             "rotation_radius_deg": self.rotation_radius_deg,
@@ -258,19 +367,41 @@ def _fails(ev: dict, margin: float) -> np.ndarray:
     return ~(ev["valid"] & holds(ev["lam"], margin))
 
 
+#: offset of the NLP starts of a 2.5-D output from the grid poses, which lie on the sets where the task's
+#: expression has no derivative (PoseModel.limit_M) [m, rad]
+NLP_START_OFFSET = 1e-6
+
+
+def _nlp_starts(model: PoseModel, seeds: np.ndarray) -> np.ndarray:
+    """The NLP starts: the seeds, moved off the non-differentiable sets for a 2.5-D output."""
+    seeds = np.atleast_2d(np.asarray(seeds, float))
+    if not model.has_25d:
+        return seeds
+    return seeds + NLP_START_OFFSET * np.array([1.0, -0.7, 0.4, 0.9, -0.5, 0.3])
+
+
 def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndarray) -> tuple[float, np.ndarray | None]:
-    """min ‖ê(p)‖² s.t. xᵀ M(p) x ≤ margin, ‖x‖ = 1, |p| ≤ lim (SI), from seeds; re-verified."""
-    x = ca.SX.sym("x", 6)
-    nlp = {"x": ca.vertcat(model.p, x), "f": ca.dot(model.e, model.e),
-           "g": ca.vertcat(ca.mtimes([x.T, model.M, x]) - margin, ca.dot(x, x))}
-    S = ca.nlpsol(f"domain_cstar_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150})
+    """min ‖ê(p)‖² s.t. xᵀ M(p) x ≤ margin, ‖x‖ = 1 (``sym``) or êᵀMê ≤ margin‖ê‖² (``decrease``), |p| ≤ lim
+    (SI), from seeds; re-verified."""
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150}
+    if model.condition == "decrease":       # êᵀMê ≤ margin ‖ê‖² (the ratio keeps IPOPT off the goal)
+        ee = ca.dot(model.e, model.e)
+        nlp = {"x": model.p, "f": ee, "g": ca.mtimes([model.e.T, model.M, model.e]) / (ee + 1e-300) - margin}
+        S = ca.nlpsol(f"domain_cstar_{model.output}", "ipopt", nlp, opts)
+    else:
+        x = ca.SX.sym("x", 6)
+        nlp = {"x": ca.vertcat(model.p, x), "f": ca.dot(model.e, model.e),
+               "g": ca.vertcat(ca.mtimes([x.T, model.M, x]) - margin, ca.dot(x, x))}
+        S = ca.nlpsol(f"domain_cstar_{model.output}", "ipopt", nlp, opts)
     best, arg = np.inf, None
-    for p0 in seeds:
-        ev = model.evaluate(p0[None])
-        _, V = np.linalg.eigh(sym_part(ev["M"][0]))
+    for p0 in _nlp_starts(model, seeds):
         try:
-            r = S(x0=np.r_[p0, V[:, 0]], lbx=np.r_[-lim, -2 * np.ones(6)], ubx=np.r_[lim, 2 * np.ones(6)],
-                  lbg=[-np.inf, 1.0], ubg=[0.0, 1.0])
+            if model.condition == "decrease":
+                r = S(x0=p0, lbx=-lim, ubx=lim, lbg=-np.inf, ubg=0.0)
+            else:
+                _, V = np.linalg.eigh(sym_part(np.nan_to_num(model.evaluate(p0[None])["M"][0], nan=0.0)))
+                r = S(x0=np.r_[p0, V[:, 0]], lbx=np.r_[-lim, -2 * np.ones(6)], ubx=np.r_[lim, 2 * np.ones(6)],
+                      lbg=[-np.inf, 1.0], ubg=[0.0, 1.0])
         except RuntimeError:
             continue
         p = np.clip(np.asarray(r["x"]).reshape(-1)[:6], -lim, lim)
@@ -280,12 +411,20 @@ def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndar
     return best, arg
 
 
-def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin: float, n: int = 200) -> np.ndarray:
-    """First s along each direction (SI, unit scale) where ‖ê‖ ≥ c or the pose fails; refined by bisection."""
+def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin: float, n: int | None = None,
+              fails=None) -> np.ndarray:
+    """First s along each direction (SI, unit scale) where ‖ê‖ ≥ c or the pose fails; refined by bisection.
+
+    ``n`` scan points (default :data:`RAY_POINTS`, :data:`RAY_POINTS_25D` for a 2.5-D output); ``fails``:
+    ``ev ↦ bool array`` (default: the condition or the field of view, :func:`_fails`)."""
+    n = (RAY_POINTS_25D if model.has_25d else RAY_POINTS) if n is None else int(n)
+    if fails is None:
+        def fails(ev):
+            return _fails(ev, margin)
     s = np.linspace(0.0, smax, n + 1)[1:]
     P = (dirs[:, None, :] * s[None, :, None]).reshape(-1, 6)
     ev = model.evaluate(P)
-    out_ = (ev["norm_e"] >= c) | _fails(ev, margin)
+    out_ = (ev["norm_e"] >= c) | fails(ev)
     out_ = out_.reshape(len(dirs), n)
     first = np.where(out_.any(axis=1), out_.argmax(axis=1), n)
     lo = np.where(first > 0, s[np.clip(first - 1, 0, n - 1)], 0.0)
@@ -296,7 +435,7 @@ def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin:
             break
         mid = 0.5 * (lo + np.where(fin, hi, lo))
         ev = model.evaluate(dirs[fin] * mid[fin, None])
-        bad = (ev["norm_e"] >= c) | _fails(ev, margin)
+        bad = (ev["norm_e"] >= c) | fails(ev)
         h2, l2 = hi[fin], lo[fin]
         h2 = np.where(bad, mid[fin], h2)
         l2 = np.where(bad, l2, mid[fin])
@@ -309,7 +448,7 @@ def _local_minima(model: PoseModel, seeds: np.ndarray, lim: np.ndarray, margin: 
     S = ca.nlpsol(f"domain_roots_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 200, "ipopt.tol": 1e-14})
     found: list[np.ndarray] = []
     out = []
-    for p0 in seeds:
+    for p0 in _nlp_starts(model, seeds):
         try:
             r = S(x0=p0, lbx=-lim, ubx=lim)
         except RuntimeError:
@@ -375,7 +514,7 @@ def _c_star(model: PoseModel, samples, margin: float, lim: np.ndarray, lim_user:
         cands.append((float(ne_all[j]), P_all[j], "condition"))
         if p_nlp is not None:
             cands.append((c_nlp, _to_user(p_nlp), "condition"))
-    fov = ~val_all
+    fov = ~val_all & np.isfinite(ne_all)     # poses where ê is undefined (2.5-D: past the plane) lie beyond these
     if fov.any():
         j = np.flatnonzero(fov)[np.argmin(ne_all[fov])]
         cands.append((float(ne_all[j]), P_all[j], "field_of_view"))
@@ -384,7 +523,7 @@ def _c_star(model: PoseModel, samples, margin: float, lim: np.ndarray, lim_user:
     F[np.arange(4000), k] = np.sign(F[np.arange(4000), k])
     F *= lim_user
     evF = model.evaluate(_to_si(F))
-    j = int(np.argmin(evF["norm_e"]))
+    j = int(np.nanargmin(evF["norm_e"]))
     cands.append((float(evF["norm_e"][j]), F[j], "search_range"))
     return min(cands, key=lambda c: c[0])
 
@@ -413,11 +552,13 @@ def _extents(model: PoseModel, c_star: float, margin: float, lim: np.ndarray, li
         axis_extent[a] = {"-": float(ext_neg[i] * lim_user[i]), "+": float(ext_pos[i] * lim_user[i])}
     dt = rng.normal(size=(n_dirs, 3))
     dt /= np.linalg.norm(dt, axis=1, keepdims=True)
-    dt = np.vstack([np.eye(3), -np.eye(3), dt])  # the axes are among the directions
+    # the axes are among the directions: their extents are axis_extent's
+    t_axes = min(min(axis_extent[a]["-"], axis_extent[a]["+"]) for a in AXES[:3])
+    r_axes = min(min(axis_extent[a]["-"], axis_extent[a]["+"]) for a in AXES[3:])
     Dt = np.hstack([dt * t_range_mm * MM, np.zeros((len(dt), 3))])
-    rho_t = float(_ray_exit(model, Dt, 1.0, c_star, margin).min() * t_range_mm)
+    rho_t = min(t_axes, float(_ray_exit(model, Dt, 1.0, c_star, margin).min() * t_range_mm))
     Dr = np.hstack([np.zeros((len(dt), 3)), dt * r_range_deg * DEG])
-    rho_r = float(_ray_exit(model, Dr, 1.0, c_star, margin).min() * r_range_deg)
+    rho_r = min(r_axes, float(_ray_exit(model, Dr, 1.0, c_star, margin).min() * r_range_deg))
     d6 = rng.normal(size=(n_dirs, 6))
     d6 /= np.linalg.norm(d6, axis=1, keepdims=True)
     d6 = np.vstack([np.eye(6), -np.eye(6), d6])
@@ -427,12 +568,34 @@ def _extents(model: PoseModel, c_star: float, margin: float, lim: np.ndarray, li
     return axis_extent, rho_t, rho_r, alpha
 
 
+def _region_extent(model: PoseModel, margin: float, lim_user: np.ndarray) -> dict:
+    """How far along each axis (both signs) from the goal the condition holds, and the targets stay in view.
+
+    Rays from the goal, not the level set: ``condition`` is where the region's test first fails (or ``ê``
+    is undefined), ignoring the image; ``view`` where a point first leaves the image or comes closer than
+    :data:`Z_MIN` [mm, deg; the search range when neither happens].
+    """
+    def cond_fails(ev):
+        return ~holds(ev["lam"], margin) | ~np.isfinite(ev["e_hat"]).all(axis=1)
+
+    def view_fails(ev):
+        return ~ev["in_view"]
+
+    out = {}
+    for key, f in (("condition", cond_fails), ("view", view_fails)):
+        pos = _ray_exit(model, np.eye(6) * _to_si(lim_user)[None, :], 1.0, np.inf, margin, fails=f)
+        neg = _ray_exit(model, -np.eye(6) * _to_si(lim_user)[None, :], 1.0, np.inf, margin, fails=f)
+        out[key] = {a: {"-": float(neg[i] * lim_user[i]), "+": float(pos[i] * lim_user[i])} for i, a in enumerate(AXES)}
+    return out
+
+
 def convergence_domain(
     system: System,
     output: str,
     theta: np.ndarray | None = None,
     *,
     margin: float = DEFAULT_MARGIN,
+    condition: str = "sym",
     t_range_mm: float = DEFAULT_T_RANGE_MM,
     r_range_deg: float = DEFAULT_R_RANGE_DEG,
     n_grid: int = 61,
@@ -452,6 +615,10 @@ def convergence_domain(
         Calibration error (file units); default θ = 0.
     margin : float
         The region is ``λ_min(sym M(pose)) ≥ margin`` (the positivity rule).
+    condition : {"sym", "decrease"}
+        ``sym``: the region is ``λ_min(sym M) ≥ margin`` (``V`` decreases whatever ``ê``; the default).
+        ``decrease``: ``êᵀ M ê ≥ margin ‖ê‖²``, the exact condition for ``V = ‖ê‖²`` to decrease at the
+        pose, which is all the level-set argument needs (a weaker test, the same argument).
     t_range_mm, r_range_deg : float
         Half-ranges of the search (translations, rotations).
     n_grid : int
@@ -477,7 +644,7 @@ def convergence_domain(
     """
     t0 = time.perf_counter()
     th = system.box.nominal() if theta is None else np.asarray(theta, float)
-    model = PoseModel(system, output, th)
+    model = PoseModel(system, output, th, condition)
     lim_user = np.array([t_range_mm] * 3 + [r_range_deg] * 3, float)
     lim = _to_si(lim_user)
     rng = np.random.default_rng(seed)
@@ -489,6 +656,7 @@ def convergence_domain(
     c_star, fpose, src = _c_star(model, samples, margin, lim, lim_user, n_starts, rng)
     out_slices = [_slice_domain(model_slice, c_star, margin, n_grid) for model_slice in grids]
     axis_extent, rho_t, rho_r, alpha = _extents(model, c_star, margin, lim, lim_user, t_range_mm, r_range_deg, n_dirs, rng)
+    region_extent = _region_extent(model, margin, lim_user)
     # -- local minima -----------------------------------------------------
     seeds = _to_si(R6[np.argsort(ev6["norm_e"] / (np.linalg.norm(R6 / lim_user, axis=1) + 1e-12))[:n_starts]])
     seeds = np.vstack([seeds, _to_si(rng.uniform(-0.5, 0.5, (n_starts, 6)) * lim_user)])
@@ -510,4 +678,6 @@ def convergence_domain(
         r_range_deg=float(r_range_deg),
         slices=tuple(out_slices),
         time_s=time.perf_counter() - t0,
+        condition=condition,
+        region_extent=region_extent,
     )
