@@ -109,3 +109,31 @@ def test_cli_radius_of_a_25d_system(capsys):
     assert rep["kind"] == "directional" and r["output"] == "right" and r["status"] == "breaks"
     assert r["weakest"][0]["box_multiple"] > 1.0                     # nothing breaks inside the box
     assert cli.main(["radius", str(example_25d_system_path()), "--condition", "eig"]) == 2
+
+
+def test_cli_worst_case_of_a_25d_system(capsys):
+    """Default options: 64 samples, then the coordinate search, which can only lower the sampled minimum; the
+    reported θ is re-evaluated here and gives the reported μ (with refinement of the direction)."""
+    import json
+
+    from toolkit import cli
+
+    path = str(example_25d_system_path())
+    assert cli.main(["worst-case", path, "--of", "left", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    r = rep["results"][0]
+    assert rep["condition"] == "directional" and r["output"] == "left"
+    assert r["value"] <= r["sampled_value"]
+    assert all(k.startswith("left.") for k in r["theta"])           # only the output's own sensors
+    system = tf.load_system(example_25d_system_path())
+    th = system.errors_from_dict({k: v["value"] for k, v in r["theta"].items()})
+    assert abs(directional_margin(system, "left", th)["margin"] - r["value"]) < 1e-6
+    assert cli.main(["worst-case", path, "--condition", "eig"]) == 2
+
+
+def test_cli_document_refuses_a_25d_system_at_once(capsys):
+    from toolkit import cli
+
+    assert cli.main(["document", str(example_25d_system_path()), "-o", "unused"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "2.5-D cameras" in err and "not implemented yet" in err

@@ -27,7 +27,7 @@ FLAGS = {
     "report": [("system", None, False), ("--json", False, False), ("--samples", None, False), ("--seed", 0, False),
                ("-o --output", None, False), ("--robust --no-robust", True, False), ("--recompute", False, False)],
     "worst-case": [("system", None, False), ("--of", None, False), ("--condition", "sym", False),
-                   ("--scale", 1.0, False), ("--samples", 2048, False), ("--starts", 4, False), ("--seed", 0, False),
+                   ("--scale", 1.0, False), ("--samples", None, False), ("--starts", 4, False), ("--seed", 0, False),
                    ("--json", False, False), ("-o --output --json-file", None, False), ("--plot", None, False)],
     "radius": [("system", None, False), ("--of", None, False), ("--condition", "sym", False),
                ("--margin", 1e-09, False), ("--max-scale", 20.0, False), ("--weakest", 5, False),

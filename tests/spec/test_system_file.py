@@ -162,7 +162,7 @@ def test_the_shipped_25d_example_loads_and_the_smooth_analysis_exits_2_with_one_
 
     s = load_system(example_25d_system_path())
     assert {c.features for c in s.cameras.values()} == {"2.5d"}
-    assert cli.main(["worst-case", str(example_25d_system_path())]) == 2
+    assert cli.main(["certify", str(example_25d_system_path())]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "(cameras.left.features = '2.5d')" in err and "is not implemented yet" in err
 

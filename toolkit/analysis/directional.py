@@ -199,18 +199,47 @@ def directional_radius(system: System, output: str, *, margin: float = DEFAULT_M
             "time_s": time.perf_counter() - t0}
 
 
-def directional_worst_case(system: System, output: str, n_samples: int = 64, seed: int = 0) -> dict:
+def directional_worst_case(system: System, output: str, n_samples: int = 64, seed: int = 0, scale: float = 1.0,
+                           sweeps: int = 2) -> dict:
     """The calibration error of the box with the smallest directional margin of an output (found, not proven).
 
-    ``n_samples`` scrambled-Sobol samples of the box (the 2.5-D report's look), the worst one refined in
-    its directions (:func:`directional_margin`). Returns ``theta`` (file units), ``margin`` and
-    ``direction``. The worst case of a smooth ``M`` (:func:`toolkit.analysis.robust.worst_case`) is an NLP
-    over the box; the directional margin is not smooth in θ, so it is sampled.
+    ``n_samples`` scrambled-Sobol samples of the box scaled by ``scale`` (the 2.5-D report's look), then
+    ``sweeps`` passes of a coordinate search from the worst one: each parameter in turn moved to either
+    bound of the box, or left, whichever gives the smallest ``μ`` (worst cases sit at vertices of the box
+    in the runs of docs/robustness.md); last, the worst point's direction refined
+    (:func:`directional_margin`). Returns ``theta`` (file units), ``margin``, ``direction``,
+    ``sampled_margin`` (the best sample's) and ``evaluations``. The worst case of a smooth ``M``
+    (:func:`toolkit.analysis.robust.worst_case`) is an NLP over the box; the directional margin is not
+    smooth in θ, so it is sampled and searched.
     """
     D = unit_directions(seed=seed)
-    thetas = system.box.sample(int(n_samples), method="sobol", seed=seed)
-    vals = [directional_margin(system, output, th, D, refine=False)["margin"] for th in thetas]
+    box = system.box
+    sensors = set(system.combinations.get(output, {output: 1.0}))
+    thetas = box.sample(int(n_samples), method="sobol", seed=seed) * float(scale)
+
+    def mu(th: np.ndarray) -> float:
+        return directional_margin(system, output, th, D, refine=False)["margin"]
+
+    vals = [mu(th) for th in thetas]
     i = int(np.argmin(vals))
-    r = directional_margin(system, output, thetas[i], D)
-    return {"theta": np.asarray(thetas[i], float), "margin": float(min(vals[i], r["margin"])),
-            "direction": r["direction"]}
+    best, th = float(vals[i]), np.array(thetas[i], float)
+    n_eval = len(vals)
+    for _ in range(int(sweeps)):
+        moved = False
+        for j, p in enumerate(box.params):
+            if p.sensor not in sensors:
+                continue
+            for v in (p.lo * scale, p.hi * scale):
+                if v == th[j]:
+                    continue
+                trial = th.copy()
+                trial[j] = v
+                m = mu(trial)
+                n_eval += 1
+                if m < best:
+                    best, th, moved = m, trial, True
+        if not moved:
+            break
+    r = directional_margin(system, output, th, D)
+    return {"theta": th, "margin": float(min(best, r["margin"])), "direction": r["direction"],
+            "sampled_margin": float(vals[i]), "evaluations": n_eval + r["evaluations"]}

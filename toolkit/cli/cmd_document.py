@@ -32,6 +32,13 @@ def document(
         # a system file loads as a design without verdicts: the gains section says it is untuned
         design = load_design(source)
         system = design.system
+    from toolkit.present.report25d import has_25d
+
+    if has_25d(system):     # before hours of sampling into sections written for a smooth M
+        from toolkit.errors import InputError
+
+        raise InputError(f"{source}: the design document of a system with 2.5-D cameras (features = '2.5d') is not "
+                         "implemented yet (taskfn report, worst-case, radius and domain analyse it; docs/document.md)")
     doc = build_document(system, design, sim, n_samples=samples, seed=seed)
     paths = write_document(doc, output)
     for k, p in paths.items():

@@ -51,7 +51,7 @@ def worst_case(
     outputs: list[str] | None = OUTPUTS_OPT,
     condition: str = typer.Option("sym", "--condition", help="sym (λ_min(sym M)), eig (min Re eig M) or both."),
     scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
-    samples: int = typer.Option(2048, "--samples", min=1, help="Sobol seed points (plus box vertices)."),
+    samples: int = typer.Option(None, "--samples", min=1, help="Sobol seed points (plus box vertices); default 2048, 64 for a system with 2.5-D cameras."),
     starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
     seed: int = typer.Option(0, "--seed"),
     json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
@@ -59,15 +59,67 @@ def worst_case(
     plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
 ) -> None:
     """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy."""
+    from toolkit.present.report25d import has_25d
     from toolkit.present.robust_reports import worst_case_report
 
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
-    rep = worst_case_report(sysobj, outputs, condition, scale=scale, n_samples=samples, n_starts=starts, seed=seed)
+    if has_25d(sysobj):
+        _worst_case_25d(sysobj, outputs, condition, scale, samples or 64, seed, json_out, out_file, plot)
+        return
+    rep = worst_case_report(sysobj, outputs, condition, scale=scale, n_samples=samples or 2048, n_starts=starts, seed=seed)
     if plot is not None:
         _plot_worst(sysobj, rep, plot)
     if not emit_json(rep, json_out, out_file):
         _print_worst_case(sysobj, rep, scale)
+
+
+def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, out_file, plot) -> None:
+    """``taskfn worst-case`` of a system with 2.5-D cameras: the directional test, sampled and searched."""
+    import time
+
+    from toolkit.analysis.directional import directional_worst_case
+
+    if condition != "sym" or plot is not None:
+        raise InputError("a system with 2.5-D cameras has the directional test only (docs/report.md): "
+                         "--condition and --plot do not apply")
+    names = list(outputs or sysobj.output_names)
+    unknown = [o for o in names if o not in sysobj.output_names]
+    if unknown:
+        raise InputError(f"--of {unknown[0]!r}: unknown output (expected one of: {', '.join(sysobj.output_names)})")
+    t0 = time.perf_counter()
+    res = []
+    for o in names:
+        t1 = time.perf_counter()
+        w = directional_worst_case(sysobj, o, n_samples=samples, seed=seed, scale=scale)
+        th = {sysobj.box.keys[i]: {"value": float(v), "unit": sysobj.box.params[i].unit,
+                                   "lo": float(sysobj.box.params[i].lo), "hi": float(sysobj.box.params[i].hi)}
+              for i, v in enumerate(w["theta"])
+              if v != 0.0 and sysobj.box.params[i].sensor in sysobj.combinations.get(o, {o: 1.0})}
+        res.append({"output": o, "condition": "directional", "value": w["margin"], "sampled_value": w["sampled_margin"],
+                    "direction": [float(x) for x in w["direction"]], "theta": th, "evaluations": w["evaluations"],
+                    "time_s": time.perf_counter() - t1})
+    rep = {"kind": "worst-case", "condition": "directional", "system": sysobj.name, "scale": scale,
+           "label": f"{samples} Sobol samples and a coordinate search over the box's bounds; found, not proven",
+           "results": res, "time_s": time.perf_counter() - t0}
+    if emit_json(rep, json_out, out_file):
+        return
+    from rich.table import Table
+
+    t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g}), 2.5-D: directional test")
+    for c in ("output", "worst μ", "best sample", "time [s]"):
+        t.add_column(c)
+    for r in res:
+        t.add_row(r["output"], fmt(r["value"]), fmt(r["sampled_value"]), f"{r['time_s']:.1f}")
+    con = console()
+    con.print(t)
+    for r in res:
+        errs = sorted(r["theta"].items(), key=lambda kv: -_box_fraction(kv[1]))
+        es = ", ".join(f"{k} {v['value']:+.3g}" + ("" if v["unit"] in ("1", "") else f" {v['unit']}") for k, v in errs[:4])
+        more = f" (+{len(errs) - 4} more)" if len(errs) > 4 else ""
+        con.print(f"[bold]{r['output']}[/bold]: at {es}{more}")
+    con.print(f"μ = min over unit twists ξ of ξᵀ g(ξ) at the goal (docs/report.md); {rep['label']}. "
+              f"total {rep['time_s']:.1f} s", soft_wrap=True)
 
 
 def _print_worst_case(sysobj, rep: dict, scale: float) -> None:

@@ -425,9 +425,10 @@ class CameraSubsystem:
         """
         err = dict(err or {})
         if bk.is_symbolic(*err.values()):
-            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): sweeps, worst cases and "
-                             "certification over symbolic calibration errors are not implemented for 2.5-D features "
-                             "(taskfn report, radius and domain are; docs/system-file.md)")
+            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): an analysis over symbolic "
+                             "calibration errors (sweeps, certification, tuning) is not implemented yet for 2.5-D "
+                             "features (taskfn report, worst-case, radius and domain use the directional test; "
+                             "docs/robustness.md)")
         law, _ = self.law_25d(err)
         eTc = np.asarray(self.true_eTc(err), float)
         if cTcstar is None:

@@ -383,7 +383,10 @@ def _nlp_starts(model: PoseModel, seeds: np.ndarray) -> np.ndarray:
 def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndarray) -> tuple[float, np.ndarray | None]:
     """min ‖ê(p)‖² s.t. xᵀ M(p) x ≤ margin, ‖x‖ = 1 (``sym``) or êᵀMê ≤ margin‖ê‖² (``decrease``), |p| ≤ lim
     (SI), from seeds; re-verified."""
-    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150}
+    # show_eval_warnings: a 2.5-D task's derivative is NaN on its non-differentiable sets, which an iterate can
+    # reach; IPOPT then shortens the step (the result is re-verified in numbers below)
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150,
+            "show_eval_warnings": not model.has_25d}
     if model.condition == "decrease":       # êᵀMê ≤ margin ‖ê‖² (the ratio keeps IPOPT off the goal)
         ee = ca.dot(model.e, model.e)
         nlp = {"x": model.p, "f": ee, "g": ca.mtimes([model.e.T, model.M, model.e]) / (ee + 1e-300) - margin}
@@ -445,7 +448,9 @@ def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin:
 
 def _local_minima(model: PoseModel, seeds: np.ndarray, lim: np.ndarray, margin: float, c_star: float) -> list[dict]:
     nlp = {"x": model.p, "f": ca.dot(model.e, model.e)}
-    S = ca.nlpsol(f"domain_roots_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 200, "ipopt.tol": 1e-14})
+    S = ca.nlpsol(f"domain_roots_{model.output}", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                                                                 "ipopt.max_iter": 200, "ipopt.tol": 1e-14,
+                                                                 "show_eval_warnings": not model.has_25d})
     found: list[np.ndarray] = []
     out = []
     for p0 in _nlp_starts(model, seeds):
