@@ -8,6 +8,7 @@ measured: 54 against 28°, 32 against 21°, ≥ 60 against 38°).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import subprocess
@@ -56,3 +57,16 @@ def test_bad_grid_is_refused():
     r = subprocess.run([sys.executable, str(ROOT / "analyses" / f"{NAME}.py"), "--grid", "2"],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2 and "--grid" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_eq22_bias_script_quick(tmp_path):
+    """analyses/eq22_bias_25d.py --quick: its outputs, b_e = 0 at the goal and ‖b_e‖/‖ê‖ falling along the path."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, str(ROOT / "analyses" / "eq22_bias_25d.py"), "--quick", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((tmp_path / "eq22_bias_25d.json").read_text(encoding="utf-8"))
+    path = res["worst"]["path_bias_ratio"]
+    assert all(b < a for a, b in itertools.pairwise(path)) and path[-1] < 0.02 * max(path[0], 1e-300)
+    assert res["goal_E_minus_I"]["max"] > 0            # E_i is M_i at the goal, not I₆, under calibration error
+    assert (tmp_path / "eq22_bias_25d.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -34,9 +34,9 @@ from toolkit.spec.system_file import default_system_path, example_25d_system_pat
 
 #: fourth-order central differences away from the goal (rounding ≈ 1e-16/h of ‖ê‖, truncation ≈ h⁴) and the
 #: agreement asked: measured ≤ 1.1e-10 relative over these 24 cases
-H_AWAY, TOL_AWAY = 1e-4, 1e-9
-#: at the goal (see tests/paper/test_law_25d.py: the pipeline rounds at ≈ 3e-10 there): measured ≤ 6e-7
-H_GOAL, TOL_GOAL = 1e-4, 3e-6
+H_AWAY, TOL_AWAY = 1e-4, 3e-10
+#: at the goal (see tests/paper/test_law_25d.py: the pipeline rounds at ≈ 3e-10 there): measured ≤ 6.2e-7
+H_GOAL, TOL_GOAL = 1e-4, 1.5e-6
 
 ERRORS = [
     {},
@@ -166,6 +166,12 @@ def test_symbolic_pieces_match_numeric():
         assert abs(float(f_sv(A.reshape(-1, order="F"))) - np.linalg.svd(A, compute_uv=False)[1]) < 1e-12
         R = np.asarray(angvec2r(rng.uniform(-1.5, 1.5, 3)), float)
         assert np.abs(np.asarray(f_tu(R.reshape(-1, order="F"))).ravel() - r2thetau(R)).max() < 1e-12
+    # near two (and three) equal singular values, where the trigonometric solution alone loses half the digits
+    for gap in (1e-4, 1e-8, 1e-11, 0.0):
+        U, _, Vt = np.linalg.svd(rng.normal(size=(3, 3)))
+        for sv in ([1.3, 1.0, 1.0 + gap], [1.0 + gap, 1.0, 0.7], [1.0, 1.0, 1.0 + gap]):
+            A = U @ np.diag(sv) @ Vt
+            assert abs(float(f_sv(A.reshape(-1, order="F"))) - np.linalg.svd(A, compute_uv=False)[1]) < 1e-14
     R = np.asarray(angvec2r([1e-5, -2e-5, 3e-6]), float)       # the series branch near θ = 0
     assert np.abs(np.asarray(f_tu(R.reshape(-1, order="F"))).ravel() - r2thetau(R)).max() < 1e-15
 

@@ -59,7 +59,7 @@ def _sensor_g(system: System, name: str, err: Mapping[str, Any], h: float, eTe: 
     """``ξ ↦ g_i(ξ)`` of one sensor at its calibration error: flange twist ξ in the current flange frame, at
     the flange displacement ``eTe`` from its desired pose (``e*Te``, 4×4; default the goal)."""
     s = system.subsystems[name]
-    if s.kind == "camera" and s.features == "2.5d":
+    if s.kind == "camera" and s.is_25d:
         eTc = np.asarray(s.true_eTc(err), float)
         cTe = inv_transform(eTc)
         law, read = s.law_25d(err)

@@ -51,14 +51,14 @@ def worst_case(
     outputs: list[str] | None = OUTPUTS_OPT,
     condition: str = typer.Option("sym", "--condition", help="sym (λ_min(sym M)), eig (min Re eig M) or both."),
     scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
-    samples: int = typer.Option(None, "--samples", min=1, help="Sobol seed points (plus box vertices); default 2048, 64 for a system with 2.5-D cameras."),
+    samples: int | None = typer.Option(None, "--samples", min=1, help="Sobol seed points (plus box vertices); default 2048, 64 for a system with 2.5-D cameras."),
     starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
     seed: int = typer.Option(0, "--seed"),
     json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
     out_file: Path | None = JSON_FILE_OPT,
     plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),
 ) -> None:
-    """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy."""
+    """The smallest margin over the error box, by multistart NLP (IPOPT), re-verified in numpy (2.5-D cameras: the directional test over samples and a search of the box's bounds; --starts does not apply)."""
     from toolkit.present.report25d import has_25d
     from toolkit.present.robust_reports import worst_case_report
 
@@ -74,12 +74,8 @@ def worst_case(
         _print_worst_case(sysobj, rep, scale)
 
 
-def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, out_file, plot) -> None:
-    """``taskfn worst-case`` of a system with 2.5-D cameras: the directional test, sampled and searched."""
-    import time
-
-    from toolkit.analysis.directional import directional_worst_case
-
+def _outputs_25d(sysobj, outputs, condition: str, plot) -> list[str]:
+    """The outputs of a robustness command on a system with 2.5-D cameras (one test: --condition and --plot refused)."""
     if condition != "sym" or plot is not None:
         raise InputError("a system with 2.5-D cameras has the directional test only (docs/report.md): "
                          "--condition and --plot do not apply")
@@ -87,6 +83,16 @@ def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, 
     unknown = [o for o in names if o not in sysobj.output_names]
     if unknown:
         raise InputError(f"--of {unknown[0]!r}: unknown output (expected one of: {', '.join(sysobj.output_names)})")
+    return names
+
+
+def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, out_file, plot) -> None:
+    """``taskfn worst-case`` of a system with 2.5-D cameras: the directional test, sampled and searched."""
+    import time
+
+    from toolkit.analysis.directional import directional_worst_case
+
+    names = _outputs_25d(sysobj, outputs, condition, plot)
     t0 = time.perf_counter()
     res = []
     for o in names:
@@ -199,13 +205,7 @@ def _radius_25d(sysobj, outputs, condition, margin, max_scale, weakest, json_out
 
     from toolkit.analysis.directional import directional_radius
 
-    if condition != "sym" or plot is not None:
-        raise InputError("a system with 2.5-D cameras has the directional test only (docs/report.md): "
-                         "--condition and --plot do not apply")
-    names = list(outputs or sysobj.output_names)
-    unknown = [o for o in names if o not in sysobj.output_names]
-    if unknown:
-        raise InputError(f"--of {unknown[0]!r}: unknown output (expected one of: {', '.join(sysobj.output_names)})")
+    names = _outputs_25d(sysobj, outputs, condition, plot)
     t0 = time.perf_counter()
     rep = {"kind": "directional", "system": sysobj.name,
            "results": [directional_radius(sysobj, o, margin=margin, max_scale=max_scale) for o in names]}

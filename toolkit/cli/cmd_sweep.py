@@ -57,6 +57,10 @@ def sweep(
     if (grid is None) == (samples is None):
         raise InputError("give exactly one of --grid COUNTS or --samples N")
     sysobj = load_system(system)
+    from toolkit.present.report25d import has_25d
+
+    if has_25d(sysobj):     # before any output is created (the sweep's M is symbolic in θ)
+        raise next(c for c in sysobj.cameras.values() if c.is_25d).symbolic_25d_error()
     design = _design(params, grid, samples, method, seed, fix, ranges)
     qs = _checked_before_start(sysobj, design, quantities, backend)
     if map_out is not None:

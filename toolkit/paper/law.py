@@ -297,7 +297,7 @@ class Camera25DLaw:
 
     def error_of_features(self, xy: Any, log_rho: Any, thetau: Any) -> tuple[Any, Any]:
         """``(ŝ − ŝ*, L̂(d̂*, ŝ))`` from measured features, any backend (the one formula of the numeric
-        controller and the analysis' expression, :meth:`toolkit.paper.CameraSubsystem.task_function_25d`)."""
+        controller and the analysis' expression, :meth:`toolkit.paper.CameraSubsystem._task_25d_expr`)."""
         x_star, y_star = self.s_star.reshape(-1, 2)[self.ref]
         e = bk.vec(xy[0] - x_star, xy[1] - y_star, log_rho, thetau[0], thetau[1], thetau[2])
         Z = reference_depth(log_rho, self.d_star, self.n_star, x_star, y_star)
@@ -310,8 +310,9 @@ class Camera25DLaw:
 
     def task(self, s: np.ndarray, z_hat: np.ndarray | None = None) -> np.ndarray:
         """``ê_i`` (6,) in the end-effector frame ``[v; ω]`` [m, rad] (``z_hat`` is not used)."""
-        e, L = self.error(s)
-        return self.W_hat_inv @ np.linalg.solve(L, e)
+        P, P_star = np.asarray(s, float).reshape(-1, 2), self.s_star.reshape(-1, 2)
+        f = features_25d(P, P_star, self.ref, self.n_star, strict=False)
+        return np.asarray(self.task_of_features(f.xy, f.log_rho, np.asarray(f.thetau, float)), float).reshape(-1)
 
 
 @dataclass(frozen=True, eq=False)

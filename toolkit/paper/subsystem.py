@@ -150,6 +150,16 @@ class CameraSubsystem:
     errors = CAMERA_ERRORS
 
     @property
+    def is_25d(self) -> bool:
+        """Whether this camera servoes 2.5-D features (``features = "2.5d"``)."""
+        return self.features != "points"
+
+    @staticmethod
+    def intrinsics_exact(err: Mapping[str, Any] | None) -> bool:
+        """Whether the calibration error ``err`` leaves the intrinsics exact (no focal or principal-point error)."""
+        return not any(float((err or {}).get(k, 0.0)) != 0.0 for k in ("fx_scale", "fy_scale", "u0_px", "v0_px"))
+
+    @property
     def n_points(self) -> int:
         return int(np.asarray(self.target_points).shape[0])
 
@@ -234,7 +244,7 @@ class CameraSubsystem:
         ``D_A L(s, z)``), ``W``, ``W_hat`` (6×6, eq. 2), ``D_A`` (2×2),
         ``s_hat``, ``s_hat_star`` (measured features, 2p).
         """
-        if self.features != "points":
+        if self.is_25d:
             raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = {self.features!r}): the stability "
                              f"analysis of {self.features!r} features is not implemented yet (taskfn simulate runs them; "
                              "docs/system-file.md)")
@@ -302,7 +312,7 @@ class CameraSubsystem:
             other cases use ``direct``. All three agree to rounding
             (tests/native, tests/analysis/robust/test_certify.py).
         """
-        if self.features == "2.5d":
+        if self.is_25d:
             return self.M_25d(err, cTcstar)
         if form == "certified" and interaction == "desired" and cTcstar is None:
             return _certified_M(self, err or {})
@@ -323,7 +333,7 @@ class CameraSubsystem:
         ``L̂`` is the controller's choice (``interaction``), as in :meth:`matrices`
         and in :class:`toolkit.paper.law.CameraLaw`.
         """
-        if self.features == "2.5d":
+        if self.is_25d:
             return self.task_function_25d(err, cTcstar)
         m = self.matrices(err, cTcstar, interaction)
         W_hat_inv = twist_transform(inv_transform(self.eTc))
@@ -392,7 +402,7 @@ class CameraSubsystem:
         cP = R @ ca.DM(P_ref) + t
         mh = ca.DM(G) @ (cP / cP[2])
         xy = mh[0:2] / mh[2]
-        if np.array_equal(G, np.eye(3)):
+        if self.intrinsics_exact(err):
             return law.task_of_features(xy, ca.log(cP[2] / float(P_ref[2])), r2thetau(R.T)), ca.SX(1.0)
         n_star, d_star = self.plane_star()
         p_star = law.s_star.reshape(-1, 2)
@@ -406,11 +416,19 @@ class CameraSubsystem:
         law, _ = self.law_25d(err)
         return self._task_25d_expr(law, err, cTcstar)[1]
 
+    def symbolic_25d_error(self) -> InputError:
+        """The one-line refusal of an analysis over symbolic calibration errors of a 2.5-D camera."""
+        return InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): an analysis over symbolic "
+                          "calibration errors (sweeps, certification, tuning) is not implemented yet for 2.5-D "
+                          "features (taskfn report, worst-case, radius and domain use the directional test; "
+                          "docs/robustness.md)")
+
     def M_25d(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
         """``M_i = ∂ê_i/∂ξ`` of a 2.5-D camera (6×6): the derivative of its estimated task along a flange twist.
 
         ``ξ = [v; ω]`` in the current flange frame (the flange moves to ``e*Te · exp(ξ)``), so that, as for
-        2-D points, ``ė_i = M_i v`` and ``M_i = Ŵ⁻¹ L̂⁻¹ ∂ŝ/∂ξ``. Away from the goal (``cTcstar`` a pose, numbers or
+        2-D points, ``ė_i = M_i v``; at the goal ``M_i = Ŵ⁻¹ L̂⁻¹ ∂ŝ/∂ξ``, away from it the derivative of
+        ``L̂(ŝ)⁻¹`` adds its term (``ŝ ≠ ŝ*``). Away from the goal (``cTcstar`` a pose, numbers or
         a CasADi expression): CasADi's derivative of :meth:`_task_25d_expr`. At the goal (``cTcstar=None``)
         the homography is ``I`` and the decomposition is not differentiable; with exact intrinsics the
         measured features are the true ones and ``M_i = Ŵ⁻¹ L̂⁻¹(d̂*, s*) L(d*, s*) W`` (eq. 18). With an
@@ -425,14 +443,11 @@ class CameraSubsystem:
         """
         err = dict(err or {})
         if bk.is_symbolic(*err.values()):
-            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): an analysis over symbolic "
-                             "calibration errors (sweeps, certification, tuning) is not implemented yet for 2.5-D "
-                             "features (taskfn report, worst-case, radius and domain use the directional test; "
-                             "docs/robustness.md)")
+            raise self.symbolic_25d_error()
         law, _ = self.law_25d(err)
         eTc = np.asarray(self.true_eTc(err), float)
         if cTcstar is None:
-            if any(float(err.get(k, 0.0)) != 0.0 for k in ("fx_scale", "fy_scale", "u0_px", "v0_px")):
+            if not self.intrinsics_exact(err):
                 raise InputError(f"camera {self.name!r}: with an intrinsic error the 2.5-D task has no Jacobian at the "
                                  "goal (its derivative depends on the direction): use the directional test "
                                  "(toolkit.analysis.directional, taskfn report)")

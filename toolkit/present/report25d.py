@@ -30,7 +30,7 @@ SEMIDEFINITE_TOL = 1e-6
 
 def has_25d(system: System) -> bool:
     """Whether a camera of the system servoes 2.5-D features."""
-    return any(c.features != "points" for c in system.cameras.values())
+    return any(c.is_25d for c in system.cameras.values())
 
 
 def _semidefinite(system: System, name: str) -> bool:

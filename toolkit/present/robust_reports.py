@@ -114,7 +114,7 @@ def camera_outputs(system: System) -> list[str]:
 def _has_25d(system: System, output: str) -> bool:
     """Whether an output involves a camera that servoes 2.5-D features."""
     names = system.combinations.get(output, {output: 1.0})
-    return any(n in system.cameras and system.cameras[n].features != "points" for n in names)
+    return any(n in system.cameras and system.cameras[n].is_25d for n in names)
 
 
 def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_errors: bool = True, **kw):
@@ -123,7 +123,8 @@ def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_
     The worst error is :func:`worst_case`'s (condition sym) for 2-D cameras and the sampled directional
     worst case (:func:`toolkit.analysis.directional.directional_worst_case`) for an output with 2.5-D ones.
     Returns ``({"results": [...]}, [Domain…])``; each result has ``calibration``
-    ``"nominal"`` or ``"worst_case"`` (θ of :func:`worst_case`, condition sym).
+    ``"nominal"`` or ``"worst_case"`` (the θ above; for 2.5-D found at the goal, whatever the region's
+    ``condition``).
     """
     t0 = time.perf_counter()
     outs = list(outputs) if outputs else camera_outputs(system)

@@ -64,9 +64,12 @@ def test_goal_with_intrinsic_error_is_directional(system):
     assert ev["directional"][0] and ev["valid"][0]
     from toolkit.analysis.directional import directional_margin, unit_directions
 
-    # the same test as the report's at the goal (fewer directions, not refined: an upper bound of it)
-    mu = directional_margin(system, "left", th, unit_directions(20), refine=False)["margin"]
-    assert abs(ev["lam"][0] - mu) < 1e-9
+    # the same test as the report's at the goal (not refined: an upper bound of it)
+    from toolkit.analysis.robust.domain import DIRECTIONAL_DIRECTIONS, DIRECTIONAL_STEP
+
+    mu = directional_margin(system, "left", th, unit_directions(DIRECTIONAL_DIRECTIONS), refine=False,
+                            h=DIRECTIONAL_STEP)["margin"]
+    assert abs(ev["lam"][0] - mu) < 1e-6      # the expression's values against the numeric pipeline
 
 
 @pytest.mark.parametrize("condition", ["sym", "decrease"])
@@ -94,8 +97,13 @@ def test_approach_axis_with_intrinsic_error_uses_the_directional_test(system, co
         assert abs(ev["lam"][0] - xi @ g(xi)) < 1e-3
         assert ev["lam"][0] > 0.5         # V = ‖ê‖² decreases along the loop's motion there
     else:
-        axes = [xi @ g(xi) for xi in np.vstack([np.eye(6), -np.eye(6)])]
-        assert ev["lam"][0] <= min(axes) + 1e-3
+        from toolkit.analysis.directional import unit_directions
+        from toolkit.analysis.robust.domain import DIRECTIONAL_DIRECTIONS
+
+        # the same twists, through the controller's numeric pipeline instead of the expression's values
+        ref = min(xi @ g(xi) for xi in unit_directions(DIRECTIONAL_DIRECTIONS))
+        # the expression's values there are good to ≈ 1e-10, i.e. ≈ 1e-4 after the division by h = 1e-6
+        assert np.isfinite(ev["lam"][0]) and abs(ev["lam"][0] - ref) < 1e-3 * max(1.0, abs(ref))
 
 
 def test_domain_of_a_25d_camera(system):
@@ -106,6 +114,17 @@ def test_domain_of_a_25d_camera(system):
         assert d.axis_extent[a]["-"] > 0 and d.axis_extent[a]["+"] > 0
         assert min(d.region_extent["condition"][a]["-"], d.region_extent["view"][a]["-"]) >= d.axis_extent[a]["-"] - 1e-9
     assert d.local_minima == []
+
+
+def test_decrease_domain_of_a_25d_combination_with_intrinsic_errors(system):
+    """End to end with the `decrease` test: on the example's fronto-parallel target with intrinsic errors whole
+    slices are directional rows; the domain is limited by the field of view (a point leaves the image), as the
+    full run of docs/robustness.md finds."""
+    th = system.errors_from_dict({**INTRINSIC, "right.fy_scale": -0.05, "right.v0_px": -12.0})
+    d = convergence_domain(system, "cover", th, condition="decrease", n_grid=11, n_dirs=10, n_starts=2)
+    assert d.condition == "decrease" and d.c_star_source == "field_of_view"
+    for a in ("tx", "ty", "tz", "rx", "ry", "rz"):
+        assert d.axis_extent[a]["-"] > 0 and d.axis_extent[a]["+"] > 0
 
 
 def test_domain_condition_is_validated(system):

@@ -1,8 +1,11 @@
-"""The 2-D visual-servoing convergence domain (§4.1.1), estimated numerically.
+"""The visual-servoing convergence domain (§4.1.1; 2-D points and 2.5-D features), estimated numerically.
 
 §4.1.1: "the stability domain of the two-dimensional visual servoing is not
 analytically known". Here it is estimated for a camera or a combination of
-cameras, at a given calibration error θ:
+cameras, at a given calibration error θ (2.5-D cameras: ``M`` is the derivative
+of their task, and where its expression has none the directional test is used,
+:meth:`PoseModel.directional_rows`; the region's test can also be ``êᵀMê ≥
+margin‖ê‖²``, ``condition="decrease"``):
 
 1. **Current poses.** The end effector is displaced from its desired pose by
    ``e*Te = (t, θu)`` (translation [mm], rotation vector [deg], in the desired
@@ -64,11 +67,14 @@ CONDITIONS = ("sym", "decrease")
 #: below this conditioning of a 2.5-D task's expression, the region's test at a pose is the directional one
 #: (PoseModel.directional_rows; toolkit.models.homography.features_25d_expr) [-]
 COND_MIN = 1e-8
-#: random unit twists (after the 12 axes) of the directional test at such a pose
-DIRECTIONAL_DIRECTIONS = 20
-#: scan points of a ray before its bisection (2-D; a 2.5-D output, whose rays along the axes are on the sets
-#: of PoseModel.directional_rows, scans fewer)
-RAY_POINTS, RAY_POINTS_25D = 200, 50
+#: random unit twists (after the 12 axes) of the directional test at such a pose (the report's number)
+DIRECTIONAL_DIRECTIONS = 64
+#: one-sided step of the directional test at such a pose [m, rad]: near a kink the difference quotient moves
+#: with h (on the approach axis with fx +8 %, u0 +10 px: −3.69 at 1e-7, −3.66 at 1e-6, −2.9 at 1e-5); the
+#: expression's values there are good to ≈ 1e-10 (a square root of a rounded minor), ≈ 1e-4 at this step
+DIRECTIONAL_STEP = 1e-6
+#: scan points of a ray before its bisection
+RAY_POINTS = 200
 #: an equilibrium this close to the goal is the goal [mm or deg]
 GOAL_TOL = 1e-3
 
@@ -110,7 +116,7 @@ class PoseModel:
             cTcs = ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
             Ms.append(system.subsystem_M(name, err, cTcstar=cTcs))
             es.append(c.task_function(err, cTcstar=cTcs, interaction=system.law.interaction))
-            if c.features != "points":
+            if c.is_25d:
                 conds.append(c.conditioning_25d(err, cTcs))
             A = np.asarray(c.true_intrinsic_matrix(err), float)
             for P in c.desired_points_camera():
@@ -134,28 +140,30 @@ class PoseModel:
         self.task_function = ca.Function(f"domain_task_{output}", [p], [e], ["p"], ["e_hat"])
         self._maps: dict = {}
         #: a 2.5-D camera is involved: M where the expression has no derivative is its directional limit
-        self.has_25d = any(system.cameras[n].features != "points" for n in weights)
+        self.has_25d = any(system.cameras[n].is_25d for n in weights)
 
     def directional_rows(self, P: np.ndarray, E: np.ndarray) -> np.ndarray:
         """``μ`` at poses ``P`` (n × 6, SI; ``E`` their ``ê``) where a 2.5-D task's expression has no reliable
         derivative.
 
         Where :func:`toolkit.models.homography.features_25d_expr`'s conditioning is below
-        :data:`COND_MIN` (the goal, where the homography is ``I``; two equal singular values, e.g. on the
-        approach axis of a fronto-parallel target; a minor of the decomposition at 0, e.g. on the axes of
-        a fronto-parallel target) the measured features of a camera with an intrinsic error are in general
-        not differentiable, and the expression's derivative is not reliable for any camera. There the
+        :data:`COND_MIN` (the goal, where the homography is ``I``; two equal singular values; a minor of the
+        decomposition at 0, which on a fronto-parallel target holds on whole planes of poses: the
+        translations parallel to the target, the approach along its normal, the tx–ry slice) the measured
+        features of a camera with an intrinsic error are in general not differentiable, and the
+        expression's derivative, kept finite by the floors of its square roots, is not reliable. There the
         one-sided derivative ``g(ξ) = (ê(p·exp(hξ)) − ê(p))/h`` of the task's values is used
-        (``h`` = :data:`toolkit.analysis.directional.STEP`; the expression's values are accurate there,
-        its derivative is not): with the condition ``sym``, the smallest ``ξᵀ g(ξ)`` over
-        :data:`DIRECTIONAL_DIRECTIONS` + 12 unit twists (as ``λ_min(sym M)`` is over all unit vectors); with
+        (``h`` = :data:`DIRECTIONAL_STEP`; the expression's values are accurate there, its derivative is not): with the condition ``sym``, the smallest ``ξᵀ g(ξ)`` over
+        :data:`DIRECTIONAL_DIRECTIONS` + 12 unit twists (as ``λ_min(sym M)`` is over all unit vectors; over a finite set it is an upper bound of the
+        true minimum, e.g. 0.859 over 32 twists against 0.817 over 1500 at the goal with fx +8 %, u0 +10 px); with
         ``decrease``, ``ξᵀ g(ξ)`` along the motion ``ξ = −ê/‖ê‖`` of the loop ``v = −λ ê``, the exact
         condition for ``V = ‖ê‖²`` to decrease at that pose (``V̇ = −2λ‖ê‖² ξᵀ g(ξ)``), and the smallest
         over the twists at the goal (``ê = 0``). (Checked against one-sided differences of the controller's
         numeric pipeline in tests/analysis/robust/test_domain_25d.py.)
         """
-        from toolkit.analysis.directional import STEP, unit_directions
+        from toolkit.analysis.directional import unit_directions
 
+        STEP = DIRECTIONAL_STEP
         P = np.atleast_2d(np.asarray(P, float))
         E = np.atleast_2d(np.asarray(E, float))
         D = unit_directions(DIRECTIONAL_DIRECTIONS)
@@ -221,7 +229,9 @@ class PoseModel:
 
     def evaluate(self, P: np.ndarray, chunk: int = 2048) -> dict[str, np.ndarray]:
         """All outputs at poses ``P`` (N × 6, SI) plus ``lam`` (the region's test: λ_min sym M, or êᵀMê/‖ê‖²),
-        ``valid`` (FOV) and ``directional`` (the rows of :meth:`directional_rows`)."""
+        ``valid`` (FOV and finite values), ``in_view``, ``cond`` and ``directional`` (the rows of
+        :meth:`directional_rows`, whose ``M`` is replaced by ``μ I`` so that both tests read ``μ`` from it: it
+        is not a Jacobian there)."""
         P = np.atleast_2d(np.asarray(P, float))
         N = P.shape[0]
         out = self._raw(P, chunk)
@@ -368,7 +378,7 @@ def _fails(ev: dict, margin: float) -> np.ndarray:
 
 
 #: offset of the NLP starts of a 2.5-D output from the grid poses, which lie on the sets where the task's
-#: expression has no derivative (PoseModel.limit_M) [m, rad]
+#: expression has no reliable derivative (PoseModel.directional_rows) [m, rad]
 NLP_START_OFFSET = 1e-6
 
 
@@ -383,8 +393,9 @@ def _nlp_starts(model: PoseModel, seeds: np.ndarray) -> np.ndarray:
 def _c_star_nlp(model: PoseModel, seeds: np.ndarray, margin: float, lim: np.ndarray) -> tuple[float, np.ndarray | None]:
     """min ‖ê(p)‖² s.t. xᵀ M(p) x ≤ margin, ‖x‖ = 1 (``sym``) or êᵀMê ≤ margin‖ê‖² (``decrease``), |p| ≤ lim
     (SI), from seeds; re-verified."""
-    # show_eval_warnings: a 2.5-D task's derivative is NaN on its non-differentiable sets, which an iterate can
-    # reach; IPOPT then shortens the step (the result is re-verified in numbers below)
+    # show_eval_warnings: a 2.5-D task's derivative can be NaN or meaningless on its non-differentiable sets
+    # (PoseModel.directional_rows), which an iterate can reach; IPOPT then shortens the step, and the result is
+    # re-verified with evaluate() below
     opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 150,
             "show_eval_warnings": not model.has_25d}
     if model.condition == "decrease":       # êᵀMê ≤ margin ‖ê‖² (the ratio keeps IPOPT off the goal)
@@ -418,9 +429,9 @@ def _ray_exit(model: PoseModel, dirs: np.ndarray, smax: float, c: float, margin:
               fails=None) -> np.ndarray:
     """First s along each direction (SI, unit scale) where ‖ê‖ ≥ c or the pose fails; refined by bisection.
 
-    ``n`` scan points (default :data:`RAY_POINTS`, :data:`RAY_POINTS_25D` for a 2.5-D output); ``fails``:
+    ``n`` scan points (default :data:`RAY_POINTS`); ``fails``:
     ``ev ↦ bool array`` (default: the condition or the field of view, :func:`_fails`)."""
-    n = (RAY_POINTS_25D if model.has_25d else RAY_POINTS) if n is None else int(n)
+    n = RAY_POINTS if n is None else int(n)
     if fails is None:
         def fails(ev):
             return _fails(ev, margin)
