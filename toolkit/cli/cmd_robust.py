@@ -403,7 +403,10 @@ def _print_domain(sysobj, rep: dict) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    t = Table(title=f"Convergence domain — {sysobj.name} (estimated, not proven)")
+    conds = sorted({r.get("condition", "sym") for r in rep["results"]})
+    test = {"sym": "λ_min(sym M) ≥ margin", "decrease": "êᵀMê ≥ margin·‖ê‖²"}
+    t = Table(title=f"Convergence domain — {sysobj.name} (estimated, not proven; region: "
+                    f"{', '.join(test.get(c, c) for c in conds)})")
     t.add_column("")
     for r in rep["results"]:
         t.add_column(f"{r['output']}\n{'nominal' if r['calibration'] == 'nominal' else 'worst θ'}", justify="right")

@@ -130,3 +130,24 @@ def test_decrease_domain_of_a_25d_combination_with_intrinsic_errors(system):
 def test_domain_condition_is_validated(system):
     with pytest.raises(InputError, match="condition"):
         PoseModel(system, "left", system.box.nominal(), "both")
+
+
+def test_loop_decreases_the_error_on_the_approach_axis_where_sym_fails(system):
+    """docs/robustness.md: on the approach axis with an intrinsic error the `sym` test fails (kinks), but the
+    loop v = −λê (Euler steps of λΔt = 0.05 on the controller's numeric task) decreases ‖ê‖ at every step,
+    which is what the `decrease` test says."""
+    th = system.errors_from_dict(INTRINSIC)
+    cam = system.cameras["left"]
+    err = system.split(th)["left"]
+    eTc = np.asarray(cam.true_eTc(err), float)
+    p = np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0])
+    assert PoseModel(system, "left", th, "sym").evaluate(p[None])["lam"][0] < 0
+    assert PoseModel(system, "left", th, "decrease").evaluate(p[None])["lam"][0] > 0.5
+    X = homogeneous(angvec2r(p[3:]), p[:3])
+    norms = []
+    for _ in range(120):
+        e = cam.task_function_25d(err, inv_transform(eTc) @ inv_transform(X) @ eTc)
+        norms.append(np.linalg.norm(e))
+        X = X @ homogeneous(angvec2r(-0.05 * e[3:]), -0.05 * e[:3])
+    r = np.array(norms[1:]) / np.array(norms[:-1])
+    assert (r < 0.99).all() and norms[-1] < 0.01 * norms[0]
