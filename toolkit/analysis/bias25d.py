@@ -24,7 +24,7 @@ import numpy as np
 
 from toolkit.errors import InputError
 from toolkit.models.camera import Intrinsics
-from toolkit.models.geometry import angvec2r, homogeneous, inv_transform
+from toolkit.models.geometry import angvec2r, homogeneous
 from toolkit.paper.system import System
 
 
@@ -64,8 +64,7 @@ def task_bias(system: System, output: str, theta: np.ndarray, p: np.ndarray) -> 
     Ei, e, e_hat = {}, np.zeros(6), np.zeros(6)
     for n in w:
         c, err = system.cameras[n], {k: float(v) for k, v in errs[n].items()}
-        eTc = np.asarray(c.true_eTc(err), float)
-        cTcs = inv_transform(eTc) @ inv_transform(X) @ eTc
+        cTcs = c.desired_in_current(err, X)
         t = true_camera(system, n, err)
         if at_goal:
             J_hat, J = np.asarray(c.M(err), float), np.asarray(t.M({}), float)

@@ -78,8 +78,7 @@ def _sensor_g(system: System, name: str, err: Mapping[str, Any], h: float, eTe: 
 
         return g
     if s.kind == "camera" and eTe is not None:
-        eTc = np.asarray(s.true_eTc(err), float)
-        M = np.asarray(system.subsystem_M(name, err, cTcstar=inv_transform(eTc) @ inv_transform(eTe) @ eTc), float)
+        M = np.asarray(system.subsystem_M(name, err, cTcstar=s.desired_in_current(err, eTe)), float)
     else:
         M = np.asarray(system.subsystem_M(name, err), float)
     return lambda xi: M @ xi

@@ -183,6 +183,14 @@ class CameraSubsystem:
         """True hand-eye pose ``eTc = eT̂c · δT``."""
         return self.eTc @ _handeye_delta(err, CAMERA_ERRORS)
 
+    def desired_in_current(self, err: Mapping[str, Any] | None, eTe: Any) -> Any:
+        """``cTc* = eTc⁻¹ · e*Te⁻¹ · eTc``: the desired camera frame in the current one when the flange is at
+        ``e*Te`` from its desired pose (4×4, numbers or CasADi), the camera moving with its TRUE hand-eye pose."""
+        eTc = np.asarray(self.true_eTc(err), float)
+        if bk.is_symbolic(eTe):
+            return ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
+        return inv_transform(eTc) @ inv_transform(np.asarray(eTe, float)) @ eTc
+
     def desired_points_camera(self) -> np.ndarray:
         """Target points in the true camera frame at the desired pose [m] (p×3)."""
         P = np.asarray(self.target_points, float)
@@ -453,10 +461,8 @@ class CameraSubsystem:
                                  "(toolkit.analysis.directional, taskfn report)")
             x, y = law.s_star.reshape(-1, 2)[law.ref]
             n_star, d_star = self.plane_star()
-            Z_true = float(reference_depth(0.0, d_star, n_star, x, y))
-            Z_hat = float(reference_depth(0.0, law.d_star, law.n_star, x, y))
-            L = np.asarray(interaction_25d(x, y, Z_true, np.zeros(3)), float)
-            L_hat = np.asarray(interaction_25d(x, y, Z_hat, np.zeros(3)), float)
+            L = np.asarray(interaction_25d(x, y, float(reference_depth(0.0, d_star, n_star, x, y)), np.zeros(3)), float)
+            L_hat = np.asarray(law.error_of_features((x, y), 0.0, np.zeros(3))[1], float)   # the law's L̂(d̂*, s*)
             return law.W_hat_inv @ np.linalg.solve(L_hat, L @ twist_transform(eTc))
         return self.task_jacobian(err, cTcstar)
 

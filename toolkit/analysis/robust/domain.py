@@ -44,7 +44,7 @@ from scipy.spatial.transform import Rotation
 
 from toolkit.errors import InputError
 from toolkit.models import camera as cam
-from toolkit.models.geometry import angvec2r, homogeneous, inv_transform, transform_point
+from toolkit.models.geometry import angvec2r, homogeneous, transform_point
 from toolkit.paper.combination import closed_loop_matrix
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.positivity import sym as sym_part
@@ -112,8 +112,7 @@ class PoseModel:
         for name in weights:
             c = system.cameras[name]
             err = {k: float(v) for k, v in errs[name].items()}
-            eTc = np.asarray(c.true_eTc(err), float)
-            cTcs = ca.mtimes(ca.mtimes(ca.DM(inv_transform(eTc)), inv_transform(eTe)), ca.DM(eTc))
+            cTcs = c.desired_in_current(err, eTe)
             Ms.append(system.subsystem_M(name, err, cTcstar=cTcs))
             es.append(c.task_function(err, cTcstar=cTcs, interaction=system.law.interaction))
             if c.is_25d:
