@@ -137,13 +137,3 @@ def test_cli_document_refuses_a_25d_system_at_once(capsys):
     assert cli.main(["document", str(example_25d_system_path()), "-o", "unused"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "2.5-D cameras" in err and "not implemented yet" in err
-
-
-def test_cli_sweep_refuses_a_25d_system_before_writing_anything(tmp_path, capsys):
-    from toolkit import cli
-
-    out = tmp_path / "sweep"
-    assert cli.main(["sweep", str(example_25d_system_path()), "--samples", "8", "-o", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "not implemented yet for 2.5-D" in err
-    assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -123,6 +123,26 @@ def directional_margin(system: System, output: str, theta: np.ndarray, direction
     return {"margin": best, "direction": np.asarray(xi_best, float), "evaluations": n_eval}
 
 
+def directional_margins(system: System, theta: np.ndarray, directions: np.ndarray | None = None,
+                        h: float = STEP) -> dict[str, float]:
+    """The directional margin of every output of ``system`` at ``theta`` over ``directions`` (no refinement).
+
+    Each sensor's ``g`` is evaluated once per direction and the combinations sum them, so a point costs
+    one pipeline evaluation per direction and 2.5-D camera (≈ 0.1 s for the 2.5-D example's two cameras
+    and 76 directions). Returns ``{output: μ}`` in ``system.output_names`` order: the quantity of
+    ``taskfn report`` and ``taskfn sweep`` on a system with 2.5-D cameras.
+    """
+    D = unit_directions() if directions is None else np.asarray(directions, float)
+    errs = system.split(np.asarray(theta, float))
+    G = {n: np.array([g(xi) for xi in D]) for n in system.subsystems
+         for g in (_sensor_g(system, n, errs[n], h),)}                                # directions × 6
+    out = {n: float(np.min(np.einsum("ij,ij->i", D, G[n]))) for n in system.subsystems}
+    for c, w in system.combinations.items():
+        Gc = sum(float(k) * G[n] for n, k in w.items() if k > 0)
+        out[c] = float(np.min(np.einsum("ij,ij->i", D, Gc)))
+    return {o: out[o] for o in system.output_names}
+
+
 #: points of the per-parameter scan on each side, and bisection steps on the first failing interval
 RADIUS_SCAN = 12
 RADIUS_BISECT = 12

@@ -37,7 +37,7 @@ def sweep(
     output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
     chunk: int | None = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
     backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-exact, casadi, numpy or loop."),
-    quantities: str = typer.Option("lambda_min_sym,min_real_eig", "--quantities", help="lambda_min_sym and/or min_real_eig."),
+    quantities: str | None = typer.Option(None, "--quantities", help="lambda_min_sym and/or min_real_eig (default both); a system with 2.5-D cameras: directional (its only one)."),
     margin: float = MARGIN_OPT,
     threads: int = typer.Option(0, "--threads", min=0, help="Threads per chunk (0: all cores in-process, 1 per worker on a cluster)."),
     workers: int | None = typer.Option(None, "--workers", min=1, help="Start a local Dask cluster with N workers."),
@@ -50,17 +50,13 @@ def sweep(
     json_out: bool = typer.Option(False, "--json", help="Print the summary and run statistics as JSON."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
-    """Evaluate λ_min(sym M) and min Re eig(M) of every subsystem and combination over a grid or samples."""
+    """Evaluate λ_min(sym M) and min Re eig(M) of every subsystem and combination over a grid or samples (2.5-D cameras: the directional margin)."""
     from toolkit.analysis.sweeps import summary_of
     from toolkit.present.sweep_plots import plot_slice
 
     if (grid is None) == (samples is None):
         raise InputError("give exactly one of --grid COUNTS or --samples N")
     sysobj = load_system(system)
-    from toolkit.present.report25d import has_25d
-
-    if has_25d(sysobj):     # before any output is created (the sweep's M is symbolic in θ)
-        raise next(c for c in sysobj.cameras.values() if c.is_25d).symbolic_25d_error()
     design = _design(params, grid, samples, method, seed, fix, ranges)
     qs = _checked_before_start(sysobj, design, quantities, backend)
     if map_out is not None:
@@ -129,7 +125,7 @@ def _grid_ranges(ranges: list[str] | None) -> dict[str, tuple[float, float]]:
     return rg
 
 
-def _checked_before_start(sysobj, design, quantities: str, backend: str) -> tuple[str, ...]:
+def _checked_before_start(sysobj, design, quantities: str | None, backend: str) -> tuple[str, ...]:
     """Validate what :func:`~toolkit.analysis.sweeps.run_sweep` would reject only later.
 
     Done before the progress bar is drawn and before ``run_sweep`` writes its
@@ -139,9 +135,12 @@ def _checked_before_start(sysobj, design, quantities: str, backend: str) -> tupl
     from toolkit.native.evaluate import BACKENDS, check_quantities
 
     design.validate(sysobj.box)
-    qs = check_quantities(split_list(quantities))
+    qs = check_quantities(split_list(quantities) if quantities is not None else None, sysobj)
     if backend not in (*BACKENDS, "compiled-fast"):  # compiled-fast: former name of compiled, still accepted
         raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if sysobj.has_25d != (backend == "directional") and backend != "auto":
+        raise InputError(f"--backend {backend}: a system {'with' if sysobj.has_25d else 'without'} 2.5-D cameras "
+                         f"is swept by {'the directional backend (--backend auto or directional)' if sysobj.has_25d else 'auto, compiled, compiled-exact, casadi, numpy or loop'}")
     return qs
 
 
@@ -160,9 +159,14 @@ def _progress_callback(prog, task):
         if summ.n:
             k = int(min(range(len(summ.names)), key=lambda i: summ.min[q][i]))
             worst = f"min {q} {summ.min[q][k]:.4g} ({summ.names[k]})"
-        prog.update(task, completed=done, rate=f"{rate / 1e6:.2f} M/s", worst=worst)
+        prog.update(task, completed=done, rate=_rate(rate), worst=worst)
 
     return cb
+
+
+def _rate(pps: float) -> str:
+    """Points per second as the progress bar shows them (M/s for the compiled sweeps, /s for 2.5-D)."""
+    return f"{pps / 1e6:.3g} M points/s" if pps >= 1e4 else f"{pps:.3g} points/s"
 
 
 def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
@@ -240,7 +244,7 @@ def _print_sweep(sysobj, design, res: dict) -> None:
                              list(design.varied(sysobj.box))))
     pps = run.get("points_per_second")
     out.print(f"backend {res['backend']}; chunks computed {run['chunks_computed']}, reused {run['chunks_reused']}; "
-              f"{run['total_seconds']:.2f} s" + (f", {pps / 1e6:.3g} M points/s" if pps else ""))
+              f"{run['total_seconds']:.2f} s" + (f", {_rate(pps)}" if pps else ""))
     if "map" in res:
         out.print(f"map: {res['map']['path']} ({res['map']['quantity']} of {res['map']['output']})")
 
@@ -295,7 +299,7 @@ def plot(
     results: Path = typer.Argument(..., help="Sweep results (NetCDF) from `taskfn sweep --grid`."),
     output: Path = typer.Option(..., "-o", "--output", help="Map file (.png, .svg or .pdf)."),
     which: str | None = typer.Option(None, "--of", help="Subsystem or combination (default: the first combination)."),
-    quantity: str = typer.Option("lambda_min_sym", "--quantity", help="lambda_min_sym or min_real_eig."),
+    quantity: str | None = typer.Option(None, "--quantity", help="lambda_min_sym or min_real_eig (default: the first in the results; directional for 2.5-D)."),
     x: str | None = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
     y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
     at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),

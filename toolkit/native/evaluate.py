@@ -28,9 +28,18 @@ Backends (``backend=``):
 ``loop``
     The per-point numpy loop a user would write (``System.matrices`` with
     numpy, SVD pseudo-inverse): the baseline of the benchmark only.
+``directional``
+    A system with 2.5-D cameras (eq. 18): their task has no Jacobian at the
+    goal under an intrinsic error, so the quantity is ``directional``, the
+    margin ``μ = min over unit twists ξ of ξᵀ g(ξ)`` of
+    :func:`toolkit.analysis.directional.directional_margins` (76 directions,
+    the controller's homography pipeline in numpy; ``λ_min(sym M)`` sampled
+    on the same directions for a 2-D camera or a force sensor). No
+    generated C: ≈ 0.1 s per point for the 2.5-D example, one core per
+    worker (``--workers N`` runs chunks in parallel).
 ``auto``
     ``compiled`` when a C compiler is found, else ``casadi`` with a one-line
-    notice on stderr.
+    notice on stderr; ``directional`` for a system with 2.5-D cameras.
 
 All backends agree with ``System.evaluate`` + :mod:`toolkit.paper.positivity` to
 :data:`AGREE_TOL` (tests/native/test_compiled_backend.py).
@@ -51,7 +60,9 @@ from toolkit.native.walker import Const, Input, Op, Output, output_positions, wa
 from toolkit.paper import positivity as conditions
 
 QUANTITIES = ("lambda_min_sym", "min_real_eig")
-BACKENDS = ("auto", "compiled", "compiled-exact", "casadi", "numpy", "loop")
+#: the quantity of a system with 2.5-D cameras (the directional test, toolkit.analysis.directional)
+QUANTITIES_25D = ("directional",)
+BACKENDS = ("auto", "compiled", "compiled-exact", "casadi", "numpy", "loop", "directional")
 #: former name of the ``compiled`` backend, still accepted
 _ALIASES = {"compiled-fast": "compiled"}
 #: agreement of every backend with the reference evaluation (absolute, on the default system)
@@ -93,13 +104,24 @@ def _eig_numpy(Ms: np.ndarray, quantities) -> dict[str, np.ndarray]:
     return out
 
 
-def check_quantities(quantities: Sequence[str]) -> tuple[str, ...]:
-    """The quantities in canonical :data:`QUANTITIES` order; raise :class:`~toolkit.errors.InputError` on an unknown or empty list."""
+def default_quantities(system=None) -> tuple[str, ...]:
+    """:data:`QUANTITIES`, or :data:`QUANTITIES_25D` for a system with 2.5-D cameras."""
+    return QUANTITIES_25D if system is not None and system.has_25d else QUANTITIES
+
+
+def check_quantities(quantities: Sequence[str] | None, system=None) -> tuple[str, ...]:
+    """The quantities in canonical order (``None``: :func:`default_quantities`); raise
+    :class:`~toolkit.errors.InputError` on an unknown or empty list, or on one the system does not have
+    (a system with 2.5-D cameras has ``directional`` only, a 2-D system not that one)."""
+    allowed = default_quantities(system) if system is not None else QUANTITIES + QUANTITIES_25D
+    if quantities is None:
+        return allowed
     q = tuple(quantities)
-    bad = [x for x in q if x not in QUANTITIES]
+    bad = [x for x in q if x not in allowed]
     if bad or not q:
-        raise InputError(f"quantities must be among {', '.join(QUANTITIES)}, got {list(q)}")
-    return tuple(x for x in QUANTITIES if x in q)
+        why = " (a system with 2.5-D cameras: the directional test)" if system is not None and system.has_25d else ""
+        raise InputError(f"quantities must be among {', '.join(allowed)}{why}, got {list(q)}")
+    return tuple(x for x in allowed if x in q)
 
 
 # ---------------------------------------------------------------------------
@@ -277,32 +299,61 @@ def _loop(system, quantities) -> Evaluator:
 
 
 # ---------------------------------------------------------------------------
+# directional (2.5-D cameras)
+# ---------------------------------------------------------------------------
+
+def _directional(system) -> Evaluator:
+    from toolkit.analysis.directional import directional_margins, unit_directions
+
+    D = unit_directions()
+    names = list(system.output_names)
+
+    def fn(th):
+        out = np.empty((th.shape[0], len(names)))
+        for i, x in enumerate(th):
+            m = directional_margins(system, x, D)
+            out[i] = [m[n] for n in names]
+        return {"directional": out}
+
+    return Evaluator("directional", names, QUANTITIES_25D, fn,
+                     f"directional test over {len(D)} unit twists, the controller's homography pipeline (numpy), "
+                     "one core per worker")
+
+
+# ---------------------------------------------------------------------------
 # the interface
 # ---------------------------------------------------------------------------
 
-def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUANTITIES, threads: int = 0,
+def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | None = None, threads: int = 0,
                   notice: Callable[[str], None] | None = None) -> Evaluator:
     """Build the evaluator of ``backend`` for ``system``.
 
     Parameters
     ----------
     system : toolkit.paper.system.System
-    backend : {"auto", "compiled", "compiled-exact", "casadi", "numpy", "loop"}
+    backend : {"auto", "compiled", "compiled-exact", "casadi", "numpy", "loop", "directional"}
         ``compiled`` is the better-conditioned model
         (:func:`toolkit.native.codegen.residual_function`) with CSE, FMA and
         libmvec; ``compiled-exact`` reproduces the reference's ``M`` bit for
         bit (slower). ``compiled-fast`` is accepted as a former name of
         ``compiled``.
-    quantities : sequence of {"lambda_min_sym", "min_real_eig"}
+    quantities : sequence of {"lambda_min_sym", "min_real_eig"} or {"directional"}, optional
+        Default :func:`default_quantities` (``directional`` for a system with 2.5-D cameras).
     threads : int
         Threads of the compiled / casadi backends (0: all cores).
     notice : callable, optional
         Receives the one-line notice when ``auto`` falls back (default: stderr).
     """
-    q = check_quantities(quantities)
+    q = check_quantities(quantities, system)
     backend = _ALIASES.get(backend, backend)
     if backend not in BACKENDS:
         raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if system.has_25d or backend == "directional":
+        if not (system.has_25d and backend in ("auto", "directional")):
+            raise InputError("the directional backend is the one for a system with 2.5-D cameras (backend auto or "
+                             f"directional), got backend {backend!r} for "
+                             f"{'a system with' if system.has_25d else 'a system without'} 2.5-D cameras")
+        return _directional(system)
     if backend in ("auto", "compiled", "compiled-exact"):
         ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
         if ev is not None:
@@ -319,9 +370,10 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] = QUA
     return _loop(system, q)
 
 
-def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantities: Sequence[str] = QUANTITIES,
+def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantities: Sequence[str] | None = None,
                      threads: int = 0) -> dict[str, dict[str, np.ndarray]]:
-    """λ_min(sym M) and min Re eig(M) of every output at many calibration errors.
+    """λ_min(sym M) and min Re eig(M) of every output at many calibration errors (the directional margin
+    for a system with 2.5-D cameras).
 
     Parameters
     ----------
@@ -330,8 +382,8 @@ def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantiti
         Calibration errors θ in file units, ordered like ``system.box.params``.
     backend : str
         See :func:`get_evaluator`.
-    quantities : sequence of str
-        Subset of :data:`QUANTITIES`.
+    quantities : sequence of str, optional
+        Subset of :data:`QUANTITIES` (default both), or :data:`QUANTITIES_25D` for 2.5-D.
     threads : int
 
     Returns

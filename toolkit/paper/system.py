@@ -89,6 +89,11 @@ class System:
         return {**self.cameras, **self.force_sensors}
 
     @property
+    def has_25d(self) -> bool:
+        """Whether a camera servoes 2.5-D features (eq. 18): its margins are the directional test's."""
+        return any(c.is_25d for c in self.cameras.values())
+
+    @property
     def output_names(self) -> list[str]:
         """Names of the matrices the Function returns: sensors, then combinations."""
         return list(self.subsystems) + list(self.combinations)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from toolkit._version import __version__
-from toolkit.analysis.directional import directional_function, directional_margin, unit_directions
+from toolkit.analysis.directional import directional_margin, directional_margins, unit_directions
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.system import System
 
@@ -29,8 +29,8 @@ SEMIDEFINITE_TOL = 1e-6
 
 
 def has_25d(system: System) -> bool:
-    """Whether a camera of the system servoes 2.5-D features."""
-    return any(c.is_25d for c in system.cameras.values())
+    """Whether a camera of the system servoes 2.5-D features (:attr:`~toolkit.paper.system.System.has_25d`)."""
+    return system.has_25d
 
 
 def _semidefinite(system: System, name: str) -> bool:
@@ -46,17 +46,6 @@ def _theta_dict(system: System, theta: np.ndarray) -> dict[str, dict[str, float]
     return out
 
 
-def _margins(system: System, theta: np.ndarray, D: np.ndarray) -> dict[str, float]:
-    """The directional margin of every output at one θ, each sensor's g evaluated once per direction."""
-    g = {n: directional_function(system, n, theta) for n in system.subsystems}
-    G = {n: np.array([f(xi) for xi in D]) for n, f in g.items()}          # directions × 6
-    out = {n: float(np.min(np.einsum("ij,ij->i", D, G[n]))) for n in system.subsystems}
-    for c, w in system.combinations.items():
-        Gc = sum(float(k) * G[n] for n, k in w.items() if k > 0)
-        out[c] = float(np.min(np.einsum("ij,ij->i", D, Gc)))
-    return out
-
-
 def build_report_25d(system: System, n_samples: int = DEFAULT_SAMPLES_25D, seed: int = 0,
                      method: str = "sobol") -> dict[str, Any]:
     """The report of a system with 2.5-D cameras as a JSON-able dict (``kind = "directional"``, docs/report.md)."""
@@ -65,7 +54,7 @@ def build_report_25d(system: System, n_samples: int = DEFAULT_SAMPLES_25D, seed:
     th0 = system.box.nominal()
     nominal = {o: directional_margin(system, o, th0, D)["margin"] for o in system.output_names}
     thetas = system.box.sample(int(n_samples), method=method, seed=seed)
-    rows = [_margins(system, th, D) for th in thetas]
+    rows = [directional_margins(system, th, D) for th in thetas]
     sampled = {}
     for o in system.output_names:
         v = np.array([r[o] for r in rows])

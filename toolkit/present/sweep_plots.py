@@ -37,9 +37,11 @@ COLOUR_MIN_HALFRANGE = 1e-3
 ISO_MIN_SPREAD = 1e-9
 
 
-def slice2d(ds: xr.Dataset, output: str, quantity: str = "lambda_min_sym", x: str | None = None,
+def slice2d(ds: xr.Dataset, output: str, quantity: str | None = None, x: str | None = None,
             y: str | None = None, at: Mapping[str, float] | None = None) -> xr.DataArray:
-    """The 2-D slice ``quantity(y, x)`` of ``output`` (other grid parameters at ``at`` or nearest 0)."""
+    """The 2-D slice ``quantity(y, x)`` of ``output`` (other grid parameters at ``at`` or nearest 0;
+    ``quantity`` default: the first in the results, ``lambda_min_sym`` or ``directional``)."""
+    quantity = quantity or first_quantity(ds)
     if quantity not in ds.data_vars:
         raise InputError(f"quantity {quantity!r} not in the results (have: {', '.join(map(str, ds.data_vars))})")
     outs = [str(o) for o in ds["output"].values]
@@ -105,7 +107,22 @@ def _marks(ax, X: np.ndarray, Y: np.ndarray, Z: np.ndarray, finite: np.ndarray, 
     return crosses, handles
 
 
-def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "lambda_min_sym",
+def _of(quantity: str, output: str, title: bool = True) -> str:
+    """``lambda_min_sym(M_left)`` (title) or ``lambda_min_sym of M_left`` (colour bar); for 2.5-D
+    ``μ = min ξᵀg(ξ) of left (directional)``."""
+    if quantity == "directional":
+        return f"μ = min ξᵀg(ξ) of {output} (directional)"
+    return f"{quantity}(M_{output})" if title else f"{quantity} of M_{output}"
+
+
+def first_quantity(ds: xr.Dataset) -> str:
+    """The results' first margin: ``lambda_min_sym`` (or ``min_real_eig``) of a 2-D sweep, ``directional`` of a
+    2.5-D one."""
+    return next((q for q in ("lambda_min_sym", "min_real_eig", "directional") if q in ds.data_vars),
+                str(next(iter(ds.data_vars))))
+
+
+def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str | None = None,
                x: str | None = None, y: str | None = None, at: Mapping[str, float] | None = None,
                margin: float | None = None) -> dict:
     """Write a PNG/SVG map of a 2-D slice with the contour ``quantity = margin``.
@@ -123,6 +140,7 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
     if path.suffix.lower() not in (".png", ".svg", ".pdf"):
         raise InputError(f"{path}: the map must be .png, .svg or .pdf")
     m = float(ds.attrs.get("margin", DEFAULT_MARGIN)) if margin is None else float(margin)
+    quantity = quantity or first_quantity(ds)
     sl = slice2d(ds, output, quantity, x, y, at)
     yk, xk = sl.dims
     Z = np.asarray(sl.values, float)
@@ -142,7 +160,7 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
                    extent=(X[0] - dx, X[-1] + dx, Y[0] - dy, Y[-1] + dy))
     cb = fig.colorbar(pc, ax=ax)
     unit = str(ds["output_units"].sel(output=output).values)
-    cb.set_label(f"{quantity} of M_{output} [{unit}]".replace(" [mixed ", "\n[mixed ")
+    cb.set_label(f"{_of(quantity, output, title=False)} [{unit}]".replace(" [mixed ", "\n[mixed ")
                  + f"\n(blue: ≥ margin {m:g}, condition holds; red: fails)", fontsize=8)
     cb.ax.axhline(m, color="k", lw=1.5)
     crosses, handles = _marks(ax, X, Y, Z, finite, m, quantity, unit)
@@ -160,7 +178,7 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str = "l
     ax.set_xlabel(f"{xk} [{ds[xk].attrs.get('units', '')}]")
     ax.set_ylabel(f"{yk} [{ds[yk].attrs.get('units', '')}]")
     held = {d: float(sl.coords[d].values) for d in sl.coords if d not in (xk, yk, "output", "output_units") and sl.coords[d].ndim == 0}
-    ax.set_title(f"{ds.attrs.get('system_name', '')}: {quantity}(M_{output})\n{verdict}"
+    ax.set_title(f"{ds.attrs.get('system_name', '')}: {_of(quantity, output)}\n{verdict}"
                  + (f"\nheld: {json.dumps(held)}" if held else ""), fontsize=9)
     fig.tight_layout()
     try:

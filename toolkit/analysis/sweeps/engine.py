@@ -35,13 +35,16 @@ import xarray as xr
 from toolkit._version import __version__
 from toolkit.errors import InputError
 from toolkit.io import atomic_path, write_text_atomic
-from toolkit.native.evaluate import QUANTITIES, get_evaluator
+from toolkit.native.evaluate import check_quantities, get_evaluator
 from toolkit.paper.positivity import DEFAULT_MARGIN as _DEFAULT_MARGIN
 
 from .designs import SweepDesign
 
 #: default points per chunk (θ of a chunk: 25 × 2¹⁷ × 8 B = 26 MB)
 DEFAULT_CHUNK = 1 << 17
+#: default points per chunk of a system with 2.5-D cameras (≈ 0.1 s per point: a checkpoint every few
+#: seconds, and chunks for every worker)
+DEFAULT_CHUNK_25D = 32
 #: the positivity rule's default margin (a condition holds where quantity ≥ DEFAULT_MARGIN; a point
 #: contact's semidefinite M_f has λ_min(sym) = 0 up to ~1e-13 of rounding, so it never "holds")
 DEFAULT_MARGIN = _DEFAULT_MARGIN
@@ -278,6 +281,8 @@ def _units(system) -> list[str]:
 _QDOC = {
     "lambda_min_sym": "lambda_min((M + M^T)/2); >= margin: the paper's M > 0 (eq. 13, 17, 27)",
     "min_real_eig": "min Re eig(M); >= margin: exponential stability of de/dt = -lambda M e (eq. 12)",
+    "directional": "min over 76 unit twists xi of xi^T g(xi), g the one-sided derivative of the estimated task "
+                   "at the goal; >= margin: V = |x|^2/2 decreases near the goal (2.5-D cameras, eq. 18)",
 }
 
 
@@ -421,7 +426,7 @@ def _client(workers: int | None, scheduler: str | None, processes: bool):
 
 
 def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chunk: int | None = None,
-              backend: str = "auto", quantities: Sequence[str] = QUANTITIES, margin: float = DEFAULT_MARGIN,
+              backend: str = "auto", quantities: Sequence[str] | None = None, margin: float = DEFAULT_MARGIN,
               threads: int = 0, workers: int | None = None, scheduler: str | None = None,
               processes: bool = True, resume: bool = False, overwrite: bool = False,
               progress: Callable[[int, int, Summary], None] | None = None,
@@ -437,13 +442,14 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
         NetCDF file to write (checkpoints in ``<out>.parts/``). Without it the
         sweep runs in memory (no checkpoints) — for small sweeps only.
     chunk : int
-        Points per chunk (default :data:`DEFAULT_CHUNK`); fixed for a sweep
-        (a resume uses the one recorded).
+        Points per chunk (default :data:`DEFAULT_CHUNK`, :data:`DEFAULT_CHUNK_25D` for a system with 2.5-D
+        cameras); fixed for a sweep (a resume uses the one recorded).
     backend : str
         See :func:`toolkit.analysis.sweeps.get_evaluator`.
-    quantities : sequence of str
+    quantities : sequence of str, optional
         ``lambda_min_sym`` (the paper's M > 0, eq. 13) and/or ``min_real_eig``
-        (stability of eq. 12).
+        (stability of eq. 12); default both. A system with 2.5-D cameras has ``directional`` only
+        (``μ = min ξᵀ g(ξ)``, :mod:`toolkit.analysis.directional`), its default.
     margin : float
         A condition holds where ``quantity ≥ margin`` (units of ``M``; the positivity rule,
         default :data:`DEFAULT_MARGIN`).
@@ -533,9 +539,7 @@ class _Plan:
 def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, threads, workers, scheduler,
           resume) -> _Plan:
     """Check the arguments of :func:`run_sweep` and fix the sweep's spec (reads an existing manifest)."""
-    quantities = tuple(q for q in QUANTITIES if q in tuple(quantities))
-    if not quantities:
-        raise InputError(f"quantities must be among {', '.join(QUANTITIES)}; none of those given is")
+    quantities = check_quantities(quantities, system)
     if workers is not None and scheduler is not None:
         raise InputError("give either workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
@@ -547,7 +551,8 @@ def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, 
     if partdir is not None and (partdir / MANIFEST).exists():
         manifest = json.loads((partdir / MANIFEST).read_text())
     if chunk is None:
-        chunk = int(manifest["identity"]["chunk"]) if (manifest and resume) else min(DEFAULT_CHUNK, max(N, 1))
+        default = DEFAULT_CHUNK_25D if system.has_25d else DEFAULT_CHUNK
+        chunk = int(manifest["identity"]["chunk"]) if (manifest and resume) else min(default, max(N, 1))
     chunk = int(chunk)
     if chunk < 1:
         raise InputError(f"chunk must be ≥ 1, got {chunk}")
