@@ -129,11 +129,3 @@ def test_cli_worst_case_of_a_25d_system(capsys):
     th = system.errors_from_dict({k: v["value"] for k, v in r["theta"].items()})
     assert abs(directional_margin(system, "left", th)["margin"] - r["value"]) < 1e-6
     assert cli.main(["worst-case", path, "--condition", "eig"]) == 2
-
-
-def test_cli_document_refuses_a_25d_system_at_once(capsys):
-    from toolkit import cli
-
-    assert cli.main(["document", str(example_25d_system_path()), "-o", "unused"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "2.5-D cameras" in err and "not implemented yet" in err

@@ -57,7 +57,7 @@ FLAGS = {
     "contact": [("design", None, False), ("--envelope", None, False), ("--grid", "9,5,3", False), ("--plot", None, False),
                 ("--json", False, False), ("-o --output --json-file", None, False)],
     "document": [("source", None, False), ("-o --output", "design-document", False), ("--sim", [], False),
-                 ("--samples", 4096, False), ("--seed", 0, False)],
+                 ("--samples", None, False), ("--seed", 0, False)],
 }
 
 #: command name → the module-level function that implements it

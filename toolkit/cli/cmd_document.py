@@ -14,7 +14,7 @@ def document(
     output: Path = typer.Option(Path("design-document"), "-o", "--output", help="Output folder."),
     sim: list[Path] = typer.Option([], "--sim", help="The directory `taskfn simulate -o DIR` wrote (every *_metrics.json "
                                    "in it, with its figures) or one metrics JSON (repeatable)."),
-    samples: int = typer.Option(4096, "--samples", min=1, help="Calibration-error samples for the margins."),
+    samples: int | None = typer.Option(None, "--samples", min=1, help="Calibration-error samples for the margins (default 4096; 64 for a system with 2.5-D cameras)."),
     seed: int = typer.Option(0, "--seed"),
 ) -> None:
     """Write the design document: verdict table, equations, assumptions, margins, maps, gains, simulation.
@@ -32,13 +32,6 @@ def document(
         # a system file loads as a design without verdicts: the gains section says it is untuned
         design = load_design(source)
         system = design.system
-    from toolkit.present.report25d import has_25d
-
-    if has_25d(system):     # before hours of sampling into sections written for a smooth M
-        from toolkit.errors import InputError
-
-        raise InputError(f"{source}: the design document of a system with 2.5-D cameras (features = '2.5d') is not "
-                         "implemented yet (taskfn report, worst-case, radius and domain analyse it; docs/document.md)")
     doc = build_document(system, design, sim, n_samples=samples, seed=seed)
     paths = write_document(doc, output)
     for k, p in paths.items():

@@ -286,8 +286,9 @@ def verdict_rows(rep: dict, design: Any = None, sims: Sequence[dict] = (), sourc
     # `taskfn report` and `worst-case` read system files; a design file's report is this document's
     tuned = design is not None and design.provenance.get("system_file") != design.source
     rows = []
+    per = f" × {smp['directions']} directions (directional test)" if rep.get("kind") == "directional" else ""
     for c in rep["verdict"]["conditions"]:
-        how = f"sampled: {smp['n_samples']} {smp['method']} points (seed {smp['seed']}) + nominal"
+        how = f"sampled: {smp['n_samples']} {smp['method']} points{per} (seed {smp['seed']}) + nominal"
         opts = f" --samples {smp['n_samples']} --seed {smp['seed']}"
         cmd = f"taskfn document{src}{opts} -o DIR" if tuned else f"taskfn report{src}{opts}"
         w = wc.get(c["output"])
@@ -549,7 +550,7 @@ def _assumptions_section(system: System) -> str:
         K = c.intrinsics
         t = c.eTc[:3, 3] * 1e3
         rows.append([n, "camera", f"fx={K.fx:g}, fy={K.fy:g}, u0={K.u0:g}, v0={K.v0:g} px",
-                     f"eT̂c t = ({t[0]:.0f}, {t[1]:.0f}, {t[2]:.0f}) mm", f"{c.n_points} points, depth {c.depth if isinstance(c.depth, str) else f'{c.depth * 1e3:g} mm'}"])
+                     f"eT̂c t = ({t[0]:.0f}, {t[1]:.0f}, {t[2]:.0f}) mm", f"{c.n_points} points{' (2.5-D features, eq. 18)' if c.is_25d else ''}, depth {c.depth if isinstance(c.depth, str) else f'{c.depth * 1e3:g} mm'}"])
     for n, f in system.force_sensors.items():
         t = f.eTf[:3, 3] * 1e3
         B = system.law.damping[n]
@@ -709,8 +710,8 @@ def _design_section(design: Any) -> str:
     return "\n".join(lines)
 
 
-def build_document(system: System, design: Any = None, sim_results: Sequence[str | Path] = (), n_samples: int = 4096,
-                   seed: int = 0) -> Document:
+def build_document(system: System, design: Any = None, sim_results: Sequence[str | Path] = (),
+                   n_samples: int | None = None, seed: int = 0) -> Document:
     """Assemble the design document.
 
     Parameters
@@ -722,7 +723,8 @@ def build_document(system: System, design: Any = None, sim_results: Sequence[str
     sim_results : paths
         Output directories of ``taskfn simulate -o DIR`` (every ``*_metrics.json``
         in them, with the figures beside) or single metrics JSON files.
-    n_samples, seed : sampling of the error box for the report section.
+    n_samples, seed : sampling of the error box for the report section (default 4096; 64 for a system
+        with 2.5-D cameras, whose sections are :mod:`toolkit.present.document25d`'s: the directional test).
 
     Raises
     ------
@@ -747,8 +749,15 @@ def build_document(system: System, design: Any = None, sim_results: Sequence[str
         "",
     ]
     rows = verdict_rows(rep, design, sims, source)
-    parts = [*head, _verdict_section(rows, sims), _equations_section(math), _assumptions_section(system),
-             _report_sections(rep), _maps_section(system, rep, figures), _robustness_md(rep)]
+    if system.has_25d:
+        from . import document25d as d25
+
+        body = [_equations_section(math), d25.equations_25d(), _assumptions_section(system),
+                d25.report_sections_25d(system, rep), d25.maps_section_25d(system, rep, figures)]
+    else:
+        body = [_equations_section(math), _assumptions_section(system), _report_sections(rep),
+                _maps_section(system, rep, figures), _robustness_md(rep)]
+    parts = [*head, _verdict_section(rows, sims), *body]
     if design is not None:
         parts.append(_design_section(design))
     if sims:

@@ -1,0 +1,57 @@
+"""`taskfn document` on a system with 2.5-D cameras (issue 15): the directional test's sections.
+
+At exact calibration every 2.5-D camera's M is I₆ (eq. 18 with L̂ = L), so the map's centre (θ = 0) has μ = 1.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import toolkit as tf
+from toolkit.present.document25d import drivers_25d, margin_map_25d
+from toolkit.spec.system_file import example_25d_system_path
+
+
+@pytest.fixture(scope="module")
+def system():
+    return tf.load_system(example_25d_system_path())
+
+
+def test_eq18_map_centre_is_exact_calibration_and_drivers_sorted(system):
+    m = margin_map_25d(system, "left", ["left.depth_scale", "left.fy_scale"], n=3)
+    assert m["mu"].shape == (3, 3)
+    # depth_scale's box [-0.3, 0.5] has no grid point at 0; fy_scale's [-0.1, 0.1] does (row 1)
+    from toolkit.analysis.directional import directional_margin, unit_directions
+
+    th = system.box.nominal()
+    th[system.box.index("left.depth_scale")] = m["x"][0]
+    ref = directional_margin(system, "left", th, unit_directions(), refine=False)["margin"]
+    assert m["mu"][1, 0] == pytest.approx(ref, abs=1e-12)
+    d = drivers_25d(system, "left")
+    assert [x["parameter"].split(".")[0] for x in d] == ["left"] * 11
+    assert all(a["drop"] >= b["drop"] for a, b in zip(d, d[1:]))
+    assert d[0]["parameter"] == "left.depth_scale" and d[0]["at"] == -0.3     # d̂* underestimated: the weakest
+
+
+def test_cli_document_of_the_25d_example_default_options(tmp_path):
+    """Default options (64 samples): verdict from the directional report, eq. 18 section, one map per output
+    with a 2.5-D camera, self-contained HTML."""
+    from toolkit import cli
+
+    out = tmp_path / "doc"
+    assert cli.main(["document", str(example_25d_system_path()), "-o", str(out)]) == 0
+    md = (out / "design-document.md").read_text()
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["kind"] == "directional" and rep["sampled"]["n_samples"] == 64
+    assert ("**The design PASSES**" in md) == rep["verdict"]["holds"]
+    assert "eq. 18 and the directional test" in md and "## 5. Margin maps" in md
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [f"map_{o}.png" for o in
+                                                                  ("cover", "insertion", "left", "right")]
+    for o, r in rep["sampled"]["results"].items():
+        assert f"| {o} | {r['min']:.4g} |" in md
+    html = (out / "design-document.html").read_text()
+    assert "<script" not in html and "<math" in html and "data:image/png;base64," in html
+    assert np.isclose(rep["nominal"]["left"], 1.0, atol=1e-4)
