@@ -129,3 +129,25 @@ def test_cli_worst_case_of_a_25d_system(capsys):
     th = system.errors_from_dict({k: v["value"] for k, v in r["theta"].items()})
     assert abs(directional_margin(system, "left", th)["margin"] - r["value"]) < 1e-6
     assert cli.main(["worst-case", path, "--condition", "eig"]) == 2
+
+
+def test_cli_certify_of_a_25d_system_proves_nothing_for_2_5d_outputs_and_the_smooth_part_as_2d(capsys):
+    """2.5-D outputs: no proof, the directional worst case decides refuted / undecided; the force sensor is
+    certified on the system without its 2.5-D cameras, exactly as in the 2-D default (same sensor, same box)."""
+    import json
+
+    from toolkit import cli
+
+    path = str(example_25d_system_path())
+    assert cli.main(["certify", path, "--of", "left", "--of", "wrist", "--json"]) == 1
+    rep = json.loads(capsys.readouterr().out)
+    res = {r["output"]: r for r in rep["results"]}
+    assert res["left"]["method"] == "directional" and rep["verdict"]["status"]["left"] == "undecided"
+    assert res["left"]["worst"]["margin"] > 0.4 and res["left"]["fractions"]["certified"] == 0.0
+    assert cli.main(["certify", "--of", "wrist", "--json"]) == 1
+    ref = json.loads(capsys.readouterr().out)["results"][0]
+    assert res["wrist"]["fractions"] == ref["fractions"] and res["wrist"]["n_cells"] == ref["n_cells"]
+    # a slice cannot apply to a 2.5-D output: one line, exit 2
+    assert cli.main(["certify", path, "--of", "left", "--params", "left.fx_scale"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "2.5-D" in err

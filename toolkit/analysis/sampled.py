@@ -393,10 +393,16 @@ def smallest_safe_damping(lam: float, kappa: float, k_max: float, h: float, tau:
 # convergence histories
 # ---------------------------------------------------------------------------
 def pixel_map(system: System) -> dict[str, np.ndarray]:
-    """Nominal first-order map pose error x → feature error [px]: ``f·L W`` (2p×6) per camera."""
+    """Nominal first-order map pose error x → feature error [px]: ``f·L W`` (2p×6) per camera.
+
+    The image points' motion, whatever the features the controller servoes: a 2.5-D camera's ``L`` is the
+    point interaction matrix (eq. 16) of its target points.
+    """
+    import dataclasses
+
     out = {}
     for n, c in system.cameras.items():
-        m = c.matrices(None)
+        m = (dataclasses.replace(c, features="points") if c.is_25d else c).matrices(None)
         L = np.asarray(m["L_true"], float)
         W = np.asarray(m["W"], float)
         out[n] = c.intrinsics.fx * (L @ W)

@@ -290,6 +290,8 @@ def certify(
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
     keys = split_list(params) if params else None
+    if plot is not None and sysobj.has_25d:
+        raise InputError("certify --plot: a system with 2.5-D cameras has no certified map (docs/robustness.md)")
     if plot is not None and (not keys or len(keys) != 2):
         raise InputError("certify --plot needs exactly two --params (e.g. --params left.handeye_roll_deg,left.handeye_yaw_deg)")
     rep, certs = certify_report(sysobj, outputs, params=keys, scale=scale, margin=margin, max_cells=max_cells, cells=cells)
@@ -312,7 +314,13 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
     res = {r["output"]: r for r in rep["results"]}
     for o, st in rep["verdict"]["status"].items():
         f = res[o]["fractions"]
-        if st == "refuted":
+        if res[o].get("method") == "directional":
+            w = res[o]["worst"]
+            con.print(escape(f"FAIL  {o}: " + (f"refuted: the directional test fails at its worst case (μ = "
+                                               f"{w['margin']:.4g})" if st == "refuted" else
+                                               f"not proven: 2.5-D cameras have no proof (directional worst case "
+                                               f"μ = {w['margin']:.4g}, sampled: taskfn worst-case)")), soft_wrap=True)
+        elif st == "refuted":
             con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the box"),
                       soft_wrap=True)
         elif st == "undecided":

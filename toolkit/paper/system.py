@@ -93,6 +93,16 @@ class System:
         """Whether a camera servoes 2.5-D features (eq. 18): its margins are the directional test's."""
         return any(c.is_25d for c in self.cameras.values())
 
+    def smooth_part(self) -> System:
+        """The system without its 2.5-D cameras: the other sensors, the combinations of those only and
+        their calibration errors (outputs whose ``M`` is a smooth function of θ; the same parameter keys)."""
+        keep_cams = {n: c for n, c in self.cameras.items() if not c.is_25d}
+        keep = set(keep_cams) | set(self.force_sensors)
+        weights = {c: dict(w) for c, w in self.combinations.items() if set(w) <= keep}
+        box = ErrorBox(tuple(p for p in self.box.params if p.sensor in keep))
+        return dataclasses.replace(self, cameras=keep_cams, law=dataclasses.replace(self.law, weights=weights),
+                                   box=box)
+
     @property
     def output_names(self) -> list[str]:
         """Names of the matrices the Function returns: sensors, then combinations."""
@@ -162,6 +172,9 @@ class System:
         Parameters
         ----------
         thetas : (N, dim) array, file units
+            For a system with 2.5-D cameras: sample rows ``[θ, ξ]`` (N × (dim + 6),
+            :func:`toolkit.paper.local25d.sample_rows`), and the matrices are the local Jacobians at the
+            flange displacement ``exp(h ξ)`` from the goal (:func:`toolkit.paper.local25d.local_matrices`).
         chunk : int
             Points per mapped call.
 
@@ -170,6 +183,10 @@ class System:
         dict name → (N, 6, 6) array.
         """
         thetas = np.atleast_2d(np.asarray(thetas, float))
+        if self.has_25d:
+            from .local25d import local_matrices
+
+            return local_matrices(self, thetas)
         N = thetas.shape[0]
         names = self.output_names
         out = {n: np.empty((N, 6, 6)) for n in names}

@@ -75,6 +75,8 @@ def certify_report(system: System, outputs: Sequence[str] | None = None, *, para
     unknown = [p for p in params or () if p not in system.box.keys]
     if unknown:
         raise InputError(f"certify --params: unknown parameter {unknown[0]!r}; known: {', '.join(system.box.keys)}")
+    if system.has_25d:
+        return _certify_report_25d(system, _outputs(system, outputs), params, scale, margin, max_cells, cells, t0)
     certs = []
     for o in _outputs(system, outputs):
         ps = None
@@ -91,6 +93,59 @@ def certify_report(system: System, outputs: Sequence[str] | None = None, *, para
     return rep, certs
 
 
+def _certify_report_25d(system: System, outs: list[str], params, scale: float, margin: float, max_cells: int,
+                        cells: bool, t0: float):
+    """``taskfn certify`` of a system with 2.5-D cameras: the outputs with a smooth ``M`` (force sensors, 2-D
+    cameras and their combinations) are certified on :meth:`~toolkit.paper.system.System.smooth_part`; an
+    output with a 2.5-D camera has no proof (the directional test's minimum over directions is an upper
+    bound): it is ``refuted`` when its directional worst case fails, else ``undecided``."""
+    from toolkit.analysis.directional import directional_worst_case
+
+    directional = [o for o in outs if _has_25d(system, o)]
+    if params and directional:
+        raise InputError(f"certify --params: {', '.join(directional)} involve 2.5-D cameras, which have no proof "
+                         "(the directional test is sampled over the whole box); give --of among "
+                         f"{', '.join(o for o in system.output_names if not _has_25d(system, o)) or 'none'} "
+                         "or drop --params")
+    smooth = system.smooth_part()
+    results, certs = [], []
+    for o in outs:
+        if o in directional:
+            t1 = time.perf_counter()
+            wc = directional_worst_case(system, o, scale=scale)
+            sens = set(system.combinations.get(o, {o: 1.0}))
+            ps = [p for p in system.box.params if p.sensor in sens]
+            bad = not wc["margin"] >= margin
+            results.append({
+                "output": o, "method": "directional", "condition": "directional: mu = min xi^T g(xi) >= margin",
+                "margin": margin, "status": "refuted" if bad else "undecided",
+                "label": "no proof exists for the directional test (a minimum over a finite set of directions is an "
+                         "upper bound of the true one); refuted: the worst case found fails it in a verified "
+                         "direction; undecided otherwise",
+                "keys": [p.key for p in ps], "units": [p.unit for p in ps], "fixed": {},
+                "lo": [p.lo * scale for p in ps], "hi": [p.hi * scale for p in ps],
+                "fractions": {"certified": 0.0, "refuted": 0.0, "undecided": 1.0}, "n_cells": 0,
+                "complete": False, "worst": {"theta": dict(zip([p.key for p in system.box.params],
+                                                              map(float, wc["theta"]))),
+                                             "margin": wc["margin"], "direction": list(map(float, wc["direction"]))},
+                "time_s": time.perf_counter() - t1})
+            continue
+        ps = None
+        if params:
+            ps = [p for p in params if p in [smooth.box.keys[j] for j in WorstCaseProblem(smooth, o).index]]
+            if not ps:
+                continue
+        c = certify(smooth, o, scale=scale, params=ps, margin=margin, max_cells=max_cells)
+        certs.append(c)
+        results.append(c.as_dict(cells=cells))
+    if not results:
+        raise InputError("certify: no output depends on the parameters given")
+    rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale, "results": results,
+           "time_s": time.perf_counter() - t0}
+    rep["verdict"] = certify_verdict(rep["results"])
+    return rep, certs
+
+
 def certify_verdict(results: Sequence[dict]) -> dict:
     """One verdict for ``taskfn certify``: ``proven`` only when every cell of every output is certified.
 
@@ -101,7 +156,7 @@ def certify_verdict(results: Sequence[dict]) -> dict:
     for r in results:
         f = r["fractions"]
         proven = bool(r.get("complete")) or f["certified"] >= 1.0 - 1e-12   # volumes of halved cells: round-off
-        status[r["output"]] = ("refuted" if f["refuted"] > 0 else "proven" if proven else "undecided")
+        status[r["output"]] = r.get("status") or ("refuted" if f["refuted"] > 0 else "proven" if proven else "undecided")
     failed = [o for o, s in status.items() if s != "proven"]
     return {"holds": not failed, "status": status, "failed": failed}
 
