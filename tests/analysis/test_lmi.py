@@ -182,3 +182,22 @@ def test_a_definite_infeasible_answer_is_not_retried(monkeypatch):
     prob = cp.Problem(cp.Minimize(x), [x >= 1, x <= 0])
     assert lmi.solve_sdp(prob, "infeasible LP") == "CLARABEL"
     assert prob.status == "infeasible" and tried == ["CLARABEL"]
+
+
+def test_directional_kappa_design_is_the_max_min_of_the_directional_margins():
+    """The LP of a 2.5-D combination against a brute-force search over κ (two sensors): the max over κ of
+    min_j ξ_jᵀ (κ M_1[j] + (1 − κ) M_2[j]) ξ_j."""
+    from toolkit.analysis import lmi
+
+    rng = np.random.default_rng(3)
+    N = 40
+    D = rng.normal(size=(N, 6))
+    D /= np.linalg.norm(D, axis=1, keepdims=True)
+    Ms = {"a": np.eye(6) + 0.8 * rng.normal(size=(N, 6, 6)), "b": np.eye(6) + 0.5 * rng.normal(size=(N, 6, 6))}
+    wd = lmi.design_weights(Ms, ["a", "b"], 0.05, directions=D)
+    a = np.einsum("ni,nij,nj->n", D, Ms["a"], D)
+    b = np.einsum("ni,nij,nj->n", D, Ms["b"], D)
+    k = np.linspace(0.05, 0.95, 90001)
+    best = np.max(np.min(np.outer(k, a) + np.outer(1 - k, b), axis=1))
+    assert wd.verified and wd.margin == pytest.approx(best, abs=1e-6)
+    assert wd.margin == pytest.approx(float(lmi.combined_margin(Ms, wd.weights, D).min()), abs=1e-12)

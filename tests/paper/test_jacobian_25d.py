@@ -124,7 +124,7 @@ def test_eq18_M_at_goal_with_intrinsic_error_refuses(camera):
 
 
 def test_eq18_M_refuses_symbolic_errors(camera):
-    with pytest.raises(InputError, match=r"not implemented yet for 2\.5-D"):
+    with pytest.raises(InputError, match=r"no expression symbolic in the calibration errors"):
         camera.M_25d({"depth_scale": ca.SX.sym("d")})
 
 

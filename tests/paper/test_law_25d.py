@@ -97,8 +97,8 @@ def test_eq18_calibration_error_keeps_the_goal_and_a_positive_local_loop(system,
     assert np.linalg.eigvals(M).real.min() > 0.5
 
 
-def test_the_smooth_analysis_refuses_25d_cameras_with_one_line(system):
-    with pytest.raises(tf.InputError, match=r"2\.5d.*not implemented yet"):
+def test_the_point_feature_matrices_refuse_25d_cameras_with_one_line(system):
+    with pytest.raises(tf.InputError, match=r"2\.5d.*do not apply to 2\.5-D features"):
         system.cameras["left"].matrices()
 
 

@@ -17,7 +17,7 @@ import tomllib
 import pytest
 
 from toolkit import cli
-from toolkit.errors import ConfigError, TaskfnError
+from toolkit.errors import ConfigError, InputError, TaskfnError
 from toolkit.spec.system_file import default_system_path, load_system, parse_system
 
 
@@ -157,14 +157,14 @@ def test_bad_input_gives_its_error(case, mutate, key, expected, default_doc):
     assert "\n" not in str(exc)
 
 
-def test_the_shipped_25d_example_loads_and_the_smooth_analysis_exits_2_with_one_line(capsys):
+def test_the_shipped_25d_example_loads_and_a_point_feature_matrix_is_refused_in_one_line():
     from toolkit.spec.system_file import example_25d_system_path
 
     s = load_system(example_25d_system_path())
     assert {c.features for c in s.cameras.values()} == {"2.5d"}
-    assert cli.main(["certify", str(example_25d_system_path())]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "(cameras.left.features = '2.5d')" in err and "is not implemented yet" in err
+    with pytest.raises(InputError) as exc:
+        s.cameras["left"].matrices()
+    assert "\n" not in str(exc.value) and "(cameras.left.features = '2.5d')" in str(exc.value)
 
 
 def test_the_25d_example_is_the_default_with_25d_cameras(default_doc):

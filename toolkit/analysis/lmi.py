@@ -45,11 +45,14 @@ def _solve(prob: cp.Problem, solver: str) -> None:
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-        prob.solve(solver=solver)
+        prob.solve(solver=solver, **SOLVER_OPTIONS.get(solver, {}))
 
 
 #: SDP solvers in the order they are tried (cvxpy ships both)
 SOLVERS = ("CLARABEL", "SCS")
+#: per-solver options: SCS, the fallback, is a first-order method that can grind for minutes on a problem
+#: CLARABEL failed on; it stops at its time limit with a status that is a verdict ("not certified")
+SOLVER_OPTIONS = {"SCS": {"time_limit_secs": 20.0}}
 #: statuses that are an answer of the solver (a definite infeasible/unbounded is one too: no fallback)
 _ANSWERED = ("optimal", "optimal_inaccurate", "infeasible", "infeasible_inaccurate", "unbounded",
              "unbounded_inaccurate")
@@ -142,16 +145,23 @@ class WeightDesign:
                 "holds_on": "sampled set"}
 
 
-def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float]) -> np.ndarray:
-    """``λ_min(sym Σ κ_i M_i)`` per sample (NumPy)."""
+def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float],
+                    directions: np.ndarray | None = None) -> np.ndarray:
+    """``λ_min(sym Σ κ_i M_i)`` per sample (NumPy); with ``directions`` (N × 6, unit), the directional
+    margin ``ξ_jᵀ (Σ κ_i M_i[j]) ξ_j`` of each sample instead (2.5-D cameras: ``M_i[j]`` the local Jacobian
+    along ``ξ_j``, so this is ``ξᵀ g(ξ)``, :mod:`toolkit.paper.local25d`)."""
     Mc = sum(k * np.asarray(Ms[s], float) for s, k in weights.items())
+    if directions is not None:
+        D = np.asarray(directions, float)
+        return np.einsum("ni,nij,nj->n", D, Mc, D)
     return lambda_min_sym(Mc)
 
 
 def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_min: float = 0.05,
                    baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0,
-                   ratio_min: tuple | None = None) -> WeightDesign:
-    """κ maximising the worst-case ``λ_min(sym Σ κ_i M_i(θ_j))`` (SDP).
+                   ratio_min: tuple | None = None, directions: np.ndarray | None = None) -> WeightDesign:
+    """κ maximising the worst-case ``λ_min(sym Σ κ_i M_i(θ_j))`` (SDP), or with ``directions`` the worst
+    directional margin ``ξ_jᵀ Σ κ_i M_i[j] ξ_j`` (linear in κ: an LP; 2.5-D cameras).
 
     Parameters
     ----------
@@ -166,7 +176,12 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     ratio_min : (force_sensor, [vision sensors], r) or None
         Linear constraint ``κ_force ≥ r · Σ κ_vision`` (the quasi-static
         contact-force bound of :mod:`toolkit.analysis.contact_force`); re-verified.
+    directions : (N, 6) ndarray, optional
+        One unit twist per sample (:func:`combined_margin`).
     """
+    if directions is not None:
+        return _design_weights_directional(Ms, list(sensors), kappa_min, baseline, tie_rtol, ratio_min,
+                                           np.asarray(directions, float))
     sensors = list(sensors)
     m = len(sensors)
     if m * kappa_min > 1.0 + 1e-12:
@@ -218,6 +233,52 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
     verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
     base = float(combined_margin(Ms, baseline).min()) if baseline else float("nan")
+    return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
+
+
+def _design_weights_directional(Ms, sensors, kappa_min, baseline, tie_rtol, ratio_min, D) -> WeightDesign:
+    """:func:`design_weights` with the directional margin: ``max t`` s.t. ``Σ κ_i a_ij ≥ t`` (an LP)."""
+    m = len(sensors)
+    if m * kappa_min > 1.0 + 1e-12:
+        raise InputError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
+    A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
+    scale = max(float(np.abs(A).max()), 1e-300)
+    k, t = cp.Variable(m), cp.Variable()
+    cons = [cp.sum(k) == 1, k >= kappa_min]
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
+    prob = cp.Problem(cp.Maximize(t), cons + [(A / scale) @ k >= t])
+    solver = solve_sdp(prob, f"κ design LP ({A.shape[0]} directional samples)")
+    if k.value is None:
+        raise SolverError(f"κ design LP: solver {solver} returned {prob.status}")
+    if baseline and tie_rtol > 0:
+        t_star = float(t.value)
+        k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
+        k_star = np.array(k.value, float)
+        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)),
+                           cons + [(A / scale) @ k >= t_star - tie_rtol * abs(t_star)])
+        try:
+            solve_sdp(prob2, "κ tie-break LP", first=solver)
+        except SolverError:     # optional, as for the SDP
+            pass
+        if k.value is not None and (prob2.status or "").startswith("optimal"):
+            t.value = t_star - tie_rtol * abs(t_star)
+        else:
+            k.value = k_star
+    kv = np.clip(np.asarray(k.value, float), kappa_min, None)
+    kv = kv / kv.sum()
+    w = {s: float(v) for s, v in zip(sensors, kv)}
+    if ratio_min is not None:
+        fs, vs, r = ratio_min
+        kc = sum(w[v] for v in vs)
+        if w[fs] < r * kc * (1 - RATIO_RTOL):
+            raise SolverError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
+    marg = combined_margin(Ms, w, D)
+    tm = float(t.value) * scale
+    tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
+    verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
+    base = float(combined_margin(Ms, baseline, D).min()) if baseline else float("nan")
     return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
 
 

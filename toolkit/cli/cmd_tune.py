@@ -99,7 +99,8 @@ def design_table(d) -> Table:
                   f"λ_max = {_fmt(v['gain_adaptive']['bound'])}", _fmt(v["gain_adaptive"]["margin"]))
     for c, w in d.weights.items():
         t.add_row(f"κ {c}", ", ".join(f"{s}={k:.4g}" for s, k in w.items()),
-                  f"λ_min(sym ΣκM) = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
+                  ("min ξᵀΣκJξ" if "directional" in v[f"positivity_{c}"]["condition"] else "λ_min(sym ΣκM)")
+                  + f" = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
                   _fmt(v[f"positivity_{c}"]["margin"]))
     for n in d.damping:
         if f"damping_{n}" in v:
@@ -199,7 +200,7 @@ def check_command(
     if json_out:
         print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
     else:
-        console.print(verdict_table(rep["verdicts"], f"check {design} ({rep['samples']} calibration errors)"))
+        console.print(verdict_table(rep["verdicts"], f"check {design} ({rep.get('set') or str(rep['samples']) + ' calibration errors'})"))
     if rep["failed"]:
         for k in rep["failed"]:
             v = rep["verdicts"][k]

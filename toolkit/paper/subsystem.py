@@ -131,9 +131,10 @@ class CameraSubsystem:
     features : {"points", "2.5d"}
         ``points``: 2-D image points (eq. 16-17, the analysis and the
         simulation). ``2.5d``: 2.5-D features from the homography of a planar
-        target (eq. 18, :class:`toolkit.paper.law.Camera25DLaw`); the
-        simulation runs them, the stability analysis does not yet
-        (:meth:`matrices` raises :class:`~toolkit.errors.InputError`).
+        target (eq. 18, :class:`toolkit.paper.law.Camera25DLaw`): :meth:`M_25d`,
+        :meth:`task_jacobian` and the directional test
+        (:mod:`toolkit.analysis.directional`) analyse them; :meth:`matrices`
+        (point features) raises :class:`~toolkit.errors.InputError`.
     """
 
     name: str
@@ -253,9 +254,9 @@ class CameraSubsystem:
         ``s_hat``, ``s_hat_star`` (measured features, 2p).
         """
         if self.is_25d:
-            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = {self.features!r}): the stability "
-                             f"analysis of {self.features!r} features is not implemented yet (taskfn simulate runs them; "
-                             "docs/system-file.md)")
+            raise InputError(f"camera {self.name!r} (cameras.{self.name}.features = {self.features!r}): the point "
+                             "features' matrices (eq. 16-17) do not apply to 2.5-D features; their task's derivative "
+                             "is M_25d / task_jacobian (eq. 18, docs/robustness.md)")
         A = self.true_intrinsic_matrix(err)
         Ahat = self.intrinsics.matrix()
         Pstar = self.desired_points_camera()
@@ -426,10 +427,9 @@ class CameraSubsystem:
 
     def symbolic_25d_error(self) -> InputError:
         """The one-line refusal of an analysis over symbolic calibration errors of a 2.5-D camera."""
-        return InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): an analysis over symbolic "
-                          "calibration errors (sweeps, certification, tuning) is not implemented yet for 2.5-D "
-                          "features (taskfn report, worst-case, radius and domain use the directional test; "
-                          "docs/robustness.md)")
+        return InputError(f"camera {self.name!r} (cameras.{self.name}.features = '2.5d'): 2.5-D features have no "
+                          "expression symbolic in the calibration errors; their analyses evaluate numeric errors "
+                          "(the directional test, local Jacobians: docs/robustness.md)")
 
     def M_25d(self, err: Mapping[str, Any] | None = None, cTcstar: Any = None) -> Any:
         """``M_i = ∂ê_i/∂ξ`` of a 2.5-D camera (6×6): the derivative of its estimated task along a flange twist.
@@ -446,8 +446,8 @@ class CameraSubsystem:
         Raises
         ------
         InputError
-            Symbolic calibration errors (the sweeps and certification of 2.5-D cameras are not
-            implemented), or an intrinsic error at the goal.
+            Symbolic calibration errors (2.5-D features have no symbolic expression in θ), or an
+            intrinsic error at the goal.
         """
         err = dict(err or {})
         if bk.is_symbolic(*err.values()):

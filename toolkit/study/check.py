@@ -32,7 +32,7 @@ from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
 from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
-from toolkit.study.samples import sample_set, worst_cases
+from toolkit.study.samples import describe_set, sample_directions, sample_set, worst_cases
 
 __all__ = ["POSITIVITY_MARGIN", "check", "contact_conditions", "contact_inputs", "force_condition", "verify"]
 
@@ -183,6 +183,9 @@ class _Loop:
     lam: float
     M: dict
     samples: int
+    set_label: str = ""
+    #: the unit twist of each sample row (2.5-D cameras), else None
+    directions: np.ndarray | None = None
 
     @property
     def lam_top(self) -> float:
@@ -195,11 +198,22 @@ def _loop_of(design: Design, thetas: np.ndarray) -> _Loop:
     system = design.system
     rates = design.rates
     return _Loop(design, system, design.assumptions, rates, tu.schedule(system, rates), rates.robot_lag,
-                 int(design.assumptions.get("compute_delay_steps", 0)), design.gain, system.evaluate(thetas), len(thetas))
+                 int(design.assumptions.get("compute_delay_steps", 0)), design.gain, system.evaluate(thetas), len(thetas),
+                 describe_set(system, thetas), sample_directions(system, thetas))
 
 
-def _positivity_verdict(M: dict, w: dict) -> dict:
-    """``λ_min(sym Σ κ_i M_i) ≥ margin`` (eq. 13-14, P = I), else a common Lyapunov P (SDP)."""
+def _positivity_verdict(M: dict, w: dict, directions: np.ndarray | None = None) -> dict:
+    """``λ_min(sym Σ κ_i M_i) ≥ margin`` (eq. 13-14, P = I), else a common Lyapunov P (SDP).
+
+    With ``directions`` (2.5-D cameras): the directional margin ``ξᵀ (Σ κ_i J_i(ξ)) ξ = ξᵀ g(ξ)`` of each
+    sample row ≥ margin (V = ½‖x‖² decreases near the goal; :mod:`toolkit.paper.local25d`), no P.
+    """
+    if directions is not None:
+        marg = lmi.combined_margin(M, w, directions)
+        return {"condition": "ξᵀ g(ξ) = ξᵀ Σ κ_i J_i(ξ) ξ ≥ margin on every sample row (directional test, 2.5-D; "
+                             "J_i the local Jacobians along ξ)",
+                "holds": bool(holds(marg.min(), POSITIVITY_MARGIN)), "value": float(marg.min()),
+                "bound": POSITIVITY_MARGIN, "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required"}
     marg = lmi.combined_margin(M, w)
     pos = {"condition": "λ_min(sym Σ κ_i M_i) ≥ margin on every sampled θ (paper, P = I)",
            "holds": bool(holds(marg.min(), POSITIVITY_MARGIN)), "value": float(marg.min()), "bound": POSITIVITY_MARGIN,
@@ -291,7 +305,7 @@ def _radius_curves(L: _Loop, c: str, w: dict, loop: tu.MultirateLoop, g: Any, cu
 def _combination_verdicts(L: _Loop, c: str, w: dict, verdicts: dict, limits: dict, curves: dict | None,
                           progress: Progress) -> float:
     """``sampled_<c>``, ``positivity_<c>``, ``convergence_<c>``; returns λ_max of the combination [1/s]."""
-    progress(f"checking '{c}': multi-rate limit of λ over {L.samples} calibration errors")
+    progress(f"checking '{c}': multi-rate limit of λ over {L.set_label}")
     g = tu.gain_limits(L.M, c, w, L.sched, L.tau, L.rates.vision_period, delay=L.delay)
     loop = tu.MultirateLoop(L.M, w, L.sched, L.tau, L.delay)
     rho = loop.radius(L.lam)
@@ -300,7 +314,7 @@ def _combination_verdicts(L: _Loop, c: str, w: dict, verdicts: dict, limits: dic
     verdicts[f"sampled_{c}"] = {
         "condition": "ρ(Φ) < 1: multi-rate loop stable at λ for every sampled θ", "holds": bool(rho_w < 1 - tu.RHO_TOL),
         "value": rho_w, "bound": 1.0, "margin": 1.0 - rho_w, "unit": "per vision period", "kind": "required"}
-    verdicts[f"positivity_{c}"] = _positivity_verdict(L.M, w)
+    verdicts[f"positivity_{c}"] = _positivity_verdict(L.M, w, L.directions)
     verdicts[f"convergence_{c}"] = _convergence_verdict(L, c, w, rho, curves)
     if curves is not None:
         _radius_curves(L, c, w, loop, g, curves)
@@ -441,7 +455,8 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     _force_verdicts(L, verdicts, curves)
     _contact_verdicts(L, verdicts, limits)
     failed = [k for k, v in verdicts.items() if v.get("kind") == "required" and not v["holds"]]
-    return {"verdicts": verdicts, "limits": limits, "failed": failed, "samples": len(thetas), "_M": L.M}
+    return {"verdicts": verdicts, "limits": limits, "failed": failed, "samples": len(thetas), "set": L.set_label,
+            "_M": L.M}
 
 
 def check(design: Design, progress: Progress = _noop) -> dict:

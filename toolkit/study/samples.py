@@ -19,7 +19,27 @@ from toolkit.paper.local25d import sample_rows
 from toolkit.paper.positivity import lambda_min_sym
 from toolkit.paper.system import System
 
-__all__ = ["robust_worst_cases", "sample_set", "worst_cases"]
+__all__ = ["describe_set", "robust_worst_cases", "sample_directions", "sample_set", "worst_cases"]
+
+
+def sample_directions(system: System, rows: np.ndarray) -> np.ndarray | None:
+    """The unit twist of each sample row of a system with 2.5-D cameras (``None`` for a 2-D system: its
+    positivity is ``λ_min(sym M)``, not the directional margin)."""
+    if not system.has_25d:
+        return None
+    return np.atleast_2d(np.asarray(rows, float))[:, system.box.dim:]
+
+
+def describe_set(system: System, rows: np.ndarray) -> str:
+    """``"257 calibration errors"``, or for a system with 2.5-D cameras ``"1028 samples (257 calibration
+    errors × 4 directions)"`` (the local Jacobians along each direction, :mod:`toolkit.paper.local25d`)."""
+    n = len(rows)
+    if not system.has_25d:
+        return f"{n} calibration errors"
+    from toolkit.paper.local25d import rows_theta
+
+    k = len(np.unique(rows_theta(system, rows), axis=0)) if n else 0
+    return f"{n} samples ({k} calibration errors × {n // max(k, 1)} directions)"
 
 
 def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) -> np.ndarray:

@@ -55,7 +55,7 @@ from toolkit.study.check import (
 )
 from toolkit.study.contact import contact_gains
 from toolkit.study.options import DEFAULTS, TuneOptions
-from toolkit.study.samples import robust_worst_cases, sample_set, worst_cases
+from toolkit.study.samples import describe_set, robust_worst_cases, sample_directions, sample_set, worst_cases
 
 __all__ = [
     "DEFAULTS",
@@ -153,7 +153,9 @@ def _sample(st: _Study) -> None:
     o = st.o
     st.progress(f"sampling {o.samples} calibration errors ({o.method}, seed {o.seed})")
     thetas = sample_set(st.system, st.system.box, o.samples, o.method, o.seed)
-    st.progress(f"searching worst cases ({o.worst_cases} local searches per combination)")
+    st.progress("searching worst cases (" + ("directional, every camera and combination"
+                                            if st.system.has_25d else
+                                            f"{o.worst_cases} local searches per combination") + ")")
     wc = worst_cases(st.system, st.system.box, thetas, st.system.combinations, o.worst_cases)
     st.thetas = np.vstack([thetas, wc]) if len(wc) else thetas
     st.M0 = st.system.evaluate(st.thetas)
@@ -176,7 +178,8 @@ def _design_one(st: _Study, c: str, w: dict) -> lmi.WeightDesign:
     """κ of one combination (eq. 13-14 maximised over the samples), with a second round of worst cases."""
     o = st.o
     ratio = _contact_ratio(st, c, w)
-    wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio)
+    wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio,
+                            directions=sample_directions(st.system, st.thetas))
     if o.worst_cases > 0:
         # second round: the worst cases of the combination with the new weights join the set
         trial = st.base.replace(weights={**st.system.combinations, c: wd.weights}).system
@@ -184,7 +187,8 @@ def _design_one(st: _Study, c: str, w: dict) -> lmi.WeightDesign:
         if len(more):
             st.thetas = np.vstack([st.thetas, more])
             st.M0 = st.system.evaluate(st.thetas)
-            wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio)
+            wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio,
+                                    directions=sample_directions(st.system, st.thetas))
     if not wd.verified:
         raise SolverError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
     return wd
@@ -194,7 +198,8 @@ def _design_weights(st: _Study) -> dict[str, dict[str, float]]:
     weights: dict[str, dict[str, float]] = {}
     st.tables["weights"] = {}
     for c, w in st.system.combinations.items():
-        st.progress(f"κ design for '{c}' (SDP over {len(st.thetas)} calibration errors)")
+        how = "directional LP" if st.system.has_25d else "SDP"
+        st.progress(f"κ design for '{c}' ({how} over {describe_set(st.system, st.thetas)})")
         if len(w) == 1:
             weights[c] = {s: 1.0 for s in w}
             st.tables["weights"][c] = {"weights": weights[c], "note": "single sensor"}
@@ -570,7 +575,7 @@ def _lyapunov_one(st: _Study, M: dict, w: dict, lam: float) -> tuple[dict, dict]
         verdict = _lyapunov_verdict(False, None, f"lyapunov: not certified (solver failed: {exc})")
         return verdict, {"verified": False, "status": "solver failed", "error": str(exc)}
     ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
-    note = (f"holds on the sampled set ({len(st.thetas)} calibration errors); P from the {len(idx)} worst, checked "
+    note = (f"holds on the sampled set ({describe_set(st.system, st.thetas)}); P from the {len(idx)} worst, checked "
             f"with NumPy on all; cond(P) = {cert.condition_number:.3g}") if ok else "not found"
     return _lyapunov_verdict(ok, r_all, note), {**cert.as_dict(), "contraction_all_samples": r_all}
 
