@@ -5,6 +5,7 @@ At exact calibration every 2.5-D camera's M is I₆ (eq. 18 with L̂ = L), so th
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -32,7 +33,7 @@ def test_eq18_map_centre_is_exact_calibration_and_drivers_sorted(system):
     assert m["mu"][1, 0] == pytest.approx(ref, abs=1e-12)
     d = drivers_25d(system, "left")
     assert [x["parameter"].split(".")[0] for x in d] == ["left"] * 11
-    assert all(a["drop"] >= b["drop"] for a, b in zip(d, d[1:]))
+    assert all(a["drop"] >= b["drop"] for a, b in itertools.pairwise(d))
     assert d[0]["parameter"] == "left.depth_scale" and d[0]["at"] == -0.3     # d̂* underestimated: the weakest
 
 

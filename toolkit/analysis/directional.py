@@ -143,6 +143,27 @@ def directional_margins(system: System, theta: np.ndarray, directions: np.ndarra
     return {o: out[o] for o in system.output_names}
 
 
+def directional_evaluator(system: System):
+    """The sweep evaluator of a system with 2.5-D cameras: ``evaluator(thetas) → {"directional": (N, K)}``,
+    :func:`directional_margins` over :func:`unit_directions` at each point (numpy, one core; the
+    ``directional`` backend of :mod:`toolkit.native.evaluate`'s table)."""
+    from toolkit.native.evaluate import QUANTITIES_25D, Evaluator
+
+    D = unit_directions()
+    names = list(system.output_names)
+
+    def fn(th):
+        out = np.empty((th.shape[0], len(names)))
+        for i, x in enumerate(th):
+            m = directional_margins(system, x, D)
+            out[i] = [m[n] for n in names]
+        return {"directional": out}
+
+    return Evaluator("directional", names, QUANTITIES_25D, fn,
+                     f"directional test over {len(D)} unit twists, the controller's homography pipeline (numpy), "
+                     "one core per worker")
+
+
 #: points of the per-parameter scan on each side, and bisection steps on the first failing interval
 RADIUS_SCAN = 12
 RADIUS_BISECT = 12

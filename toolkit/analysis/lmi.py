@@ -248,7 +248,7 @@ def _design_weights_directional(Ms, sensors, kappa_min, baseline, tie_rtol, rati
     if ratio_min is not None:
         fs, vs, r = ratio_min
         cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
-    prob = cp.Problem(cp.Maximize(t), cons + [(A / scale) @ k >= t])
+    prob = cp.Problem(cp.Maximize(t), [*cons, (A / scale) @ k >= t])
     solver = solve_sdp(prob, f"κ design LP ({A.shape[0]} directional samples)")
     if k.value is None:
         raise SolverError(f"κ design LP: solver {solver} returned {prob.status}")
@@ -257,7 +257,7 @@ def _design_weights_directional(Ms, sensors, kappa_min, baseline, tie_rtol, rati
         k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
         k_star = np.array(k.value, float)
         prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)),
-                           cons + [(A / scale) @ k >= t_star - tie_rtol * abs(t_star)])
+                           [*cons, (A / scale) @ k >= t_star - tie_rtol * abs(t_star)])
         try:
             solve_sdp(prob2, "κ tie-break LP", first=solver)
         except SolverError:     # optional, as for the SDP

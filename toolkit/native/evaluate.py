@@ -36,7 +36,9 @@ Backends (``backend=``):
     the controller's homography pipeline in numpy; ``λ_min(sym M)`` sampled
     on the same directions for a 2-D camera or a force sensor). No
     generated C: ≈ 0.1 s per point for the 2.5-D example, one core per
-    worker (``--workers N`` runs chunks in parallel).
+    worker (``--workers N`` runs chunks in parallel). It lives in the analysis
+    layer (:func:`toolkit.analysis.directional.directional_evaluator`, chosen by
+    :func:`toolkit.analysis.sweeps.engine.evaluator_for`); here it is only named.
 ``auto``
     ``compiled`` when a C compiler is found, else ``casadi`` with a one-line
     notice on stderr; ``directional`` for a system with 2.5-D cameras.
@@ -299,28 +301,6 @@ def _loop(system, quantities) -> Evaluator:
 
 
 # ---------------------------------------------------------------------------
-# directional (2.5-D cameras)
-# ---------------------------------------------------------------------------
-
-def _directional(system) -> Evaluator:
-    from toolkit.analysis.directional import directional_margins, unit_directions
-
-    D = unit_directions()
-    names = list(system.output_names)
-
-    def fn(th):
-        out = np.empty((th.shape[0], len(names)))
-        for i, x in enumerate(th):
-            m = directional_margins(system, x, D)
-            out[i] = [m[n] for n in names]
-        return {"directional": out}
-
-    return Evaluator("directional", names, QUANTITIES_25D, fn,
-                     f"directional test over {len(D)} unit twists, the controller's homography pipeline (numpy), "
-                     "one core per worker")
-
-
-# ---------------------------------------------------------------------------
 # the interface
 # ---------------------------------------------------------------------------
 
@@ -353,7 +333,8 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | Non
             raise InputError("the directional backend is the one for a system with 2.5-D cameras (backend auto or "
                              f"directional), got backend {backend!r} for "
                              f"{'a system with' if system.has_25d else 'a system without'} 2.5-D cameras")
-        return _directional(system)
+        raise InputError("a system with 2.5-D cameras is evaluated by toolkit.analysis.directional."
+                         "directional_evaluator (the sweeps choose it), not by a compiled backend")
     if backend in ("auto", "compiled", "compiled-exact"):
         ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
         if ev is not None:

@@ -29,6 +29,7 @@ analysis' applied to each local linearisation (stated in docs/tuning.md).
 from __future__ import annotations
 
 import hashlib
+import itertools
 
 import casadi as ca
 import numpy as np
@@ -139,7 +140,7 @@ def local_matrices(system, rows: np.ndarray, h: float = LOCAL_STEP) -> dict[str,
     # rows with the same θ are consecutive in a sample set (sample_rows): group them
     th = R[:, :dim]
     starts = [0] + [i for i in range(1, len(R)) if not np.array_equal(th[i], th[i - 1])] + [len(R)]
-    for a, b in zip(starts[:-1], starts[1:]):
+    for a, b in itertools.pairwise(starts):
         errs = system.split(th[a])
         for n, s in system.subsystems.items():
             if s.kind == "camera" and s.is_25d:

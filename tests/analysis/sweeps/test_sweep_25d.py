@@ -64,9 +64,9 @@ def test_samples_with_intrinsic_errors_equal_the_reports_margins(system):
 def test_a_25d_sweep_refuses_the_2d_quantities_and_backends(system):
     with pytest.raises(InputError, match="directional"):
         run_sweep(system, grid_design(["left.fx_scale"], 2), quantities=["lambda_min_sym"])
-    with pytest.raises(InputError, match="2.5-D"):
+    with pytest.raises(InputError, match=r"2\.5-D"):
         run_sweep(system, grid_design(["left.fx_scale"], 2), backend="compiled")
-    with pytest.raises(InputError, match="2.5-D"):
+    with pytest.raises(InputError, match=r"2\.5-D"):
         run_sweep(tf.load_system(), grid_design(["left.fx_scale"], 2), backend="directional")
 
 

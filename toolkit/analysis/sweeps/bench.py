@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from toolkit.errors import InputError
 from toolkit.native.evaluate import QUANTITIES, get_evaluator
 
 
@@ -68,6 +69,9 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
     dict with ``rows`` (list of {backend, what, points, seconds_median,
     points_per_second, speedup_vs_loop, speedup_vs_numpy}), machine info.
     """
+    if system.has_25d:
+        raise InputError(f"bench: system {system.name!r} has 2.5-D cameras, which have no compiled backend; "
+                         "the directional sweep's speed is measured in docs/sweeps.md")
     th = system.box.sample(n, "random", seed)
     rows = []
     # the compiled rows: their repetitions interleaved round-robin (one call of

@@ -92,13 +92,27 @@ def _system_of(spec: SweepSpec):
     return parse_system(spec.system_doc, spec.system_source, spec.system_sha256)
 
 
+def evaluator_for(system, backend: str = "auto", quantities=None, threads: int = 0):
+    """:func:`toolkit.native.evaluate.get_evaluator`, or for a system with 2.5-D cameras the directional one
+    (:func:`toolkit.analysis.directional.directional_evaluator`; ``backend`` auto or directional)."""
+    if system.has_25d:
+        check_quantities(quantities, system)
+        if backend not in ("auto", "directional"):
+            raise InputError(f"a system with 2.5-D cameras is swept by the directional backend (backend auto or "
+                             f"directional), got backend {backend!r}")
+        from toolkit.analysis.directional import directional_evaluator
+
+        return directional_evaluator(system)
+    return get_evaluator(system, backend, quantities, threads)
+
+
 def _evaluator(spec: SweepSpec, system=None):
     key = (spec.system_sha256, json.dumps(spec.system_doc, sort_keys=True, default=str) if spec.system_sha256 is None else "",
            spec.backend, spec.quantities, spec.threads)
     ev = _EVALUATORS.get(key)
     if ev is None:
         system = system or _system_of(spec)
-        ev = (get_evaluator(system, spec.backend, spec.quantities, spec.threads), system)
+        ev = (evaluator_for(system, spec.backend, spec.quantities, spec.threads), system)
         _EVALUATORS[key] = ev
     return ev
 
