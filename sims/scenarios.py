@@ -257,11 +257,6 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         raise InputError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
     if seeds < 1:
         raise InputError(f"--seeds must be ≥ 1, got {seeds}")
-    if name == "refute":
-        flat = [n for n, c in design.system.cameras.items() if c.features != "points"]
-        if flat:
-            raise InputError(f"--scenario refute compares the simulation with the stability analysis, which does not "
-                             f"cover {design.system.cameras[flat[0]].features!r} cameras yet ({', '.join(flat)})")
     jobs = _BUILDERS[name](design, seeds, short, calib_scale)
     if elastic_arm:
         jobs = [(label, replace(cfg, elastic_arm=True), keep) for label, cfg, keep in jobs]
@@ -313,7 +308,8 @@ def sampled_data_stable(M: np.ndarray, gain: float, period: float, delay_periods
 def analysis_verdict(design: SimDesign, cfg: EpisodeConfig) -> dict:
     """What the analysis says about an episode's design and calibration error.
 
-    Uses the foundation's ``M_i`` (eq. 15/17, :class:`toolkit.paper.CameraSubsystem`) at the
+    Uses the foundation's ``M_i`` (eq. 15/17, :class:`toolkit.paper.CameraSubsystem`; a 2.5-D camera's
+    ``M_25d`` of eq. 18, a Jacobian at the goal since the scenario's errors leave the intrinsics exact) at the
     episode's calibration error, ``Σ κ_i M_i`` (eq. 14), the paper's
     sufficient condition ``λ_min(sym M) ≥ margin``, the continuous-time
     ``min Re eig M ≥ margin`` (the positivity rule, :func:`toolkit.paper.holds`)

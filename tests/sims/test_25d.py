@@ -26,11 +26,29 @@ def test_25d_cover_episode_converges_under_calibration_error(design, variant):
     assert r["final_translation_mm"] < 10.0 and r["final_rotation_deg"] < 1.0
 
 
-def test_refute_scenario_refuses_25d_cameras_before_running(design):
-    from toolkit.errors import InputError
+def test_refute_analysis_of_25d_cameras_is_eq18_M(design):
+    """The refute scenario's errors leave the intrinsics exact, so each 2.5-D camera has its Jacobian at the goal,
+    M = Ŵ⁻¹ L̂⁻¹ L W (eq. 18): a hand-eye yaw of 100° makes Σ κ M lose positivity, 0° keeps M = I."""
+    import numpy as np
 
-    with pytest.raises(InputError, match="refute compares the simulation with the stability analysis"):
-        build_jobs("refute", design, seeds=1, short=True)
+    from sims.scenarios import analysis_verdict
+    from toolkit.paper import min_real_eig
+
+    jobs = {label: cfg for label, cfg, _ in build_jobs("refute", design, seeds=1, short=True)}
+    a0, a100 = analysis_verdict(design, jobs["yaw=0"]), analysis_verdict(design, jobs["yaw=100"])
+    assert a0["stable_eig"] and a0["min_real_eig"] == pytest.approx(1.0, abs=1e-9)
+    assert not a100["stable_eig"]
+    err = jobs["yaw=100"].errors
+    M = sum(0.5 * np.asarray(design.system.cameras[n].M_25d(err[n]), float) for n in ("left", "right"))
+    assert a100["min_real_eig"] == pytest.approx(float(min_real_eig(M)), abs=1e-12)
+
+
+def test_cli_simulate_refute_short_on_the_25d_example_is_confirmed(tmp_path, capsys):
+    from toolkit import cli
+
+    assert cli.main(["simulate", str(example_25d_system_path()), "--scenario", "refute", "--short",
+                     "-o", str(tmp_path / "ref")]) == 0
+    assert "verdict: CONFIRMED" in capsys.readouterr().out
 
 
 def test_undefined_25d_features_end_the_episode_as_a_named_outcome(design, monkeypatch):
