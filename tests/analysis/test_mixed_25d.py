@@ -48,3 +48,31 @@ def test_mixed_combination_domain_and_worst_case_run(mixed):
     assert np.isfinite(w["margin"]) and w["margin"] <= w["sampled_margin"]
     d = convergence_domain(mixed, "cover", None, condition="decrease", n_grid=11, n_dirs=10, n_starts=2)
     assert d.c_star > 0 and all(d.axis_extent[a]["+"] > 0 for a in ("tx", "rz"))
+
+
+def test_mixed_system_sweep_rows_and_certify(mixed):
+    """The studies' paths on the mixed system: the sweep's directional margin of the 2-D camera is min ξᵀMξ over
+    the 76 directions; the local-Jacobian rows give the 2-D camera its M at the goal (the same for every ξ); the
+    2-D camera is certified on the smooth part exactly as in the 2-D default (the same camera and box)."""
+    from toolkit.analysis.directional import unit_directions
+    from toolkit.analysis.sweeps import grid_design, run_sweep
+    from toolkit.paper.local25d import sample_rows
+    from toolkit.present.robust_reports import certify_report
+
+    ds = run_sweep(mixed, grid_design(["left.fx_scale"], 3))
+    D = unit_directions()
+    for i, v in enumerate(ds["left.fx_scale"].values):
+        M = np.asarray(mixed.subsystem_M("left", {"fx_scale": float(v)}), float)
+        ref = float(np.min(np.einsum("ij,jk,ik->i", D, M, D)))
+        assert float(ds["directional"].sel(output="left").values[i]) == pytest.approx(ref, abs=1e-12)
+    th = mixed.box.sample(2, seed=7)
+    rows = sample_rows(mixed, th)
+    Ms = mixed.evaluate(rows)
+    M0 = np.asarray(mixed.subsystem_M("left", mixed.split(th[0])["left"]), float)
+    np.testing.assert_allclose(Ms["left"][0], M0, atol=1e-12)
+    np.testing.assert_allclose(Ms["left"][1], M0, atol=1e-12)
+    rep, _ = certify_report(mixed, ["left"], params=["left.handeye_yaw_deg", "left.fx_scale"], max_cells=50)
+    ref, _ = certify_report(load_system(), ["left"], params=["left.handeye_yaw_deg", "left.fx_scale"],
+                            max_cells=50)         # the 2-D default: the same left camera and box
+    assert rep["results"][0]["fractions"] == ref["results"][0]["fractions"]
+    assert rep["results"][0]["fractions"]["certified"] > 0.5
