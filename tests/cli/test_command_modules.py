@@ -44,7 +44,7 @@ FLAGS = {
               ("-o --output", None, True), ("--chunk", None, False), ("--backend", "auto", False),
               ("--quantities", None, False), ("--margin", 1e-09, False),
               ("--threads", 0, False), ("--workers", None, False), ("--scheduler", None, False),
-              ("--resume", False, False), ("--overwrite", False, False), ("--map", None, False),
+              ("--resume", False, False), ("--overwrite", False, False), ("--store-theta", False, False), ("--map", None, False),
               ("--of --map-output", None, False), ("--json", False, False), ("--quiet", False, False)],
     "bench": [("system", None, False), ("--points", 1000000, False), ("--repeats", 9, False), ("--threads", 0, False),
               ("--json", False, False), ("-o --output", None, False)],

@@ -22,15 +22,12 @@ def system():
 
 
 def test_eq18_map_centre_is_exact_calibration_and_drivers_sorted(system):
-    m = margin_map_25d(system, "left", ["left.depth_scale", "left.fy_scale"], n=3)
+    """fy_scale [-0.1, 0.1] × u0_px [-20, 20] on a 3 × 3 grid: the centre is θ = 0, where M = I₆ (eq. 18 with
+    L̂ = L): μ = 1; the corners (intrinsic errors, no Jacobian) are below it."""
+    m = margin_map_25d(system, "left", ["left.fy_scale", "left.u0_px"], n=3)
     assert m["mu"].shape == (3, 3)
-    # depth_scale's box [-0.3, 0.5] has no grid point at 0; fy_scale's [-0.1, 0.1] does (row 1)
-    from toolkit.analysis.directional import directional_margin, unit_directions
-
-    th = system.box.nominal()
-    th[system.box.index("left.depth_scale")] = m["x"][0]
-    ref = directional_margin(system, "left", th, unit_directions(), refine=False)["margin"]
-    assert m["mu"][1, 0] == pytest.approx(ref, abs=1e-12)
+    assert m["mu"][1, 1] == pytest.approx(1.0, abs=1e-4)
+    assert np.all(m["mu"][[0, 0, 2, 2], [0, 2, 0, 2]] < m["mu"][1, 1])
     d = drivers_25d(system, "left")
     assert [x["parameter"].split(".")[0] for x in d] == ["left"] * 11
     assert all(a["drop"] >= b["drop"] for a, b in itertools.pairwise(d))

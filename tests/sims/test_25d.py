@@ -38,9 +38,21 @@ def test_refute_analysis_of_25d_cameras_is_eq18_M(design):
     a0, a100 = analysis_verdict(design, jobs["yaw=0"]), analysis_verdict(design, jobs["yaw=100"])
     assert a0["stable_eig"] and a0["min_real_eig"] == pytest.approx(1.0, abs=1e-9)
     assert not a100["stable_eig"]
+    # independent reference: central differences of the numeric pipeline (pixels → DLT → decomposition → law)
+    # at the goal along flange twists (with exact intrinsics the task is differentiable there)
+    from toolkit.models.geometry import angvec2r, homogeneous
+
     err = jobs["yaw=100"].errors
-    M = sum(0.5 * np.asarray(design.system.cameras[n].M_25d(err[n]), float) for n in ("left", "right"))
-    assert a100["min_real_eig"] == pytest.approx(float(min_real_eig(M)), abs=1e-12)
+    step = 1e-6
+
+    def fd(cam, e):
+        def task(eta):
+            X = np.asarray(homogeneous(angvec2r(eta[3:]), eta[:3]), float)
+            return cam.task_function_25d(e, cam.desired_in_current(e, X))
+        return np.column_stack([(task(step * d) - task(-step * d)) / (2 * step) for d in np.eye(6)])
+
+    M = sum(0.5 * fd(design.system.cameras[n], err[n]) for n in ("left", "right"))
+    assert a100["min_real_eig"] == pytest.approx(float(min_real_eig(M)), abs=1e-4)
 
 
 def test_cli_simulate_refute_short_on_the_25d_example_is_confirmed(tmp_path, capsys):

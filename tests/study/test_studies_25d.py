@@ -37,22 +37,30 @@ def test_check_of_the_25d_example_fails_the_same_force_conditions_as_2d(check_25
     assert sorted(rep["failed"]) == ["contact_impact_insertion", "dead_zone_wrist"]   # as the 2-D default
     pos = rep["verdicts"]["positivity_insertion"]
     assert pos["holds"] and "directional" in pos["condition"]
-    assert rep["samples"] == 257 * 4          # nominal + 256 samples, 4 directions each
+    assert rep["samples"] == 257 * 4 and rep["calibration_errors"] == 257   # nominal + 256 samples, 4 directions
     assert "× 4 directions" in rep["set"]
 
 
-def test_check_positivity_is_the_directional_margin_of_the_rows(check_25d):
-    """Recomputed here from the rows: min over rows of ξᵀ (Σ κ J) ξ for 'cover' (κ 0.5 / 0.5)."""
-    from toolkit.analysis import lmi
-    from toolkit.study.samples import sample_directions, sample_set
+def test_check_positivity_is_xi_g_xi_of_the_numeric_pipeline(check_25d):
+    """Independent reference: ξᵀ g(ξ) from one-sided differences of the numeric pipeline (pixels → DLT →
+    decomposition → law, h = 1e-7) along each row's direction, for 'cover' (κ 0.5 / 0.5), against check's
+    minimum of ξᵀ Σ κ J(ξ) ξ over the rows (Euler's identity, to O(h) with h = 1e-3 of the local Jacobians)."""
+    from toolkit.analysis.directional import directional_function
+    from toolkit.paper.local25d import LOCAL_STEP
+    from toolkit.study.samples import sample_set
 
     _, rep = check_25d
     system = tf.load_system(example_25d_system_path())
     rows = sample_set(system, system.box, 256, "sobol", 0)
-    M = system.evaluate(rows)
-    ref = float(lmi.combined_margin(M, system.combinations["cover"], sample_directions(system, rows)).min())
-    assert rep["verdicts"]["positivity_cover"]["value"] == pytest.approx(ref, abs=1e-12)
-    assert 0.0 < ref < 1.0
+    dim = system.box.dim
+    vals = []
+    for r in rows[::4]:                      # one direction of each calibration error (257 rows)
+        g = directional_function(system, "cover", r[:dim], h=1e-7)
+        vals.append(float(r[dim:] @ g(r[dim:])))
+    got = rep["verdicts"]["positivity_cover"]["value"]
+    assert got <= min(vals) + 10 * LOCAL_STEP          # the check's minimum runs over 4× these rows
+    assert got == pytest.approx(min(vals), abs=0.15)   # and is of the same size (a sampled minimum)
+    assert 0.0 < got < 1.0
 
 
 def test_cli_contact_of_the_25d_example_default_options(capsys):
@@ -60,6 +68,8 @@ def test_cli_contact_of_the_25d_example_default_options(capsys):
 
     rc = cli.main(["contact", str(example_25d_system_path()), "--json"])
     rep = json.loads(capsys.readouterr().out)
-    assert rc in (0, 1)
-    pair = rep["pairs"]["insertion"] if "pairs" in rep else rep["insertion"]
+    # the system file's own gains (B 500, dead-zone 2 N): as on the 2-D default, Fig. 9's envelope is blocked
+    assert rc == 1 and not rep["ok"] and rep["samples"] == 257 * 4
+    pair = rep["pairs"]["insertion"]
+    assert not pair["verdict"]["holds"]
     assert np.isfinite(pair["gains"]["m_t"]) and pair["gains"]["m_t"] > 0

@@ -316,10 +316,10 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
         f = res[o]["fractions"]
         if res[o].get("method") == "directional":
             w = res[o]["worst"]
-            con.print(escape(f"FAIL  {o}: " + (f"refuted: the directional test fails at its worst case (μ = "
-                                               f"{w['margin']:.4g})" if st == "refuted" else
-                                               f"not proven: 2.5-D cameras have no proof (directional worst case "
-                                               f"μ = {w['margin']:.4g}, sampled: taskfn worst-case)")), soft_wrap=True)
+            con.print(escape(f"FAIL  {o}: " + (f"refuted (2.5-D: directional worst case μ = {w['margin']:.4g})"
+                                               if st == "refuted" else
+                                               f"not proven (2.5-D: no proof; worst μ = {w['margin']:.4g} found)")),
+                      soft_wrap=True)
         elif st == "refuted":
             con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the box"),
                       soft_wrap=True)
@@ -336,7 +336,8 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
 def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
     from rich.table import Table
 
-    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, λ_min(sym M) ≥ {margin:g})")
+    test = "λ_min(sym M); 2.5-D: directional μ" if sysobj.has_25d else "λ_min(sym M)"
+    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, {test} ≥ {margin:g})")
     for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", "time [s]"):
         t.add_column(c)
     for r in rep["results"]:

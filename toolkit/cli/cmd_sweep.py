@@ -35,15 +35,16 @@ def sweep(
     fix: list[str] | None = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
     ranges: list[str] | None = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
     output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
-    chunk: int | None = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072)."),
+    chunk: int | None = typer.Option(None, "--chunk", min=1, help="Points per chunk (default 131072; 32 for a system with 2.5-D cameras)."),
     backend: str = typer.Option("auto", "--backend", help="auto, compiled, compiled-exact, casadi, numpy or loop."),
     quantities: str | None = typer.Option(None, "--quantities", help="lambda_min_sym and/or min_real_eig (default both); a system with 2.5-D cameras: directional (its only one)."),
     margin: float = MARGIN_OPT,
-    threads: int = typer.Option(0, "--threads", min=0, help="Threads per chunk (0: all cores in-process, 1 per worker on a cluster)."),
+    threads: int = typer.Option(0, "--threads", min=0, help="Threads per chunk (0: all cores in-process, 1 per worker on a cluster; a 2.5-D system: one core per worker, use --workers)."),
     workers: int | None = typer.Option(None, "--workers", min=1, help="Start a local Dask cluster with N workers."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Address of an existing Dask scheduler."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted sweep from its checkpoints."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Discard an existing result / checkpoints."),
+    store_theta: bool = typer.Option(False, "--store-theta", help="Also write θ of every sample point (default: regenerated from the design and seed, toolkit.analysis.sweeps.sample_points)."),
     map_out: Path | None = typer.Option(None, "--map", help="Also write a map (PNG/SVG) of a 2-D grid slice."),
     map_output: str | None = typer.Option(None, "--of", "--map-output",
                                            help="Output shown by --map (default: the first combination; --map-output: the former spelling)."),
@@ -63,7 +64,7 @@ def sweep(
         _check_map_possible(design)
     ds = _run_with_progress(sysobj, design, output, quiet or json_out, chunk=chunk, backend=backend, quantities=qs,
                             margin=margin, threads=threads, workers=workers, scheduler=scheduler, resume=resume,
-                            overwrite=overwrite)
+                            overwrite=overwrite, store_theta=store_theta)
     summary = summary_of(ds)
     run = json.loads(ds.attrs["run"])
     res = {"output": str(output), "backend": ds.attrs["backend"], "design": json.loads(ds.attrs["design"]),

@@ -200,7 +200,7 @@ def check_command(
     if json_out:
         print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
     else:
-        console.print(verdict_table(rep["verdicts"], f"check {design} ({rep.get('set') or str(rep['samples']) + ' calibration errors'})"))
+        console.print(verdict_table(rep["verdicts"], f"check {design}: {rep.get('set') or str(rep['samples']) + ' calibration errors'}"))
     if rep["failed"]:
         for k in rep["failed"]:
             v = rep["verdicts"][k]

@@ -353,8 +353,11 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | Non
 
 def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantities: Sequence[str] | None = None,
                      threads: int = 0) -> dict[str, dict[str, np.ndarray]]:
-    """λ_min(sym M) and min Re eig(M) of every output at many calibration errors (the directional margin
-    for a system with 2.5-D cameras).
+    """λ_min(sym M) and min Re eig(M) of every output at many calibration errors.
+
+    A system with 2.5-D cameras has neither (no Jacobian at the goal under an intrinsic error): this raises
+    :class:`~toolkit.errors.InputError`; its directional margin is
+    ``toolkit.analysis.sweeps.evaluator_for(system)(thetas)`` (or :func:`toolkit.analysis.sweeps.run_sweep`).
 
     Parameters
     ----------
@@ -364,7 +367,7 @@ def evaluate_margins(system, thetas: np.ndarray, backend: str = "auto", quantiti
     backend : str
         See :func:`get_evaluator`.
     quantities : sequence of str, optional
-        Subset of :data:`QUANTITIES` (default both), or :data:`QUANTITIES_25D` for 2.5-D.
+        Subset of :data:`QUANTITIES` (default both).
     threads : int
 
     Returns

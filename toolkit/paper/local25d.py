@@ -16,11 +16,12 @@ columns, and its matrices are every sensor's local Jacobian at the flange
 displacement ``exp(h ξ)`` from the goal — the 2.5-D cameras' by CasADi's
 derivative of their task expression (:meth:`CameraSubsystem.task_jacobian`,
 checked against finite differences in tests/paper/test_jacobian_25d.py),
-2-D cameras and force sensors their ``M_i(θ)`` at the goal. Conditions
-that hold for every matrix of the family (``λ_min(sym Σ κ J) > 0``: V = ½‖x‖²
-decreases whatever the switching) are sufficient for the switching loop;
-the sampled-data limits of λ computed per frozen ``J`` are the 2-D
-analysis' applied to each local linearisation (stated in docs/tuning.md).
+2-D cameras and force sensors their ``M_i(θ)`` at the goal. The positivity
+test of a row is the directional one, ``ξᵀ Σ κ_i J_i(ξ) ξ = ξᵀ g(ξ)`` (V = ½‖x‖²
+decreases near the goal; the frozen-family ``λ_min(sym Σ κ J) > 0`` would be
+stronger than needed); the sampled-data limits of λ computed per frozen ``J``
+are the 2-D analysis applied to each local linearisation (an approximation,
+stated in docs/tuning.md §5b).
 
 :func:`sample_rows` builds the rows from calibration errors,
 :meth:`toolkit.paper.system.System.evaluate` evaluates them.
@@ -62,12 +63,13 @@ def local_directions(n: int = LOCAL_DIRECTIONS, seed: int = 0) -> np.ndarray:
     return z / np.linalg.norm(z, axis=1, keepdims=True)
 
 
-def sample_rows(system, thetas: np.ndarray, directions: np.ndarray | None = None) -> np.ndarray:
+def sample_rows(system, thetas: np.ndarray, directions: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
     """Rows ``[θ, ξ]`` (``N·K × (dim + 6)``): each calibration error with ``K`` directions.
 
     Default: :data:`LOCAL_DIRECTIONS` per θ, the consecutive points of one sequence of
     :func:`local_directions` (every θ gets other directions); given ``directions`` (K × 6): the same ones
-    for every θ.
+    for every θ. ``seed``: of the direction sequence (sets of rows built separately, e.g. worst cases, use
+    another).
 
     A system without 2.5-D cameras gets ``thetas`` back unchanged (its samples are calibration errors).
     """
@@ -79,7 +81,7 @@ def sample_rows(system, thetas: np.ndarray, directions: np.ndarray | None = None
     if th.shape[1] != system.box.dim:
         raise InputError(f"calibration errors must have {system.box.dim} columns, got {th.shape[1]}")
     if directions is None:      # different directions for every θ: the set covers the sphere with few per θ
-        D = local_directions(LOCAL_DIRECTIONS * th.shape[0]) if th.shape[0] else np.zeros((0, 6))
+        D = local_directions(LOCAL_DIRECTIONS * th.shape[0], seed) if th.shape[0] else np.zeros((0, 6))
         return np.hstack([np.repeat(th, LOCAL_DIRECTIONS, axis=0), D])
     D = np.atleast_2d(np.asarray(directions, float))
     return np.hstack([np.repeat(th, D.shape[0], axis=0), np.tile(D, (th.shape[0], 1))])

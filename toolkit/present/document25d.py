@@ -29,6 +29,8 @@ def equations_25d() -> str:
     return "\n".join([
         "### 2.5-D cameras — eq. 18 and the directional test",
         "",
+        "The point-feature matrices above (eq. 16–17) are those of 2-D cameras; the force sensor's (eq. 24–27) "
+        "apply unchanged. ",
         "A 2.5-D camera measures the homography of a planar target, decomposes it and servoes "
         "s = (x, y, log ρ, θu) of a reference point (Malis, Chaumette & Boudet 1999):",
         "",

@@ -22,24 +22,28 @@ from toolkit.paper.system import System
 __all__ = ["describe_set", "robust_worst_cases", "sample_directions", "sample_set", "worst_cases"]
 
 
-def sample_directions(system: System, rows: np.ndarray) -> np.ndarray | None:
-    """The unit twist of each sample row of a system with 2.5-D cameras (``None`` for a 2-D system: its
-    positivity is ``λ_min(sym M)``, not the directional margin)."""
+def sample_directions(system: System, rows: np.ndarray, weights: dict | None = None) -> np.ndarray | None:
+    """The unit twist of each sample row, for the directional test of a combination with a 2.5-D camera
+    (``weights``; default: any of the system's). ``None`` when the test is ``λ_min(sym M)``: a 2-D system,
+    or a combination of 2-D cameras and force sensors only (their ``M`` is the same for every ξ)."""
     if not system.has_25d:
+        return None
+    if weights is not None and not any(n in system.cameras and system.cameras[n].is_25d and k > 0
+                                       for n, k in weights.items()):
         return None
     return np.atleast_2d(np.asarray(rows, float))[:, system.box.dim:]
 
 
 def describe_set(system: System, rows: np.ndarray) -> str:
-    """``"257 calibration errors"``, or for a system with 2.5-D cameras ``"1028 samples (257 calibration
-    errors × 4 directions)"`` (the local Jacobians along each direction, :mod:`toolkit.paper.local25d`)."""
+    """``"257 calibration errors"``, or for a system with 2.5-D cameras ``"1028 samples = 257 calibration
+    errors × 4 directions"`` (the local Jacobians along each direction, :mod:`toolkit.paper.local25d`)."""
     n = len(rows)
     if not system.has_25d:
         return f"{n} calibration errors"
     from toolkit.paper.local25d import rows_theta
 
     k = len(np.unique(rows_theta(system, rows), axis=0)) if n else 0
-    return f"{n} samples ({k} calibration errors × {n // max(k, 1)} directions)"
+    return f"{n} samples = {k} calibration errors × {n // max(k, 1)} directions"
 
 
 def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) -> np.ndarray:
@@ -50,13 +54,21 @@ def sample_set(system: System, box: ErrorBox, n: int, method: str, seed: int) ->
 
 
 def _directional_worst_cases(system: System, box: ErrorBox, outputs) -> np.ndarray:
-    """The directional worst case of each output with a 2.5-D camera, as sample rows (the system's box only)."""
+    """The directional worst case of each output over ``box``, as sample rows: each worst θ with the worst
+    direction found there and :data:`~toolkit.paper.local25d.LOCAL_DIRECTIONS` others (a sequence of their
+    own, seed 1)."""
+    import dataclasses
+
     from toolkit.analysis.directional import directional_worst_case
 
-    if not (np.array_equal(box.lo, system.box.lo) and np.array_equal(box.hi, system.box.hi)):
-        return sample_rows(system, np.zeros((0, box.dim)))
-    th = [np.asarray(directional_worst_case(system, o)["theta"], float) for o in outputs]
-    return sample_rows(system, np.array(th) if th else np.zeros((0, box.dim)))
+    on = system if box == system.box else dataclasses.replace(system, box=box)
+    rows = [np.zeros((0, box.dim + 6))]
+    for k, o in enumerate(outputs):
+        wc = directional_worst_case(on, o)
+        th = np.asarray(wc["theta"], float)
+        rows.append(np.concatenate([th, np.asarray(wc["direction"], float)])[None])
+        rows.append(sample_rows(system, th[None], seed=1 + k))
+    return np.vstack(rows)
 
 
 def robust_worst_cases(system: System, outputs, seed: int = 0) -> np.ndarray:

@@ -179,7 +179,7 @@ def _design_one(st: _Study, c: str, w: dict) -> lmi.WeightDesign:
     o = st.o
     ratio = _contact_ratio(st, c, w)
     wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio,
-                            directions=sample_directions(st.system, st.thetas))
+                            directions=sample_directions(st.system, st.thetas, w))
     if o.worst_cases > 0:
         # second round: the worst cases of the combination with the new weights join the set
         trial = st.base.replace(weights={**st.system.combinations, c: wd.weights}).system
@@ -188,7 +188,7 @@ def _design_one(st: _Study, c: str, w: dict) -> lmi.WeightDesign:
             st.thetas = np.vstack([st.thetas, more])
             st.M0 = st.system.evaluate(st.thetas)
             wd = lmi.design_weights(st.M0, list(w), o.kappa_min, w, o.kappa_tie, ratio_min=ratio,
-                                    directions=sample_directions(st.system, st.thetas))
+                                    directions=sample_directions(st.system, st.thetas, w))
     if not wd.verified:
         raise SolverError(f"κ design for {c!r}: NumPy re-verification disagrees with the solver ({wd.margin} vs {wd.solver_margin})")
     return wd
@@ -199,7 +199,8 @@ def _design_weights(st: _Study) -> dict[str, dict[str, float]]:
     st.tables["weights"] = {}
     for c, w in st.system.combinations.items():
         how = "directional LP" if st.system.has_25d else "SDP"
-        st.progress(f"κ design for '{c}' ({how} over {describe_set(st.system, st.thetas)})")
+        st.progress(f"κ design for '{c}' ({how} over {describe_set(st.system, st.thetas)})"
+                    if not st.system.has_25d else f"κ design for '{c}' ({how}, {describe_set(st.system, st.thetas)})")
         if len(w) == 1:
             weights[c] = {s: 1.0 for s in w}
             st.tables["weights"][c] = {"weights": weights[c], "note": "single sensor"}

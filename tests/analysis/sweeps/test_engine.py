@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import toolkit
-from toolkit.analysis.sweeps import grid_design, open_results, run_sweep, sample_design, summary_of
+from toolkit.analysis.sweeps import grid_design, open_results, run_sweep, sample_design, sample_points, summary_of
 from toolkit.analysis.sweeps.engine import _flat_boxes
 from toolkit.errors import InputError
 from toolkit.paper import positivity as conditions
@@ -77,9 +77,11 @@ def test_sample_sweep_file_equals_memory(system, tmp_path):
     assert mem["lambda_min_sym"].dims == ("sample", "output")
     for q in ("lambda_min_sym", "min_real_eig"):
         np.testing.assert_array_equal(f[q].values, mem[q].values)
-    for k in system.box.keys:  # parameters are coordinates of the sample dimension
-        np.testing.assert_array_equal(f[k].values, d.points(system.box)[:, system.box.index(k)])
-        assert f[k].dims == ("sample",)
+    # θ is not stored per point: regenerated from the recorded design and box, the points the sweep evaluated
+    assert not any(k in f.variables for k in system.box.keys)
+    np.testing.assert_array_equal(sample_points(f), d.points(system.box))
+    np.testing.assert_array_equal(sample_points(f, 1234, 1300), d.points(system.box)[1234:1300])
+    np.testing.assert_array_equal(sample_points(mem, 10, 20), d.points(system.box)[10:20])
     assert summary_of(f) == summary_of(mem)
     assert int(f.attrs["seed"]) == 4
     f.close()
@@ -133,3 +135,24 @@ def test_resume_of_a_finished_sweep_computes_nothing(system, tmp_path):
     ds.close()
     with pytest.raises(InputError, match="different sweep"):
         run_sweep(system, sample_design(600, "sobol", seed=2), out, backend="numpy", resume=True)
+
+
+def test_store_theta_writes_the_coordinates_and_sample_points_reads_them(system, tmp_path):
+    """--store-theta: the θ coordinates of every point, equal to the regenerated ones; the file without them is
+    smaller by their 8 bytes × 25 parameters per point (less compression)."""
+    d = sample_design(4096, "sobol", seed=3)
+    a = run_sweep(system, d, tmp_path / "a.nc", backend="compiled")
+    b = run_sweep(system, d, tmp_path / "b.nc", backend="compiled", store_theta=True)
+    for k in system.box.keys:
+        assert b[k].dims == ("sample",)
+    np.testing.assert_array_equal(sample_points(b), sample_points(a))
+    np.testing.assert_array_equal(b["left.fx_scale"].values, d.points(system.box)[:, system.box.index("left.fx_scale")])
+    a.close()
+    b.close()
+    assert (tmp_path / "a.nc").stat().st_size < (tmp_path / "b.nc").stat().st_size - 4096 * 25 * 4
+
+
+def test_sample_points_of_a_grid_sweep_are_its_flat_points(system):
+    d = grid_design(["left.handeye_yaw_deg", "left.depth_scale"], [3, 4])
+    ds = run_sweep(system, d, backend="numpy")
+    np.testing.assert_array_equal(sample_points(ds), d.points(system.box))

@@ -64,7 +64,9 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path, sig):
     for q in ("lambda_min_sym", "min_real_eig"):
         np.testing.assert_array_equal(ds[q].values, ref[q].values)
     assert not np.isnan(ds["lambda_min_sym"].values).any()
-    np.testing.assert_array_equal(ds["left.fx_scale"].values, ref["left.fx_scale"].values)
+    from toolkit.analysis.sweeps import sample_points
+
+    np.testing.assert_array_equal(sample_points(ds), sample_design(N, "sobol", 3).points(system.box))
     assert summary_of(ds) == summary_of(ref)
     ds.close()
     assert not parts.exists()

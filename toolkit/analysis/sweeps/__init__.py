@@ -32,10 +32,20 @@ from toolkit.native.evaluate import (
 )
 
 from .designs import SweepDesign, grid_design, sample_design
-from .engine import DEFAULT_CHUNK, DEFAULT_MARGIN, Summary, compute_chunk, open_results, run_sweep, summary_of
+from .engine import (
+    DEFAULT_CHUNK,
+    DEFAULT_MARGIN,
+    Summary,
+    compute_chunk,
+    evaluator_for,
+    open_results,
+    run_sweep,
+    sample_points,
+    summary_of,
+)
 
 __all__ = [
     "AGREE_TOL", "BACKENDS", "DEFAULT_CHUNK", "DEFAULT_MARGIN", "QUANTITIES", "Evaluator", "Summary", "SweepDesign",
-    "compute_chunk", "evaluate_margins", "get_evaluator", "grid_design", "numpy_model", "open_results",
-    "run_sweep", "sample_design", "summary_of",
+    "compute_chunk", "evaluate_margins", "evaluator_for", "get_evaluator", "grid_design", "numpy_model",
+    "open_results", "run_sweep", "sample_design", "sample_points", "summary_of",
 ]

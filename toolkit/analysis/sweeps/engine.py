@@ -318,6 +318,8 @@ def _attrs(system, spec: SweepSpec, summary: dict, backends: Sequence[str], run:
         "varied": json.dumps(list(SweepDesign.from_dict(spec.design).varied(system.box))),
         "summary": json.dumps(summary),
         "run": json.dumps(run),
+        "box": json.dumps([{"sensor": q.sensor, "name": q.name, "lo": float(q.lo), "hi": float(q.hi), "unit": q.unit,
+                            "description": q.description} for q in system.box.params]),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
@@ -336,7 +338,7 @@ def _layout(system, design: SweepDesign):
 
 
 def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, run: dict,
-                  source: Callable[[], Any]) -> None:
+                  source: Callable[[], Any], store_theta: bool = False) -> None:
     """Stream chunks ``source()`` → ``(start, theta, arrays)`` into NetCDF-4 ``out``, atomically."""
     import netCDF4
 
@@ -358,7 +360,8 @@ def _write_netcdf(out: Path, system, spec: SweepSpec, summary: dict, backends, r
                 v = f.createVariable(k, "f8", (d,))
                 v[:] = vals
                 v.setncatts(at)
-            sample_keys = list(design.varied(system.box)) if design.kind != "grid" else []
+            # θ of a sample sweep is regenerated from the design and the box (sample_points): stored on request
+            sample_keys = list(design.varied(system.box)) if design.kind != "grid" and store_theta else []
             cvars = {}
             for k in sample_keys:
                 p = system.box.params[system.box.index(k)]
@@ -402,7 +405,8 @@ def _nc_chunks(shape):
     return tuple(reversed(out))
 
 
-def _in_memory(system, spec: SweepSpec, summary: dict, backends, run: dict, parts: dict[int, dict]) -> xr.Dataset:
+def _in_memory(system, spec: SweepSpec, summary: dict, backends, run: dict, parts: dict[int, dict],
+               store_theta: bool = False) -> xr.Dataset:
     design = SweepDesign.from_dict(spec.design)
     dims, shape, coords = _layout(system, design)
     names = list(system.output_names)
@@ -414,7 +418,7 @@ def _in_memory(system, spec: SweepSpec, summary: dict, backends, run: dict, part
     ds_coords = {"output": names, "output_units": ("output", _units(system))}
     for k, (d, vals, at) in coords.items():
         ds_coords[k] = (d, vals, at)
-    if design.kind != "grid":
+    if design.kind != "grid" and store_theta:
         th = design.points(system.box)
         for k in design.varied(system.box):
             p = system.box.params[system.box.index(k)]
@@ -444,7 +448,7 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
               threads: int = 0, workers: int | None = None, scheduler: str | None = None,
               processes: bool = True, resume: bool = False, overwrite: bool = False,
               progress: Callable[[int, int, Summary], None] | None = None,
-              max_chunks: int | None = None) -> xr.Dataset | None:
+              max_chunks: int | None = None, store_theta: bool = False) -> xr.Dataset | None:
     """Run a sweep; return its results as an xarray Dataset (``None`` if stopped by ``max_chunks``).
 
     Parameters
@@ -486,6 +490,11 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     max_chunks : int, optional
         Compute at most this many new chunks, then stop (leaving a resumable
         checkpoint; for tests and staged runs); needs ``out``.
+    store_theta : bool
+        Also write θ of every point of a sample sweep as coordinates of the ``sample`` dimension
+        (25 doubles per point on the default system: 20 of the 28 GB of a 10⁸-point file). By default
+        they are not stored: :func:`sample_points` regenerates them from the recorded design, seed and
+        box, for any range of points.
 
     Returns
     -------
@@ -518,7 +527,8 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     """
     t_start = time.perf_counter()
     design = design.validate(system.box)
-    plan = _plan(system, design, out, chunk, backend, quantities, margin, threads, workers, scheduler, resume)
+    plan = _plan(system, design, out, chunk, backend, quantities, margin, threads, workers, scheduler, resume,
+                 store_theta)
     done: list[int] = []
     if plan.out is not None:
         done, finished = _open_checkpoints(system, plan, resume, overwrite)
@@ -548,10 +558,12 @@ class _Plan:
     partdir: Path | None
     #: the checkpoint directory's manifest found on disk (before any ``overwrite``)
     manifest: dict | None
+    #: write θ of every sample point as coordinates (else regenerated on demand: :func:`sample_points`)
+    store_theta: bool = False
 
 
 def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, threads, workers, scheduler,
-          resume) -> _Plan:
+          resume, store_theta: bool = False) -> _Plan:
     """Check the arguments of :func:`run_sweep` and fix the sweep's spec (reads an existing manifest)."""
     quantities = check_quantities(quantities, system)
     if workers is not None and scheduler is not None:
@@ -573,7 +585,7 @@ def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, 
     cluster_threads = threads if threads else 1
     spec = SweepSpec(system.raw, system.source, system.source_sha256, design.to_dict(), chunk, backend, quantities,
                      cluster_threads if (workers or scheduler) else threads, float(margin))
-    return _Plan(spec, out, partdir, manifest)
+    return _Plan(spec, out, partdir, manifest, bool(store_theta))
 
 
 def _open_checkpoints(system, plan: _Plan, resume: bool, overwrite: bool) -> tuple[list[int], xr.Dataset | None]:
@@ -709,9 +721,9 @@ def _finish(system, design: SweepDesign, plan: _Plan, tally: _Tally, run: dict, 
     summary = tally.summ.as_dict()
     run["total_seconds"] = time.perf_counter() - t_start
     if plan.out is None:
-        return _in_memory(system, plan.spec, summary, tally.backends, run, tally.parts)
+        return _in_memory(system, plan.spec, summary, tally.backends, run, tally.parts, plan.store_theta)
     _write_netcdf(plan.out, system, plan.spec, summary, tally.backends, run,
-                  lambda: _checkpointed_chunks(system, design, plan))
+                  lambda: _checkpointed_chunks(system, design, plan), plan.store_theta)
     shutil.rmtree(plan.partdir, ignore_errors=True)
     return xr.open_dataset(plan.out, engine="netcdf4")
 
@@ -734,6 +746,32 @@ def summary_of(ds: xr.Dataset) -> dict:
         return json.loads(ds.attrs["summary"])
     except KeyError:
         raise InputError("not a taskfn sweep result (no summary attribute)") from None
+
+
+def sample_points(ds: xr.Dataset, start: int = 0, stop: int | None = None) -> np.ndarray:
+    """θ (file units, ``(stop − start, dim)``, ordered like the box's parameters) of points ``start … stop−1``
+    of a sweep's results, grid or samples.
+
+    Read from the coordinates when the sweep stored them (``store_theta``), else regenerated from the
+    recorded design (kind, seed, parameters, fixed values) and the box (``box`` attribute): the same
+    numbers the sweep evaluated (scrambled Sobol, LHS and random are deterministic given the seed).
+    """
+    from toolkit.paper.calibration import ErrorBox, ErrorParam
+
+    design = SweepDesign.from_dict(json.loads(ds.attrs["design"]))
+    if "box" not in ds.attrs:
+        raise InputError("these results record no error box (written before taskfn stored it); their θ are "
+                         "the coordinates of the sample dimension")
+    box = ErrorBox(tuple(ErrorParam(p["sensor"], p["name"], p["lo"], p["hi"], p["unit"], p["description"])
+                         for p in json.loads(ds.attrs["box"])))
+    stop = design.size if stop is None else min(int(stop), design.size)
+    keys = list(design.varied(box))
+    if design.kind != "grid" and keys and all(k in ds.coords or k in ds.variables for k in keys):
+        out = np.tile(design.base(box), (stop - int(start), 1))
+        for k in keys:
+            out[:, box.index(k)] = np.asarray(ds[k].values[int(start):stop], float)
+        return out
+    return design.points(box, int(start), stop)
 
 
 def open_results(path: str | Path) -> xr.Dataset:
