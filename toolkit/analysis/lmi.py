@@ -179,28 +179,38 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     directions : (N, 6) ndarray, optional
         One unit twist per sample (:func:`combined_margin`).
     """
-    if directions is not None:
-        return _design_weights_directional(Ms, list(sensors), kappa_min, baseline, tie_rtol, ratio_min,
-                                           np.asarray(directions, float))
     sensors = list(sensors)
     m = len(sensors)
     if m * kappa_min > 1.0 + 1e-12:
         raise InputError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
-    S = [sym(np.asarray(Ms[s], float)) for s in sensors]
-    N = S[0].shape[0]
-    scale = max(float(np.abs(x).max()) for x in S)
-    k = cp.Variable(m)
-    t = cp.Variable()
+    if directions is not None:
+        D = np.asarray(directions, float)
+        A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
+        scale = max(float(np.abs(A).max()), 1e-300)
+
+        def above(k, level):        # the directional margin is linear in κ: an LP
+            return [(A / scale) @ k >= level]
+
+        what = f"LP ({A.shape[0]} directional samples)"
+    else:
+        S = [sym(np.asarray(Ms[s], float)) for s in sensors]
+        scale = max(float(np.abs(x).max()) for x in S)
+
+        def above(k, level):        # λ_min(sym Σ κ_i M_i) ≥ level on every sample: an SDP
+            out = []
+            for j in range(S[0].shape[0]):
+                Aj = sum(k[i] * (S[i][j] / scale) for i in range(m))
+                out.append(0.5 * (Aj + Aj.T) >> level * np.eye(6))
+            return out
+
+        what = f"SDP ({S[0].shape[0]} samples)"
+    k, t = cp.Variable(m), cp.Variable()
     cons = [cp.sum(k) == 1, k >= kappa_min]
     if ratio_min is not None:
         fs, vs, r = ratio_min
         cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
-    base_cons = list(cons)
-    for j in range(N):
-        A = sum(k[i] * (S[i][j] / scale) for i in range(m))
-        cons.append(0.5 * (A + A.T) >> t * np.eye(6))
-    prob = cp.Problem(cp.Maximize(t), cons)
-    solver = solve_sdp(prob, f"κ design SDP ({N} samples)")
+    prob = cp.Problem(cp.Maximize(t), [*cons, *above(k, t)])
+    solver = solve_sdp(prob, f"κ design {what}")
     if k.value is None:
         raise SolverError(f"κ design: solver {solver} returned {prob.status}")
     if baseline and tie_rtol > 0:
@@ -208,65 +218,25 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         # (the optimum over a finite sample set is often flat; this avoids fitting its noise)
         t_star = float(t.value)
         k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
-        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), base_cons + [
-            0.5 * (sum(k[i] * (S[i][j] / scale) for i in range(m)) + sum(k[i] * (S[i][j] / scale) for i in range(m)).T)
-            >> (t_star - tie_rtol * abs(t_star)) * np.eye(6) for j in range(N)])
         k_star = np.array(k.value, float)
+        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), [*cons, *above(k, t_star - tie_rtol * abs(t_star))])
         try:
-            solve_sdp(prob2, f"κ tie-break SDP ({N} samples)", first=solver)
+            solve_sdp(prob2, f"κ tie-break {what}", first=solver)
         except SolverError:     # the second stage is optional: keep the optimum of the first
-            pass
-        if k.value is not None and (prob2.status or "").startswith("optimal"):
-            t.value = t_star - tie_rtol * abs(t_star)
-        elif k.value is None:
-            k.value = k_star
-    kv = np.clip(np.asarray(k.value, float), kappa_min, None)
-    kv = kv / kv.sum()
-    w = {s: float(v) for s, v in zip(sensors, kv)}
-    if ratio_min is not None:
-        fs, vs, r = ratio_min
-        kc = sum(w[v] for v in vs)
-        if w[fs] < r * kc * (1 - RATIO_RTOL):
-            raise SolverError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
-    marg = combined_margin(Ms, w)
-    tm = float(t.value) * scale
-    tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
-    verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
-    base = float(combined_margin(Ms, baseline).min()) if baseline else float("nan")
-    return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
-
-
-def _design_weights_directional(Ms, sensors, kappa_min, baseline, tie_rtol, ratio_min, D) -> WeightDesign:
-    """:func:`design_weights` with the directional margin: ``max t`` s.t. ``Σ κ_i a_ij ≥ t`` (an LP)."""
-    m = len(sensors)
-    if m * kappa_min > 1.0 + 1e-12:
-        raise InputError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
-    A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
-    scale = max(float(np.abs(A).max()), 1e-300)
-    k, t = cp.Variable(m), cp.Variable()
-    cons = [cp.sum(k) == 1, k >= kappa_min]
-    if ratio_min is not None:
-        fs, vs, r = ratio_min
-        cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
-    prob = cp.Problem(cp.Maximize(t), [*cons, (A / scale) @ k >= t])
-    solver = solve_sdp(prob, f"κ design LP ({A.shape[0]} directional samples)")
-    if k.value is None:
-        raise SolverError(f"κ design LP: solver {solver} returned {prob.status}")
-    if baseline and tie_rtol > 0:
-        t_star = float(t.value)
-        k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
-        k_star = np.array(k.value, float)
-        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)),
-                           [*cons, (A / scale) @ k >= t_star - tie_rtol * abs(t_star)])
-        try:
-            solve_sdp(prob2, "κ tie-break LP", first=solver)
-        except SolverError:     # optional, as for the SDP
             pass
         if k.value is not None and (prob2.status or "").startswith("optimal"):
             t.value = t_star - tie_rtol * abs(t_star)
         else:
             k.value = k_star
-    kv = np.clip(np.asarray(k.value, float), kappa_min, None)
+    return _weight_design(Ms, sensors, k.value, float(t.value) * scale, scale, kappa_min, tie_rtol, ratio_min,
+                          baseline, solver, prob.status, None if directions is None else np.asarray(directions, float))
+
+
+def _weight_design(Ms, sensors, k_value, tm: float, scale: float, kappa_min: float, tie_rtol: float, ratio_min,
+                   baseline, solver: str, status: str, directions: np.ndarray | None = None) -> WeightDesign:
+    """The solver's κ (clipped to κ_min, normalised) re-verified in NumPy: the ratio constraint, the margin
+    (:func:`combined_margin`, directional when ``directions`` is given) against the solver's ``t``."""
+    kv = np.clip(np.asarray(k_value, float), kappa_min, None)
     kv = kv / kv.sum()
     w = {s: float(v) for s, v in zip(sensors, kv)}
     if ratio_min is not None:
@@ -274,12 +244,11 @@ def _design_weights_directional(Ms, sensors, kappa_min, baseline, tie_rtol, rati
         kc = sum(w[v] for v in vs)
         if w[fs] < r * kc * (1 - RATIO_RTOL):
             raise SolverError(f"κ design: solver answer violates κ_{fs} ≥ {r:.4g}·κ_vision ({w[fs]:.6g} vs {r * kc:.6g})")
-    marg = combined_margin(Ms, w, D)
-    tm = float(t.value) * scale
+    marg = combined_margin(Ms, w, directions)
     tol = SOLVER_TOL * scale * 10 + 1e-6 * abs(tm)
     verified = (float(marg.min()) >= tm - tol) if tie_rtol > 0 else abs(float(marg.min()) - tm) <= tol
-    base = float(combined_margin(Ms, baseline, D).min()) if baseline else float("nan")
-    return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, prob.status)
+    base = float(combined_margin(Ms, baseline, directions).min()) if baseline else float("nan")
+    return WeightDesign(w, float(marg.min()), tm, base, bool(verified), int(np.argmin(marg)), solver, status)
 
 
 @dataclass(frozen=True)

@@ -623,7 +623,9 @@ def margin_map(system: System, name: str, keys: Sequence[str], n: int = MAP_POIN
             "lambda_min_sym": lam.T, "units": [p0.unit, p1.unit]}
 
 
-def _plot_map(m: dict, title: str) -> bytes:
+def _plot_map(m: dict, title: str, key: str = "lambda_min_sym", label: str = "λmin(sym M)",
+              level: float = 0.0) -> bytes:
+    """A margin map ``m[key]`` over ``m["x"]`` × ``m["y"]`` with the contour ``level`` when it crosses (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -631,10 +633,10 @@ def _plot_map(m: dict, title: str) -> bytes:
 
     fig, ax = plt.subplots(figsize=(5.2, 4.2), dpi=110)
     X, Y = np.meshgrid(m["x"], m["y"])
-    cs = ax.contourf(X, Y, m["lambda_min_sym"], levels=20, cmap="viridis")
-    fig.colorbar(cs, ax=ax, label="λmin(sym M)")
-    if m["lambda_min_sym"].min() < 0 < m["lambda_min_sym"].max():
-        ax.contour(X, Y, m["lambda_min_sym"], levels=[0.0], colors="red", linewidths=2)
+    cs = ax.contourf(X, Y, m[key], levels=20, cmap="viridis")
+    fig.colorbar(cs, ax=ax, label=label)
+    if m[key].min() < level < m[key].max():
+        ax.contour(X, Y, m[key], levels=[level], colors="red", linewidths=2)
     u = ["" if x == "1" else f" [{x}]" for x in m["units"]]
     ax.set_xlabel(m["keys"][0] + u[0])
     ax.set_ylabel(m["keys"][1] + u[1])

@@ -11,7 +11,6 @@ design and the simulation sections are the 2-D document's.
 
 from __future__ import annotations
 
-import io
 from typing import Any
 
 import numpy as np
@@ -93,26 +92,9 @@ def margin_map_25d(system: System, output: str, keys: list[str], n: int = MAP_PO
 
 
 def _plot(m: dict, title: str) -> bytes:
-    import matplotlib
+    from .document import _plot_map
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.2, 4.2), dpi=110)
-    X, Y = np.meshgrid(m["x"], m["y"])
-    cs = ax.contourf(X, Y, m["mu"], levels=20, cmap="viridis")
-    fig.colorbar(cs, ax=ax, label="μ = min ξᵀ g(ξ)")
-    if m["mu"].min() < DEFAULT_MARGIN < m["mu"].max():
-        ax.contour(X, Y, m["mu"], levels=[DEFAULT_MARGIN], colors="red", linewidths=2)
-    u = ["" if x == "1" else f" [{x}]" for x in m["units"]]
-    ax.set_xlabel(m["keys"][0] + u[0])
-    ax.set_ylabel(m["keys"][1] + u[1])
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    return _plot_map(m, title, key="mu", label="μ = min ξᵀ g(ξ)", level=DEFAULT_MARGIN)
 
 
 def _md_table(header, rows) -> str:

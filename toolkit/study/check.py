@@ -27,12 +27,12 @@ from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
 from toolkit.errors import SolverError
 from toolkit.paper.law import Rates
+from toolkit.paper.local25d import rows_theta
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
 from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
-from toolkit.paper.local25d import rows_theta
 from toolkit.study.samples import describe_set, sample_directions, sample_set, worst_cases
 
 __all__ = ["POSITIVITY_MARGIN", "check", "contact_conditions", "contact_inputs", "force_condition", "verify"]
