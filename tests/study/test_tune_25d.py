@@ -34,11 +34,18 @@ def tuned_25d(tmp_path_factory):
 def test_tune_of_the_25d_example_default_options_holds_and_check_confirms_it(tuned_25d):
     rc_tune, out, rc_check, rep = tuned_25d
     assert rc_tune == 0 and rc_check == 0 and rep["failed"] == []
+    from toolkit.analysis.directional import directional_worst_case
+    from toolkit.paper.local25d import LOCAL_STEP
+
     design = tf.load_design(out / "design.toml")
     for c in ("cover", "insertion"):
         v = design.verdicts[f"positivity_{c}"]
         assert v["holds"] and "directional" in v["condition"]
-        assert rep["verdicts"][f"positivity_{c}"]["value"] == pytest.approx(v["value"], rel=1e-9)
+        # check re-verifies on its own set (samples + the directional worst cases of the design's weights),
+        # which holds the worst case found, along its worst direction: its minimum is at most that μ
+        got = rep["verdicts"][f"positivity_{c}"]
+        wc = directional_worst_case(design.system, c)
+        assert got["holds"] and 0.0 < got["value"] <= wc["margin"] + 10 * LOCAL_STEP
     # the impact bound sets λ below the vision loop's limit, as on the 2-D default (docs/tuning.md)
     assert design.verdicts["gain"]["bound"] > design.gain
     assert abs(sum(design.weights["insertion"].values()) - 1.0) < 1e-9
