@@ -329,12 +329,9 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | Non
     if backend not in BACKENDS:
         raise InputError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if system.has_25d or backend == "directional":
-        if not (system.has_25d and backend in ("auto", "directional")):
-            raise InputError("the directional backend is the one for a system with 2.5-D cameras (backend auto or "
-                             f"directional), got backend {backend!r} for "
-                             f"{'a system with' if system.has_25d else 'a system without'} 2.5-D cameras")
-        raise InputError("a system with 2.5-D cameras is evaluated by toolkit.analysis.directional."
-                         "directional_evaluator (the sweeps choose it), not by a compiled backend")
+        raise InputError(f"backend {backend!r} for a system {'with' if system.has_25d else 'without'} 2.5-D cameras: "
+                         "2.5-D cameras are evaluated by the directional backend only, which "
+                         "toolkit.analysis.sweeps.evaluator_for chooses (no compiled one)")
     if backend in ("auto", "compiled", "compiled-exact"):
         ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
         if ev is not None:

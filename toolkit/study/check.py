@@ -27,13 +27,12 @@ from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
 from toolkit.errors import SolverError
 from toolkit.paper.law import Rates
-from toolkit.paper.local25d import rows_theta
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
 from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
-from toolkit.study.samples import describe_set, sample_directions, sample_set, worst_cases
+from toolkit.study.samples import describe_set, n_calibration_errors, sample_directions, sample_set, worst_cases
 
 __all__ = ["POSITIVITY_MARGIN", "check", "contact_conditions", "contact_inputs", "force_condition", "verify"]
 
@@ -184,9 +183,6 @@ class _Loop:
     lam: float
     M: dict
     samples: int
-    set_label: str = ""
-    #: the unit twist of each sample row (2.5-D cameras), else None
-    directions: np.ndarray | None = None
     #: the sample rows (θ, or [θ, ξ] for 2.5-D cameras)
     rows: np.ndarray | None = None
 
@@ -202,7 +198,7 @@ def _loop_of(design: Design, thetas: np.ndarray) -> _Loop:
     rates = design.rates
     return _Loop(design, system, design.assumptions, rates, tu.schedule(system, rates), rates.robot_lag,
                  int(design.assumptions.get("compute_delay_steps", 0)), design.gain, system.evaluate(thetas), len(thetas),
-                 describe_set(system, thetas), sample_directions(system, thetas), np.asarray(thetas, float))
+                 np.asarray(thetas, float))
 
 
 def _positivity_verdict(M: dict, w: dict, directions: np.ndarray | None = None) -> dict:
@@ -308,7 +304,7 @@ def _radius_curves(L: _Loop, c: str, w: dict, loop: tu.MultirateLoop, g: Any, cu
 def _combination_verdicts(L: _Loop, c: str, w: dict, verdicts: dict, limits: dict, curves: dict | None,
                           progress: Progress) -> float:
     """``sampled_<c>``, ``positivity_<c>``, ``convergence_<c>``; returns λ_max of the combination [1/s]."""
-    progress(f"checking '{c}': multi-rate limit of λ over {L.set_label}")
+    progress(f"checking '{c}': multi-rate limit of λ over {describe_set(L.system, L.rows)}")
     g = tu.gain_limits(L.M, c, w, L.sched, L.tau, L.rates.vision_period, delay=L.delay)
     loop = tu.MultirateLoop(L.M, w, L.sched, L.tau, L.delay)
     rho = loop.radius(L.lam)
@@ -318,7 +314,7 @@ def _combination_verdicts(L: _Loop, c: str, w: dict, verdicts: dict, limits: dic
         "condition": "ρ(Φ) < 1: multi-rate loop stable at λ for every sampled θ", "holds": bool(rho_w < 1 - tu.RHO_TOL),
         "value": rho_w, "bound": 1.0, "margin": 1.0 - rho_w, "unit": "per vision period", "kind": "required"}
     verdicts[f"positivity_{c}"] = _positivity_verdict(
-        L.M, w, None if L.directions is None else sample_directions(L.system, L.rows, w))
+        L.M, w, sample_directions(L.system, L.rows, w))
     verdicts[f"convergence_{c}"] = _convergence_verdict(L, c, w, rho, curves)
     if curves is not None:
         _radius_curves(L, c, w, loop, g, curves)
@@ -459,9 +455,9 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     _force_verdicts(L, verdicts, curves)
     _contact_verdicts(L, verdicts, limits)
     failed = [k for k, v in verdicts.items() if v.get("kind") == "required" and not v["holds"]]
-    n_theta = len(np.unique(rows_theta(design.system, thetas), axis=0)) if design.system.has_25d else len(thetas)
     return {"verdicts": verdicts, "limits": limits, "failed": failed, "samples": len(thetas),
-            "calibration_errors": int(n_theta), "set": L.set_label, "_M": L.M}
+            "calibration_errors": n_calibration_errors(design.system, thetas), "set": describe_set(design.system, thetas),
+            "_M": L.M}
 
 
 def check(design: Design, progress: Progress = _noop) -> dict:

@@ -15,7 +15,7 @@ from scipy.optimize import minimize
 
 from toolkit.analysis import lmi
 from toolkit.paper.calibration import ErrorBox
-from toolkit.paper.local25d import sample_rows
+from toolkit.paper.local25d import rows_theta, sample_rows
 from toolkit.paper.positivity import lambda_min_sym
 from toolkit.paper.system import System
 
@@ -34,15 +34,19 @@ def sample_directions(system: System, rows: np.ndarray, weights: dict | None = N
     return np.atleast_2d(np.asarray(rows, float))[:, system.box.dim:]
 
 
+def n_calibration_errors(system: System, rows: np.ndarray) -> int:
+    """How many distinct calibration errors a sample set holds (its rows for a 2-D system)."""
+    if not system.has_25d:
+        return len(rows)
+    return len(np.unique(rows_theta(system, rows), axis=0)) if len(rows) else 0
+
+
 def describe_set(system: System, rows: np.ndarray) -> str:
     """``"257 calibration errors"``, or for a system with 2.5-D cameras ``"1028 samples = 257 calibration
     errors × 4 directions"`` (the local Jacobians along each direction, :mod:`toolkit.paper.local25d`)."""
-    n = len(rows)
+    n, k = len(rows), n_calibration_errors(system, rows)
     if not system.has_25d:
         return f"{n} calibration errors"
-    from toolkit.paper.local25d import rows_theta
-
-    k = len(np.unique(rows_theta(system, rows), axis=0)) if n else 0
     return f"{n} samples = {k} calibration errors × {n // max(k, 1)} directions"
 
 
