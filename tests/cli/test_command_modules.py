@@ -47,7 +47,7 @@ FLAGS = {
               ("--resume", False, False), ("--overwrite", False, False), ("--store-theta", False, False), ("--map", None, False),
               ("--of --map-output", None, False), ("--json", False, False), ("--quiet", False, False)],
     "bench": [("system", None, False), ("--points", 1000000, False), ("--repeats", 9, False), ("--threads", 0, False),
-              ("--json", False, False), ("-o --output", None, False)],
+              ("--isa", "native", False), ("--json", False, False), ("-o --output", None, False)],
     "plot": [("results", None, True), ("-o --output", None, True), ("--of", None, False),
              ("--quantity", None, False), ("--x", None, False), ("--y", None, False), ("--at", None, False),
              ("--margin", None, False), ("--json", False, False)],

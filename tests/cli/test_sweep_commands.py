@@ -71,3 +71,36 @@ def test_bench_runs_and_reports_ratios(tmp_path, capsys):
     assert rows[("loop", "margins")]["speedup_vs_loop"] == 1.0
     assert rows[("compiled", "margins")]["points_per_second"] > 0
     assert json.loads((tmp_path / "b.json").read_text()) == res
+    # every compiled row names its ISA and the vector width of its library; the machine is named
+    assert res["cpu_model"] and res["isas"] == ["native"]
+    comp = [r for r in res["rows"] if r["backend"].startswith("compiled")]
+    assert comp and all(r["isa"] == "native" and r["vector_width"] in (1, 2, 4, 8) for r in comp)
+    assert 0 < rows[("compiled", "margins")]["fraction_of_M_only"] < 1
+
+
+def test_bench_isa_levels_side_by_side(capsys):
+    """`--isa all` builds every x86-64 level this CPU executes; each row says which, with its width."""
+    from toolkit.native import codegen
+
+    rc = main(["bench", "--points", "2000", "--repeats", "1", "--isa", "all", "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["isas"] == list(codegen.executable_isas())
+    for isa in res["isas"]:
+        rows = [r for r in res["rows"] if r.get("isa") == isa]
+        assert {r["what"] for r in rows} >= {"margins", "M only"}
+        if isa != "native":
+            assert {r["vector_width"] for r in rows} == {codegen.ISA_LEVELS[isa][1]}
+
+
+def test_bench_isa_is_checked(capsys, monkeypatch):
+    assert main(["bench", "--points", "1000", "--isa", "x86-64-v9"]) == 2
+    assert "--isa" in capsys.readouterr().err
+    # a level this CPU cannot execute is skipped and said; with nothing left it is a user error
+    from toolkit.native import codegen
+
+    monkeypatch.setattr(codegen.platform, "machine", lambda: "x86_64")
+    monkeypatch.setattr(codegen, "cpu_flags", lambda: frozenset({"sse2"}))
+    assert main(["bench", "--points", "1000", "--isa", "x86-64-v3"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot execute x86-64-v3" in err and "avx2" in err

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import ortho_group
 
+from toolkit import errors
 from toolkit.analysis.sweeps import AGREE_TOL, evaluate_margins, get_evaluator
 from toolkit.native import codegen
 from toolkit.paper import positivity as conditions
@@ -44,6 +45,64 @@ def test_backend_agrees_with_reference_eq13_eq12(system, reference, backend):
         for q in ("lambda_min_sym", "min_real_eig"):
             err = np.abs(got[n][q] - ref[n][q]).max()
             assert err <= AGREE_TOL, (backend, n, q, err)
+
+
+def _targets():
+    """(isa, extra flags) of every build this machine can execute: each x86-64 level, native, and every width
+    forced on native (W = 8 without AVX-512 is the generic lane code; W = 1 the scalar path of a compiler
+    target without vectors)."""
+    out = [(isa, ()) for isa in codegen.executable_isas()]
+    return out + [("native", (f"-DTASKFN_W={w}",)) for w in (8, 2, 1)]
+
+
+@pytest.mark.parametrize("variant", ["fast", "exact"])
+@pytest.mark.parametrize("isa,extra", _targets(), ids=lambda v: "-".join(v) if isinstance(v, tuple) else str(v))
+def test_every_isa_and_width_agrees_with_reference_eq13_eq12(system, reference, variant, isa, extra, tmp_path):
+    """The kernels' lane logic at the width each target gets (8/4/2/1 doubles) gives the reference margins."""
+    th, ref = reference
+    opts = dict(codegen.VARIANTS[variant])
+    opts["flags"] = (*codegen.isa_flags(opts["flags"], isa), *extra)
+    lib = codegen.compile_margins(system, cache=tmp_path, **opts)
+    want = int(extra[0].split("=")[1]) if extra else codegen.ISA_LEVELS.get(isa, (0, None))[1]
+    if want is not None:
+        assert lib.lanes == want
+    n = 777   # not a multiple of any width: the partial last block is exercised too
+    res = lib.evaluate(th[:n])
+    for k, name in enumerate(system.output_names):
+        for q, got in (("lambda_min_sym", res.lambda_min_sym), ("min_real_eig", res.min_real_eig)):
+            err = np.abs(got[:, k] - ref[name][q][:n]).max()
+            assert err <= AGREE_TOL, (isa, extra, variant, name, q, err)
+
+
+@pytest.mark.parametrize("isa", list(codegen.ISA_LEVELS))
+def test_every_isa_level_compiles_even_where_it_cannot_run(system, isa, tmp_path):
+    """The intrinsics of each level (AVX-512 gathers, AVX2 gathers, libmvec's widths) build on any x86-64 machine."""
+    cc = codegen.find_compiler()
+    if cc is None or codegen.platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip("needs an x86-64 C compiler")
+    opts = codegen.VARIANTS["fast"]
+    F = codegen.cse_function(codegen.residual_function(system))
+    src = codegen.generate_source(F, False, True, rank1=codegen.rank_one_outputs(system, F),
+                                  combos=codegen.combination_outputs(system))
+    (tmp_path / "m.c").write_text(src)
+    flags = [*codegen.isa_flags(opts["flags"], isa), "-DTASKFN_MVEC", "-lmvec"]   # libmvec's width, no fallback
+    assert codegen._try_compile(cc, tmp_path / "m.c", tmp_path / "lib.so", flags) is None
+    assert (tmp_path / "lib.so").stat().st_size > 0
+
+
+def test_isa_levels_and_support(monkeypatch):
+    assert codegen.isa_flags(codegen.DEFAULT_FLAGS, "native") == codegen.DEFAULT_FLAGS
+    f = codegen.isa_flags(codegen.DEFAULT_FLAGS, "x86-64-v3")
+    assert "-march=native" not in f and "-march=x86-64-v3" in f and "-O3" in f
+    monkeypatch.setattr(codegen.platform, "machine", lambda: "x86_64")
+    monkeypatch.setattr(codegen, "cpu_flags", lambda: frozenset(codegen.ISA_LEVELS["x86-64-v3"][0]))
+    assert codegen.isa_support("x86-64-v3") is None and codegen.isa_support("native") is None
+    assert "avx512f" in codegen.isa_support("x86-64-v4")
+    assert codegen.executable_isas() == ("native", "x86-64-v2", "x86-64-v3")
+    monkeypatch.setattr(codegen.platform, "machine", lambda: "aarch64")
+    assert codegen.executable_isas() == ("native",)
+    with pytest.raises(errors.InputError, match="isa must be one of"):
+        codegen.isa_support("avx9")
 
 
 def test_loop_baseline_agrees_with_reference(system, reference):

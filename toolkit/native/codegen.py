@@ -2,9 +2,14 @@
 
 The model's named CasADi Function (``System.function``: θ → M_<name>…) is
 translated, instruction by instruction (:mod:`toolkit.native.walker`), into
-C in which every work variable is a vector of :data:`LANES` points (GCC
-vector extensions: one AVX-512 register holds 8 doubles), so one instruction
-advances 8 calibration errors at once. Only that straight-line model and a
+C in which every work variable is a vector of ``W`` points (GCC vector
+extensions), so one instruction advances ``W`` calibration errors at once.
+``W`` is chosen when the library is compiled, from the compiler's target
+(``c/vec.h``): one register of that CPU, 8 doubles with AVX-512, 4 with
+AVX/AVX2, 2 with SSE2 or NEON, 1 (scalar code) otherwise
+(:attr:`CompiledMargins.lanes`). :data:`ISA_LEVELS` names the x86-64 levels
+a library can be built for on one machine (``isa=``), for benchmarks that
+compare them. Only that straight-line model and a
 block of ``#define`` s (output counts and index tables) are generated; the
 eigenvalue routines and the driver are C files shipped with the package
 (``toolkit/native/c``, :data:`KERNEL_FILES`):
@@ -23,7 +28,7 @@ eigenvalue routines and the driver are C files shipped with the package
   minus ``1e-12·s`` and some root lies left of it plus ``1e-12·s``.
   Lanes the test cannot certify (repeated or clustered eigenvalues, where
   polynomial roots are ill-conditioned) are computed by the Francis
-  double-shift QR iteration (EISPACK ``hqr``) on ``M``, 8 lanes per vector
+  double-shift QR iteration (EISPACK ``hqr``) on ``M``, ``W`` lanes per vector
   (``qr_lanes.c``; one point at a time: ``qr_point.c``);
 * an output whose ``M`` is rank 1 by construction (a force sensor with a
   point contact, eq. 25–26) takes the closed forms ``min Re eig =
@@ -40,11 +45,14 @@ identical, better-conditioned form of the model, with CSE, FMA and
 fast-math in the model function; ``"exact"`` (``compiled-exact``) compiles
 ``system.function`` with exactly the CasADi virtual machine's arithmetic.
 
-Blocks of 8 points are distributed over threads with OpenMP. The library
-is compiled with the system C compiler (``$CC`` or ``cc``), and cached on
-disk under ``$TASKFN_CACHE`` (default ``~/.cache/taskfn``) by the SHA-256
-of the C source (which contains the kernel files), the kernel files, the
-compiler and the flags, so a second run does not recompile.
+Blocks of ``W`` points are distributed over threads with OpenMP. The
+library is compiled with the system C compiler (``$CC`` or ``cc``), and
+cached on disk under ``$TASKFN_CACHE`` (default ``~/.cache/taskfn``) by the
+SHA-256 of the C source (which contains the kernel files), the kernel
+files, the compiler, the flags and the resolved target
+(:func:`resolved_target`: ``-march=native`` expanded to the CPU's
+features), so a second run does not recompile and a cache shared between
+machines never loads a library built for another CPU.
 :func:`compile_margins` returns ``None`` (with a one-line notice from the
 caller) when no compiler is found.
 
@@ -78,8 +86,18 @@ import numpy as np
 from toolkit.errors import CodegenError, InputError
 from toolkit.native.walker import Apply, Const, Input, Op, Output, output_positions, walk
 
-#: points per vector (8 doubles = one AVX-512 register; ``W`` in ``c/vec.h``)
-LANES = 8
+#: x86-64 micro-architecture levels a library can be built for (``-march=<level>``), each with the
+#: CPU flags (``/proc/cpuinfo`` names) a machine needs to execute it, and the vector width ``W`` it gets
+ISA_LEVELS: dict[str, tuple[tuple[str, ...], int]] = {
+    "x86-64-v2": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3"), 2),
+    "x86-64-v3": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3", "avx", "avx2", "bmi1", "bmi2",
+                   "f16c", "fma", "abm", "movbe", "xsave"), 4),
+    "x86-64-v4": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3", "avx", "avx2", "bmi1", "bmi2",
+                   "f16c", "fma", "abm", "movbe", "xsave", "avx512f", "avx512bw", "avx512cd", "avx512dq",
+                   "avx512vl"), 8),
+}
+#: every accepted ``isa``: the levels and ``native`` (the flags' own ``-march=native``)
+ISAS = ("native", *ISA_LEVELS)
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi")
 #: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
@@ -198,7 +216,7 @@ def _c_statement(op: Op, rowcol: list, const: dict[int, float], recip: bool) -> 
 def emit_c_model(F: ca.Function, recip: bool = False) -> str:
     """C body computing every output of the SX Function ``F`` on lanes.
 
-    Work variables are plain locals ``w<i>`` of type ``vd`` (8 points);
+    Work variables are plain locals ``w<i>`` of type ``vd`` (W points);
     outputs are stored row-major into ``out[k*36 + i*6 + j]`` (zero first
     for an output that is not dense). ``recip``: divisions by a constant
     become multiplications by its reciprocal (≤ 1 ulp).
@@ -331,6 +349,58 @@ def _try_compile(cc: str, src_path: Path, out_path: Path, flags: list[str]) -> s
     return None if proc.returncode == 0 else proc.stderr
 
 
+def cpu_model() -> str:
+    """The CPU's name (``model name`` of ``/proc/cpuinfo``, else :func:`platform.processor`)."""
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.split(":")[0].strip() in ("model name", "Model", "cpu model"):
+                return ln.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def cpu_flags() -> frozenset[str] | None:
+    """The CPU's feature flags (``flags`` of ``/proc/cpuinfo``); ``None`` when unknown."""
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.split(":")[0].strip() == "flags":
+                return frozenset(ln.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return None
+
+
+def isa_support(isa: str) -> str | None:
+    """``None`` if this machine can execute a library built for ``isa``, else why not (one line)."""
+    if isa not in ISAS:
+        raise InputError(f"isa must be one of {', '.join(ISAS)}, got {isa!r}")
+    if isa == "native":
+        return None
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return f"{isa} is an x86-64 level; this machine is {platform.machine()}"
+    have = cpu_flags()
+    if have is None:
+        return f"the CPU's features are unknown (no /proc/cpuinfo), so {isa} is not run"
+    missing = [f for f in ISA_LEVELS[isa][0] if f not in have]
+    return f"this CPU cannot execute {isa} (no {', '.join(missing)})" if missing else None
+
+
+def executable_isas() -> tuple[str, ...]:
+    """The levels of :data:`ISAS` this machine can execute (``native`` always)."""
+    return tuple(i for i in ISAS if isa_support(i) is None)
+
+
+def isa_flags(flags: tuple[str, ...], isa: str) -> tuple[str, ...]:
+    """``flags`` with ``-march=native`` replaced by ``-march=<isa>`` (and ``-mtune=generic``) unless ``native``."""
+    if isa not in ISAS:
+        raise InputError(f"isa must be one of {', '.join(ISAS)}, got {isa!r}")
+    if isa == "native":
+        return tuple(flags)
+    out = [f for f in flags if not f.startswith(("-march=", "-mtune="))]
+    return (*out, f"-march={isa}", "-mtune=generic")
+
+
 @functools.lru_cache(maxsize=16)
 def resolved_target(cc: str, flags: tuple[str, ...]) -> str:
     """The target the compiler builds for with ``flags``: ``-march=native`` expanded.
@@ -431,6 +501,11 @@ class CompiledMargins:
     dim: int
     flags: tuple[str, ...]
 
+    @property
+    def lanes(self) -> int:
+        """Points per vector ``W`` the library was built with (``c/vec.h``: one register of its target)."""
+        return int(self._lib.taskfn_lanes())
+
     def __post_init__(self):
         self._lib = ctypes.CDLL(str(self.path))
         f = self._lib.taskfn_margins
@@ -452,7 +527,7 @@ class CompiledMargins:
         ----------
         Ms : (N, 6, 6) array
         method : {"qr-lanes", "qr-point", "charpoly"}
-            min Re eig by the lane (8 points) QR, the one-point QR, or the
+            min Re eig by the lane (W points) QR, the one-point QR, or the
             characteristic-polynomial path of the sweeps.
 
         Returns
@@ -621,7 +696,8 @@ VARIANTS: dict[str, dict] = {
 }
 
 
-def compile_variant(system, variant: str = "fast", cache: Path | None = None, cc: str | None = None) -> CompiledMargins | None:
+def compile_variant(system, variant: str = "fast", cache: Path | None = None, cc: str | None = None,
+                    isa: str = "native") -> CompiledMargins | None:
     """:func:`compile_margins` with the options of a named variant (:data:`VARIANTS`).
 
     ``"fast"``: :func:`residual_function` with CSE, FMA contraction
@@ -630,10 +706,18 @@ def compile_variant(system, variant: str = "fast", cache: Path | None = None, cc
     to an SVD-based evaluation than the reference's own (docs/sweeps.md).
     ``"exact"``: ``system.function`` with exactly the CasADi virtual
     machine's arithmetic (``M`` bit for bit equal to :meth:`System.evaluate`).
+    ``isa``: ``"native"`` (this CPU) or an x86-64 level of :data:`ISA_LEVELS`
+    (:func:`isa_flags`); a level this machine cannot execute raises
+    :class:`~toolkit.errors.InputError` (:func:`isa_support`).
     """
     if variant not in VARIANTS:
         raise CodegenError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
-    return compile_margins(system, cache=cache, cc=cc, **VARIANTS[variant])
+    why = isa_support(isa)
+    if why is not None:
+        raise InputError(f"compiled backend: {why}")
+    opts = dict(VARIANTS[variant])
+    opts["flags"] = isa_flags(opts["flags"], isa)
+    return compile_margins(system, cache=cache, cc=cc, **opts)
 
 
 def residual_function(system) -> ca.Function:

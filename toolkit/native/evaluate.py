@@ -11,7 +11,7 @@ combination ``Σ κ_i M_i``, eq. 14) two numbers are computed:
 Backends (``backend=``):
 
 ``compiled``
-    C generated from the model, vectorised 8 points per instruction, with
+    C generated from the model, vectorised W points per instruction (W: one register of the target CPU), with
     the eigenvalue quantities in C, OpenMP threads (:mod:`toolkit.native.codegen`);
     the model in its better-conditioned, algebraically identical form
     (:func:`toolkit.native.codegen.residual_function`) with CSE and FMA.
@@ -130,10 +130,10 @@ def check_quantities(quantities: Sequence[str] | None, system=None) -> tuple[str
 # compiled
 # ---------------------------------------------------------------------------
 
-def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evaluator | None:
+def _compiled(system, quantities, threads: int, variant: str = "fast", isa: str = "native") -> Evaluator | None:
     from toolkit.native import codegen
 
-    lib = codegen.compile_variant(system, variant)
+    lib = codegen.compile_variant(system, variant, isa=isa)
     if lib is None:
         return None
     want_lmin = "lambda_min_sym" in quantities
@@ -157,7 +157,8 @@ def _compiled(system, quantities, threads: int, variant: str = "fast") -> Evalua
 
     name = "compiled" if variant == "fast" else "compiled-exact"
     return Evaluator(name, list(system.output_names), quantities, fn,
-                     f"generated C ({variant}), {codegen.LANES} points/vector, OpenMP threads={threads or 'all'}, {lib.path.name}")
+                     f"generated C ({variant}, {isa}), {lib.lanes} points/vector, OpenMP threads={threads or 'all'}, "
+                     f"{lib.path.name}")
 
 
 # ---------------------------------------------------------------------------
@@ -305,7 +306,7 @@ def _loop(system, quantities) -> Evaluator:
 # ---------------------------------------------------------------------------
 
 def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | None = None, threads: int = 0,
-                  notice: Callable[[str], None] | None = None) -> Evaluator:
+                  notice: Callable[[str], None] | None = None, isa: str = "native") -> Evaluator:
     """Build the evaluator of ``backend`` for ``system``.
 
     Parameters
@@ -323,6 +324,9 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | Non
         Threads of the compiled / casadi backends (0: all cores).
     notice : callable, optional
         Receives the one-line notice when ``auto`` falls back (default: stderr).
+    isa : str
+        Target of the compiled backends: ``"native"`` (this CPU) or an x86-64
+        level of :data:`toolkit.native.codegen.ISA_LEVELS` (benchmarks).
     """
     q = check_quantities(quantities, system)
     backend = _ALIASES.get(backend, backend)
@@ -333,7 +337,7 @@ def get_evaluator(system, backend: str = "auto", quantities: Sequence[str] | Non
                          "2.5-D cameras are evaluated by the directional backend only, which "
                          "toolkit.analysis.sweeps.evaluator_for chooses (no compiled one)")
     if backend in ("auto", "compiled", "compiled-exact"):
-        ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast")
+        ev = _compiled(system, q, threads, "exact" if backend == "compiled-exact" else "fast", isa)
         if ev is not None:
             return ev
         msg = "taskfn: no C compiler found; using the CasADi map backend (slower)"

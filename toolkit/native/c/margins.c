@@ -26,7 +26,10 @@
 #define EIG_CHARPOLY 2
 
 enum { DIM = TASKFN_DIM, K = TASKFN_K, NGEN = TASKFN_NGEN, NR1 = TASKFN_NR1 };
-#define NP 4   /* blocks of 8 points per OpenMP work item */
+#ifndef TASKFN_NP
+#define TASKFN_NP (32 / W)
+#endif
+#define NP TASKFN_NP   /* blocks of W points per OpenMP work item (32 points) */
 /* outputs whose M is rank 1 by construction (min Re eig in closed form), and the others */
 static const int R1[TASKFN_NR1 > 0 ? TASKFN_NR1 : 1] = TASKFN_R1;
 static const int GEN[TASKFN_NGEN > 0 ? TASKFN_NGEN : 1] = TASKFN_GEN;
@@ -118,10 +121,15 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
             long i0 = (b0 + (b < nb ? b : 0)) * W;
             int cnt = (n - i0) < W ? (int)(n - i0) : W;
             vd in[DIM > 0 ? DIM : 1];
-#ifdef __AVX512F__
+#if defined(__x86_64__) && W == 8 && defined(__AVX512F__)
             if (cnt == W) {   /* a full block: one gather per parameter */
                 const __m512i gi = _mm512_set_epi64(7 * DIM, 6 * DIM, 5 * DIM, 4 * DIM, 3 * DIM, 2 * DIM, DIM, 0);
                 for (int j = 0; j < DIM; j++) in[j] = (vd)_mm512_i64gather_pd(gi, theta + i0 * DIM + j, 8);
+            } else
+#elif defined(__x86_64__) && W == 4 && defined(__AVX2__)
+            if (cnt == W) {   /* a full block: one gather per parameter */
+                const __m256i gi = _mm256_set_epi64x(3 * DIM, 2 * DIM, DIM, 0);
+                for (int j = 0; j < DIM; j++) in[j] = (vd)_mm256_i64gather_pd(theta + i0 * DIM + j, gi, 8);
             } else
 #endif
             for (int j = 0; j < DIM; j++)
@@ -189,7 +197,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         for (int b = 0; b < nb; b++) {
             long i0 = (b0 + b) * W;
             int cnt = (n - i0) < W ? (int)(n - i0) : W;
-#ifdef __AVX512F__
+#if defined(__x86_64__) && W == 8 && defined(__AVX512F__)
             if (cnt == W && !Mout && !(what & MINRE_QR_POINT)) {   /* a full block: one scatter per output and quantity */
                 const __m512i idx = _mm512_set_epi64(7 * K, 6 * K, 5 * K, 4 * K, 3 * K, 2 * K, K, 0);
                 for (int k = 0; k < K; k++) {
