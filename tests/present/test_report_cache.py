@@ -61,3 +61,28 @@ def test_report_of_a_25d_system_is_the_directional_test(capsys):
     assert rep["kind"] == "directional" and abs(rep["nominal"]["left"] - 1.0) < 1e-4
     assert set(rep["sampled"]["results"]) == {"left", "right", "wrist", "cover", "insertion"}
     json.dumps(rep)
+
+
+def test_robustness_section_in_forked_workers_equals_the_serial_run():
+    """The outputs' searches are independent and deterministic: two forked workers give the serial results."""
+    from toolkit.present import robust_reports as rr
+
+    system = load_system()
+    tasks = [(o, 256, True) for o in ("wrist", "insertion", "left")]
+
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if k != "time_s"}
+        if isinstance(x, list | tuple):
+            return [strip(v) for v in x]
+        return x
+
+    rr._SECTION_SYSTEM = system
+    try:
+        serial = json.loads(json.dumps(rr._run_tasks(tasks, 1), default=rr._jsonable))
+        forked = json.loads(json.dumps(rr._run_tasks(tasks, 2), default=rr._jsonable))
+    finally:
+        rr._SECTION_SYSTEM = None
+    assert strip(forked) == strip(serial)
+    assert [w["output"] for w, _ in serial] == ["wrist", "insertion", "left"]
+    assert [r["output"] for _, r in serial] == ["wrist", "insertion", "left"]

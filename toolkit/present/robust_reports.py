@@ -278,15 +278,54 @@ def _jsonable(x):
     raise TypeError(f"not JSON-able: {type(x).__name__}")
 
 
+#: the system of the section being computed, read by forked workers (inherited memory, nothing pickled)
+_SECTION_SYSTEM: System | None = None
+
+
+def _section_task(task: tuple[str, int, bool]) -> tuple[dict, dict]:
+    """One output's worst case and robustness radius (JSON-able dicts), sharing its built problem."""
+    o, n_samples, per_parameter = task
+    system = _SECTION_SYSTEM
+    P = WorstCaseProblem(system, o)
+    wc = worst_case(system, o, "sym", n_samples=n_samples, n_starts=DEFAULT_STARTS, seed=0, problem=P).as_dict()
+    d = robustness_radius(system, o, per_parameter=per_parameter, problem=P).as_dict()
+    d.pop("per_parameter", None)
+    return wc, d
+
+
+def _run_tasks(tasks: list, workers: int) -> list:
+    """``_section_task`` of every task, in order: in ``workers`` forked processes where the platform forks
+    (the outputs are independent and deterministic, so the results are those of a serial run), else here.
+    Forked workers inherit the system (:data:`_SECTION_SYSTEM`): nothing is pickled but the results."""
+    import multiprocessing as mp
+    import warnings
+
+    if workers > 1 and "fork" in mp.get_all_start_methods():
+        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)   # Python ≥ 3.12: fork of a threaded process
+                with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as ex:
+                    return list(ex.map(_section_task, tasks))
+        except (BrokenProcessPool, OSError):
+            pass                                                       # a worker died: do it here
+    return [_section_task(t) for t in tasks]
+
+
 def _compute_section(system: System, n_samples: int, per_parameter: bool) -> dict:
+    """The worst case and the radius of every output; the outputs' searches run in parallel on two cores."""
+    global _SECTION_SYSTEM
+    import os
+
     t0 = time.perf_counter()
-    wc = worst_case_report(system, condition="sym", n_samples=n_samples)["results"]
-    rad = []
-    for o in system.output_names:
-        r = robustness_radius(system, o, per_parameter=per_parameter)
-        d = r.as_dict()
-        d.pop("per_parameter", None)
-        rad.append(d)
+    _SECTION_SYSTEM = system
+    try:
+        res = _run_tasks([(o, n_samples, per_parameter) for o in system.output_names], min(2, os.cpu_count() or 1))
+    finally:
+        _SECTION_SYSTEM = None
+    wc, rad = [r[0] for r in res], [r[1] for r in res]
     return {"label": "found by multistart NLP (worst case) and bisection (radius), re-verified in numpy; not proofs",
             "worst_case": wc, "radius": rad, "time_s": time.perf_counter() - t0}
 

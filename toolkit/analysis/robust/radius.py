@@ -271,6 +271,7 @@ def robustness_radius(
     n_samples: int = 1024,
     n_starts: int = 3,
     seed: int = 0,
+    problem: WorstCaseProblem | None = None,
 ) -> Radius:
     """Largest scaling of the box (and of each parameter alone) for which the condition holds.
 
@@ -290,6 +291,8 @@ def robustness_radius(
         Also compute the per-parameter radii.
     n_samples, n_starts, seed
         Passed to :func:`worst_case` (inner test).
+    problem : WorstCaseProblem, optional
+        Reuse a built problem of ``output`` (its CasADi map and IPOPT solvers).
 
     Returns
     -------
@@ -305,7 +308,7 @@ def robustness_radius(
     if not margin == margin:
         raise InputError(f"margin must be a number, got {margin!r}")
     t0 = time.perf_counter()
-    P = WorstCaseProblem(system, output)
+    P = problem if problem is not None else WorstCaseProblem(system, output)
     box = system.box
     smax = _scale_limit(system, P, max_scale)
     nlp = 0

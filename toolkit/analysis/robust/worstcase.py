@@ -152,20 +152,32 @@ class WorstCaseProblem:
         return theta[:, self.index] / self.span
 
     def evaluate_u(self, U: np.ndarray, chunk: int = 2048) -> np.ndarray:
-        """``M`` at many normalised points (N × n) → (N, 6, 6), CasADi map."""
+        """``M`` at many normalised points (N × n) → (N, 6, 6), CasADi map.
+
+        Evaluated through ``Function.buffer()`` on numpy memory (no ``DM``
+        round trip: converting a 6 × 6m ``DM`` to numpy element by element
+        cost more than the map itself).
+        """
         U = np.atleast_2d(np.asarray(U, float))
         N = U.shape[0]
-        if self._map is None or self._map.size2_in(0) != min(chunk, max(N, 1)):
-            self._map = self.M_fun.map(min(chunk, max(N, 1)), "thread", 2)
-        m = self._map.size2_in(0)
+        if self._map is None or self._map[0].size2_in(0) != min(chunk, max(N, 1)):
+            fmap = self.M_fun.map(min(chunk, max(N, 1)), "thread", 2)
+            m = fmap.size2_in(0)
+            blk = np.zeros((m, self.n))            # column-major n × m: point i is row i
+            res = np.zeros((m, 6, 6))              # column-major 6 × 6m: M_i[r, c] at res[i, c, r]
+            buf, trigger = fmap.buffer()
+            buf.set_arg(0, memoryview(blk))
+            buf.set_res(0, memoryview(res))
+            self._map = (fmap, blk, res, buf, trigger)
+        _, blk, res, _, trigger = self._map
+        m = blk.shape[0]
         out = np.empty((N, 6, 6))
         for s in range(0, N, m):
-            blk = U[s:s + m]
-            nb = blk.shape[0]
-            if nb < m:
-                blk = np.vstack([blk, np.zeros((m - nb, self.n))])
-            r = np.asarray(self._map(blk.T).full()).reshape(6, m, 6).transpose(1, 0, 2)
-            out[s:s + nb] = r[:nb]
+            nb = min(m, N - s)
+            blk[:nb] = U[s:s + nb]
+            blk[nb:] = 0.0
+            trigger()
+            out[s:s + nb] = np.swapaxes(res[:nb], 1, 2)
         return out
 
     def verify(self, theta: np.ndarray, condition: str) -> float:
