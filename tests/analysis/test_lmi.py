@@ -75,6 +75,35 @@ def test_discrete_lyapunov_non_normal_contraction():
     assert r < 1
 
 
+def test_discrete_sdp_has_the_optimum_of_the_schur_form():
+    """``r²P − ΦᵀPΦ ⪰ 0`` (n × n cones) and the Schur form ``[[r²P, ΦᵀP], [PΦ, P]] ⪰ 0`` (2n × 2n) are
+    the same set for P ≻ 0: the same minimum trace, and the answer meets the Schur form's constraint."""
+    import cvxpy as cp
+
+    rng = np.random.default_rng(2)
+    n = 5
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    T = np.triu(rng.normal(scale=0.8, size=(n, n)), 1) + np.diag(rng.uniform(-0.6, 0.6, n))
+    # stable, non-normal (‖Φ‖ > 1 > ρ(Φ)) samples around one Φ, as the calibration errors give
+    Phis = np.array([Q @ T @ Q.T + 0.03 * rng.normal(size=(n, n)) for _ in range(6)])
+    assert lmi.verify_discrete(np.eye(n), Phis) > 1
+    rho = float(np.abs(np.linalg.eigvals(Phis)).max())
+    r = 0.5 * (1 + rho)
+    P, status = lmi._discrete_sdp(Phis, r, "CLARABEL")
+    assert status == "optimal"
+    Ps = cp.Variable((n, n), symmetric=True)
+    cons = [Ps >> np.eye(n), Ps << lmi.P_COND * np.eye(n)]
+    for F in Phis:
+        blk = cp.bmat([[r * r * Ps, F.T @ Ps], [Ps @ F, Ps]])
+        cons.append(0.5 * (blk + blk.T) >> 0)
+    schur = cp.Problem(cp.Minimize(cp.trace(Ps) / n), cons)
+    schur.solve(solver="CLARABEL")
+    assert np.trace(P) / n == pytest.approx(schur.value, rel=1e-5)
+    for F in Phis:
+        big = np.block([[r * r * P, F.T @ P], [P @ F, P]])
+        assert np.linalg.eigvalsh(0.5 * (big + big.T))[0] >= -1e-6 * np.abs(big).max()
+
+
 def test_discrete_lyapunov_rejects_an_unstable_sample():
     cert = lmi.discrete_lyapunov(np.array([[[1.1, 0.0], [0.0, 0.2]]]))
     assert not cert.verified

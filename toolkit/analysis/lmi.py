@@ -428,7 +428,11 @@ def _first_sentence(exc: Exception) -> str:
 
 
 def _discrete_sdp(Phis: np.ndarray, r: float, solver: str) -> tuple[np.ndarray | None, str]:
-    """min tr P / n s.t. ``[[r²P, ΦᵀP], [PΦ, P]] ⪰ 0`` for every Φ_j, ``I ⪯ P ⪯ P_COND·I`` (Schur form), one solver.
+    """min tr P / n s.t. ``r²P − Φ_jᵀ P Φ_j ⪰ 0`` for every Φ_j, ``I ⪯ P ⪯ P_COND·I``, one solver.
+
+    The constraint is linear in P as it stands (Φ_j are numbers), so each sample is an n × n
+    cone; the equivalent Schur form ``[[r²P, ΦᵀP], [PΦ, P]] ⪰ 0`` needs 2n × 2n cones, about 4×
+    the cone variables and 8× the factorisation work per interior-point iteration.
 
     Returns ``(P or None, status)``; raises ``cvxpy.error.SolverError`` as the solver does.
     """
@@ -437,7 +441,7 @@ def _discrete_sdp(Phis: np.ndarray, r: float, solver: str) -> tuple[np.ndarray |
     cons = [P >> np.eye(n), P << P_COND * np.eye(n)]
     for j in range(N):
         F = Phis[j]
-        blk = cp.bmat([[r * r * P, F.T @ P], [P @ F, P]])
+        blk = r * r * P - F.T @ P @ F
         cons.append(0.5 * (blk + blk.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(P) / n), cons)
     _solve(prob, solver)

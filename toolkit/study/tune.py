@@ -514,28 +514,38 @@ def _provenance(system: System) -> dict:
 LYAPUNOV_CONDITION = "∃ P ≻ 0: Φ_jᵀ P Φ_j ≺ P for every sampled θ_j (V = zᵀPz decreases each vision period)"
 
 
+#: rounds of :func:`_cutting_planes` after the first P, each adding the samples the last P covers worst
+CUT_ROUNDS = 4
+#: samples added per round
+CUT_ADD = 4
+
+
 def _cutting_planes(Phi: np.ndarray, idx: list[int]) -> tuple[lmi.Certificate, list[int], float]:
-    """P from the samples ``idx``, then (once) add the 4 samples the last P covers worst and solve again.
+    """P from the samples ``idx``; while some sample is not covered, add the :data:`CUT_ADD` samples the
+    last P covers worst and solve again (at most :data:`CUT_ROUNDS` rounds).
 
     Returns the certificate, the samples it was computed on and the contraction of √V over all samples.
-    Raises :class:`~toolkit.errors.SolverError` when no solver answers.
+    Raises :class:`~toolkit.errors.SolverError` when no solver answers on the first set.
     """
     idx = list(idx)
     cert = lmi.discrete_lyapunov(Phi[idx])      # a SolverError here: the caller tries fewer samples
     if cert.P is None:
         return cert, idx, float("inf")
     per = _contraction_per_sample(cert.P, Phi)
-    r_all = float(per.max())
-    if r_all < 1 - lmi.CERT_MARGIN:
-        return cert, idx, r_all
-    more = idx + [int(j) for j in np.argsort(-per)[:4] if j not in idx]
-    try:
-        cert2 = lmi.discrete_lyapunov(Phi[more])
-    except SolverError:                         # the added samples broke the solver: keep the first P
-        return cert, idx, r_all
-    if cert2.P is None:
-        return cert2, more, float("inf")
-    return cert2, more, float(_contraction_per_sample(cert2.P, Phi).max())
+    for _ in range(CUT_ROUNDS):
+        if per.max() < 1 - lmi.CERT_MARGIN:
+            break
+        more = idx + [int(j) for j in np.argsort(-per)[:CUT_ADD] if j not in idx]
+        if len(more) == len(idx):
+            break
+        try:
+            cert2 = lmi.discrete_lyapunov(Phi[more])
+        except SolverError:                     # the added samples broke the solver: keep the last P
+            break
+        if cert2.P is None:
+            return cert2, more, float("inf")
+        cert, idx, per = cert2, more, _contraction_per_sample(cert2.P, Phi)
+    return cert, idx, float(per.max())
 
 
 def _contraction_per_sample(P: np.ndarray, Phi: np.ndarray) -> np.ndarray:
