@@ -57,6 +57,26 @@ def test_common_lyapunov_when_p_equals_identity_fails():
     assert np.linalg.eigvalsh(cert.P)[0] >= 1 - SOLVER_TOL
 
 
+def test_kappa_sdp_on_its_active_set_is_the_sdp_over_every_sample(samples):
+    """The active-set SDP (a few dozen cones, grown by the violated samples) has the optimum of the SDP
+    with one cone per sample, posed here directly."""
+    import cvxpy as cp
+
+    _, M = samples
+    sensors = ["left", "right", "wrist"]
+    wd = lmi.design_weights(M, sensors, kappa_min=0.05)
+    S = [lmi.sym(np.asarray(M[s], float)) for s in sensors]
+    k, t = cp.Variable(3), cp.Variable()
+    cons = [cp.sum(k) == 1, k >= 0.05]
+    for j in range(S[0].shape[0]):
+        A = sum(k[i] * S[i][j] for i in range(3))
+        cons.append(0.5 * (A + A.T) >> t * np.eye(6))
+    cp.Problem(cp.Maximize(t), cons).solve(solver="CLARABEL")
+    assert wd.margin == pytest.approx(float(t.value), abs=SOLVER_TOL)
+    full = lmi.combined_margin(M, dict(zip(sensors, np.asarray(k.value), strict=True))).min()
+    assert wd.margin >= full - SOLVER_TOL
+
+
 def test_common_lyapunov_trivial_when_paper_test_holds():
     cert = lmi.common_lyapunov(np.array([np.eye(6) * 2.0]))
     # ė = −λ·2e: √V = ‖e‖ decays at rate 2 per unit λ

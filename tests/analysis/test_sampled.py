@@ -26,6 +26,21 @@ def test_single_rate_d1_limit_closed_form():
     assert lim == pytest.approx(1.0 / (T * mu), rel=LIMIT_RTOL)
 
 
+def test_largest_stable_stops_at_the_first_unstable_grid_point():
+    """The bracketing grid is evaluated up to its first unstable point only; the limit is the first crossing
+    even when the radius comes back below 1 further out (an unstable band)."""
+    calls = []
+
+    def rad(lam):
+        calls.append(lam)
+        return 1.5 if 2.0 <= lam <= 3.0 else 0.5   # unstable on [2, 3] only
+
+    lim = tu.largest_stable(rad, 64.0)
+    assert lim == pytest.approx(2.0, rel=LIMIT_RTOL) and lim < 2.0
+    grid = np.linspace(0.0, 64.0, 65)[1:]
+    assert sum(1 for c in calls if c in grid) == 2   # 1 (stable), 2 (unstable): nothing after the crossing
+
+
 @pytest.mark.parametrize("d", [0, 1, 2])
 def test_companion_matrix_equals_python_control_feedback(d):
     rng = np.random.default_rng(d)

@@ -157,6 +157,12 @@ def combined_margin(Ms: Mapping[str, np.ndarray], weights: Mapping[str, float],
     return lambda_min_sym(Mc)
 
 
+#: samples the κ SDP starts from (the lowest margins at uniform κ), and added per round where violated
+ACTIVE_START = 16
+#: a sample is violated when its margin is below the SDP's level by more than this (scaled units)
+ACTIVE_TOL = 1e-7
+
+
 def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_min: float = 0.05,
                    baseline: Mapping[str, float] | None = None, tie_rtol: float = 0.0,
                    ratio_min: tuple | None = None, directions: np.ndarray | None = None) -> WeightDesign:
@@ -178,6 +184,11 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         contact-force bound of :mod:`toolkit.analysis.contact_force`); re-verified.
     directions : (N, 6) ndarray, optional
         One unit twist per sample (:func:`combined_margin`).
+
+    The SDP is posed on an active set: the :data:`ACTIVE_START` samples of
+    lowest margin at uniform κ, then, round by round, the samples the
+    answer violates (by more than :data:`ACTIVE_TOL`), until it holds on
+    every sample. Its optimum is then that of the SDP over all samples.
     """
     sensors = list(sensors)
     m = len(sensors)
@@ -188,29 +199,54 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
         scale = max(float(np.abs(A).max()), 1e-300)
 
-        def above(k, level):        # the directional margin is linear in κ: an LP
-            return [(A / scale) @ k >= level]
+        def above(k, level, rows):  # the directional margin is linear in κ: an LP (one vector constraint)
+            return [(A[rows] / scale) @ k >= level]
+
+        def margins(kv):
+            return (A / scale) @ kv
 
         what = f"LP ({A.shape[0]} directional samples)"
     else:
         S = [sym(np.asarray(Ms[s], float)) for s in sensors]
         scale = max(float(np.abs(x).max()) for x in S)
 
-        def above(k, level):        # λ_min(sym Σ κ_i M_i) ≥ level on every sample: an SDP
+        def above(k, level, rows):  # λ_min(sym Σ κ_i M_i) ≥ level on the samples ``rows``: an SDP
             out = []
-            for j in range(S[0].shape[0]):
+            for j in rows:
                 Aj = sum(k[i] * (S[i][j] / scale) for i in range(m))
                 out.append(0.5 * (Aj + Aj.T) >> level * np.eye(6))
             return out
 
+        def margins(kv):
+            return np.linalg.eigvalsh(sum(kv[i] * S[i] for i in range(m)) / scale)[:, 0]
+
         what = f"SDP ({S[0].shape[0]} samples)"
+    N = (A if directions is not None else S[0]).shape[0]
     k, t = cp.Variable(m), cp.Variable()
     cons = [cp.sum(k) == 1, k >= kappa_min]
     if ratio_min is not None:
         fs, vs, r = ratio_min
         cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
-    prob = cp.Problem(cp.Maximize(t), [*cons, *above(k, t)])
-    solver = solve_sdp(prob, f"κ design {what}")
+
+    def solve_on_active(objective, level, first=None):
+        """The problem on an active set of samples (the SDP: the :data:`ACTIVE_START` lowest margins at
+        uniform κ), grown by the violated samples until the answer holds on all of them: the optimum on
+        every sample, with SDPs of a few dozen cones instead of N (whose compilation was the cost)."""
+        rows = list(range(N)) if directions is not None else [
+            int(j) for j in np.argsort(margins(np.full(m, 1.0 / m)))[:ACTIVE_START]]
+        while True:
+            prob = cp.Problem(objective, [*cons, *above(k, t if level is None else level, rows)])
+            solver = solve_sdp(prob, f"κ design {what}", first=first)
+            if k.value is None or len(rows) == N:
+                return prob, solver
+            lv = float(t.value) if level is None else float(level)
+            marg = margins(np.asarray(k.value, float))
+            bad = [int(j) for j in np.argsort(marg) if marg[j] < lv - ACTIVE_TOL and int(j) not in rows]
+            if not bad:
+                return prob, solver
+            rows += bad[:ACTIVE_START]
+
+    prob, solver = solve_on_active(cp.Maximize(t), None)
     if k.value is None:
         raise SolverError(f"κ design: solver {solver} returned {prob.status}")
     if baseline and tie_rtol > 0:
@@ -219,12 +255,11 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         t_star = float(t.value)
         k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
         k_star = np.array(k.value, float)
-        prob2 = cp.Problem(cp.Minimize(cp.sum_squares(k - k0)), [*cons, *above(k, t_star - tie_rtol * abs(t_star))])
         try:
-            solve_sdp(prob2, f"κ tie-break {what}", first=solver)
+            prob2, _ = solve_on_active(cp.Minimize(cp.sum_squares(k - k0)), t_star - tie_rtol * abs(t_star), solver)
         except SolverError:     # the second stage is optional: keep the optimum of the first
-            pass
-        if k.value is not None and (prob2.status or "").startswith("optimal"):
+            prob2 = None
+        if prob2 is not None and k.value is not None and (prob2.status or "").startswith("optimal"):
             t.value = t_star - tie_rtol * abs(t_star)
         else:
             k.value = k_star

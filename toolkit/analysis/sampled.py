@@ -284,10 +284,11 @@ def largest_stable(radius: Callable[[float], float], hi0: float, rtol: float = B
     hi = hi0
     for _ in range(40):
         grid = np.linspace(lo0, hi, 65)[1:]
-        bad = [g for g in grid if radius(g) >= 1.0 - RHO_TOL]
-        if bad:
-            b = bad[0]
-            a = grid[np.searchsorted(grid, b) - 1] if b != grid[0] else lo0
+        # the first unstable grid point: the points after it are not evaluated
+        i = next((j for j, g in enumerate(grid) if radius(g) >= 1.0 - RHO_TOL), None)
+        if i is not None:
+            b = grid[i]
+            a = grid[i - 1] if i > 0 else lo0
             break
         hi *= 4.0
     else:
