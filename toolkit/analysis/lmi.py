@@ -194,34 +194,7 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     m = len(sensors)
     if m * kappa_min > 1.0 + 1e-12:
         raise InputError(f"κ_min = {kappa_min} is infeasible for {m} sensors (need m·κ_min ≤ 1)")
-    if directions is not None:
-        D = np.asarray(directions, float)
-        A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
-        scale = max(float(np.abs(A).max()), 1e-300)
-
-        def above(k, level, rows):  # the directional margin is linear in κ: an LP (one vector constraint)
-            return [(A[rows] / scale) @ k >= level]
-
-        def margins(kv):
-            return (A / scale) @ kv
-
-        what = f"LP ({A.shape[0]} directional samples)"
-    else:
-        S = [sym(np.asarray(Ms[s], float)) for s in sensors]
-        scale = max(float(np.abs(x).max()) for x in S)
-
-        def above(k, level, rows):  # λ_min(sym Σ κ_i M_i) ≥ level on the samples ``rows``: an SDP
-            out = []
-            for j in rows:
-                Aj = sum(k[i] * (S[i][j] / scale) for i in range(m))
-                out.append(0.5 * (Aj + Aj.T) >> level * np.eye(6))
-            return out
-
-        def margins(kv):
-            return np.linalg.eigvalsh(sum(kv[i] * S[i] for i in range(m)) / scale)[:, 0]
-
-        what = f"SDP ({S[0].shape[0]} samples)"
-    N = (A if directions is not None else S[0]).shape[0]
+    above, margins, scale, N, what = _margin_model(Ms, sensors, directions)
     k, t = cp.Variable(m), cp.Variable()
     cons = [cp.sum(k) == 1, k >= kappa_min]
     if ratio_min is not None:
@@ -229,22 +202,8 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
 
     def solve_on_active(objective, level, first=None):
-        """The problem on an active set of samples (the SDP: the :data:`ACTIVE_START` lowest margins at
-        uniform κ), grown by the violated samples until the answer holds on all of them: the optimum on
-        every sample, with SDPs of a few dozen cones instead of N (whose compilation was the cost)."""
-        rows = list(range(N)) if directions is not None else [
-            int(j) for j in np.argsort(margins(np.full(m, 1.0 / m)))[:ACTIVE_START]]
-        while True:
-            prob = cp.Problem(objective, [*cons, *above(k, t if level is None else level, rows)])
-            solver = solve_sdp(prob, f"κ design {what}", first=first)
-            if k.value is None or len(rows) == N:
-                return prob, solver
-            lv = float(t.value) if level is None else float(level)
-            marg = margins(np.asarray(k.value, float))
-            bad = [int(j) for j in np.argsort(marg) if marg[j] < lv - ACTIVE_TOL and int(j) not in rows]
-            if not bad:
-                return prob, solver
-            rows += bad[:ACTIVE_START]
+        return _solve_on_active(objective, level, k, t, cons, above, margins, N, f"κ design {what}",
+                                directions is not None, first)
 
     prob, solver = solve_on_active(cp.Maximize(t), None)
     if k.value is None:
@@ -265,6 +224,59 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
             k.value = k_star
     return _weight_design(Ms, sensors, k.value, float(t.value) * scale, scale, kappa_min, tie_rtol, ratio_min,
                           baseline, solver, prob.status, None if directions is None else np.asarray(directions, float))
+
+
+def _margin_model(Ms, sensors: list, directions):
+    """The constraints and margins of :func:`design_weights`: ``(above(k, level, rows), margins(κ) (N,), scale,
+    N, what)``, directional (linear in κ: an LP) or λ_min(sym Σ κ_i M_i) (an SDP), in units of ``scale``."""
+    m = len(sensors)
+    if directions is not None:
+        D = np.asarray(directions, float)
+        A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
+        scale = max(float(np.abs(A).max()), 1e-300)
+
+        def above(k, level, rows):  # one vector constraint
+            return [(A[rows] / scale) @ k >= level]
+
+        def margins(kv):
+            return (A / scale) @ kv
+
+        return above, margins, scale, A.shape[0], f"LP ({A.shape[0]} directional samples)"
+    S = [sym(np.asarray(Ms[s], float)) for s in sensors]
+    scale = max(float(np.abs(x).max()) for x in S)
+
+    def above(k, level, rows):  # λ_min(sym Σ κ_i M_i) ≥ level on the samples ``rows``: one cone each
+        out = []
+        for j in rows:
+            Aj = sum(k[i] * (S[i][j] / scale) for i in range(m))
+            out.append(0.5 * (Aj + Aj.T) >> level * np.eye(6))
+        return out
+
+    def margins(kv):
+        return np.linalg.eigvalsh(sum(kv[i] * S[i] for i in range(m)) / scale)[:, 0]
+
+    return above, margins, scale, S[0].shape[0], f"SDP ({S[0].shape[0]} samples)"
+
+
+def _solve_on_active(objective, level, k, t, cons: list, above, margins, N: int, what: str, every: bool,
+                     first: str | None = None) -> tuple[cp.Problem, str]:
+    """``objective`` subject to ``cons`` and ``above(k, level or t, rows)`` on an active set of samples
+    (``every``: all of them; else the :data:`ACTIVE_START` lowest margins at uniform κ), grown by the samples
+    the answer violates until it holds on all: the optimum on every sample, with SDPs of a few dozen cones
+    instead of N (whose compilation was the cost). Returns the last problem and the solver that answered."""
+    m = k.shape[0]
+    rows = list(range(N)) if every else [int(j) for j in np.argsort(margins(np.full(m, 1.0 / m)))[:ACTIVE_START]]
+    while True:
+        prob = cp.Problem(objective, [*cons, *above(k, t if level is None else level, rows)])
+        solver = solve_sdp(prob, what, first=first)
+        if k.value is None or len(rows) == N:
+            return prob, solver
+        lv = float(t.value) if level is None else float(level)
+        marg = margins(np.asarray(k.value, float))
+        bad = [int(j) for j in np.argsort(marg) if marg[j] < lv - ACTIVE_TOL and int(j) not in rows]
+        if not bad:
+            return prob, solver
+        rows += bad[:ACTIVE_START]
 
 
 def _weight_design(Ms, sensors, k_value, tm: float, scale: float, kappa_min: float, tie_rtol: float, ratio_min,
