@@ -9,8 +9,8 @@ target, which on a CPU without AVX-512 the compiler splits into halves).
 Times, round-robin (one call of each build in turn, so that all share the
 machine's phases), the full margins (both quantities, every output) and
 the model alone (``M only``), on the same random θ; medians of
-``--repeats``. The issue's two measures are printed per build: margins
-points/s, and margins / M only.
+``--repeats``. Two figures per build: margins points/s, and margins / M only (how far
+the eigenvalue code is from the model's own cost).
 
 Usage::
 
@@ -50,6 +50,9 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("-o", "--output", type=Path, default=Path("analyses/out/bench_isa.json"))
     a = ap.parse_args(argv)
+    if codegen.find_compiler() is None:
+        print("bench_isa: no C compiler (set $CC or install cc)", file=sys.stderr)
+        return 2
     system = load_system()
     th = system.box.sample(a.points, "random", 0)
     opts = {k: v for k, v in codegen.VARIANTS["fast"].items() if k != "flags"}

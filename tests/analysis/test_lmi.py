@@ -77,6 +77,31 @@ def test_kappa_sdp_on_its_active_set_is_the_sdp_over_every_sample(samples):
     assert wd.margin >= full - SOLVER_TOL
 
 
+def test_kappa_sdp_active_set_grows_until_every_sample_holds(samples, monkeypatch):
+    """From 1 sample the first answer violates others: the set grows, and the answer (with the tie-break)
+    is that of the full SDP."""
+    _, M = samples
+    sensors = ["left", "right", "wrist"]
+    full = lmi.design_weights(M, sensors, kappa_min=0.05, baseline={"left": 0.4, "right": 0.4, "wrist": 0.2},
+                              tie_rtol=0.05)
+    sizes = []
+    real = lmi.solve_sdp
+
+    def spy(prob, what, first=None):
+        sizes.append(sum(1 for c in prob.constraints if c.__class__.__name__ == "PSD"))
+        return real(prob, what, first)
+
+    monkeypatch.setattr(lmi, "ACTIVE_START", 1)
+    monkeypatch.setattr(lmi, "solve_sdp", spy)
+    small = lmi.design_weights(M, sensors, kappa_min=0.05, baseline={"left": 0.4, "right": 0.4, "wrist": 0.2},
+                               tie_rtol=0.05)
+    assert sizes[0] == 1 and max(sizes) > 1           # it grew
+    assert max(sizes) < next(iter(M.values())).shape[0]   # and never needed every sample
+    assert small.verified and small.margin == pytest.approx(full.margin, abs=SOLVER_TOL)
+    for s in sensors:
+        assert small.weights[s] == pytest.approx(full.weights[s], abs=1e-4)
+
+
 def test_common_lyapunov_trivial_when_paper_test_holds():
     cert = lmi.common_lyapunov(np.array([np.eye(6) * 2.0]))
     # ė = −λ·2e: √V = ‖e‖ decays at rate 2 per unit λ

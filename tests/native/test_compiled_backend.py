@@ -85,7 +85,8 @@ def test_every_isa_level_compiles_even_where_it_cannot_run(system, isa, tmp_path
     src = codegen.generate_source(F, False, True, rank1=codegen.rank_one_outputs(system, F),
                                   combos=codegen.combination_outputs(system))
     (tmp_path / "m.c").write_text(src)
-    flags = [*codegen.isa_flags(opts["flags"], isa), "-DTASKFN_MVEC", "-lmvec"]   # libmvec's width, no fallback
+    # libmvec's width, no fallback; -z defs: every symbol (e.g. _ZGVdN4v_sin) must resolve at link time
+    flags = [*codegen.isa_flags(opts["flags"], isa), "-DTASKFN_MVEC", "-lmvec", "-Wl,-z,defs"]
     assert codegen._try_compile(cc, tmp_path / "m.c", tmp_path / "lib.so", flags) is None
     assert (tmp_path / "lib.so").stat().st_size > 0
 

@@ -64,11 +64,17 @@ def test_report_of_a_25d_system_is_the_directional_test(capsys):
 
 
 def test_robustness_section_in_forked_workers_equals_the_serial_run():
-    """The outputs' searches are independent and deterministic: two forked workers give the serial results."""
+    """The outputs' searches are independent and deterministic: two forked workers give the serial results,
+    and sharing one problem per output gives what the separate worst-case and radius calls give."""
+    import sys
+
+    from toolkit.analysis.robust.radius import robustness_radius
     from toolkit.present import robust_reports as rr
+    from toolkit.present.robust_reports import worst_case_report
 
     system = load_system()
-    tasks = [(o, 256, True) for o in ("wrist", "insertion", "left")]
+    outs = ("wrist", "insertion", "left")
+    tasks = [(o, 256, True) for o in outs]
 
     def strip(x):
         if isinstance(x, dict):
@@ -77,12 +83,17 @@ def test_robustness_section_in_forked_workers_equals_the_serial_run():
             return [strip(v) for v in x]
         return x
 
-    rr._SECTION_SYSTEM = system
-    try:
-        serial = json.loads(json.dumps(rr._run_tasks(tasks, 1), default=rr._jsonable))
-        forked = json.loads(json.dumps(rr._run_tasks(tasks, 2), default=rr._jsonable))
-    finally:
-        rr._SECTION_SYSTEM = None
-    assert strip(forked) == strip(serial)
-    assert [w["output"] for w, _ in serial] == ["wrist", "insertion", "left"]
-    assert [r["output"] for _, r in serial] == ["wrist", "insertion", "left"]
+    def js(x):
+        return strip(json.loads(json.dumps(x, default=rr._jsonable)))
+
+    serial, how_s = rr._run_tasks(system, tasks, 1)
+    forked, how_f = rr._run_tasks(system, tasks, 2)
+    assert how_s == "serial" and how_f == ("forked" if sys.platform.startswith("linux") else "serial")
+    assert js(forked) == js(serial)
+    assert [w["output"] for w, _ in serial] == list(outs) and [r["output"] for _, r in serial] == list(outs)
+    # each output separately, every call building its own problem (the code before the sharing)
+    for (wc, rad), o in zip(serial, outs, strict=True):
+        assert js(wc) == js(worst_case_report(system, [o], condition="sym", n_samples=256)["results"][0])
+        ref = robustness_radius(system, o, per_parameter=True).as_dict()
+        ref.pop("per_parameter")
+        assert js(rad) == js(ref)

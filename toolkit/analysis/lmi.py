@@ -188,7 +188,8 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
     The SDP is posed on an active set: the :data:`ACTIVE_START` samples of
     lowest margin at uniform κ, then, round by round, the samples the
     answer violates (by more than :data:`ACTIVE_TOL`), until it holds on
-    every sample. Its optimum is then that of the SDP over all samples.
+    every sample. Its optimum is then that of the SDP over all samples, to
+    that tolerance; the tie-break starts from the first stage's set.
     """
     sensors = list(sensors)
     m = len(sensors)
@@ -201,11 +202,11 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         fs, vs, r = ratio_min
         cons.append(k[sensors.index(fs)] >= r * sum(k[sensors.index(v)] for v in vs))
 
-    def solve_on_active(objective, level, first=None):
+    def solve_on_active(objective, level, first=None, rows=None):
         return _solve_on_active(objective, level, k, t, cons, above, margins, N, f"κ design {what}",
-                                directions is not None, first)
+                                directions is not None, first, rows)
 
-    prob, solver = solve_on_active(cp.Maximize(t), None)
+    prob, solver, active = solve_on_active(cp.Maximize(t), None)
     if k.value is None:
         raise SolverError(f"κ design: solver {solver} returned {prob.status}")
     if baseline and tie_rtol > 0:
@@ -215,7 +216,8 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
         k0 = np.array([baseline.get(s, 0.0) for s in sensors], float)
         k_star = np.array(k.value, float)
         try:
-            prob2, _ = solve_on_active(cp.Minimize(cp.sum_squares(k - k0)), t_star - tie_rtol * abs(t_star), solver)
+            prob2, _, _ = solve_on_active(cp.Minimize(cp.sum_squares(k - k0)), t_star - tie_rtol * abs(t_star), solver,
+                                          active)
         except SolverError:     # the second stage is optional: keep the optimum of the first
             prob2 = None
         if prob2 is not None and k.value is not None and (prob2.status or "").startswith("optimal"):
@@ -259,23 +261,28 @@ def _margin_model(Ms, sensors: list, directions):
 
 
 def _solve_on_active(objective, level, k, t, cons: list, above, margins, N: int, what: str, every: bool,
-                     first: str | None = None) -> tuple[cp.Problem, str]:
+                     first: str | None = None, rows: list | None = None) -> tuple[cp.Problem, str, list]:
     """``objective`` subject to ``cons`` and ``above(k, level or t, rows)`` on an active set of samples
-    (``every``: all of them; else the :data:`ACTIVE_START` lowest margins at uniform κ), grown by the samples
-    the answer violates until it holds on all: the optimum on every sample, with SDPs of a few dozen cones
-    instead of N (whose compilation was the cost). Returns the last problem and the solver that answered."""
+    (``every``: all of them; else ``rows``, by default the :data:`ACTIVE_START` lowest margins at uniform κ),
+    grown by the samples the answer violates by more than :data:`ACTIVE_TOL` until it holds on all: the
+    optimum on every sample to that tolerance, with SDPs of a few dozen cones instead of N (whose
+    compilation was the cost). Returns the last problem, the solver that answered and the active set."""
     m = k.shape[0]
-    rows = list(range(N)) if every else [int(j) for j in np.argsort(margins(np.full(m, 1.0 / m)))[:ACTIVE_START]]
+    if every:
+        rows = list(range(N))
+    elif rows is None:
+        rows = [int(j) for j in np.argsort(margins(np.full(m, 1.0 / m)))[:ACTIVE_START]]
+    rows = list(rows)
     while True:
         prob = cp.Problem(objective, [*cons, *above(k, t if level is None else level, rows)])
-        solver = solve_sdp(prob, what, first=first)
+        solver = solve_sdp(prob, f"{what}, {len(rows)} of them active", first=first)
         if k.value is None or len(rows) == N:
-            return prob, solver
+            return prob, solver, rows
         lv = float(t.value) if level is None else float(level)
         marg = margins(np.asarray(k.value, float))
         bad = [int(j) for j in np.argsort(marg) if marg[j] < lv - ACTIVE_TOL and int(j) not in rows]
         if not bad:
-            return prob, solver
+            return prob, solver, rows
         rows += bad[:ACTIVE_START]
 
 

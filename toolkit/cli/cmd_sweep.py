@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -260,8 +261,9 @@ def bench(
     repeats: int = typer.Option(9, "--repeats", min=1, help="Timings per backend (the median is reported; the compiled rows round-robin)."),
     threads: int = typer.Option(0, "--threads", min=0, help="Threads (0: all cores)."),
     isa: str = typer.Option("native", "--isa", help="Targets of the compiled rows, comma-separated: native, "
-                            "x86-64-v2 (SSE4.2), x86-64-v3 (AVX2), x86-64-v4 (AVX-512), or all (every level this "
-                            "CPU can execute)."),
+                            "x86-64-v2 (SSE4.2, 2 points/vector), x86-64-v3 (AVX2, 4), x86-64-v4 (AVX-512, 8); "
+                            "or all alone (every level this CPU can execute). A level the CPU cannot execute is "
+                            "skipped and said; the numpy and loop rows run once."),
     json_out: bool = typer.Option(False, "--json", help="Print the results as JSON."),
     output: Path | None = typer.Option(None, "-o", "--output", help="Also write the JSON to this file."),
 ) -> None:
@@ -272,8 +274,10 @@ def bench(
     isas = [x.strip() for x in isa.split(",") if x.strip()]
     bad = [x for x in isas if x not in (*ISAS, "all")]
     if bad or not isas or ("all" in isas and len(isas) > 1):
-        raise InputError(f"--isa: expected a comma-separated list of {', '.join(ISAS)} or 'all', got {isa!r}")
+        raise InputError(f"--isa: expected a comma-separated list of {', '.join(ISAS)}, or 'all' alone, got {isa!r}")
     res = benchmark(load_system(system), n=points, repeats=repeats, threads=threads, isas=isas)
+    for i, why in res["isas_skipped"].items():
+        print(f"taskfn bench: skipped {i}: {why}", file=sys.stderr)
     if not emit_json(res, json_out, output, default=None):
         _print_bench(res)
 
@@ -287,20 +291,18 @@ def _print_bench(res: dict) -> None:
 
     t = Table(title=f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
                     f"threads={res['threads']}, medians of {res['repeats']}", title_justify="left")
-    for c in ("backend", "what", "ISA (W)", "points/s", "points/CPU-s", "× loop", "× numpy"):
+    for c in ("backend", "what", "ISA (W)", "points", "points/s", "points/CPU-s", "× loop", "× numpy"):
         t.add_column(c, justify="right" if c not in ("backend", "what", "ISA (W)") else "left")
     for r in res["rows"]:
         where = "" if r.get("isa") is None else f"{r['isa']} ({r.get('vector_width') or '?'})"
         if "error" in r:
-            t.add_row(r["backend"], r["what"], where, r["error"], "", "", "")
+            t.add_row(r["backend"], r["what"], where, "—", r["error"], "", "", "")
             continue
-        t.add_row(r["backend"], r["what"], where, f"{r['points_per_second']:.3g}",
+        t.add_row(r["backend"], r["what"], where, str(r["points"]), f"{r['points_per_second']:.3g}",
                   _g3(r.get("points_per_cpu_second")), _g3(r["speedup_vs_loop"]), _g3(r["speedup_vs_numpy"]))
     out = console()
     out.print(f"{res['cpu_model']}; load average {res['load_average']} on {res['cpu_count']} cores "
               "(a shared machine slows the wall clock)")
-    for i, why in res["isas_skipped"].items():
-        out.print(f"skipped {i}: {why}")
     out.print(t)
     for r in res["rows"]:
         if "fraction_of_M_only" in r:

@@ -88,14 +88,10 @@ from toolkit.native.walker import Apply, Const, Input, Op, Output, output_positi
 
 #: x86-64 micro-architecture levels a library can be built for (``-march=<level>``), each with the
 #: CPU flags (``/proc/cpuinfo`` names) a machine needs to execute it, and the vector width ``W`` it gets
-ISA_LEVELS: dict[str, tuple[tuple[str, ...], int]] = {
-    "x86-64-v2": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3"), 2),
-    "x86-64-v3": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3", "avx", "avx2", "bmi1", "bmi2",
-                   "f16c", "fma", "abm", "movbe", "xsave"), 4),
-    "x86-64-v4": (("cx16", "lahf_lm", "popcnt", "sse4_1", "sse4_2", "ssse3", "avx", "avx2", "bmi1", "bmi2",
-                   "f16c", "fma", "abm", "movbe", "xsave", "avx512f", "avx512bw", "avx512cd", "avx512dq",
-                   "avx512vl"), 8),
-}
+_V2 = ("cx16", "lahf_lm", "popcnt", "pni", "sse4_1", "sse4_2", "ssse3")
+_V3 = (*_V2, "avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave")
+_V4 = (*_V3, "avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl")
+ISA_LEVELS: dict[str, tuple[tuple[str, ...], int]] = {"x86-64-v2": (_V2, 2), "x86-64-v3": (_V3, 4), "x86-64-v4": (_V4, 8)}
 #: every accepted ``isa``: the levels and ``native`` (the flags' own ``-march=native``)
 ISAS = ("native", *ISA_LEVELS)
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
@@ -606,7 +602,7 @@ def compile_margins(system, flags: tuple[str, ...] | None = None, cache: Path | 
     cse, recip, mvec : bool
         Optional rewrites: common-subexpression elimination (``casadi.cse``),
         division by a constant as multiplication by its reciprocal, and
-        libmvec's 8-lane ``sin``/``cos``. The default (all off, and
+        libmvec's W-lane ``sin``/``cos``. The default (all off, and
         ``-ffp-contract=off``) performs exactly the arithmetic of the CasADi
         virtual machine, so ``M`` agrees with :meth:`System.evaluate` to the
         last bit. Any rewrite changes rounding; the model amplifies rounding

@@ -278,14 +278,14 @@ def _jsonable(x):
     raise TypeError(f"not JSON-able: {type(x).__name__}")
 
 
-#: the system of the section being computed, read by forked workers (inherited memory, nothing pickled)
-_SECTION_SYSTEM: System | None = None
+#: seconds the forked workers of the robustness section may take before it is computed in the process instead
+SECTION_TIMEOUT_S = 600.0
+#: the system of a forked worker (set by its initializer; inherited memory, nothing pickled)
+_WORKER_SYSTEM: System | None = None
 
 
-def _section_task(task: tuple[str, int, bool]) -> tuple[dict, dict]:
+def _output_section(system: System, o: str, n_samples: int, per_parameter: bool) -> tuple[dict, dict]:
     """One output's worst case and robustness radius (JSON-able dicts), sharing its built problem."""
-    o, n_samples, per_parameter = task
-    system = _SECTION_SYSTEM
     P = WorstCaseProblem(system, o)
     wc = worst_case(system, o, "sym", n_samples=n_samples, n_starts=DEFAULT_STARTS, seed=0, problem=P).as_dict()
     d = robustness_radius(system, o, per_parameter=per_parameter, problem=P).as_dict()
@@ -293,41 +293,52 @@ def _section_task(task: tuple[str, int, bool]) -> tuple[dict, dict]:
     return wc, d
 
 
-def _run_tasks(tasks: list, workers: int) -> list:
-    """``_section_task`` of every task, in order: in ``workers`` forked processes where the platform forks
-    (the outputs are independent and deterministic, so the results are those of a serial run), else here.
-    Forked workers inherit the system (:data:`_SECTION_SYSTEM`): nothing is pickled but the results."""
+def _worker_init(system: System) -> None:
+    global _WORKER_SYSTEM
+    _WORKER_SYSTEM = system
+
+
+def _worker_task(task: tuple[str, int, bool]) -> tuple[tuple[dict, dict], int]:
+    import os
+
+    return _output_section(_WORKER_SYSTEM, *task), os.getpid()
+
+
+def _run_tasks(system: System, tasks: list, workers: int) -> tuple[list, str]:
+    """:func:`_output_section` of every task ``(output, n_samples, per_parameter)``, in order, and how:
+    ``"forked"`` (``workers`` processes forked from this one, on Linux: they inherit the system, nothing is
+    pickled but the results; the outputs are independent and deterministic, so the results are those of a
+    serial run) or ``"serial"`` (here: other platforms, one core, or when a worker failed or did not answer
+    within :data:`SECTION_TIMEOUT_S`)."""
     import multiprocessing as mp
-    import warnings
+    import os
+    import sys
 
-    if workers > 1 and "fork" in mp.get_all_start_methods():
-        from concurrent.futures import ProcessPoolExecutor
-        from concurrent.futures.process import BrokenProcessPool
-
+    if workers > 1 and len(tasks) > 1 and sys.platform.startswith("linux"):
+        pool = mp.get_context("fork").Pool(workers, initializer=_worker_init, initargs=(system,))
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)   # Python ≥ 3.12: fork of a threaded process
-                with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as ex:
-                    return list(ex.map(_section_task, tasks))
-        except (BrokenProcessPool, OSError):
-            pass                                                       # a worker died: do it here
-    return [_section_task(t) for t in tasks]
+            out = pool.map_async(_worker_task, tasks, chunksize=1).get(timeout=SECTION_TIMEOUT_S)
+            pool.close()
+            if any(pid != os.getpid() for _, pid in out):
+                return [r for r, _ in out], "forked"
+        except (mp.TimeoutError, OSError, RuntimeError):
+            pass                                    # a worker died or hung: compute it here
+        finally:
+            pool.terminate()
+            pool.join()
+    return [_output_section(system, *t) for t in tasks], "serial"
 
 
 def _compute_section(system: System, n_samples: int, per_parameter: bool) -> dict:
-    """The worst case and the radius of every output; the outputs' searches run in parallel on two cores."""
-    global _SECTION_SYSTEM
+    """The worst case and the radius of every output; the outputs run in parallel on two cores."""
     import os
 
     t0 = time.perf_counter()
-    _SECTION_SYSTEM = system
-    try:
-        res = _run_tasks([(o, n_samples, per_parameter) for o in system.output_names], min(2, os.cpu_count() or 1))
-    finally:
-        _SECTION_SYSTEM = None
-    wc, rad = [r[0] for r in res], [r[1] for r in res]
+    res, how = _run_tasks(system, [(o, n_samples, per_parameter) for o in system.output_names],
+                          min(2, os.cpu_count() or 1))
     return {"label": "found by multistart NLP (worst case) and bisection (radius), re-verified in numpy; not proofs",
-            "worst_case": wc, "radius": rad, "time_s": time.perf_counter() - t0}
+            "worst_case": [r[0] for r in res], "radius": [r[1] for r in res], "time_s": time.perf_counter() - t0,
+            "workers": how}
 
 
 def render_robustness(section: dict, console=None, semidefinite=None) -> None:

@@ -521,8 +521,8 @@ CUT_ADD = 4
 
 
 def _cutting_planes(Phi: np.ndarray, idx: list[int]) -> tuple[lmi.Certificate, list[int], float]:
-    """P from the samples ``idx``; while some sample is not covered, add the :data:`CUT_ADD` samples the
-    last P covers worst and solve again (at most :data:`CUT_ROUNDS` rounds).
+    """P from the samples ``idx``; while some sample is not covered, add the :data:`CUT_ADD` uncovered samples
+    outside the set that the last P covers worst and solve again (at most :data:`CUT_ROUNDS` rounds).
 
     Returns the certificate, the samples it was computed on and the contraction of √V over all samples.
     Raises :class:`~toolkit.errors.SolverError` when no solver answers on the first set.
@@ -535,9 +535,10 @@ def _cutting_planes(Phi: np.ndarray, idx: list[int]) -> tuple[lmi.Certificate, l
     for _ in range(CUT_ROUNDS):
         if per.max() < 1 - lmi.CERT_MARGIN:
             break
-        more = idx + [int(j) for j in np.argsort(-per)[:CUT_ADD] if j not in idx]
-        if len(more) == len(idx):
+        add = [int(j) for j in np.argsort(-per) if j not in idx and per[j] >= 1 - lmi.CERT_MARGIN][:CUT_ADD]
+        if not add:                             # every uncovered sample is in the set already
             break
+        more = idx + add
         try:
             cert2 = lmi.discrete_lyapunov(Phi[more])
         except SolverError:                     # the added samples broke the solver: keep the last P

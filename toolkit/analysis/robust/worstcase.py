@@ -156,7 +156,9 @@ class WorstCaseProblem:
 
         Evaluated through ``Function.buffer()`` on numpy memory (no ``DM``
         round trip: converting a 6 × 6m ``DM`` to numpy element by element
-        cost more than the map itself).
+        cost more than the map itself). The buffers belong to the problem:
+        one ``WorstCaseProblem`` is not to be evaluated from two threads at
+        once (the report's parallel outputs are processes, each with its own).
         """
         U = np.atleast_2d(np.asarray(U, float))
         N = U.shape[0]

@@ -11,8 +11,8 @@ compiled rows isolate where the time goes (M only, M + λ_min) and compare
 the characteristic-polynomial min Re eig with the lane QR it replaced
 ("margins, lane QR"). With several ``isas`` the compiled rows are built
 and timed once per instruction-set level (``-march=x86-64-v3`` etc.), so
-that AVX2 and AVX-512 code are compared on one machine; every row names
-its ISA, the CPU and the vector width of its library.
+that AVX2 and AVX-512 code are compared on one machine; every compiled
+row names its ISA and the vector width of its library, the run the CPU.
 The machine may be shared: compare ratios within one run, not across runs.
 """
 

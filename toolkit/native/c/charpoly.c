@@ -1,7 +1,7 @@
 /* taskfn margins library: min Re eig (eq. 12) from the characteristic
    polynomial, certified by Routh-Hurwitz tests. Needs vec.h, qr_point.c,
    qr_lanes.c and CPK (generated: matrices per call). */
-/* min Re eig of nk general 6x6 matrices at once (nk <= 8 matrices, 8 lanes
+/* min Re eig of nk general 6x6 matrices at once (nk <= 8 matrices, W lanes
    each), from the characteristic polynomial: A = (M - L I)/s with L =
    lambda_min(sym M) <= min Re eig (field of values), so every root of
    det(zI - A) has Re z >= 0 and they are O(1); Householder Hessenberg
@@ -514,7 +514,7 @@ static EIG_FN void cp_flush(cp_pool *P)
     CP_T(5);
 }
 
-/* min Re eig of the nk <= CPK matrices Ms (8 lanes each; Ms[nk..CPK-1] are
+/* min Re eig of the nk <= CPK matrices Ms (W lanes each; Ms[nk..CPK-1] are
    read but not used) with Lm = lambda_min(sym M): the block pass
    (reduction, characteristic polynomial, first search); the results it
    certifies go to *res[m], the other lanes to the pool P, whose cp_flush

@@ -1,7 +1,7 @@
 /* taskfn margins library: lambda_min of sym M (eq. 13, 17, 27) on lanes.
    Needs vec.h. */
 #define LMK 4   /* matrices per lambda_min call */
-/* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for LMK matrices of 8 lanes
+/* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for LMK matrices of W lanes
    at once: Householder tridiagonalisation T of all of them interleaved, then
    Laguerre's method on det(T - xI) (lmin_sym6_k), every step done for all
    matrices so that their dependency chains overlap in the pipeline. */

@@ -6,7 +6,7 @@
    variable is a vector of W points (GCC vector extensions). W is chosen
    here from the compiler's target, so that one vector is one register of
    the CPU the library is built for: 8 doubles with AVX-512, 4 with AVX/AVX2,
-   2 with SSE2, NEON or AltiVec/VSX, 1 (scalar code) otherwise.
+   2 with SSE2, NEON or VSX, 1 (scalar code) otherwise.
    -DTASKFN_W=<1|2|4|8> overrides it (tests of every width on one machine). */
 #include <math.h>
 #include <string.h>
@@ -19,7 +19,7 @@
 #    define TASKFN_W 8
 #  elif defined(__AVX__)
 #    define TASKFN_W 4
-#  elif defined(__SSE2__) || defined(__ARM_NEON) || defined(__aarch64__) || defined(__ALTIVEC__) || defined(__VSX__)
+#  elif defined(__SSE2__) || defined(__ARM_NEON) || defined(__aarch64__) || defined(__VSX__)
 #    define TASKFN_W 2
 #  else
 #    define TASKFN_W 1
