@@ -230,8 +230,13 @@ def design_weights(Ms: Mapping[str, np.ndarray], sensors: Sequence[str], kappa_m
 
 def _margin_model(Ms, sensors: list, directions):
     """The constraints and margins of :func:`design_weights`: ``(above(k, level, rows), margins(κ) (N,), scale,
-    N, what)``, directional (linear in κ: an LP) or λ_min(sym Σ κ_i M_i) (an SDP), in units of ``scale``."""
+    N, what)``, directional (linear in κ: an LP) or λ_min(sym Σ κ_i M_i) (an SDP), in units of ``scale``;
+    ``margins`` is :func:`combined_margin` in those units."""
     m = len(sensors)
+
+    def margins(kv):
+        return combined_margin(Ms, dict(zip(sensors, kv, strict=True)), directions) / scale
+
     if directions is not None:
         D = np.asarray(directions, float)
         A = np.column_stack([np.einsum("ni,nij,nj->n", D, np.asarray(Ms[s], float), D) for s in sensors])  # N × m
@@ -239,9 +244,6 @@ def _margin_model(Ms, sensors: list, directions):
 
         def above(k, level, rows):  # one vector constraint
             return [(A[rows] / scale) @ k >= level]
-
-        def margins(kv):
-            return (A / scale) @ kv
 
         return above, margins, scale, A.shape[0], f"LP ({A.shape[0]} directional samples)"
     S = [sym(np.asarray(Ms[s], float)) for s in sensors]
@@ -253,9 +255,6 @@ def _margin_model(Ms, sensors: list, directions):
             Aj = sum(k[i] * (S[i][j] / scale) for i in range(m))
             out.append(0.5 * (Aj + Aj.T) >> level * np.eye(6))
         return out
-
-    def margins(kv):
-        return np.linalg.eigvalsh(sum(kv[i] * S[i] for i in range(m)) / scale)[:, 0]
 
     return above, margins, scale, S[0].shape[0], f"SDP ({S[0].shape[0]} samples)"
 

@@ -345,26 +345,26 @@ def _try_compile(cc: str, src_path: Path, out_path: Path, flags: list[str]) -> s
     return None if proc.returncode == 0 else proc.stderr
 
 
-def cpu_model() -> str:
-    """The CPU's name (``model name`` of ``/proc/cpuinfo``, else :func:`platform.processor`)."""
+def _cpuinfo(keys: tuple[str, ...]) -> str | None:
+    """The value of the first ``/proc/cpuinfo`` line whose key is one of ``keys``; ``None`` when there is none."""
     try:
         for ln in Path("/proc/cpuinfo").read_text().splitlines():
-            if ln.split(":")[0].strip() in ("model name", "Model", "cpu model"):
+            if ln.split(":")[0].strip() in keys:
                 return ln.split(":", 1)[1].strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    return None
+
+
+def cpu_model() -> str:
+    """The CPU's name (``model name`` of ``/proc/cpuinfo``, else :func:`platform.processor`)."""
+    return _cpuinfo(("model name", "Model", "cpu model")) or platform.processor() or platform.machine()
 
 
 def cpu_flags() -> frozenset[str] | None:
     """The CPU's feature flags (``flags`` of ``/proc/cpuinfo``); ``None`` when unknown."""
-    try:
-        for ln in Path("/proc/cpuinfo").read_text().splitlines():
-            if ln.split(":")[0].strip() == "flags":
-                return frozenset(ln.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return None
+    flags = _cpuinfo(("flags",))
+    return None if flags is None else frozenset(flags.split())
 
 
 def isa_support(isa: str) -> str | None:

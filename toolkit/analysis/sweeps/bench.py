@@ -81,7 +81,7 @@ def benchmark(system, n: int = 1_000_000, repeats: int = 5, threads: int = 0, se
     from toolkit.native import codegen
 
     req = list(codegen.executable_isas()) if list(isas) == ["all"] else list(dict.fromkeys(isas))
-    skipped = {i: codegen.isa_support(i) for i in req if codegen.isa_support(i) is not None}
+    skipped = {i: why for i in req if (why := codegen.isa_support(i)) is not None}
     run_isas = [i for i in req if i not in skipped]
     if not run_isas:
         raise InputError(f"bench: no ISA to run: {'; '.join(skipped.values())}")
