@@ -141,12 +141,15 @@ def _cover_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) 
 
 #: an insertion episode lasts at least this many time constants of its vision loop …
 INSERTION_TIME_CONSTANTS = 8.0
+#: … a large-error one at least as many as its 300 s give the paper's λ = 0.1, κ_c = 0.5 (1 / 0.05 s⁻¹ each)
+LARGE_ERROR_TIME_CONSTANTS = 15.0
 
 
-def insertion_t_max(design: SimDesign, combination: str, base: float) -> float:
+def insertion_t_max(design: SimDesign, combination: str, base: float,
+                    time_constants: float = INSERTION_TIME_CONSTANTS) -> float:
     """Timeout of an insertion episode [s]: ``base``, or longer for a slow design.
 
-    At least :data:`INSERTION_TIME_CONSTANTS` time constants ``1 / (λ(d) κ_c)`` of the
+    At least ``time_constants`` (default :data:`INSERTION_TIME_CONSTANTS`) time constants ``1 / (λ(d) κ_c)`` of the
     vision loop, with ``λ(d)`` the design's gain at an error of the insertion depth
     (its adaptive law if any) and ``κ_c`` the cameras' weight: a design slower than
     the paper's λ = 0.1 gets the time its own rate needs (a timeout is then a
@@ -157,7 +160,7 @@ def insertion_t_max(design: SimDesign, combination: str, base: float) -> float:
     f = next(iter(design.system.force_sensors.values()), None)
     d = f.contact.work_piece.insertion_depth if f is not None else 0.025
     rate = design.law.gain_at(d) * kc
-    return float(max(base, INSERTION_TIME_CONSTANTS / rate)) if rate > 0 else float(base)
+    return float(max(base, time_constants / rate)) if rate > 0 else float(base)
 
 
 def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
@@ -195,7 +198,8 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
             t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
             r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
             cfg = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, t, r), errors=err,
-                                seed=s, t_max=60.0 if short else insertion_t_max(design, comb, 300.0), task="insertion")
+                                seed=s, t_max=60.0 if short else insertion_t_max(design, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS),
+                                task="insertion")
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))

@@ -148,3 +148,37 @@ def test_wedging_tilt_at_a_tiny_friction_is_never():
     for mu in (0.01, 0.05):
         assert np.all((D - d * np.cos(th)) / np.sin(th) > mu * D)
         assert cp.wedging_tilt(WP, mu) == pytest.approx(np.pi / 2)
+
+
+def _face_and_entrance_hold(g: cp.ContactGains, dz: float, mu: float) -> bool:
+    """Both conditions, each from its own definition: the face's dead-zone rule (eq. 28, friction study) and
+    the entrance's push (entry_push), for dead-zone ``dz`` and friction ``mu``."""
+    from dataclasses import replace
+
+    from toolkit.analysis import friction as fr
+
+    h = replace(g, dz_force=dz, mu=mu)
+    N = cp.face_normal_force(h, WP, dead_zone=False)
+    face = dz >= fr.smallest_dead_zone(mu, N)["value"]
+    return bool(face and cp.entry_push(h, WP)["enters"])
+
+
+@pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
+def test_dead_zone_window_is_where_the_face_and_the_entrance_both_hold(m_n_min):
+    from dataclasses import replace
+
+    g = replace(gains(b=150.0, dzr=10.0), m_n=1.5, m_n_min=m_n_min)    # large δ_r: the unanswered force is δ_f
+    w = cp.dead_zone_window(g, WP)
+    mu_s, dz_s = w["mu_star"], w["dead_zone_N"]
+    assert mu_s >= 0.25 - 1e-12                     # 1/(2S): a dead-zone above the push holds it there
+    # just below μ*, the centre of the window keeps both; just above, no dead-zone on a fine grid does
+    assert _face_and_entrance_hold(g, dz_s, 0.995 * mu_s)
+    assert not any(_face_and_entrance_hold(g, dz, 1.005 * mu_s) for dz in np.linspace(0.05, 3 * dz_s, 600))
+    # μ_limit of a given dead-zone: the largest friction of a fine scan where both hold
+    for dz in (0.6 * dz_s, dz_s, 1.5 * dz_s):
+        lim = cp.dead_zone_window(replace(g, dz_force=dz), WP)["mu_limit"]
+        mus = np.linspace(0.01, 0.6, 5901)
+        ok = [m for m in mus if _face_and_entrance_hold(g, dz, m)]
+        assert max(ok) == pytest.approx(lim, abs=2e-4)
+    # the window scales with B (N and P both ∝ b), μ* does not
+    assert cp.dead_zone_window(replace(g, b_force=450.0), WP)["mu_star"] == pytest.approx(mu_s, rel=1e-3)

@@ -36,8 +36,11 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
         assert v[f"sampled_{c}"]["value"] < 1.0
     assert v["damping_wrist"]["value"] == pytest.approx(d.damping["wrist"][:3].min())
     assert v["damping_wrist"]["margin"] >= 0.0
-    assert v["dead_zone_wrist"]["value"] == pytest.approx(d.dead_zone["wrist"][:3].min())
+    # the dead-zone window (a claim): the face and the entrance both hold up to μ_limit ≥ the work piece's μ
+    assert v["dead_zone_wrist"]["kind"] == "claim" and v["dead_zone_wrist"]["bound"] == pytest.approx(0.3)
     assert v["dead_zone_wrist"]["margin"] >= 0.0
+    # the torque dead-zone answers a lateral force at the tip (r = 100 mm) at the force dead-zone's level
+    assert d.dead_zone["wrist"][3:] == pytest.approx(0.1 * d.dead_zone["wrist"][:3])
     assert d.adaptive["lambda_0"] < v["gain"]["bound"] and d.adaptive["lambda_inf"] < d.adaptive["lambda_0"]
     assert d.provenance["system_sha256"] == load_system().source_sha256
     for png in ("spectral_radius", "convergence", "force_region_wrist", "friction_wrist"):
@@ -99,7 +102,10 @@ def test_check_of_the_plain_system_file_names_the_dead_zone():
     assert rep["verdicts"]["damping_wrist"]["holds"]
     # and its λ = 0.1 with κ = 0.5/0.5, B = 500 N·s/m: the impact bound F_qs(e_a) + k_max v_a t_r exceeds 20 N
     # (the bound is conservative: the DART insertion measured ≈ 15 N peaks, docs/tuning.md §3b)
-    assert rep["failed"] == ["dead_zone_wrist", "contact_impact_insertion"]
+    assert rep["failed"] == ["contact_impact_insertion"]
+    # the 2 N dead-zone against N_face ≈ 19 N: friction drives the force loop on the face above μ ≈ 0.09
+    dz = rep["verdicts"]["dead_zone_wrist"]
+    assert dz["kind"] == "claim" and not dz["holds"] and dz["value"] < 0.1
     assert rep["verdicts"]["contact_static_insertion"]["holds"]
     ins = rep["verdicts"]["insertion_insertion"]
     assert ins["kind"] == "claim" and not ins["holds"] and "blocked" in ins["note"]

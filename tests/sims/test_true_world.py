@@ -63,6 +63,11 @@ def test_insertion_timeout_gives_a_slow_design_the_time_its_rate_needs(design):
     assert insertion_t_max(design, "insertion", 300.0) == 300.0          # λ = 0.1, κ_c = 0.5: 8 / 0.05 = 160 s
     slow = design.with_gain(0.02)
     assert insertion_t_max(slow, "insertion", 300.0) == pytest.approx(8.0 / (0.02 * 0.5))
+    # Fig. 9's episodes: as many time constants as their 300 s give the paper's design (15 at λ κ_c = 0.05)
+    from sims.scenarios import LARGE_ERROR_TIME_CONSTANTS, build_jobs
+    assert insertion_t_max(design, "insertion", 300.0, LARGE_ERROR_TIME_CONSTANTS) == pytest.approx(300.0)
+    jobs = build_jobs("large-error", slow, 1)
+    assert jobs[0][1].t_max == pytest.approx(15.0 / (0.02 * 0.5))
 
 
 def test_elastic_arm_is_the_joint_compliance_in_series_with_the_mount():

@@ -43,9 +43,11 @@ def test_doc_example_passes_check_and_a_hand_edit_fails():
     # the bounds quoted in the example are what check recomputes (rounded by hand)
     assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
     assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
-    # μ_max · N_face: the example's μ range tops at 0.3 and its B, κ give N_face = 2.67 N on the top face
+    # the dead-zone window: its B, κ give N_face = 2.67 N on the top face and a push P = 1.78 N < δ_f = 3.75 N,
+    # so the push is held at δ_f and the entrance holds up to μ = 1/(2·2) = 0.25 ≥ the work piece's 0.2
     dz = rep["verdicts"]["dead_zone_wrist"]
-    assert dz["bound"] == pytest.approx(0.80, rel=0.01) and "N_face = 2.67 N" in dz["note"]
+    assert dz["bound"] == pytest.approx(0.2) and dz["value"] == pytest.approx(0.25)
+    assert "N_face = 2.67 N" in dz["note"]
     assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(12.5, rel=0.05)   # e_a = 25 mm
     doc["control"]["gain"] = 25.0
     rep = check(parse_design(doc, "docs/design-file.md"))

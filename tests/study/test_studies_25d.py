@@ -34,7 +34,8 @@ def check_25d():
 def test_check_of_the_25d_example_fails_the_same_force_conditions_as_2d(check_25d):
     rc, rep = check_25d
     assert rc == 1
-    assert sorted(rep["failed"]) == ["contact_impact_insertion", "dead_zone_wrist"]   # as the 2-D default
+    assert rep["failed"] == ["contact_impact_insertion"]                             # as the 2-D default
+    assert not rep["verdicts"]["dead_zone_wrist"]["holds"]                           # a claim, as in 2-D
     pos = rep["verdicts"]["positivity_insertion"]
     assert pos["holds"] and "directional" in pos["condition"]
     assert rep["samples"] == 257 * 4 and rep["calibration_errors"] == 257   # nominal + 256 samples, 4 directions

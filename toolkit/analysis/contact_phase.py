@@ -80,6 +80,7 @@ from toolkit.models.contact import PegInHole
 from toolkit.models.geometry import angvec2r
 
 from . import contact_force as cfm
+from .friction import DEADZONE_FACTOR
 
 SQRT2 = float(np.sqrt(2.0))
 
@@ -304,6 +305,52 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
     ratio = N / resist if resist > 0 else float("inf")
     return {"push_N": float(N), "unanswered_lateral_N": float(f_lat), "friction_N": float(resist),
             "ratio": float(ratio), "enters": bool(ratio >= ENTRY_PUSH_SAFETY)}
+
+
+def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR) -> dict:
+    """The force dead-zones with which the peg both slides on the top face and passes the entrance [SI].
+
+    Two conditions bound the force dead-zone ``δ_f`` from opposite sides, both through the friction μ:
+
+    * the face (eq. 28): friction must not drive the force loop, ``δ_f ≥ factor · μ N`` with ``N`` the
+      face's normal force of the damping law (:func:`face_normal_force`, the largest vision gain ``m_n``);
+    * the entrance (:func:`entry_push`): ``P ≥ S · 2 μ δ_f`` (S = ENTRY_PUSH_SAFETY) with ``P`` the push at
+      the weakest vision gain ``m_n,min`` (the unanswered lateral force taken as ``δ_f``, its upper bound).
+
+    While ``δ_f ≤ P`` the window at friction μ is ``[factor μ N, P / (2 S μ)]``: it is empty above
+    ``sqrt(P / (2 S factor N))``, and its geometric centre there, ``sqrt(factor N P / (2 S))``, keeps both
+    conditions for the largest friction, whatever μ is. A dead-zone above P holds the push at the dead-zone
+    (the force loop is silent below it: :func:`toolkit.analysis.contact_force.quasi_static_force`), so the
+    entrance then holds for ``μ ≤ 1 / (2 S)``; that is the better choice when ``P < factor N / (2 S)``.
+    N and P both grow with the damping and with κ_c/κ_f, so μ* depends only on the spread of the vision
+    gain along the axis (``P / N ≈ m_n,min / m_n``).
+
+    Returns
+    -------
+    dict
+        ``face_force_N`` (N), ``push_N`` (P), ``mu_star`` (μ*, the largest friction any dead-zone keeps both
+        conditions for), ``dead_zone_N`` (the dead-zone that does), ``mu_limit`` (the largest friction for
+        ``g.dz_force``: ``min(δ_f / (factor N), P(δ_f) / (2 S δ_f))``) and ``window_N`` (at ``g.mu`` and
+        ``δ_f ≤ P``; ``lo > hi`` when it is empty).
+    """
+    N = face_normal_force(g, wp, dead_zone=False)
+    m_n = g.m_n if g.m_n_min is None else g.m_n_min
+
+    def push(dz: float) -> float:
+        return cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, dz)
+
+    def mu_limit(dz: float) -> float:
+        return min(dz / (factor * N), push(dz) / (2 * S * dz)) if dz > 0 else 0.0
+
+    P, S = push(0.0), ENTRY_PUSH_SAFETY
+    if N <= 0 or P <= 0:
+        return {"face_force_N": float(N), "push_N": float(P), "mu_star": 0.0, "dead_zone_N": 0.0, "mu_limit": 0.0,
+                "window_N": [0.0, 0.0]}
+    inner = float(np.sqrt(factor * N * P / (2 * S)))          # the centre while δ_f ≤ P
+    dz = inner if factor * N / (2 * S) <= P else float(min(factor * N / (2 * S), g.k * wp.insertion_depth))
+    return {"face_force_N": float(N), "push_N": float(P), "mu_star": float(mu_limit(dz)), "dead_zone_N": dz,
+            "mu_limit": float(mu_limit(float(g.dz_force))),
+            "window_N": [float(factor * g.mu * N), float(P / (2 * S * g.mu)) if g.mu > 0 else float("inf")]}
 
 
 def threshold_tilt(g: ContactGains) -> float:

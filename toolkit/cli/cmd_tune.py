@@ -106,8 +106,9 @@ def design_table(d) -> Table:
         if f"damping_{n}" in v:
             t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
                       _fmt(v[f"damping_{n}"]["margin"]))
-            t.add_row(f"dead-zone {n} [N]", _fmt(v[f"dead_zone_{n}"]["value"]), f"μF_n = {_fmt(v[f'dead_zone_{n}']['bound'])}",
-                      _fmt(v[f"dead_zone_{n}"]["margin"]))
+            vz = v[f"dead_zone_{n}"]
+            t.add_row(f"dead-zone {n} [N]", _fmt(float(min(d.dead_zone[n][:3]))),
+                      f"holds to μ = {_fmt(vz['value'])} ≥ μ = {_fmt(vz['bound'])}", _fmt(vz["margin"]))
     for c in d.weights:
         for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
             vv = v.get(f"contact_{kind}_{c}")

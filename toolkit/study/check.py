@@ -23,6 +23,7 @@ import numpy as np
 
 from toolkit.analysis import contact_force as cfm
 from toolkit.analysis import contact_phase as cp
+from toolkit.analysis import friction as fr
 from toolkit.analysis import lmi
 from toolkit.analysis import sampled as tu
 from toolkit.errors import SolverError
@@ -359,27 +360,35 @@ def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
                                                    L.tau, L.delay)
         if curves is not None:
             curves.setdefault("force", {})[n] = _force_curves(L, n, kf, lam_top, (klo, khi))
-        val = float(np.min(L.design.dead_zone[n][:3]))
-        bound, fn = face_friction_bound(L, n)
-        verdicts[f"dead_zone_{n}"] = {
-            "condition": "min(δ_force) ≥ μ_max·N_face: friction on the top face cannot drive the force loop "
-                         "(eq. 28 with the dead-zone; N_face the quasi-static normal force of the design)",
-            "holds": bool(val >= bound), "value": val, "bound": bound, "margin": val - bound,
-            "unit": "N", "kind": "required",
-            "note": f"N_face = {fn:.3g} N; residual contact force allowed: up to {val:.3g} N per axis "
-                    f"(≈ {val / klo * 1e3:.3g} mm at k_min)"}
+        verdicts[f"dead_zone_{n}"] = dead_zone_verdict(L, n)
 
 
-def face_friction_bound(L: _Loop, sensor: str) -> tuple[float, float]:
-    """``(μ_max·N_face, N_face)`` [N] of the first combination weighting the sensor with a camera."""
+def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
+    """``dead_zone_<n>``: with the design's force dead-zone, the peg slides on the face (eq. 28) and passes the
+    entrance up to a friction μ_limit (:func:`toolkit.analysis.contact_phase.dead_zone_window`, the box's vision
+    gains), which must reach the work piece's μ. Without a camera weighting the sensor: ``δ ≥ μ_max·N_face``."""
+    f = L.system.force_sensors[sensor]
     _, khi = stiffness_range(L.system, sensor, L.assumptions)
+    val = float(np.min(L.design.dead_zone[sensor][:3]))
+    mu_nom = float(f.contact.friction)
     for c, n in contact_pairs(L.system, L.design.weights):
-        if n == sensor:
-            g, _ = contact_gains(L.design, c, n, L.M, khi)
-            wp = L.system.force_sensors[n].contact.work_piece
-            N = cp.face_normal_force(g, wp, dead_zone=False)
-            return g.mu * N, N
-    return 0.0, 0.0
+        if n != sensor:
+            continue
+        g, _ = contact_gains(L.design, c, n, L.M, khi)
+        win = cp.dead_zone_window(g, f.contact.work_piece)
+        lo, hi = (win["face_force_N"] * fr.DEADZONE_FACTOR * mu_nom,
+                  win["push_N"] / (2 * cp.ENTRY_PUSH_SAFETY * mu_nom) if mu_nom > 0 else float("inf"))
+        return {
+            "condition": f"μ_limit(δ_f) = min(δ_f / ({fr.DEADZONE_FACTOR:g}·N_face), P / (2·S·δ_f)) ≥ μ of the work piece: friction on the "
+                         "top face cannot drive the force loop (eq. 28) and the push P passes the entrance (S = "
+                         f"{cp.ENTRY_PUSH_SAFETY:g}); N_face and P from the design, over the box",
+            "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
+            "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
+            "note": f"δ_f = {val:.3g} N; window at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N (empty above μ* = "
+                    f"{win['mu_star']:.3g}); N_face = {win['face_force_N']:.3g} N, P = {win['push_N']:.3g} N; "
+                    f"design range μ_max = {g.mu:.3g}"}
+    return {"condition": "min(δ_force) ≥ μ_max·N (eq. 28)", "holds": True, "value": val, "bound": 0.0,
+            "margin": val, "unit": "N", "kind": "claim", "note": "no camera weights this sensor: no face contact"}
 
 
 def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:

@@ -380,22 +380,47 @@ def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: flo
     return stdy, {"gains": g, "normal_force_N": N, "work_piece": wp}
 
 
-def _torque_dead_zone(st: _Study, f: Any, fs: dict, dz_force: float) -> float:
-    """Torque dead-zone above the moments of the quasi-static contacts (face, chamfer) [N·m].
+def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
+    """The force dead-zone [N]: the centre of the window where the peg both slides on the face and passes the
+    entrance (:func:`toolkit.analysis.contact_phase.dead_zone_window`, with the box's vision gains), at least 3σ of
+    the noise. Without a camera in the combination: the friction study's ``factor · μ_max · N`` (eq. 28)."""
+    g, wp = fs["gains"], fs["work_piece"]
+    if g is None:
+        return float(stdy.dead_zone_N)
+    dz = float(max(cp.dead_zone_window(g, wp)["dead_zone_N"], fr.NOISE_SIGMAS * float(f.noise[0])))
+    win = cp.dead_zone_window(replace(g, dz_force=dz), wp)
+    mu_nom = float(f.contact.friction)
+    st.tables["friction"][n].update({
+        "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_m": dz / stdy.k_min,
+        "dead_zone_rule": "centre of the face/entrance window, sqrt(factor·N·P / (2·S)) (docs/contact.md)",
+        "window": {**win, "mu_nominal": mu_nom}})
+    st.curves["friction"][n]["design_N"] = dz
+    if win["mu_limit"] < mu_nom:
+        st.progress(f"contact: over the error box the face and the entrance both hold only up to μ = "
+                    f"{win['mu_limit']:.3g}, below the work piece's μ = {mu_nom:.3g}: the envelope claim is "
+                    f"not certified (docs/contact.md)")
+    return dz
 
-    With the force dead-zone ``δ_f`` the face's normal force is ``max(N_face, δ_f)``; its moment about the sensor
-    (lever: the peg's corner, plus μ_max × the tip's distance) and the chamfer's
-    (:func:`toolkit.analysis.contact_phase.chamfer_equilibrium`) must not drive the torque loop, else it tilts the
-    peg and holds its tip off the hole. ``DEADZONE_FACTOR`` above the largest, and at least 3σ of the noise.
+
+def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> float:
+    """Torque dead-zone ``δ_r = r·δ_f`` [N·m] (r: the tip's distance from the sensor), at least 3σ of the noise.
+
+    A lateral force at the tip then reaches the torque loop's threshold when it reaches the force loop's: the
+    largest lateral force the two loops leave unanswered is ``δ_f``, the one the dead-zone window assumes at the
+    entrance (:func:`toolkit.analysis.contact_phase.dead_zone_window`). A larger δ_r lets the contact moments
+    build up unanswered; in DART the tuned design inserted 2/5 with δ_r = 0.31 N·m (1.25 × the face's moment at
+    μ_max), 3/5 with 0.24 N·m, 4/5 with 0.14 N·m = r·δ_f (docs/contact.md). The moments of the face and chamfer
+    contacts are recorded beside it (the face's, at the work piece's μ, is below δ_r at perfect calibration).
     """
     g, wp = fs["gains"], fs["work_piece"]
     floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
     if g is None:
         return floor
-    g1 = replace(g, dz_force=dz_force, dz_torque=np.inf)
-    m_face = cp.face_equilibrium(g1, wp).moment          # N = max(N_face, δ_f) at the peg's corner
-    m_ch = cp.chamfer_equilibrium(g1, wp)["moment_Nm"]
-    return float(max(fr.DEADZONE_FACTOR * max(m_face, m_ch), floor))
+    g1 = replace(g, dz_force=dz_force, dz_torque=np.inf, mu=float(f.contact.friction))
+    st.tables["friction"][n].update({
+        "torque_dead_zone_rule": "δ_r = r·δ_f (the tip's lateral force answered by both loops at δ_f)",
+        "face_moment_Nm": cp.face_equilibrium(g1, wp).moment, "chamfer_moment_Nm": cp.chamfer_equilibrium(g1, wp)["moment_Nm"]})
+    return float(max(wp.tip_offset * dz_force, floor))
 
 
 #: the torque loop may hold the peg at most 1/TILT_SAFETY of the entry tilt limit at its dead-zone's edge
@@ -414,9 +439,10 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
         if kf == 0.0:
             continue
         stdy, fs = _friction_study(st, design, M, n, f, kf)
-        dz[n][:3] = stdy.dead_zone_N
-        dz[n][3:] = _torque_dead_zone(st, f, fs, stdy.dead_zone_N)
         tab = st.tables["friction"][n]
+        dz_force = _force_dead_zone(st, n, f, fs, stdy)
+        dz[n][:3] = dz_force
+        dz[n][3:] = _torque_dead_zone(st, n, f, fs, dz_force)
         tab["torque_dead_zone_Nm"] = float(dz[n][3])
         g = fs["gains"]
         if g is not None:
@@ -437,13 +463,6 @@ def _entrance(st: _Study, tab: dict, g: cp.ContactGains, wp: Any) -> None:
     e = cp.entry_push(g, wp)
     need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)        # the largest unanswered lateral force [N]
     tab["entrance"] = {**e, "largest_unanswered_lateral_force_N": need, "face_needs_force_dead_zone_N": g.dz_force}
-    if not e["enters"]:
-        which = (f"a force dead-zone ≤ {need:.3g} N, but friction on the face needs ≥ {g.dz_force:.3g} N"
-                 if g.dz_force <= g.dz_torque / wp.tip_offset else
-                 f"a torque dead-zone ≤ {need * wp.tip_offset:.3g} N·m, but the contacts' moments need "
-                 f"≥ {g.dz_torque:.3g} N·m")
-        st.progress(f"contact: the entrance (push {e['push_N']:.3g} N at the weakest vision gain, μ_max = "
-                    f"{g.mu:.3g}) needs {which}: the envelope claim is not certified (docs/contact.md)")
 
 
 def _adaptive(o: TuneOptions, lam: float) -> dict:
