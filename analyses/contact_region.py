@@ -26,7 +26,7 @@ from sims.campaign import run_campaign
 from sims.claims import SUPPORTS, UNDECIDED, episode_outcome
 from sims.design import load_sim_design
 from sims.loop import EpisodeConfig
-from sims.scenarios import insertion_t_max, sample_errors
+from sims.scenarios import LARGE_ERROR_TIME_CONSTANTS, insertion_t_max, sample_errors
 from sims.world import PegHoleSpec
 from toolkit.io import write_text_atomic
 from toolkit.models import angvec2r
@@ -76,7 +76,7 @@ def main() -> None:
                 pred = toolkit.predict_insertion(pair["gains"], pair["work_piece"], x0, pair["face"],
                                                  pair["Mv_nominal"], rep["t_r_s"], fRp=fRp)
                 cfg = EpisodeConfig(combination=comb, eTe0=_pose(x0), errors=err, seed=a.seed,
-                                    t_max=insertion_t_max(d, comb, 300.0), task="insertion")
+                                    t_max=insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS), task="insertion")
                 starts.append({"lateral_mm": lat, "height_mm": h, "tilt_deg": t, "predicted": pred["route"],
                                "predicted_inserts": pred["inserts"]})
                 jobs.append((f"l{lat:g}_h{h:g}_t{t:g}", cfg, False))

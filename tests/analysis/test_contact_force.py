@@ -174,9 +174,8 @@ def test_check_rejects_kappa_f_too_small_or_gain_too_high_for_contact(tuned, tmp
     g = d.gain
     bad_l = _edit(path, tmp_path, f"gain = {g!r}", f"gain = {1.5 * g!r}")
     text = bad_l.read_text()
-    for key in ("lambda_0", "lambda_inf"):
-        val = d.adaptive[key]
-        text = text.replace(f"{key} = {val!r}", f"{key} = {1.5 * val!r}", 1)
+    assert d.adaptive is None                       # contact tasks: tune writes a fixed λ
+
     bad_l.write_text(text)
     rep = check(load_design(bad_l))
     assert rep["failed"] == ["contact_impact_insertion"]

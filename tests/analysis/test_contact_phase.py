@@ -169,16 +169,32 @@ def test_dead_zone_window_is_where_the_face_and_the_entrance_both_hold(m_n_min):
 
     g = replace(gains(b=150.0, dzr=10.0), m_n=1.5, m_n_min=m_n_min)    # large δ_r: the unanswered force is δ_f
     w = cp.dead_zone_window(g, WP)
-    mu_s, dz_s = w["mu_star"], w["dead_zone_N"]
-    assert mu_s >= 0.25 - 1e-12                     # 1/(2S): a dead-zone above the push holds it there
-    # just below μ*, the centre of the window keeps both; just above, no dead-zone on a fine grid does
+    mu_s, dz_s, N, P = w["mu_star"], w["dead_zone_N"], w["face_force_N"], w["push_N"]
+    # the two branches: the window's centre while δ_f ≤ P, else a dead-zone above the push (held at it)
+    if m_n_min >= 0.7:
+        assert not w["floored"] and mu_s == pytest.approx(np.sqrt(P / (5 * N))) and dz_s <= P
+    else:
+        assert w["floored"] and mu_s == pytest.approx(0.25) and dz_s > P
+    # just below μ*, that dead-zone keeps both; just above, no dead-zone on a fine grid does
     assert _face_and_entrance_hold(g, dz_s, 0.995 * mu_s)
     assert not any(_face_and_entrance_hold(g, dz, 1.005 * mu_s) for dz in np.linspace(0.05, 3 * dz_s, 600))
+    # the same with the tuner's torque dead-zone δ_r = r·δ_f (the torque loop's share of the lateral force)
+    assert _face_and_entrance_hold(replace(g, dz_torque=WP.tip_offset * dz_s), dz_s, 0.995 * mu_s)
     # μ_limit of a given dead-zone: the largest friction of a fine scan where both hold
     for dz in (0.6 * dz_s, dz_s, 1.5 * dz_s):
         lim = cp.dead_zone_window(replace(g, dz_force=dz), WP)["mu_limit"]
         mus = np.linspace(0.01, 0.6, 5901)
         ok = [m for m in mus if _face_and_entrance_hold(g, dz, m)]
         assert max(ok) == pytest.approx(lim, abs=2e-4)
-    # the window scales with B (N and P both ∝ b), μ* does not
-    assert cp.dead_zone_window(replace(g, b_force=450.0), WP)["mu_star"] == pytest.approx(mu_s, rel=1e-3)
+    # the window at μ = 0.8 μ*: the dead-zones of a fine scan that keep both
+    mu = 0.8 * mu_s
+    lo, hi = cp.dead_zone_window(g, WP, mu=mu)["window_N"]
+    dzs = np.linspace(0.01, 4 * dz_s, 4000)
+    good = dzs[[_face_and_entrance_hold(g, dz, mu) for dz in dzs]]
+    assert good.min() == pytest.approx(lo, abs=dzs[1] - dzs[0])
+    assert good.max() == pytest.approx(min(hi, dzs[-1]), abs=dzs[1] - dzs[0])
+    # N, P and the dead-zone scale with B (here k is stiff against b: within 1 %), μ* does not
+    w3 = cp.dead_zone_window(replace(g, b_force=450.0), WP)
+    assert w3["mu_star"] == pytest.approx(mu_s, rel=1e-3)
+    for key in ("face_force_N", "push_N", "dead_zone_N"):
+        assert w3[key] == pytest.approx(3 * w[key], rel=0.01)

@@ -39,9 +39,15 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
     # the dead-zone window (a claim): the face and the entrance both hold up to μ_limit ≥ the work piece's μ
     assert v["dead_zone_wrist"]["kind"] == "claim" and v["dead_zone_wrist"]["bound"] == pytest.approx(0.3)
     assert v["dead_zone_wrist"]["margin"] >= 0.0
-    # the torque dead-zone answers a lateral force at the tip (r = 100 mm) at the force dead-zone's level
-    assert d.dead_zone["wrist"][3:] == pytest.approx(0.1 * d.dead_zone["wrist"][:3])
-    assert d.adaptive["lambda_0"] < v["gain"]["bound"] and d.adaptive["lambda_inf"] < d.adaptive["lambda_0"]
+    # the force dead-zone is the window's optimum (or the 3σ noise floor, 0.6 N), its μ_limit the claim's value
+    win = json.loads((tuned / "tables.json").read_text())["friction"]["wrist"]["window"]
+    assert d.dead_zone["wrist"][0] == pytest.approx(max(win["dead_zone_N"], 3 * 0.2))
+    assert v["dead_zone_wrist"]["value"] <= win["mu_star"] + 1e-12
+    # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f)
+    r = load_system().force_sensors["wrist"].contact.work_piece.tip_offset
+    assert d.dead_zone["wrist"][3:] == pytest.approx(r * d.dead_zone["wrist"][:3])
+    # the default system has a contact task: a fixed λ, no adaptive law (it slowed the DART insertions)
+    assert d.adaptive is None and "gain_adaptive" not in v
     assert d.provenance["system_sha256"] == load_system().source_sha256
     for png in ("spectral_radius", "convergence", "force_region_wrist", "friction_wrist"):
         assert (tuned / f"{png}.png").stat().st_size > 10_000
@@ -93,10 +99,11 @@ def test_check_rejects_kappa_not_summing_to_one(tuned, capsys):
 
 
 @pytest.mark.slow
-def test_check_of_the_plain_system_file_names_the_dead_zone():
+def test_check_of_the_plain_system_file_fails_the_impact_and_its_dead_zone_claim():
     # the shipped system: B = 500 N·s/m pushes N_face ≈ 19 N on the top face, so the 2 N dead-zone is below
-    # μ_max·N_face (friction drives the force loop) and the peg rests on the face (the insertion region misses
-    # Fig. 9's envelope, as the DART large-error scenario shows); λ = 0.1 is far below the limit
+    # 1.25·μ·N_face (friction drives the force loop: the dead_zone claim fails) and the peg rests on the face (the
+    # insertion region misses Fig. 9's envelope, as the DART large-error scenario shows); λ = 0.1 is far below
+    # the limit
     rep = check(load_design(default_system_path()))
     assert rep["verdicts"]["gain"]["holds"]
     assert rep["verdicts"]["damping_wrist"]["holds"]

@@ -307,7 +307,7 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
             "ratio": float(ratio), "enters": bool(ratio >= ENTRY_PUSH_SAFETY)}
 
 
-def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR) -> dict:
+def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR, mu: float | None = None) -> dict:
     """The force dead-zones with which the peg both slides on the top face and passes the entrance [SI].
 
     Two conditions bound the force dead-zone ``δ_f`` from opposite sides, both through the friction μ:
@@ -328,10 +328,18 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     Returns
     -------
     dict
-        ``face_force_N`` (N), ``push_N`` (P), ``mu_star`` (μ*, the largest friction any dead-zone keeps both
-        conditions for), ``dead_zone_N`` (the dead-zone that does), ``mu_limit`` (the largest friction for
-        ``g.dz_force``: ``min(δ_f / (factor N), P(δ_f) / (2 S δ_f))``) and ``window_N`` (at ``g.mu`` and
-        ``δ_f ≤ P``; ``lo > hi`` when it is empty).
+        ``face_force_N`` (N), ``push_N`` (P, without the floor), ``push_at_dead_zone_N`` (P(δ_f) for
+        ``g.dz_force``, floored), ``mu_star`` (μ*, the largest friction any dead-zone keeps both conditions
+        for), ``dead_zone_N`` (the dead-zone that does), ``floored`` (that dead-zone is above P),
+        ``mu_limit`` (the largest friction for ``g.dz_force``: ``min(δ_f / (factor N), P(δ_f) / (2 S δ_f))``)
+        and ``window_N`` (the dead-zones that keep both at friction ``mu``, default ``g.mu``: the inner
+        window ``[factor μ N, P / (2 S μ)]``, extended to every δ_f above both ``factor μ N`` and P when
+        ``μ ≤ 1 / (2 S)``; ``lo > hi`` when it is empty).
+
+    Notes
+    -----
+    The unanswered lateral force is taken as δ_f: a torque dead-zone below ``r δ_f`` only lowers it, so the
+    window is conservative for it.
     """
     N = face_normal_force(g, wp, dead_zone=False)
     m_n = g.m_n if g.m_n_min is None else g.m_n_min
@@ -343,14 +351,20 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
         return min(dz / (factor * N), push(dz) / (2 * S * dz)) if dz > 0 else 0.0
 
     P, S = push(0.0), ENTRY_PUSH_SAFETY
+    m = float(g.mu if mu is None else mu)
+    out = {"face_force_N": float(N), "push_N": float(P), "push_at_dead_zone_N": float(push(float(g.dz_force))),
+           "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0, "floored": False, "mu": m, "window_N": [0.0, 0.0]}
     if N <= 0 or P <= 0:
-        return {"face_force_N": float(N), "push_N": float(P), "mu_star": 0.0, "dead_zone_N": 0.0, "mu_limit": 0.0,
-                "window_N": [0.0, 0.0]}
-    inner = float(np.sqrt(factor * N * P / (2 * S)))          # the centre while δ_f ≤ P
-    dz = inner if factor * N / (2 * S) <= P else float(min(factor * N / (2 * S), g.k * wp.insertion_depth))
-    return {"face_force_N": float(N), "push_N": float(P), "mu_star": float(mu_limit(dz)), "dead_zone_N": dz,
-            "mu_limit": float(mu_limit(float(g.dz_force))),
-            "window_N": [float(factor * g.mu * N), float(P / (2 * S * g.mu)) if g.mu > 0 else float("inf")]}
+        return out
+    floored = factor * N / (2 * S) > P
+    # inner branch: the window's centre; floored: the smallest dead-zone with the push held at it (N < k d, so
+    # that push is the dead-zone itself: quasi_static_force)
+    dz = factor * N / (2 * S) if floored else float(np.sqrt(factor * N * P / (2 * S)))
+    lo = factor * m * N
+    hi = (float("inf") if m <= 1 / (2 * S) else P / (2 * S * m)) if m > 0 else float("inf")
+    out.update({"mu_star": float(mu_limit(dz)), "dead_zone_N": float(dz), "floored": bool(floored),
+                "mu_limit": float(mu_limit(float(g.dz_force))), "window_N": [float(lo), float(hi)]})
+    return out
 
 
 def threshold_tilt(g: ContactGains) -> float:

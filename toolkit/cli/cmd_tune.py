@@ -106,9 +106,15 @@ def design_table(d) -> Table:
         if f"damping_{n}" in v:
             t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
                       _fmt(v[f"damping_{n}"]["margin"]))
+            t.add_row(f"B {n} torque [N·m·s/rad]", _fmt(float(min(d.damping[n][3:]))),
+                      "tilt at δ_r ≤ entry limit / 2", "")
             vz = v[f"dead_zone_{n}"]
-            t.add_row(f"dead-zone {n} [N]", _fmt(float(min(d.dead_zone[n][:3]))),
-                      f"holds to μ = {_fmt(vz['value'])} ≥ μ = {_fmt(vz['bound'])}", _fmt(vz["margin"]))
+            dz = f"{_fmt(float(min(d.dead_zone[n][:3])))} / {_fmt(float(min(d.dead_zone[n][3:])))}"
+            if vz.get("unit") == "-":
+                t.add_row(f"dead-zone {n} [N / N·m]", dz, f"μ_limit = {_fmt(vz['value'])} "
+                          f"{'≥' if vz['holds'] else '<'} μ = {_fmt(vz['bound'])}", f"Δμ = {_fmt(vz['margin'])}")
+            else:
+                t.add_row(f"dead-zone {n} [N / N·m]", dz, "not checked (no camera with it)", "")
     for c in d.weights:
         for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
             vv = v.get(f"contact_{kind}_{c}")

@@ -254,7 +254,8 @@ def _design_established(name: str, kind: str) -> str:
     if kind == "certificate":
         return "Lyapunov certificate (SDP), verified on the sampled set"
     if kind == "claim":
-        return "computed: contact-phase analysis over the approach envelope"
+        return ("computed: closed form over the box (face and entrance)" if name.startswith("dead_zone_") else
+                "computed: contact-phase analysis over the approach envelope")
     if name.startswith(("damping_", "dead_zone_", "contact_")):
         return "computed: closed-form bound at the ends of the stated ranges"
     return "sampled: nominal + samples + NLP worst cases of the error box"

@@ -9,7 +9,7 @@ Each verdict is a plain dict ``{"condition", "holds", "value", "bound",
 One step per family of conditions: the multi-rate loop (``sampled_<c>``,
 ρ(Φ) < 1), positivity (``positivity_<c>``, eq. 13-14, or a common Lyapunov
 P), the convergence time, the gain limits (``gain``, ``gain_adaptive``), the
-force loop (``damping_<n>``, eq. 26), friction (``dead_zone_<n>``, eq. 28)
+force loop (``damping_<n>``, eq. 26), friction and the entrance (``dead_zone_<n>``, eq. 28, a claim)
 and the contact forces (``contact_static_<c>``, ``contact_impact_<c>``).
 """
 
@@ -348,7 +348,8 @@ def _force_curves(L: _Loop, n: str, kf: float, lam_top: float, k_range: tuple[fl
 
 
 def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
-    """``damping_<n>`` (eq. 26, force loop with robot lag) and ``dead_zone_<n>`` (eq. 28) per used force sensor."""
+    """``damping_<n>`` (eq. 26, force loop with robot lag) and ``dead_zone_<n>`` (eq. 28, a claim) per used force
+    sensor."""
     a = L.assumptions
     for n in L.system.force_sensors:
         kf = kappa_force(L.design.weights, n)
@@ -364,31 +365,36 @@ def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
 
 
 def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
-    """``dead_zone_<n>``: with the design's force dead-zone, the peg slides on the face (eq. 28) and passes the
-    entrance up to a friction μ_limit (:func:`toolkit.analysis.contact_phase.dead_zone_window`, the box's vision
-    gains), which must reach the work piece's μ. Without a camera weighting the sensor: ``δ ≥ μ_max·N_face``."""
+    """``dead_zone_<n>`` (a claim): with the design's force dead-zone the peg slides on the face (eq. 28) and
+    passes the entrance up to a friction μ_limit (:func:`toolkit.analysis.contact_phase.dead_zone_window`, the
+    box's vision gains, the smallest over the combinations weighting the sensor with a camera), which must
+    reach the work piece's μ. Without such a combination: information only (no face contact is analysed)."""
     f = L.system.force_sensors[sensor]
     _, khi = stiffness_range(L.system, sensor, L.assumptions)
     val = float(np.min(L.design.dead_zone[sensor][:3]))
     mu_nom = float(f.contact.friction)
+    rows = []
     for c, n in contact_pairs(L.system, L.design.weights):
-        if n != sensor:
-            continue
-        g, _ = contact_gains(L.design, c, n, L.M, khi)
-        win = cp.dead_zone_window(g, f.contact.work_piece)
-        lo, hi = (win["face_force_N"] * fr.DEADZONE_FACTOR * mu_nom,
-                  win["push_N"] / (2 * cp.ENTRY_PUSH_SAFETY * mu_nom) if mu_nom > 0 else float("inf"))
-        return {
-            "condition": f"μ_limit(δ_f) = min(δ_f / ({fr.DEADZONE_FACTOR:g}·N_face), P / (2·S·δ_f)) ≥ μ of the work piece: friction on the "
-                         "top face cannot drive the force loop (eq. 28) and the push P passes the entrance (S = "
-                         f"{cp.ENTRY_PUSH_SAFETY:g}); N_face and P from the design, over the box",
-            "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
-            "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
-            "note": f"δ_f = {val:.3g} N; window at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N (empty above μ* = "
-                    f"{win['mu_star']:.3g}); N_face = {win['face_force_N']:.3g} N, P = {win['push_N']:.3g} N; "
-                    f"design range μ_max = {g.mu:.3g}"}
-    return {"condition": "min(δ_force) ≥ μ_max·N (eq. 28)", "holds": True, "value": val, "bound": 0.0,
-            "margin": val, "unit": "N", "kind": "claim", "note": "no camera weights this sensor: no face contact"}
+        if n == sensor:
+            g, _ = contact_gains(L.design, c, n, L.M, khi)
+            rows.append((c, g, cp.dead_zone_window(g, f.contact.work_piece, mu=mu_nom)))
+    if not rows:
+        return {"condition": "no combination weights this sensor with a camera: no face contact", "holds": True,
+                "value": val, "bound": 0.0, "margin": val, "unit": "N", "kind": "information",
+                "note": "the force dead-zone is not checked against friction"}
+    c, g, win = min(rows, key=lambda r: r[2]["mu_limit"])
+    lo, hi = win["window_N"]
+    push = (f"P = {win['push_N']:.3g} N, held at δ_f by the dead-zone" if val > win["push_N"] else
+            f"P = {win['push_N']:.3g} N")
+    return {
+        "condition": f"μ_limit(δ_f) = min(δ_f / ({fr.DEADZONE_FACTOR:g}·N_face), P(δ_f) / (2·S·δ_f)) ≥ μ of the work "
+                     "piece: friction on the top face cannot drive the force loop (eq. 28) and the push P passes "
+                     f"the entrance (S = {cp.ENTRY_PUSH_SAFETY:g}); N_face and P from the design, over the box",
+        "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
+        "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
+        "note": f"'{c}': δ_f = {val:.3g} N; dead-zones that keep both at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N "
+                f"(none above μ* = {win['mu_star']:.3g}); N_face = {win['face_force_N']:.3g} N, {push}; the "
+                f"design's μ range reaches {g.mu:.3g}"}
 
 
 def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:
@@ -446,12 +452,14 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     Required conditions (a failing one makes :func:`check` fail):
     ``gain`` (λ below the multi-rate limit of every combination),
     ``gain_adaptive`` (λ₀, λ∞ below it), ``damping_<sensor>`` (B above the
-    safe damping, eq. 26), ``dead_zone_<sensor>`` (above the largest friction
-    force, eq. 28), ``sampled_<combination>`` (ρ(Φ) < 1 on every sample),
+    safe damping, eq. 26), ``sampled_<combination>`` (ρ(Φ) < 1 on every sample),
     ``positivity_<combination>`` (``λ_min(sym Σκ_iM_i) ≥ margin``, eq. 13-14,
     or a common Lyapunov ``P`` when ``P = I`` fails), ``contact_static_<c>``
-    and ``contact_impact_<c>`` (contact force ≤ F_max). κ summing to 1 is
-    checked when the file is loaded. ``_M`` holds the M_i(θ_j) stacks.
+    and ``contact_impact_<c>`` (contact force ≤ F_max). Claims (reported, not
+    failing :func:`check`): ``dead_zone_<sensor>`` (the face and the entrance
+    both hold up to the work piece's μ) and ``insertion_<c>`` (the approach
+    envelope). κ summing to 1 is checked when the file is loaded. ``_M`` holds
+    the M_i(θ_j) stacks.
     """
     thetas = _assumed_samples(design) if thetas is None else thetas
     L = _loop_of(design, thetas)
@@ -496,7 +504,7 @@ def check(design: Design, progress: Progress = _noop) -> dict:
     >>> import toolkit as tf
     >>> rep = tf.check(tf.load_design(tf.default_system_path()))  # doctest: +SKIP
     >>> rep["ok"], rep["failed"]  # doctest: +SKIP
-    (False, ['dead_zone_wrist', 'contact_impact_insertion'])
+    (False, ['contact_impact_insertion'])
     """
     a = design.assumptions
     thetas = _assumed_samples(design)

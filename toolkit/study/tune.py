@@ -2,8 +2,9 @@
 
 :func:`tune` derives a design from a system: κ by SDP (:mod:`toolkit.analysis.lmi`),
 λ from the sampled-data limits (:mod:`toolkit.analysis.sampled`), the damping ``B``
-from the force-loop limit with the robot lag, the dead-zone from friction
-(:mod:`toolkit.analysis.friction`), an adaptive law inside the limit; each comes
+from the force-loop limit with the robot lag, the dead-zones from friction and the
+hole's entrance (:mod:`toolkit.analysis.contact_phase`), an adaptive law inside the
+limit (a fixed λ when there is a contact task); each comes
 with the bound it satisfies and its margin (``Design.verdicts``).
 :func:`check` (:mod:`toolkit.study.check`) recomputes every condition for a
 design — also one edited by hand — and reports which ones fail.
@@ -381,24 +382,25 @@ def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: flo
 
 
 def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
-    """The force dead-zone [N]: the centre of the window where the peg both slides on the face and passes the
-    entrance (:func:`toolkit.analysis.contact_phase.dead_zone_window`, with the box's vision gains), at least 3σ of
-    the noise. Without a camera in the combination: the friction study's ``factor · μ_max · N`` (eq. 28)."""
+    """The force dead-zone [N]: where the peg both slides on the face and passes the entrance for the largest
+    friction (:func:`toolkit.analysis.contact_phase.dead_zone_window`, with the box's vision gains), at least 3σ
+    of the noise. Without a camera in the combination: the friction study's ``factor · μ_max · N`` (eq. 28)."""
     g, wp = fs["gains"], fs["work_piece"]
     if g is None:
         return float(stdy.dead_zone_N)
     dz = float(max(cp.dead_zone_window(g, wp)["dead_zone_N"], fr.NOISE_SIGMAS * float(f.noise[0])))
-    win = cp.dead_zone_window(replace(g, dz_force=dz), wp)
     mu_nom = float(f.contact.friction)
+    win = cp.dead_zone_window(replace(g, dz_force=dz), wp, mu=mu_nom)
     st.tables["friction"][n].update({
-        "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_m": dz / stdy.k_min,
-        "dead_zone_rule": "centre of the face/entrance window, sqrt(factor·N·P / (2·S)) (docs/contact.md)",
-        "window": {**win, "mu_nominal": mu_nom}})
+        "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_mm": dz / stdy.k_min * 1e3,
+        "dead_zone_bound_N": win["window_N"][0], "dead_zone_margin_N": dz - win["window_N"][0],
+        "dead_zone_rule": "the face/entrance window's optimum, sqrt(factor·N·P / (2·S)) (docs/contact.md)",
+        "window": win})
     st.curves["friction"][n]["design_N"] = dz
     if win["mu_limit"] < mu_nom:
         st.progress(f"contact: over the error box the face and the entrance both hold only up to μ = "
-                    f"{win['mu_limit']:.3g}, below the work piece's μ = {mu_nom:.3g}: the envelope claim is "
-                    f"not certified (docs/contact.md)")
+                    f"{win['mu_limit']:.3g}, below the work piece's μ = {mu_nom:.3g}: the dead_zone_{n} claim does "
+                    f"not hold (docs/contact.md, 'The dead-zone window')")
     return dz
 
 
@@ -408,8 +410,8 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     A lateral force at the tip then reaches the torque loop's threshold when it reaches the force loop's: the
     largest lateral force the two loops leave unanswered is ``δ_f``, the one the dead-zone window assumes at the
     entrance (:func:`toolkit.analysis.contact_phase.dead_zone_window`). A larger δ_r lets the contact moments
-    build up unanswered; in DART the tuned design inserted 2/5 with δ_r = 0.31 N·m (1.25 × the face's moment at
-    μ_max), 3/5 with 0.24 N·m, 4/5 with 0.14 N·m = r·δ_f (docs/contact.md). The moments of the face and chamfer
+    build up unanswered; in DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m (1.25 × the face's
+    moment at μ_max), 3/5 with 0.24 N·m, 4/5 with 0.14 N·m = r·δ_f (docs/contact.md). The moments of the face and chamfer
     contacts are recorded beside it (the face's, at the work piece's μ, is below δ_r at perfect calibration).
     """
     g, wp = fs["gains"], fs["work_piece"]
@@ -428,7 +430,7 @@ TILT_SAFETY = 2.0
 
 
 def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
-    """6. Dead-zones: force ≥ 1.25·μ_max·N_face (eq. 28), torque above the contacts' moments; both ≥ 3σ noise.
+    """6. Dead-zones: force from the face/entrance window (eq. 28), torque ``r·δ_f``; both ≥ 3σ of the noise.
     Then the torque damping: the tilt held at the torque dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)``
     (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the entry tilt limit / TILT_SAFETY."""
     dz = {n: np.asarray(v, float).copy() for n, v in st.base.dead_zone.items()}
@@ -452,21 +454,31 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
             tab["torque_damping_rule"] = (f"b_r ≥ κ_f δ_r / (κ_c m_r θ), θ = entry tilt limit / {TILT_SAFETY:g} = "
                                           f"{np.degrees(th):.3g}°: the tilt the torque loop holds at its dead-zone")
             damping[n][3:] = np.maximum(damping[n][3:], br_min)
-            _entrance(st, tab, replace(g, dz_force=float(dz[n][0]), dz_torque=float(dz[n][3]),
+            _entrance(tab, replace(g, dz_force=float(dz[n][0]), dz_torque=float(dz[n][3]),
                                        b_torque=float(damping[n][3])), fs["work_piece"])
     return dz, damping
 
 
-def _entrance(st: _Study, tab: dict, g: cp.ContactGains, wp: Any) -> None:
-    """Report whether the push at the hole's entrance beats the friction of the unanswered lateral forces
-    (:func:`toolkit.analysis.contact_phase.entry_push`), and the force dead-zone it would need."""
+def _entrance(tab: dict, g: cp.ContactGains, wp: Any) -> None:
+    """Record the push at the hole's entrance against the friction of the unanswered lateral forces
+    (:func:`toolkit.analysis.contact_phase.entry_push`) at the design's largest μ (``g.mu``)."""
     e = cp.entry_push(g, wp)
     need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)        # the largest unanswered lateral force [N]
-    tab["entrance"] = {**e, "largest_unanswered_lateral_force_N": need, "face_needs_force_dead_zone_N": g.dz_force}
+    tab["entrance"] = {**e, "mu": g.mu, "largest_unanswered_lateral_force_N": need}
 
 
-def _adaptive(o: TuneOptions, lam: float) -> dict:
-    """λ(‖e‖∞) from λ₀ = λ down to λ∞ = λ / adaptive_ratio, halfway at adaptive_half_error."""
+def _adaptive(st: _Study, weights: dict, lam: float) -> dict | None:
+    """λ(‖e‖∞) from λ₀ = λ down to λ∞ = λ / adaptive_ratio, halfway at adaptive_half_error.
+
+    None (a fixed λ) when a combination weights a camera and a force sensor: there λ is the impact bound's, and
+    a gain that falls with the error slows the contact phases. In DART the adaptive law cost the tuned default
+    insertions (Fig. 9's starts at box ×0.5: 2/5 with it, 4/5 without; docs/contact.md). A hand-edited
+    ``[control.adaptive]`` is still verified by :func:`toolkit.study.check.check`.
+    """
+    if contact_pairs(st.system, weights):
+        st.progress("contact tasks: a fixed λ (no adaptive law: it slows the contact phases, docs/contact.md)")
+        return None
+    o = st.o
     lam_inf = lam / o.adaptive_ratio
     slope = (lam - lam_inf) * np.log(2.0) / o.adaptive_half_error
     return {"lambda_0": lam, "lambda_inf": lam_inf, "slope_0": float(slope)}
@@ -489,8 +501,8 @@ def _notes(st: _Study) -> list[str]:
         + (f"{o.approach_error_mm:g} mm" if o.approach_error_mm is not None else "the insertion depth")
         + f" along the normal; λ chosen so the impact force ≤ F_max / {o.force_margin:g}",
         "contact phase (toolkit.analysis.contact_phase): the normal force on the top face follows from B, κ and the "
-        "insertion depth; dead-zones above μ_max × that force and above the contacts' moments, so that friction "
-        f"neither blocks the slide nor tilts the peg; approach envelope {o.envelope_lateral_mm:g} mm lateral, "
+        "insertion depth; the force dead-zone where friction neither blocks the slide on the face nor holds the peg "
+        "at the entrance for the largest μ, the torque dead-zone r × the force one; approach envelope {o.envelope_lateral_mm:g} mm lateral, "
         f"{o.envelope_height_mm:g} mm above, {o.envelope_tilt_deg:g}° (Fig. 9 by default)",
     ]
 
@@ -672,7 +684,7 @@ def tune(system: System, options: TuneOptions | None = None, *, progress: Progre
     lam, _, design, M = _settle_gain(st, weights, dz_pre, lam)        # 4.-5.
     dz, damping = _dead_zones(st, design, M)                          # 6.
     design = design.replace(dead_zone=dz, damping=damping)
-    design = design.replace(adaptive=_adaptive(o, lam))               # 7.
+    design = design.replace(adaptive=_adaptive(st, weights, lam))     # 7.
     design = design.replace(assumptions=_assumptions(st), provenance=_provenance(system),     # 8.
                             description=f"Tuned by taskfn {__version__} from {system.name}")
     st.progress("verifying the design (sampled-data limits, force loop, positivity)")    # 9.
