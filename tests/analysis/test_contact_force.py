@@ -173,10 +173,7 @@ def test_check_rejects_kappa_f_too_small_or_gain_too_high_for_contact(tuned, tmp
     # λ 1.5× higher: still inside the sampled-data limit (gain margin 2), but the impact force exceeds F_max
     g = d.gain
     bad_l = _edit(path, tmp_path, f"gain = {g!r}", f"gain = {1.5 * g!r}")
-    text = bad_l.read_text()
     assert d.adaptive is None                       # contact tasks: tune writes a fixed λ
-
-    bad_l.write_text(text)
     rep = check(load_design(bad_l))
     assert rep["failed"] == ["contact_impact_insertion"]
     assert rep["verdicts"]["contact_impact_insertion"]["value"] > d.assumptions["max_contact_force_N"]

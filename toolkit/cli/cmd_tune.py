@@ -110,7 +110,7 @@ def design_table(d) -> Table:
                       "tilt at δ_r ≤ entry limit / 2", "")
             vz = v[f"dead_zone_{n}"]
             dz = f"{_fmt(float(min(d.dead_zone[n][:3])))} / {_fmt(float(min(d.dead_zone[n][3:])))}"
-            if vz.get("unit") == "-":
+            if vz.get("kind") == "claim":
                 t.add_row(f"dead-zone {n} [N / N·m]", dz, f"μ_limit = {_fmt(vz['value'])} "
                           f"{'≥' if vz['holds'] else '<'} μ = {_fmt(vz['bound'])}", f"Δμ = {_fmt(vz['margin'])}")
             else:

@@ -307,7 +307,7 @@ def verdict_rows(rep: dict, design: Any = None, sims: Sequence[dict] = (), sourc
         dsrc = _arg(design.source) or src
         for name, v in design.verdicts.items():
             kind = v.get("kind", "required")
-            unit = "" if v.get("unit", "1") == "1" else " " + v["unit"]
+            unit = "" if v.get("unit", "1") in ("1", "-", "") else " " + v["unit"]
             val = (f": value {_num(v.get('value'))}{unit}" + (f" vs bound {_num(v['bound'])}{unit}" if "bound" in v else "")
                    if "value" in v else "")
             word = ("information" if kind == "information" else "holds" if v["holds"]

@@ -140,8 +140,14 @@ def force_region(d: dict, sensor: str, path: Path) -> Path:
 
 def friction(d: dict, sensor: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for mu, err in zip(d["mu"], d["static_error_mm"]):
-        ax.plot(d["dead_zone_N"], err, label=f"μ = {mu:.3g}")
+    entrance = d.get("entrance_limit_N")      # per μ: the largest dead-zone the entrance allows (the window's top)
+    labelled = False
+    for i, (mu, err) in enumerate(zip(d["mu"], d["static_error_mm"])):
+        line, = ax.plot(d["dead_zone_N"], err, label=f"μ = {mu:.3g}")
+        if entrance is not None and np.isfinite(entrance[i]) and entrance[i] <= d["dead_zone_N"][-1]:
+            ax.axvline(entrance[i], color=line.get_color(), ls=":", lw=1.5,
+                       label=None if labelled else "entrance limit (dotted)")
+            labelled = True
     ax.set_xlabel("force dead-zone δ [N]")
     ax.set_ylabel("static tangential error left by friction [mm]")
     ax2 = ax.twinx()
@@ -150,7 +156,9 @@ def friction(d: dict, sensor: str, path: Path) -> Path:
     if "design_N" in d:
         ax.axvline(d["design_N"], color="r", lw=1, label=f"design δ = {d['design_N']:.3g} N")
     ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(f"Friction vs dead-zone ('{sensor}', eq. 28, velocity = force / damping)")
+    ax.set_title(f"Friction vs dead-zone ('{sensor}', eq. 28, velocity = force / damping)"
+                 + ("\ndotted, per μ: the largest dead-zone the hole's entrance allows" if entrance is not None else ""),
+                 fontsize=10)
     return _save(fig, path)
 
 

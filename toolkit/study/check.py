@@ -393,7 +393,7 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
         "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
         "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
         "note": f"'{c}': δ_f = {val:.3g} N; dead-zones that keep both at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N "
-                f"(none above μ* = {win['mu_star']:.3g}); N_face = {win['face_force_N']:.3g} N, {push}; the "
+                f"(none above μ* = {win['mu_star']:.4g}); N_face = {win['face_force_N']:.3g} N, {push}; the "
                 f"design's μ range reaches {g.mu:.3g}"}
 
 

@@ -396,7 +396,9 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
         "dead_zone_bound_N": win["window_N"][0], "dead_zone_margin_N": dz - win["window_N"][0],
         "dead_zone_rule": "the face/entrance window's optimum, sqrt(factor·N·P / (2·S)) (docs/contact.md)",
         "window": win})
-    st.curves["friction"][n]["design_N"] = dz
+    cur = st.curves["friction"][n]
+    cur["design_N"] = dz
+    cur["entrance_limit_N"] = [cp.dead_zone_window(g, wp, mu=float(m))["window_N"][1] for m in cur["mu"]]
     if win["mu_limit"] < mu_nom:
         st.progress(f"contact: over the error box the face and the entrance both hold only up to μ = "
                     f"{win['mu_limit']:.3g}, below the work piece's μ = {mu_nom:.3g}: the dead_zone_{n} claim does "
@@ -492,7 +494,9 @@ def _notes(st: _Study) -> list[str]:
     return [
         "verdicts hold on the sampled set: nominal + samples + worst cases of the error box (not the whole box)",
         f"multi-rate model: force tick {rates.force_period * 1e3:g} ms, cameras sampled {rates.inter_camera_delay * 1e3:g} ms apart every {rates.vision_period * 1e3:g} ms, first-order robot lag {st.tau * 1e3:g} ms, computation delay {st.dly} tick(s)",
-        "linearised about the goal (ê_i = M_i x); the adaptive law is verified as a frozen gain (every λ in [λ∞, λ₀] is below the limit)",
+        "linearised about the goal (ê_i = M_i x)" + ("" if contact_pairs(st.system, st.system.combinations) else
+                                                     "; the adaptive law is verified as a frozen gain (every λ in "
+                                                     "[λ∞, λ₀] is below the limit)"),
         "damping convention: velocity = force / damping (C = B⁻¹, eq. 26); the paper's eq. 28 writes B|τ| for B⁻¹|τ|",
         f"gain_margin = {o.gain_margin:g} (λ ≤ λ_max / gain_margin), damping_margin = {o.damping_margin:g} (b = damping_margin · b_safe)",
         f"contact forces (toolkit.analysis.contact_force): F_max = {o.max_contact_force_N:g} N (the robot maker's recommended maximum, ASSUMPTION); "
@@ -502,7 +506,7 @@ def _notes(st: _Study) -> list[str]:
         + f" along the normal; λ chosen so the impact force ≤ F_max / {o.force_margin:g}",
         "contact phase (toolkit.analysis.contact_phase): the normal force on the top face follows from B, κ and the "
         "insertion depth; the force dead-zone where friction neither blocks the slide on the face nor holds the peg "
-        "at the entrance for the largest μ, the torque dead-zone r × the force one; approach envelope {o.envelope_lateral_mm:g} mm lateral, "
+        f"at the entrance for the largest μ, the torque dead-zone r × the force one; approach envelope {o.envelope_lateral_mm:g} mm lateral, "
         f"{o.envelope_height_mm:g} mm above, {o.envelope_tilt_deg:g}° (Fig. 9 by default)",
     ]
 
