@@ -328,9 +328,8 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     Returns
     -------
     dict
-        ``face_force_N`` (N), ``push_N`` (P, without the floor), ``push_at_dead_zone_N`` (P(δ_f) for
-        ``g.dz_force``, floored), ``mu_star`` (μ*, the largest friction any dead-zone keeps both conditions
-        for), ``dead_zone_N`` (the dead-zone that does), ``floored`` (that dead-zone is above P),
+        ``face_force_N`` (N), ``push_N`` (P, without the floor), ``mu_star`` (μ*, the largest friction any
+        dead-zone keeps both conditions for), ``dead_zone_N`` (the dead-zone that does), ``floored`` (that dead-zone is above P),
         ``mu_limit`` (the largest friction for ``g.dz_force``: ``min(δ_f / (factor N), P(δ_f) / (2 S δ_f))``)
         and ``window_N`` (the dead-zones that keep both at friction ``mu``, default ``g.mu``: the inner
         window ``[factor μ N, P / (2 S μ)]``, extended to every δ_f above both ``factor μ N`` and P when
@@ -352,8 +351,7 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
 
     P, S = push(0.0), ENTRY_PUSH_SAFETY
     m = float(g.mu if mu is None else mu)
-    out = {"face_force_N": float(N), "push_N": float(P), "push_at_dead_zone_N": float(push(float(g.dz_force))),
-           "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0, "floored": False, "mu": m, "window_N": [0.0, 0.0]}
+    out = {"face_force_N": float(N), "push_N": float(P), "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0, "floored": False, "mu": m, "window_N": [0.0, 0.0]}
     if N <= 0 or P <= 0:
         return out
     floored = factor * N / (2 * S) > P
