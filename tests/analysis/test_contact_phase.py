@@ -35,7 +35,7 @@ def planar_face(g: cp.ContactGains, wp: PegInHole, x0: float, rho: float, t_end:
     v_eps = 1e-6
     vc_t = 0.0
     b = np.array([g.b_t, g.b_force, g.b_torque])
-    dz = np.array([g.dz_force, g.dz_force, g.dz_torque])
+    dz = np.array([g.dz_force, g.dz_n, g.dz_torque])
     for _ in range(int(t_end / dt)):
         c, s = np.cos(p[2]), np.sin(p[2])
         cw = np.array([rho * c - r * s, rho * s + r * c])          # R(θ)·(ρ, r)
@@ -150,51 +150,133 @@ def test_wedging_tilt_at_a_tiny_friction_is_never():
         assert cp.wedging_tilt(WP, mu) == pytest.approx(np.pi / 2)
 
 
-def _face_and_entrance_hold(g: cp.ContactGains, dz: float, mu: float) -> bool:
-    """Both conditions, each from its own definition: the face's dead-zone rule (eq. 28, friction study) and
-    the entrance's push (entry_push), for dead-zone ``dz`` and friction ``mu``."""
+def _window_conditions_hold(g: cp.ContactGains, dz_t: float, dz_n: float | None, mu: float,
+                            dz_r: float = np.inf) -> bool:
+    """The window's conditions, each from its own definition: the face's dead-zone rule (eq. 28, friction
+    study, with the face's normal force held at least at the axial dead-zone), the face's moment below the
+    torque dead-zone (face_equilibrium's torque loop idle) and the entrance's push (entry_push), for the
+    lateral dead-zone ``dz_t``, the axial one ``dz_n`` (None: ``dz_t``, one threshold for the three force
+    components), the torque one ``dz_r`` (default ∞: the two force conditions alone) and friction ``mu``."""
     from dataclasses import replace
 
     from toolkit.analysis import friction as fr
 
-    h = replace(g, dz_force=dz, mu=mu)
-    N = cp.face_normal_force(h, WP, dead_zone=False)
-    face = dz >= fr.smallest_dead_zone(mu, N)["value"]
-    return bool(face and cp.entry_push(h, WP)["enters"])
+    h = replace(g, dz_force=dz_t, dz_force_normal=dz_n, mu=mu, dz_torque=dz_r)
+    face = dz_t >= fr.smallest_dead_zone(mu, cp.face_normal_force(h, WP))["value"]
+    return bool(face and not cp.face_equilibrium(h, WP).torque_loop_active and cp.entry_push(h, WP)["enters"])
 
 
-@pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
-def test_dead_zone_window_is_where_the_face_and_the_entrance_both_hold(m_n_min):
+def _largest_mu(g: cp.ContactGains, dz_n: float | None) -> float:
+    """The largest μ for which some lateral dead-zone keeps the face's friction and the entrance, by
+    bisection: both get harder with μ, the face's with a smaller δ_t and the entrance's with a larger one, so
+    some δ_t does iff the face's smallest (its own bisection) does."""
     from dataclasses import replace
 
-    g = replace(gains(b=150.0, dzr=10.0), m_n=1.5, m_n_min=m_n_min)    # large δ_r: the unanswered force is δ_f
+    from toolkit.analysis import friction as fr
+
+    def face_smallest(mu):
+        lo, hi = 1e-4, 100.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            h = replace(g, dz_force=mid, dz_force_normal=dz_n, dz_torque=np.inf, mu=mu)
+            ok = mid >= fr.smallest_dead_zone(mu, cp.face_normal_force(h, WP))["value"]
+            lo, hi = (lo, mid) if ok else (mid, hi)
+        return hi
+
+    lo, hi = 1e-4, 2.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _window_conditions_hold(g, face_smallest(mid), dz_n, mid) else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize("dz_n_rel", [0.3, 1.0, 2.0])
+@pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
+def test_dead_zone_window_is_where_the_face_and_the_entrance_all_hold(m_n_min, dz_n_rel):
+    from dataclasses import replace
+
+    g0 = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
+    N0 = cp.face_normal_force(g0, WP, dead_zone=False)
+    dz_n = dz_n_rel * N0                                              # axial dead-zone: 0.3, 1 and 2 × N₀
+    g = replace(g0, dz_force_normal=dz_n)
     w = cp.dead_zone_window(g, WP)
-    mu_s, dz_s, N, P = w["mu_star"], w["dead_zone_N"], w["face_force_N"], w["push_N"]
-    # the two branches: the window's centre while δ_f ≤ P, else a dead-zone above the push (held at it)
-    if m_n_min >= 0.7:
-        assert not w["floored"] and mu_s == pytest.approx(np.sqrt(P / (5 * N))) and dz_s <= P
-    else:
-        assert w["floored"] and mu_s == pytest.approx(0.25) and dz_s > P
-    # just below μ*, that dead-zone keeps both; just above, no dead-zone on a fine grid does
-    assert _face_and_entrance_hold(g, dz_s, 0.995 * mu_s)
-    assert not any(_face_and_entrance_hold(g, dz, 1.005 * mu_s) for dz in np.linspace(0.05, 3 * dz_s, 600))
-    # the same with the tuner's torque dead-zone δ_r = r·δ_f (the torque loop's share of the lateral force)
-    assert _face_and_entrance_hold(replace(g, dz_torque=WP.tip_offset * dz_s), dz_s, 0.995 * mu_s)
-    # μ_limit of a given dead-zone: the largest friction of a fine scan where both hold
-    for dz in (0.6 * dz_s, dz_s, 1.5 * dz_s):
-        lim = cp.dead_zone_window(replace(g, dz_force=dz), WP)["mu_limit"]
-        mus = np.linspace(0.01, 0.6, 5901)
-        ok = [m for m in mus if _face_and_entrance_hold(g, dz, m)]
-        assert max(ok) == pytest.approx(lim, abs=2e-4)
-    # the window at μ = 0.8 μ*: the dead-zones of a fine scan that keep both
+    mu_s, dz_s, dr_s, N = w["mu_star"], w["dead_zone_N"], w["torque_dead_zone_Nm"], w["face_force_N"]
+    assert N == pytest.approx(max(N0, dz_n)) and w["normal_dead_zone_N"] == pytest.approx(N0)
+    # μ* is the largest friction any lateral dead-zone keeps the face's friction and the entrance for
+    assert _largest_mu(g0, dz_n) == pytest.approx(mu_s, abs=1e-6)
+    # just below μ*, the window's lateral dead-zone keeps them; just above, none on a fine grid does
+    assert _window_conditions_hold(g, dz_s, dz_n, 0.995 * mu_s)
+    assert not any(_window_conditions_hold(g, dz, dz_n, 1.005 * mu_s) for dz in np.linspace(0.05, 3 * dz_s, 600))
+    # the torque dead-zone that keeps the face's moment up to μ*: just enough at 0.999 μ*, 1 % less is not
+    assert _window_conditions_hold(g, dz_s, dz_n, 0.999 * mu_s, dr_s)
+    assert not _window_conditions_hold(g, dz_s, dz_n, 0.999 * mu_s, 0.99 * dr_s)
+    # μ_limit of given dead-zones: the largest friction of a fine scan where the three hold, with torque
+    # dead-zones that make each condition bind (∞, the rule r·δ_t, the face's moment at μ*, and below it)
+    mus = np.linspace(0.0, 0.6, 6001)
+    for dz, dr in ((0.6 * dz_s, np.inf), (dz_s, np.inf), (1.5 * dz_s, np.inf), (dz_s, WP.tip_offset * dz_s),
+                   (dz_s, dr_s), (dz_s, 0.5 * dr_s), (0.6 * dz_s, 0.2 * WP.tip_offset * dz_s)):
+        lim = cp.dead_zone_window(replace(g, dz_force=dz, dz_torque=dr), WP)["mu_limit"]
+        ok = [m for m in mus if _window_conditions_hold(g, dz, dz_n, m, dr)]
+        assert max(ok, default=0.0) == pytest.approx(lim, abs=1.5e-4)
+    # the window at μ = 0.8 μ*: the lateral dead-zones of a fine scan that keep the face's friction and entrance
     mu = 0.8 * mu_s
     lo, hi = cp.dead_zone_window(g, WP, mu=mu)["window_N"]
     dzs = np.linspace(0.01, 4 * dz_s, 4000)
-    good = dzs[[_face_and_entrance_hold(g, dz, mu) for dz in dzs]]
+    good = dzs[[_window_conditions_hold(g, dz, dz_n, mu) for dz in dzs]]
     assert good.min() == pytest.approx(lo, abs=dzs[1] - dzs[0])
-    assert good.max() == pytest.approx(min(hi, dzs[-1]), abs=dzs[1] - dzs[0])
-    # N, P and the dead-zone scale with B (here k is stiff against b: within 1 %), μ* does not
-    w3 = cp.dead_zone_window(replace(g, b_force=450.0), WP)
+    assert good.max() == pytest.approx(hi, abs=dzs[1] - dzs[0])
+    # N, P and the dead-zones scale with B (here k is stiff against b: within 1 %), μ* does not
+    g3 = replace(g0, b_force=450.0)
+    w3 = cp.dead_zone_window(replace(g3, dz_force_normal=dz_n_rel * cp.face_normal_force(g3, WP, dead_zone=False)), WP)
     assert w3["mu_star"] == pytest.approx(mu_s, rel=1e-3)
-    for key in ("face_force_N", "push_N", "dead_zone_N"):
+    for key in ("face_force_N", "push_N", "dead_zone_N", "normal_dead_zone_N", "torque_dead_zone_Nm"):
         assert w3[key] == pytest.approx(3 * w[key], rel=0.01)
+
+
+@pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
+def test_dead_zone_window_axial_dead_zone_at_the_face_force_is_the_widest(m_n_min):
+    """μ* over axial dead-zones, each by bisection on the conditions' definitions: it grows with δ_n up to N₀
+    and stays there (``mu_star_best`` = 1/√5 at S = 2, factor 1.25)."""
+    from dataclasses import replace
+
+    g0 = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
+    N0 = cp.dead_zone_window(g0, WP)["free_face_force_N"]
+    best = [_largest_mu(g0, rel * N0) for rel in (0.25, 0.5, 1.0, 1.5)]
+    assert best[0] <= best[1] + 1e-9 and best[1] <= best[2] + 1e-9
+    assert best[2] == pytest.approx(1 / np.sqrt(5), abs=1e-6) and best[3] == pytest.approx(best[2], abs=1e-6)
+    assert cp.dead_zone_window(g0, WP)["mu_star_best"] == pytest.approx(1 / np.sqrt(5))
+    for rel, b in zip((0.25, 0.5, 1.0, 1.5), best):
+        assert cp.dead_zone_window(replace(g0, dz_force_normal=rel * N0), WP)["mu_star"] == pytest.approx(b, abs=1e-6)
+
+
+@pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.2])
+def test_single_dead_zone_both_branches_against_the_conditions(m_n_min):
+    """One threshold δ for the three force components: μ* is where δ* keeps the face's friction and the
+    entrance (definitions, δ_r = ∞), no threshold on a fine grid keeps them above it; the window's centre
+    while δ* ≤ P₀, else ``factor N₀ / (2S)`` holding the push at itself up to μ = 1/(2S) = 0.25."""
+    from dataclasses import replace
+
+    g = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
+    sd = cp.single_dead_zone(g, WP)
+    w = cp.dead_zone_window(g, WP)
+    N0, P0 = w["free_face_force_N"], w["free_push_N"]
+    dz, mu_s = sd["dead_zone_N"], sd["mu_star"]
+    if m_n_min >= 0.7:
+        assert not sd["floored"] and dz == pytest.approx(np.sqrt(1.25 * N0 * P0 / 4)) and dz <= P0
+        assert mu_s == pytest.approx(np.sqrt(P0 / (5 * N0)))
+    else:
+        assert sd["floored"] and dz > P0 and mu_s == pytest.approx(0.25)
+    assert _window_conditions_hold(g, dz, None, 0.999 * mu_s)
+    assert not any(_window_conditions_hold(g, d, None, 1.001 * mu_s) for d in np.linspace(0.05, 3 * dz, 900))
+    # the torque dead-zone it reports keeps the face's moment up to μ*
+    assert _window_conditions_hold(g, dz, None, 0.999 * mu_s, sd["torque_dead_zone_Nm"])
+    assert not _window_conditions_hold(g, dz, None, 0.999 * mu_s, 0.99 * sd["torque_dead_zone_Nm"])
+    # the entrance's largest single threshold at μ: a scan of thresholds above the face's bound
+    for mu in (0.2, 0.3, 0.4):
+        hi = cp.single_dead_zone(g, WP, mu=mu)["entrance_limit_N"]
+        ds = np.linspace(0.01, 5 * max(P0, dz), 5000)
+        ok = ds[[cp.entry_push(replace(g, dz_force=d, dz_torque=np.inf, mu=mu), WP)["enters"] for d in ds]]
+        if np.isinf(hi):
+            assert mu <= 0.25 and ok.max() == ds[-1]
+        else:
+            assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])

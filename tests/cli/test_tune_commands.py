@@ -3,6 +3,7 @@
 import json
 import re
 
+import numpy as np
 import pytest
 
 from toolkit.cli import main
@@ -36,16 +37,25 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
         assert v[f"sampled_{c}"]["value"] < 1.0
     assert v["damping_wrist"]["value"] == pytest.approx(d.damping["wrist"][:3].min())
     assert v["damping_wrist"]["margin"] >= 0.0
-    # the dead-zone window (a claim): the face and the entrance both hold up to μ_limit ≥ the work piece's μ
-    assert v["dead_zone_wrist"]["kind"] == "claim" and v["dead_zone_wrist"]["bound"] == pytest.approx(0.3)
-    assert v["dead_zone_wrist"]["margin"] >= 0.0
-    # the force dead-zone is the window's optimum (or the 3σ noise floor, 0.6 N), its μ_limit the claim's value
-    win = json.loads((tuned / "tables.json").read_text())["friction"]["wrist"]["window"]
-    assert d.dead_zone["wrist"][0] == pytest.approx(max(win["dead_zone_N"], 3 * 0.2))
-    assert v["dead_zone_wrist"]["value"] <= win["mu_star"] + 1e-12
-    # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f)
-    r = load_system().force_sensors["wrist"].contact.work_piece.tip_offset
-    assert d.dead_zone["wrist"][3:] == pytest.approx(r * d.dead_zone["wrist"][:3])
+    # the dead-zone window (a claim against the work piece's μ), from the window the tables record
+    dzv = v["dead_zone_wrist"]
+    tab = json.loads((tuned / "tables.json").read_text())["friction"]["wrist"]
+    win = tab["window"]
+    assert dzv["kind"] == "claim" and dzv["bound"] == pytest.approx(0.3) and dzv["value"] == pytest.approx(win["mu_limit"])
+    # one threshold for the three force components where the face's friction and the entrance meet,
+    # sqrt(1.25 N₀ P₀ / 4) (or the 3σ noise floor, 0.6 N)
+    N0, P0 = win["free_face_force_N"], win["free_push_N"]
+    assert d.dead_zone["wrist"][:3] == pytest.approx([max(np.sqrt(1.25 * N0 * P0 / 4), 3 * 0.2)] * 3)
+    # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f); the
+    # one that would keep the face's moment out up to μ*, (ρ + r μ*) N₀, is recorded, and the claim's value is
+    # the smallest of the three limits
+    wp = load_system().force_sensors["wrist"].contact.work_piece
+    assert d.dead_zone["wrist"][3:] == pytest.approx(wp.tip_offset * d.dead_zone["wrist"][:3])
+    mu_s = np.sqrt(P0 / (5 * N0))
+    assert tab["torque_dead_zone_face_Nm"] == pytest.approx((wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_s) * N0)
+    face_moment = (d.dead_zone["wrist"][3] / N0 - wp.peg_side / np.sqrt(2)) / wp.tip_offset
+    assert dzv["value"] == pytest.approx(max(0.0, min(mu_s, face_moment)))
+    assert dzv["holds"] == (dzv["value"] >= 0.3)
     # the default system has a contact task: a fixed λ, no adaptive law (it slowed the DART insertions)
     assert d.adaptive is None and "gain_adaptive" not in v
     assert d.provenance["system_sha256"] == load_system().source_sha256
@@ -176,7 +186,11 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     assert d.assumptions["approach_envelope"] == {"lateral_mm": 40.0, "height_mm": 85.0, "tilt_deg": 6.0}
     ins = d.verdicts["insertion_insertion"]
     assert ins["kind"] == "claim" and ins["value"] <= ins["bound"] and "starts insert" in ins["note"]
-    assert d.verdicts["dead_zone_wrist"]["holds"]
+    # the dead-zone claim on the box: the face's friction and the entrance hold up to μ* = 0.304, but the face's
+    # moment at the box's largest vision gain drives the torque loop above μ = 0.168 (docs/contact.md)
+    dzv = d.verdicts["dead_zone_wrist"]
+    assert not dzv["holds"] and dzv["value"] == pytest.approx(0.168, abs=5e-4)
+    assert "face friction 0.304, face moment 0.168, entrance 0.304" in dzv["note"]
     capsys.readouterr()
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err

@@ -24,13 +24,13 @@ def test_doc_example_parses_with_the_design_values():
     d = parse_design(tomllib.loads(_example()), "docs/design-file.md")
     assert d.gain == 0.075 and d.system.gain == 0.075
     assert d.weights == {"insertion": {"cam": 0.864, "wrist": 0.136}}
-    np.testing.assert_array_equal(d.damping["wrist"], [14.0] * 3 + [0.14] * 3)
+    np.testing.assert_array_equal(d.damping["wrist"], [14.0] * 3 + [0.6] * 3)
     # the embedded system evaluates M under the design's controller: M_wrist = Ŵ⁻¹ B⁻¹ K W (eq. 26)
     assert d.system.law is d.law
     th0 = d.system.box.nominal()
     M = d.system.matrices(th0)["wrist"]
     f = d.system.force_sensors["wrist"]
-    np.testing.assert_allclose(M, f.M(d.system.split(th0)["wrist"], np.array([14.0] * 3 + [0.14] * 3)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(M, f.M(d.system.split(th0)["wrist"], np.array([14.0] * 3 + [0.6] * 3)), rtol=0, atol=1e-12)
     assert d.system.raw["control"]["gain"] == 0.5      # the embedded system keeps its own values
 
 
@@ -43,11 +43,13 @@ def test_doc_example_passes_check_and_a_hand_edit_fails():
     # the bounds quoted in the example are what check recomputes (rounded by hand)
     assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
     assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
-    # the dead-zone window: its B, κ give N_face = 2.67 N on the top face and a push P = 1.78 N < δ_f = 3.75 N,
-    # so the push is held at δ_f and the entrance holds up to μ = 1/(2·2) = 0.25 ≥ the work piece's 0.2
+    # the dead-zone window: its B, κ give N₀ = 2.67 N on the top face and a push P₀ = 1.78 N, both below
+    # δ = 3.75 N, so the face's force and the push are held at δ (axial); δ_r = 0.18 N·m leaves 1.8 N of
+    # lateral force unanswered, so the entrance holds up to μ = 3.75 / (2·2·1.8) = 0.52, the face's moment
+    # (ρ + rμ)·3.75 N up to μ = (0.18 / 3.75 − ρ) / r = 0.268 ≥ the work piece's 0.2
     dz = rep["verdicts"]["dead_zone_wrist"]
-    assert dz["bound"] == pytest.approx(0.2) and dz["value"] == pytest.approx(0.25)
-    assert "N_face = 2.67 N" in dz["note"]
+    assert dz["bound"] == pytest.approx(0.2) and dz["value"] == pytest.approx((0.18 / 3.75 - 0.03 / 2**0.5) / 0.1)
+    assert "N_face = 3.75 N, P = 3.75 N, held at δ_n" in dz["note"] and "N₀ = 2.67 N" in dz["note"]
     assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(12.5, rel=0.05)   # e_a = 25 mm
     doc["control"]["gain"] = 25.0
     rep = check(parse_design(doc, "docs/design-file.md"))

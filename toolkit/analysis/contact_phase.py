@@ -100,7 +100,7 @@ class ContactGains:
     b_torque : float
         Damping about a lateral axis [N·m·s/rad] (eq. 26).
     dz_force, dz_torque : float
-        Dead-zones of a force and a torque component [N], [N·m] (§5.2).
+        Dead-zones of a lateral force component and of a torque component [N], [N·m] (§5.2).
     m_t, m_n, m_r : float
         Gains of the vision part ``M_v`` laterally, along the axis and about a
         lateral axis [-] (worst over the error box: the smallest ``m_t``,
@@ -114,6 +114,9 @@ class ContactGains:
     m_n_min : float or None
         Smallest vision gain along the axis over the box [-] (None: ``m_n``);
         the weakest push at the hole's entrance (:func:`entry_push`).
+    dz_force_normal : float or None
+        Dead-zone of the force component along the axis [N] (None: ``dz_force``); it holds the normal force
+        on the face and the push at the entrance at least at its value (:func:`dead_zone_window`).
     """
 
     lam: float
@@ -130,11 +133,17 @@ class ContactGains:
     k: float
     b_force_lateral: float | None = None
     m_n_min: float | None = None
+    dz_force_normal: float | None = None
 
     @property
     def b_t(self) -> float:
         """Lateral damping [N·s/m]."""
         return self.b_force if self.b_force_lateral is None else self.b_force_lateral
+
+    @property
+    def dz_n(self) -> float:
+        """Dead-zone of the force component along the axis [N]."""
+        return self.dz_force if self.dz_force_normal is None else self.dz_force_normal
 
 
 @dataclass(frozen=True)
@@ -167,11 +176,11 @@ def face_normal_force(g: ContactGains, wp: PegInHole, dead_zone: bool = True) ->
     """Quasi-static normal force on the top face [N]: the vision push ``m_n d`` against the force loop.
 
     ``F_qs(κ_c, κ_f, b_n, m_n, d, k, δ)`` (:func:`toolkit.analysis.contact_force.quasi_static_force`);
-    ``dead_zone=False`` leaves out the dead-zone floor (the force of the damping law alone, the one a
-    dead-zone must exceed to keep friction out of the force loop).
+    with ``δ`` the axial dead-zone (:attr:`ContactGains.dz_n`: the force loop is silent below it, so the
+    force rises to it); ``dead_zone=False`` leaves out that floor (the force of the damping law alone).
     """
     return cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, g.m_n, wp.insertion_depth, g.k,
-                                  g.dz_force if dead_zone else 0.0)
+                                  g.dz_n if dead_zone else 0.0)
 
 
 def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None) -> FaceEquilibrium:
@@ -240,8 +249,8 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
 
     The force along the chamfer's normal is the quasi-static force of the
     vision push ``m_n d / √2`` against the damping ``2/(1/b_n + 1/b_t)`` along
-    that normal, with the dead-zone of a component (``√2 δ`` along the
-    normal). Friction blocks the slide down the chamfer iff ``μ ≥ 1``. The
+    that normal, at least where the first component crosses its dead-zone
+    (``√2 min(δ_t, δ_n)`` along the normal). Friction blocks the slide down the chamfer iff ``μ ≥ 1``. The
     chamfer's reaction at the peg's edge ``p = (ρ, 0, r)`` (the tool pushes
     ``N (1, 0, 1)/√2`` outwards and down, friction ``μN (−1, 0, 1)/√2`` along
     its slide) gives the moment ``|m| = N |(r − ρ) − μ (r + ρ)| / √2`` about
@@ -259,7 +268,8 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
     """
     d = wp.insertion_depth
     b_c = 2.0 / (1.0 / g.b_force + 1.0 / g.b_t)
-    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, b_c, g.m_n, d / SQRT2, g.k, SQRT2 * g.dz_force)
+    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, b_c, g.m_n, d / SQRT2, g.k,
+                               SQRT2 * min(g.dz_force, g.dz_n))
     rho = 0.5 * wp.peg_side
     r = wp.tip_offset
     m = abs(N * ((r - rho) - g.mu * (r + rho)) / SQRT2)
@@ -292,14 +302,15 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
     the force dead-zone, and below the torque dead-zone at the sensor, lever
     ``r`` = the tip's distance). Their friction ``2 μ F_lat`` opposes the
     descent; the push is at most the quasi-static axial force with the weakest
-    vision gain, ``N = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_f)``. The peg goes
+    vision gain, ``N = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_n)``, held at least at
+    the axial dead-zone ``δ_n`` (the force loop does not answer the friction below it). The peg goes
     in when ``N ≥ ENTRY_PUSH_SAFETY · 2 μ F_lat``. (The factor is fitted to the
     DART campaigns of docs/contact.md, at μ = 0.3 and the nominal gains: a ratio
     of 1.98 stalled at 1–2.5 mm depth, 3.1 inserted — one point on each side;
     an approximation, not a wedging analysis.)
     """
     m_n = g.m_n if g.m_n_min is None else g.m_n_min
-    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, g.dz_force)
+    N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, g.dz_n)
     f_lat = min(g.dz_force, g.dz_torque / wp.tip_offset)
     resist = 2.0 * g.mu * f_lat
     ratio = N / resist if resist > 0 else float("inf")
@@ -308,61 +319,104 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
 
 
 def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR, mu: float | None = None) -> dict:
-    """The force dead-zones with which the peg both slides on the top face and passes the entrance [SI].
+    """The dead-zones with which the peg both slides on the top face and passes the entrance [SI].
 
-    Two conditions bound the force dead-zone ``δ_f`` from opposite sides, both through the friction μ:
+    With ``δ_t`` the lateral force dead-zone (``g.dz_force``), ``δ_n`` the axial one
+    (:attr:`ContactGains.dz_n`) and ``δ_r`` the torque one (``g.dz_torque``), three conditions involve the
+    friction μ:
 
-    * the face (eq. 28): friction must not drive the force loop, ``δ_f ≥ factor · μ N`` with ``N`` the
-      face's normal force of the damping law (:func:`face_normal_force`, the largest vision gain ``m_n``);
-    * the entrance (:func:`entry_push`): ``P ≥ S · 2 μ δ_f`` (S = ENTRY_PUSH_SAFETY) with ``P`` the push at
-      the weakest vision gain ``m_n,min`` (the unanswered lateral force taken as ``δ_f``, its upper bound).
+    * the face's friction (eq. 28) must not drive the force loop: ``δ_t ≥ factor · μ N``, with ``N`` the
+      face's normal force (:func:`face_normal_force`, the largest vision gain ``m_n``: ``N = max(N₀, δ_n)``
+      while ``δ_n ≤ k d``, ``N₀`` the damping law's force alone);
+    * the face's moment about the sensor, ``(ρ + r μ) N`` (the corner's lever ``ρ = D/√2``, the largest, and
+      the friction's ``r``; :func:`face_equilibrium`), must not drive the torque loop: ``δ_r ≥ (ρ + r μ) N``.
+      This is sufficient, not necessary: above it the torque loop tilts the peg on the face, which
+      :func:`face_equilibrium` still lets slide in when the tilt is small; in DART such tilts jammed;
+    * the entrance (:func:`entry_push`): ``P ≥ S · 2 μ min(δ_t, δ_r / r)`` (S = ENTRY_PUSH_SAFETY) with ``P``
+      the push at the weakest vision gain ``m_n,min``, ``P = max(P₀, δ_n)``.
 
-    While ``δ_f ≤ P`` the window at friction μ is ``[factor μ N, P / (2 S μ)]``: it is empty above
-    ``sqrt(P / (2 S factor N))``, and its geometric centre there, ``sqrt(factor N P / (2 S))``, keeps both
-    conditions for the largest friction, whatever μ is. A dead-zone above P holds the push at the dead-zone
-    (the force loop is silent below it: :func:`toolkit.analysis.contact_force.quasi_static_force`), so the
-    entrance then holds for ``μ ≤ 1 / (2 S)``; that is the better choice when ``P < factor N / (2 S)``.
-    N and P both grow with the damping and with κ_c/κ_f, so μ* depends only on the spread of the vision
-    gain along the axis (``P / N ≈ m_n,min / m_n``).
+    ``mu_limit`` is the largest μ for which the design's three dead-zones keep all three. The window is the
+    lateral dead-zones that keep the face's friction and the entrance at friction μ, whatever the torque
+    dead-zone (the unanswered lateral force taken as ``δ_t``, its upper bound): ``[factor μ N, P / (2 S μ)]``.
+    It is empty above ``μ* = sqrt(P / (2 S factor N))``; its geometric centre ``sqrt(factor N P / (2 S))``
+    keeps both up to μ*, and the face's moment then needs ``δ_r ≥ (ρ + r μ*) N`` (``torque_dead_zone_Nm``).
+    With ``m_n,min ≤ m_n``, ``P / N`` is at most 1, reached when ``δ_n ≥ N₀``: the axial dead-zone
+    ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force, and so the contact-force bounds,
+    unchanged) gives the widest window, ``μ* = 1 / sqrt(2 S factor)`` = 0.447. With one threshold for the
+    three force components see :func:`single_dead_zone`.
 
     Returns
     -------
     dict
-        ``face_force_N`` (N), ``push_N`` (P, without the floor), ``mu_star`` (μ*, the largest friction any
-        dead-zone keeps both conditions for), ``dead_zone_N`` (the dead-zone that does), ``floored`` (that dead-zone is above P),
-        ``mu_limit`` (the largest friction for ``g.dz_force``: ``min(δ_f / (factor N), P(δ_f) / (2 S δ_f))``)
-        and ``window_N`` (the dead-zones that keep both at friction ``mu``, default ``g.mu``: the inner
-        window ``[factor μ N, P / (2 S μ)]``, extended to every δ_f above both ``factor μ N`` and P when
-        ``μ ≤ 1 / (2 S)``; ``lo > hi`` when it is empty).
-
-    Notes
-    -----
-    The unanswered lateral force is taken as δ_f: a torque dead-zone below ``r δ_f`` only lowers it, so the
-    window is conservative for it.
+        ``face_force_N`` (N at ``g``'s δ_n), ``push_N`` (P at ``g``'s δ_n), ``free_face_force_N`` (N₀),
+        ``free_push_N`` (P₀), ``normal_dead_zone_N`` (the axial dead-zone with the widest window, N₀),
+        ``mu_star`` (μ* at ``g``'s δ_n), ``dead_zone_N`` (the lateral dead-zone that keeps the face's friction
+        and the entrance up to it), ``torque_dead_zone_Nm`` (the torque dead-zone that keeps the face's moment
+        up to it), ``mu_star_best`` (μ* with δ_n ≥ N₀), ``floored`` (``g``'s δ_n holds the push:
+        ``δ_n > P₀``), ``mu_limit`` (for ``g``'s δ_t, δ_n and δ_r:
+        ``min(δ_t / (factor N), (δ_r / N − ρ) / r, P / (2 S min(δ_t, δ_r / r)))``, at least 0), ``limits``
+        (its three terms: ``face_friction``, ``face_moment``, ``entrance``) and ``window_N`` (the lateral
+        dead-zones of the window at friction ``mu``, default ``g.mu``; ``lo > hi`` when it is empty).
     """
-    N = face_normal_force(g, wp, dead_zone=False)
+    S, r, rho = ENTRY_PUSH_SAFETY, wp.tip_offset, wp.peg_side / SQRT2
+    N0 = face_normal_force(g, wp, dead_zone=False)
     m_n = g.m_n if g.m_n_min is None else g.m_n_min
-
-    def push(dz: float) -> float:
-        return cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, dz)
-
-    def mu_limit(dz: float) -> float:
-        return min(dz / (factor * N), push(dz) / (2 * S * dz)) if dz > 0 else 0.0
-
-    P, S = push(0.0), ENTRY_PUSH_SAFETY
+    P0 = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, 0.0)
+    N, P = face_normal_force(g, wp), entry_push(g, wp)["push_N"]
     m = float(g.mu if mu is None else mu)
-    out = {"face_force_N": float(N), "push_N": float(P), "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0, "floored": False, "mu": m, "window_N": [0.0, 0.0]}
+    out = {"face_force_N": float(N), "push_N": float(P), "free_face_force_N": float(N0), "free_push_N": float(P0),
+           "normal_dead_zone_N": float(N0), "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0,
+           "torque_dead_zone_Nm": 0.0, "mu_star_best": float(1.0 / np.sqrt(2 * S * factor)),
+           "floored": bool(g.dz_n > P0), "mu": m, "window_N": [0.0, 0.0],
+           "limits": {"face_friction": 0.0, "face_moment": 0.0, "entrance": 0.0}}
     if N <= 0 or P <= 0:
         return out
-    floored = factor * N / (2 * S) > P
-    # inner branch: the window's centre; floored: the smallest dead-zone with the push held at it (N < k d, so
-    # that push is the dead-zone itself: quasi_static_force)
-    dz = factor * N / (2 * S) if floored else float(np.sqrt(factor * N * P / (2 * S)))
-    lo = factor * m * N
-    hi = (float("inf") if m <= 1 / (2 * S) else P / (2 * S * m)) if m > 0 else float("inf")
-    out.update({"mu_star": float(mu_limit(dz)), "dead_zone_N": float(dz), "floored": bool(floored),
-                "mu_limit": float(mu_limit(float(g.dz_force))), "window_N": [float(lo), float(hi)]})
+    mu_s = float(np.sqrt(P / (2 * S * factor * N)))
+    dt, dr = float(g.dz_force), float(g.dz_torque)
+    lat = min(dt, dr / r)
+    lim = {"face_friction": dt / (factor * N), "face_moment": (dr / N - rho) / r,
+           "entrance": P / (2 * S * lat) if lat > 0 else float("inf")}
+    hi = P / (2 * S * m) if m > 0 else float("inf")
+    out.update({"mu_star": mu_s, "dead_zone_N": float(np.sqrt(factor * N * P / (2 * S))),
+                "torque_dead_zone_Nm": float((rho + r * mu_s) * N),
+                "mu_limit": float(max(0.0, min(lim.values()))) if dt > 0 else 0.0,
+                "limits": {k: float(v) for k, v in lim.items()}, "window_N": [float(factor * m * N), float(hi)]})
     return out
+
+
+def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR, mu: float | None = None) -> dict:
+    """One force dead-zone for the three components (the paper's single threshold) from the face's friction
+    and the entrance [SI].
+
+    With ``δ_n = δ_t = δ`` (and the unanswered lateral force ``δ``) the two force conditions of
+    :func:`dead_zone_window` read ``δ ≥ factor μ N₀`` (while ``δ ≤ N₀``) and ``max(P₀, δ) ≥ 2 S μ δ``. While
+    ``δ ≤ P₀`` they meet at ``μ* = sqrt(P₀ / (2 S factor N₀))`` with ``δ* = sqrt(factor N₀ P₀ / (2 S))``; when
+    ``factor N₀ / (2 S)`` is above P₀, the dead-zone ``factor N₀ / (2 S)`` holds the push at itself and keeps
+    both up to ``μ = 1 / (2 S)`` (``floored``). The face's moment is the torque dead-zone's to keep
+    (:func:`dead_zone_window`'s ``torque_dead_zone_Nm``).
+
+    Returns
+    -------
+    dict
+        ``dead_zone_N`` (δ*), ``mu_star`` (the friction up to which it keeps both), ``floored``,
+        ``torque_dead_zone_Nm`` (the torque dead-zone that keeps the face's moment out of the torque loop up to
+        ``mu_star``: ``(ρ + r μ*) N``) and ``entrance_limit_N``: the largest single threshold the entrance allows at friction ``mu`` (default
+        ``g.mu``), ``P₀ / (2 S μ)``, or ∞ when ``μ ≤ 1 / (2 S)`` (a threshold above P₀ holds the push at itself).
+    """
+    S = ENTRY_PUSH_SAFETY
+    N0 = face_normal_force(g, wp, dead_zone=False)
+    m_n = g.m_n if g.m_n_min is None else g.m_n_min
+    P0 = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, 0.0)
+    m = float(g.mu if mu is None else mu)
+    hi = float("inf") if m <= 1 / (2 * S) else P0 / (2 * S * m)
+    if N0 <= 0 or P0 <= 0:
+        return {"dead_zone_N": 0.0, "mu_star": 0.0, "floored": False, "entrance_limit_N": hi}
+    floored = factor * N0 / (2 * S) > P0
+    dz = factor * N0 / (2 * S) if floored else float(np.sqrt(factor * N0 * P0 / (2 * S)))
+    mu_s = float(min(dz / (factor * max(N0, dz)), max(P0, dz) / (2 * S * dz)))
+    rho = wp.peg_side / SQRT2
+    return {"dead_zone_N": float(dz), "mu_star": mu_s, "floored": bool(floored), "entrance_limit_N": hi,
+            "torque_dead_zone_Nm": float((rho + wp.tip_offset * mu_s) * max(N0, dz))}
 
 
 def threshold_tilt(g: ContactGains) -> float:
@@ -388,7 +442,7 @@ def wall_equilibrium(g: ContactGains, wp: PegInHole, offset: float | None = None
     """
     xw = wp.lead_in if offset is None else float(offset)
     Nw = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_t, g.m_t, xw, g.k, g.dz_force)
-    sees = bool(g.mu * Nw > g.dz_force and g.kappa_f > 0)
+    sees = bool(g.mu * Nw > g.dz_n and g.kappa_f > 0)        # the friction is axial
     stall = g.kappa_f * g.mu * Nw / (g.kappa_c * g.m_n * g.b_force) if sees else 0.0
     return {"lateral_force_N": float(Nw), "friction_seen_by_force_loop": sees, "stall_above_bottom_mm": float(stall * 1e3),
             "stall_fraction_of_depth": float(stall / wp.insertion_depth)}

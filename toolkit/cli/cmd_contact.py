@@ -41,8 +41,8 @@ def _table(c: str, p: dict) -> Table:
         t.add_column(col)
     row = t.add_row
     t.add_row = lambda *cells: row(*(escape(x) for x in cells))  # keep the [units]
-    t.add_row("face", "normal force N [N]", f"{f.normal_force:.3g}", "")
-    t.add_row("", "friction μ_max·N [N]", f"{f.friction_force:.3g}", f"force dead-zone {g.dz_force:.3g}")
+    t.add_row("face", "normal force N [N]", f"{f.normal_force:.3g}", f"held ≥ axial dead-zone {g.dz_n:.3g}")
+    t.add_row("", "friction μ_max·N [N]", f"{f.friction_force:.3g}", f"lateral dead-zone {g.dz_force:.3g}")
     t.add_row("", "moment (corner + friction) [N·m]", f"{f.moment:.3g}", f"torque dead-zone {g.dz_torque:.3g}")
     t.add_row("", "peg rests off the axis [mm]", f"{f.x_rest_min * 1e3:.2g}–{f.x_rest * 1e3:.2g}",
               f"lead-in {f.lead_in * 1e3:.3g}")

@@ -109,12 +109,14 @@ def design_table(d) -> Table:
             t.add_row(f"B {n} torque [N·m·s/rad]", _fmt(float(min(d.damping[n][3:]))),
                       "tilt at δ_r ≤ entry limit / 2", "")
             vz = v[f"dead_zone_{n}"]
-            dz = f"{_fmt(float(min(d.dead_zone[n][:3])))} / {_fmt(float(min(d.dead_zone[n][3:])))}"
+            dz = (f"{_fmt(float(min(d.dead_zone[n][:2])))} / {_fmt(float(d.dead_zone[n][2]))} / "
+                  f"{_fmt(float(min(d.dead_zone[n][3:5])))}")
+            label = f"dead-zone {n} [N lateral / N axial / N·m]"
             if vz.get("kind") == "claim":
-                t.add_row(f"dead-zone {n} [N / N·m]", dz, f"μ_limit = {_fmt(vz['value'])} "
+                t.add_row(label, dz, f"μ_limit = {_fmt(vz['value'])} "
                           f"{'≥' if vz['holds'] else '<'} μ = {_fmt(vz['bound'])}", f"Δμ = {_fmt(vz['margin'])}")
             else:
-                t.add_row(f"dead-zone {n} [N / N·m]", dz, "not checked (no camera with it)", "")
+                t.add_row(label, dz, "not checked (no camera with it)", "")
     for c in d.weights:
         for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
             vv = v.get(f"contact_{kind}_{c}")

@@ -71,7 +71,7 @@ def region_figure(pair: dict, path: str | Path, title: str = "", simulated: Sequ
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
     f = pair["face"]
     fig.suptitle(title or (f"insertion region (B = {pair['gains'].b_force:.3g} N·s/m, dead-zones "
-                           f"{pair['gains'].dz_force:.3g} N / {pair['gains'].dz_torque:.3g} N·m): on the face "
+                           f"{pair['gains'].dz_force:.3g} lateral / {pair['gains'].dz_n:.3g} axial N, {pair['gains'].dz_torque:.3g} N·m): on the face "
                            f"N = {f.normal_force:.3g} N, rests ≤ {f.x_rest * 1e3:.2g} mm off"), fontsize=10)
     fig.tight_layout(rect=(0, 0.12, 1, 0.95))
     _save(fig, path)

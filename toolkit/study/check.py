@@ -365,13 +365,15 @@ def _force_verdicts(L: _Loop, verdicts: dict, curves: dict | None) -> None:
 
 
 def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
-    """``dead_zone_<n>`` (a claim): with the design's force dead-zone the peg slides on the face (eq. 28) and
-    passes the entrance up to a friction μ_limit (:func:`toolkit.analysis.contact_phase.dead_zone_window`, the
-    box's vision gains, the smallest over the combinations weighting the sensor with a camera), which must
-    reach the work piece's μ. Without such a combination: information only (no face contact is analysed)."""
+    """``dead_zone_<n>`` (a claim): with the design's dead-zones the top face's friction stays out of the force
+    loop (eq. 28) and its moment out of the torque loop, and the peg passes the entrance, up to a friction
+    μ_limit (:func:`toolkit.analysis.contact_phase.dead_zone_window`, the box's vision gains, the smallest over
+    the combinations weighting the sensor with a camera), which must reach the work piece's μ. Without such a
+    combination: information only (no face contact is analysed)."""
     f = L.system.force_sensors[sensor]
     _, khi = stiffness_range(L.system, sensor, L.assumptions)
-    val = float(np.min(L.design.dead_zone[sensor][:3]))
+    val = float(np.min(L.design.dead_zone[sensor][:2]))         # lateral; the axial one is dead_zone[2]
+    val_n = float(L.design.dead_zone[sensor][2])
     mu_nom = float(f.contact.friction)
     rows = []
     for c, n in contact_pairs(L.system, L.design.weights):
@@ -384,17 +386,24 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
                 "note": "the force dead-zone is not checked against friction"}
     c, g, win = min(rows, key=lambda r: r[2]["mu_limit"])
     lo, hi = win["window_N"]
-    push = (f"P = {win['push_N']:.3g} N, held at δ_f by the dead-zone" if val > win["push_N"] else
-            f"P = {win['push_N']:.3g} N")
+    push = (f"P = {win['push_N']:.3g} N, held at δ_n" if win["floored"] else f"P = {win['push_N']:.3g} N")
+    wp = f.contact.work_piece
+    m_face = (wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_nom) * win["face_force_N"]
     return {
-        "condition": f"μ_limit(δ_f) = min(δ_f / ({fr.DEADZONE_FACTOR:g}·N_face), P(δ_f) / (2·S·δ_f)) ≥ μ of the work "
-                     "piece: friction on the top face cannot drive the force loop (eq. 28) and the push P passes "
-                     f"the entrance (S = {cp.ENTRY_PUSH_SAFETY:g}); N_face and P from the design, over the box",
+        "condition": f"μ_limit = min(δ_t / ({fr.DEADZONE_FACTOR:g}·N_face), (δ_r / N_face − ρ) / r, "
+                     "P / (2·S·min(δ_t, δ_r / r))) ≥ μ of the work piece: the top face's friction cannot drive the "
+                     "force loop (eq. 28) nor its moment the torque loop, and the push P passes the entrance "
+                     f"(S = {cp.ENTRY_PUSH_SAFETY:g}); δ_t lateral, δ_n axial, δ_r torque dead-zones, "
+                     "N_face = max(N₀, δ_n) and P = max(P₀, δ_n) from the design, over the box",
         "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
         "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
-        "note": f"'{c}': δ_f = {val:.3g} N; dead-zones that keep both at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N "
-                f"(none above μ* = {win['mu_star']:.4g}); N_face = {win['face_force_N']:.3g} N, {push}; the "
-                f"design's μ range reaches {g.mu:.3g}"}
+        "note": f"'{c}': δ_t = {val:.3g} N, δ_n = {val_n:.3g} N, δ_r = {g.dz_torque:.3g} N·m; limits: "
+                f"face friction {win['limits']['face_friction']:.3g}, face moment {win['limits']['face_moment']:.3g}, "
+                f"entrance {win['limits']['entrance']:.3g}; lateral dead-zones that keep the face's friction and the "
+                f"entrance at μ = {mu_nom:g}: [{lo:.3g}, {hi:.3g}] N (none above μ* = {win['mu_star']:.4g}; "
+                f"{win['mu_star_best']:.3g} with δ_n ≥ N₀ = {win['free_face_force_N']:.3g} N), the face's moment "
+                f"{m_face:.3g} N·m at μ = {mu_nom:g}; "
+                f"N_face = {win['face_force_N']:.3g} N, {push}; the design's μ range reaches {g.mu:.3g}"}
 
 
 def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:

@@ -75,10 +75,11 @@ def contact_gains(design: Design, combination: str, sensor: str, M: dict, k_max:
     dz = np.asarray(design.dead_zone[sensor], float)
     lam = design.gain if not design.adaptive else max(design.adaptive["lambda_0"], design.adaptive["lambda_inf"])
     g = cp.ContactGains(lam=float(lam), kappa_c=vg["kappa_c"], kappa_f=float(w.get(sensor, 0.0)),
-                        b_force=float(B[2]), b_torque=float(np.min(B[3:5])), dz_force=float(np.min(dz[:3])),
+                        b_force=float(B[2]), b_torque=float(np.min(B[3:5])), dz_force=float(np.min(dz[:2])),
                         dz_torque=float(np.min(dz[3:5])), m_t=vg["m_t"], m_n=vg["m_n"], m_r=vg["m_r"],
                         mu=friction_max(design.system, sensor, design.assumptions), k=float(k_max),
-                        b_force_lateral=float(np.min(B[:2])), m_n_min=vg["m_n_min"])
+                        b_force_lateral=float(np.min(B[:2])), m_n_min=vg["m_n_min"],
+                        dz_force_normal=float(dz[2]))
     return g, vg
 
 

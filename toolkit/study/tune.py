@@ -382,49 +382,61 @@ def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: flo
 
 
 def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
-    """The force dead-zone [N]: where the peg both slides on the face and passes the entrance for the largest
-    friction (:func:`toolkit.analysis.contact_phase.dead_zone_window`, with the box's vision gains), at least 3σ
-    of the noise. Without a camera in the combination: the friction study's ``factor · μ_max · N`` (eq. 28)."""
+    """The force dead-zone [N], one threshold for the three components, at least 3σ of the noise.
+
+    :func:`toolkit.analysis.contact_phase.single_dead_zone`: where the face's friction (eq. 28) and the
+    entrance both hold for the largest friction, with the box's vision gains. An axial dead-zone at the face's
+    force would widen the window (:func:`~toolkit.analysis.contact_phase.dead_zone_window`) but did worse in
+    the DART campaigns from Fig. 9's starts (docs/contact.md). Without a camera in the combination: the
+    friction study's ``factor · μ_max · N`` (eq. 28).
+    """
     g, wp = fs["gains"], fs["work_piece"]
     if g is None:
         return float(stdy.dead_zone_N)
-    dz = float(max(cp.dead_zone_window(g, wp)["dead_zone_N"], fr.NOISE_SIGMAS * float(f.noise[0])))
-    mu_nom = float(f.contact.friction)
-    win = cp.dead_zone_window(replace(g, dz_force=dz), wp, mu=mu_nom)
+    dz = float(max(cp.single_dead_zone(g, wp)["dead_zone_N"], fr.NOISE_SIGMAS * float(f.noise[0])))
+    h = replace(g, dz_force=dz, dz_force_normal=dz)
     st.tables["friction"][n].update({
         "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_mm": dz / stdy.k_min * 1e3,
-        "dead_zone_bound_N": win["window_N"][0], "dead_zone_margin_N": dz - win["window_N"][0],
-        "dead_zone_rule": "the face/entrance window's optimum, sqrt(factor·N·P / (2·S)) (docs/contact.md)",
-        "window": win})
+        "dead_zone_rule": ("one threshold where the face's friction and the entrance meet, sqrt(factor·N₀·P₀ / (2·S)) "
+                           "(contact_phase.single_dead_zone; docs/contact.md)")})
     cur = st.curves["friction"][n]
     cur["design_N"] = dz
-    cur["entrance_limit_N"] = [cp.dead_zone_window(g, wp, mu=float(m))["window_N"][1] for m in cur["mu"]]
-    if win["mu_limit"] < mu_nom:
-        st.progress(f"contact: over the error box the face and the entrance both hold only up to μ = "
-                    f"{win['mu_limit']:.3g}, below the work piece's μ = {mu_nom:.3g}: the dead_zone_{n} claim does "
-                    f"not hold (docs/contact.md, 'The dead-zone window')")
+    cur["entrance_limit_N"] = [cp.single_dead_zone(h, wp, mu=float(m))["entrance_limit_N"] for m in cur["mu"]]
     return dz
 
 
 def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> float:
     """Torque dead-zone ``δ_r = r·δ_f`` [N·m] (r: the tip's distance from the sensor), at least 3σ of the noise.
 
-    A lateral force at the tip then reaches the torque loop's threshold when it reaches the force loop's: the
-    largest lateral force the two loops leave unanswered is ``δ_f``, the one the dead-zone window assumes at the
-    entrance (:func:`toolkit.analysis.contact_phase.dead_zone_window`). A larger δ_r lets the contact moments
-    build up unanswered; in DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m (1.25 × the face's
-    moment at μ_max), 3/5 with 0.24 N·m, 4/5 with 0.14 N·m = r·δ_f (docs/contact.md). The moments of the face and chamfer
-    contacts are recorded beside it (the face's, at the work piece's μ, is below δ_r at perfect calibration).
+    A lateral force at the tip then reaches the torque loop's threshold when it reaches the force loop's, so the
+    largest lateral force the two loops leave unanswered is ``δ_f``, the one the entrance condition assumes. The
+    torque dead-zone that would keep the top face's moment out of the torque loop up to the force dead-zone's
+    friction limit, ``(ρ + r μ*) N_face``, is recorded beside it (the claim ``dead_zone_<sensor>`` checks it);
+    it is not taken: larger torque dead-zones let the contact moments build up unanswered in the hole, and in
+    DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m, 3/5 with 0.24 N·m, 4/5 with 0.143 N·m,
+    and with (ρ + r μ*) N_face = 0.193 N·m 4/5 at box ×1 and from Fig. 9's starts, each with one episode far
+    above the force bound (docs/contact.md).
     """
     g, wp = fs["gains"], fs["work_piece"]
     floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
     if g is None:
         return floor
-    g1 = replace(g, dz_force=dz_force, dz_torque=np.inf, mu=float(f.contact.friction))
+    mu_nom = float(f.contact.friction)
+    h = replace(g, dz_force=dz_force, dz_force_normal=dz_force)
+    dr = float(max(wp.tip_offset * dz_force, floor))
+    g1 = replace(h, dz_torque=np.inf, mu=mu_nom)
+    win = cp.dead_zone_window(replace(h, dz_torque=dr), wp, mu=mu_nom)
     st.tables["friction"][n].update({
         "torque_dead_zone_rule": "δ_r = r·δ_f (the tip's lateral force answered by both loops at δ_f)",
+        "torque_dead_zone_face_Nm": cp.single_dead_zone(h, wp)["torque_dead_zone_Nm"],
+        "dead_zone_bound_N": win["window_N"][0], "dead_zone_margin_N": dz_force - win["window_N"][0], "window": win,
         "face_moment_Nm": cp.face_equilibrium(g1, wp).moment, "chamfer_moment_Nm": cp.chamfer_equilibrium(g1, wp)["moment_Nm"]})
-    return float(max(wp.tip_offset * dz_force, floor))
+    if win["mu_limit"] < mu_nom:
+        lim = min(win["limits"], key=win["limits"].get).replace("_", " ")
+        st.progress(f"contact: over the error box the dead-zones keep the face and the entrance only up to μ = "
+                    f"{win['mu_limit']:.3g} ({lim}), below the work piece's μ = {mu_nom:.3g}: the dead_zone_{n} claim "
+                    f"does not hold (docs/contact.md, 'The dead-zone window')")
+    return dr
 
 
 #: the torque loop may hold the peg at most 1/TILT_SAFETY of the entry tilt limit at its dead-zone's edge
@@ -432,7 +444,8 @@ TILT_SAFETY = 2.0
 
 
 def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
-    """6. Dead-zones: force from the face/entrance window (eq. 28), torque ``r·δ_f``; both ≥ 3σ of the noise.
+    """6. Dead-zones: force from the face's friction and the entrance (eq. 28, one threshold), torque
+    ``r·δ_f``; both ≥ 3σ of the noise.
     Then the torque damping: the tilt held at the torque dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)``
     (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the entry tilt limit / TILT_SAFETY."""
     dz = {n: np.asarray(v, float).copy() for n, v in st.base.dead_zone.items()}
@@ -456,8 +469,8 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
             tab["torque_damping_rule"] = (f"b_r ≥ κ_f δ_r / (κ_c m_r θ), θ = entry tilt limit / {TILT_SAFETY:g} = "
                                           f"{np.degrees(th):.3g}°: the tilt the torque loop holds at its dead-zone")
             damping[n][3:] = np.maximum(damping[n][3:], br_min)
-            _entrance(tab, replace(g, dz_force=float(dz[n][0]), dz_torque=float(dz[n][3]),
-                                       b_torque=float(damping[n][3])), fs["work_piece"])
+            _entrance(tab, replace(g, dz_force=float(dz[n][0]), dz_force_normal=float(dz[n][2]),
+                                   dz_torque=float(dz[n][3]), b_torque=float(damping[n][3])), fs["work_piece"])
     return dz, damping
 
 
