@@ -318,6 +318,14 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
             "ratio": float(ratio), "enters": bool(ratio >= ENTRY_PUSH_SAFETY)}
 
 
+def _free_forces(g: ContactGains, wp: PegInHole) -> tuple[float, float]:
+    """The face's normal force at the largest vision gain and the entrance's push at the smallest, both of the
+    damping law alone (no dead-zone floor): ``(N₀, P₀)`` [N]."""
+    m_n = g.m_n if g.m_n_min is None else g.m_n_min
+    P0 = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, 0.0)
+    return face_normal_force(g, wp, dead_zone=False), P0
+
+
 def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR, mu: float | None = None) -> dict:
     """The dead-zones with which the peg both slides on the top face and passes the entrance [SI].
 
@@ -359,9 +367,7 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
         dead-zones of the window at friction ``mu``, default ``g.mu``; ``lo > hi`` when it is empty).
     """
     S, r, rho = ENTRY_PUSH_SAFETY, wp.tip_offset, wp.peg_side / SQRT2
-    N0 = face_normal_force(g, wp, dead_zone=False)
-    m_n = g.m_n if g.m_n_min is None else g.m_n_min
-    P0 = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, 0.0)
+    N0, P0 = _free_forces(g, wp)
     N, P = face_normal_force(g, wp), entry_push(g, wp)["push_N"]
     m = float(g.mu if mu is None else mu)
     out = {"face_force_N": float(N), "push_N": float(P), "free_face_force_N": float(N0), "free_push_N": float(P0),
@@ -404,9 +410,7 @@ def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
         ``g.mu``), ``P₀ / (2 S μ)``, or ∞ when ``μ ≤ 1 / (2 S)`` (a threshold above P₀ holds the push at itself).
     """
     S = ENTRY_PUSH_SAFETY
-    N0 = face_normal_force(g, wp, dead_zone=False)
-    m_n = g.m_n if g.m_n_min is None else g.m_n_min
-    P0 = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, 0.0)
+    N0, P0 = _free_forces(g, wp)
     m = float(g.mu if mu is None else mu)
     hi = float("inf") if m <= 1 / (2 * S) else P0 / (2 * S * m)
     if N0 <= 0 or P0 <= 0:
