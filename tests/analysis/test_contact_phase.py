@@ -192,7 +192,7 @@ def _largest_mu(g: cp.ContactGains, dz_n: float | None) -> float:
 
 @pytest.mark.parametrize("dz_n_rel", [0.3, 1.0, 2.0])
 @pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
-def test_dead_zone_window_is_where_the_face_and_the_entrance_all_hold(m_n_min, dz_n_rel):
+def test_dead_zone_window_against_the_definitions_of_its_three_conditions(m_n_min, dz_n_rel):
     from dataclasses import replace
 
     g0 = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)

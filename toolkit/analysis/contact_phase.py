@@ -327,7 +327,8 @@ def _free_forces(g: ContactGains, wp: PegInHole) -> tuple[float, float]:
 
 
 def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FACTOR, mu: float | None = None) -> dict:
-    """The dead-zones with which the peg both slides on the top face and passes the entrance [SI].
+    """The dead-zones with which the top face's friction and moment stay out of the loops and the peg passes
+    the entrance [SI].
 
     With ``δ_t`` the lateral force dead-zone (``g.dz_force``), ``δ_n`` the axial one
     (:attr:`ContactGains.dz_n`) and ``δ_r`` the torque one (``g.dz_torque``), three conditions involve the
@@ -349,9 +350,9 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     It is empty above ``μ* = sqrt(P / (2 S factor N))``; its geometric centre ``sqrt(factor N P / (2 S))``
     keeps both up to μ*, and the face's moment then needs ``δ_r ≥ (ρ + r μ*) N`` (``torque_dead_zone_Nm``).
     With ``m_n,min ≤ m_n``, ``P / N`` is at most 1, reached when ``δ_n ≥ N₀``: the axial dead-zone
-    ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force, and so the contact-force bounds,
-    unchanged) gives the widest window, ``μ* = 1 / sqrt(2 S factor)`` = 0.447. With one threshold for the
-    three force components see :func:`single_dead_zone`.
+    ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force and the impact bound at first
+    contact unchanged) gives the widest window, ``μ* = 1 / sqrt(2 S factor)`` = 0.447. With one threshold for
+    the three force components see :func:`single_dead_zone`.
 
     Returns
     -------
@@ -414,7 +415,7 @@ def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     m = float(g.mu if mu is None else mu)
     hi = float("inf") if m <= 1 / (2 * S) else P0 / (2 * S * m)
     if N0 <= 0 or P0 <= 0:
-        return {"dead_zone_N": 0.0, "mu_star": 0.0, "floored": False, "entrance_limit_N": hi}
+        return {"dead_zone_N": 0.0, "mu_star": 0.0, "floored": False, "entrance_limit_N": hi, "torque_dead_zone_Nm": 0.0}
     floored = factor * N0 / (2 * S) > P0
     dz = factor * N0 / (2 * S) if floored else float(np.sqrt(factor * N0 * P0 / (2 * S)))
     mu_s = float(min(dz / (factor * max(N0, dz)), max(P0, dz) / (2 * S * dz)))

@@ -465,8 +465,8 @@ def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress 
     ``positivity_<combination>`` (``λ_min(sym Σκ_iM_i) ≥ margin``, eq. 13-14,
     or a common Lyapunov ``P`` when ``P = I`` fails), ``contact_static_<c>``
     and ``contact_impact_<c>`` (contact force ≤ F_max). Claims (reported, not
-    failing :func:`check`): ``dead_zone_<sensor>`` (the face and the entrance
-    both hold up to the work piece's μ) and ``insertion_<c>`` (the approach
+    failing :func:`check`): ``dead_zone_<sensor>`` (the face's friction and moment
+    and the entrance hold up to the work piece's μ) and ``insertion_<c>`` (the approach
     envelope). κ summing to 1 is checked when the file is loaded. ``_M`` holds
     the M_i(θ_j) stacks.
     """

@@ -386,8 +386,8 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
 
     :func:`toolkit.analysis.contact_phase.single_dead_zone`: where the face's friction (eq. 28) and the
     entrance both hold for the largest friction, with the box's vision gains. An axial dead-zone at the face's
-    force would widen the window (:func:`~toolkit.analysis.contact_phase.dead_zone_window`) but did worse in
-    the DART campaigns from Fig. 9's starts (docs/contact.md). Without a camera in the combination: the
+    force widens the window (:func:`~toolkit.analysis.contact_phase.dead_zone_window`) but inserted 1/5 from
+    Fig. 9's starts in DART, against 4/5 (docs/contact.md). Without a camera in the combination: the
     friction study's ``factor · μ_max · N`` (eq. 28).
     """
     g, wp = fs["gains"], fs["work_piece"]
@@ -413,9 +413,9 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     torque dead-zone that would keep the top face's moment out of the torque loop up to the force dead-zone's
     friction limit, ``(ρ + r μ*) N_face``, is recorded beside it (the claim ``dead_zone_<sensor>`` checks it);
     it is not taken: larger torque dead-zones let the contact moments build up unanswered in the hole, and in
-    DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m, 3/5 with 0.24 N·m, 4/5 with 0.143 N·m,
-    and with (ρ + r μ*) N_face = 0.193 N·m 4/5 at box ×1 and from Fig. 9's starts, each with one episode far
-    above the force bound (docs/contact.md).
+    DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m, 3/5 with 0.24 N·m, 4/5 with 0.20 and
+    0.143 N·m, and with (ρ + r μ*) N_face = 0.193 N·m 4/5 at box ×1 and from Fig. 9's starts as with 0.143, but
+    each campaign with one episode far above the force bound (docs/contact.md).
     """
     g, wp = fs["gains"], fs["work_piece"]
     floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
@@ -426,14 +426,18 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     dr = float(max(wp.tip_offset * dz_force, floor))
     g1 = replace(h, dz_torque=np.inf, mu=mu_nom)
     win = cp.dead_zone_window(replace(h, dz_torque=dr), wp, mu=mu_nom)
+    # the torque dead-zone that keeps the face's moment out up to the friction limit of the δ_f written
+    mu_f = cp.dead_zone_window(g1, wp)["mu_limit"]
+    face_torque = float((wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_f) * win["face_force_N"])
     st.tables["friction"][n].update({
         "torque_dead_zone_rule": "δ_r = r·δ_f (the tip's lateral force answered by both loops at δ_f)",
-        "torque_dead_zone_face_Nm": cp.single_dead_zone(h, wp)["torque_dead_zone_Nm"],
+        "torque_dead_zone_face_Nm": face_torque,
         "dead_zone_bound_N": win["window_N"][0], "dead_zone_margin_N": dz_force - win["window_N"][0], "window": win,
         "face_moment_Nm": cp.face_equilibrium(g1, wp).moment, "chamfer_moment_Nm": cp.chamfer_equilibrium(g1, wp)["moment_Nm"]})
     if win["mu_limit"] < mu_nom:
         lim = min(win["limits"], key=win["limits"].get).replace("_", " ")
-        st.progress(f"contact: over the error box the dead-zones keep the face and the entrance only up to μ = "
+        st.progress(f"contact: over the error box the dead-zones keep the face's friction and moment and the "
+                    f"entrance only up to μ = "
                     f"{win['mu_limit']:.3g} ({lim}), below the work piece's μ = {mu_nom:.3g}: the dead_zone_{n} claim "
                     f"does not hold (docs/contact.md, 'The dead-zone window')")
     return dr
