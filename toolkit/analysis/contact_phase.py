@@ -183,6 +183,16 @@ def face_normal_force(g: ContactGains, wp: PegInHole, dead_zone: bool = True) ->
                                   g.dz_n if dead_zone else 0.0)
 
 
+def face_moment(wp: PegInHole, normal_force: float, mu: float, lever: float | None = None) -> float:
+    """Moment about the sensor of the peg resting on the top face, ``ρ N + r μ N`` [N·m].
+
+    ``ρ`` the lever of the normal force (default ``D/√2``, a corner of the peg: the largest), ``r`` the tip's
+    distance from the sensor (the friction's lever).
+    """
+    rho = wp.peg_side / SQRT2 if lever is None else float(lever)
+    return float((rho + wp.tip_offset * mu) * normal_force)
+
+
 def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None) -> FaceEquilibrium:
     """The peg on the top face: normal force, blocking (eq. 28), tilt and rest offset.
 
@@ -200,7 +210,7 @@ def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None)
     Ft = g.mu * N
     blocks = bool(Ft > g.dz_force and g.kappa_f > 0)
     x_block = g.kappa_f * Ft / (g.kappa_c * g.m_t * g.b_t) if blocks else 0.0
-    m = rho * N + r * Ft
+    m = face_moment(wp, N, g.mu, lever)
     active = bool(m > g.dz_torque and g.kappa_f > 0)
     tilt = g.kappa_f * m / (g.kappa_c * g.m_r * g.b_torque) if active else 0.0
     x_rest = x_block + r * np.sin(tilt)
@@ -385,7 +395,7 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
            "entrance": P / (2 * S * lat) if lat > 0 else float("inf")}
     hi = P / (2 * S * m) if m > 0 else float("inf")
     out.update({"mu_star": mu_s, "dead_zone_N": float(np.sqrt(factor * N * P / (2 * S))),
-                "torque_dead_zone_Nm": float((rho + r * mu_s) * N),
+                "torque_dead_zone_Nm": face_moment(wp, N, mu_s),
                 "mu_limit": float(max(0.0, min(lim.values()))) if dt > 0 else 0.0,
                 "limits": {k: float(v) for k, v in lim.items()}, "window_N": [float(factor * m * N), float(hi)]})
     return out
@@ -419,9 +429,8 @@ def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     floored = factor * N0 / (2 * S) > P0
     dz = factor * N0 / (2 * S) if floored else float(np.sqrt(factor * N0 * P0 / (2 * S)))
     mu_s = float(min(dz / (factor * max(N0, dz)), max(P0, dz) / (2 * S * dz)))
-    rho = wp.peg_side / SQRT2
     return {"dead_zone_N": float(dz), "mu_star": mu_s, "floored": bool(floored), "entrance_limit_N": hi,
-            "torque_dead_zone_Nm": float((rho + wp.tip_offset * mu_s) * max(N0, dz))}
+            "torque_dead_zone_Nm": face_moment(wp, max(N0, dz), mu_s)}
 
 
 def threshold_tilt(g: ContactGains) -> float:

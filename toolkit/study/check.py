@@ -388,7 +388,7 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
     lo, hi = win["window_N"]
     push = (f"P = {win['push_N']:.3g} N, held at δ_n" if win["floored"] else f"P = {win['push_N']:.3g} N")
     wp = f.contact.work_piece
-    m_face = (wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_nom) * win["face_force_N"]
+    m_face = cp.face_moment(wp, win["face_force_N"], mu_nom)
     return {
         "condition": f"μ_limit = min(δ_t / ({fr.DEADZONE_FACTOR:g}·N_face), (δ_r / N_face − ρ) / r, "
                      "P / (2·S·min(δ_t, δ_r / r))) ≥ μ of the work piece: the top face's friction cannot drive the "

@@ -428,7 +428,7 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     win = cp.dead_zone_window(replace(h, dz_torque=dr), wp, mu=mu_nom)
     # the torque dead-zone that keeps the face's moment out up to the friction limit of the δ_f written
     mu_f = cp.dead_zone_window(g1, wp)["mu_limit"]
-    face_torque = float((wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_f) * win["face_force_N"])
+    face_torque = cp.face_moment(wp, win["face_force_N"], mu_f)
     st.tables["friction"][n].update({
         "torque_dead_zone_rule": "δ_r = r·δ_f (the tip's lateral force answered by both loops at δ_f)",
         "torque_dead_zone_face_Nm": face_torque,
