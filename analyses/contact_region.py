@@ -4,8 +4,9 @@ For a design, every start of a grid (lateral offset × height above the goal ×
 tilt, the tilt with the worst sign as in
 :func:`toolkit.analysis.contact_phase.initial_error`) is predicted by the
 contact-phase analysis (``taskfn contact``, at the nominal calibration and μ
-unless ``--worst-case``) and simulated on the PA-10 (perfect calibration by
-default, so that both use the nominal ``M_v``); the
+unless ``--worst-case``; the prediction of ``taskfn simulate``'s claim,
+:func:`sims.claims.predict_episode`: the image-based approach at the run's calibration) and simulated on
+the PA-10 (perfect calibration by default); the
 script prints the agreement and writes ``contact_region.json`` and the region
 figure with the simulated outcomes on it.
 
@@ -23,7 +24,7 @@ import numpy as np
 
 import toolkit
 from sims.campaign import run_campaign
-from sims.claims import SUPPORTS, UNDECIDED, episode_outcome
+from sims.claims import SUPPORTS, UNDECIDED, episode_outcome, predict_episode
 from sims.design import load_sim_design
 from sims.loop import EpisodeConfig
 from sims.scenarios import LARGE_ERROR_TIME_CONSTANTS, insertion_t_max, sample_errors
@@ -73,10 +74,9 @@ def main() -> None:
                 e = err.get(pair["sensor"], {})
                 fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
                 x0 = flange_error(initial_error(lat * 1e-3, h * 1e-3, np.radians(t)), fRp)
-                pred = toolkit.predict_insertion(pair["gains"], pair["work_piece"], x0, pair["face"],
-                                                 pair["Mv_nominal"], rep["t_r_s"], fRp=fRp)
                 cfg = EpisodeConfig(combination=comb, eTe0=_pose(x0), errors=err, seed=a.seed,
                                     t_max=insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS), task="insertion")
+                pred = predict_episode(d, rep, pair, cfg)      # the same prediction as taskfn simulate's claim
                 starts.append({"lateral_mm": lat, "height_mm": h, "tilt_deg": t, "predicted": pred["route"],
                                "predicted_inserts": pred["inserts"]})
                 jobs.append((f"l{lat:g}_h{h:g}_t{t:g}", cfg, False))

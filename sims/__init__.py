@@ -41,6 +41,7 @@ def simulate(
     outdir: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     elastic_arm: bool = False,
+    time_constants: float | None = None,
 ) -> dict[str, Any]:
     """Run a simulation scenario on a design (what ``taskfn simulate`` does).
 
@@ -79,6 +80,10 @@ def simulate(
     elastic_arm : bool
         The arm's joint elasticity (harmonic drives, an ESTIMATE) in series
         with the sensor mount (:func:`sims.loop.elastic_mount`); default rigid.
+    time_constants : float, optional
+        Horizon of the insertion and large-error episodes in time constants ``1/(λ κ_c)`` of the design's
+        vision loop (default 8 and 15, :func:`sims.scenarios.insertion_t_max`): run longer to decide the
+        episodes the default leaves undecided.
 
     Returns
     -------
@@ -94,7 +99,8 @@ def simulate(
     Raises
     ------
     InputError
-        Unknown scenario, ``seeds < 1``, ``workers < 1`` or ``calib_scale < 0``.
+        Unknown scenario, ``seeds < 1``, ``workers < 1``, ``calib_scale < 0`` or a ``time_constants`` that
+        is not a finite number > 0 or is given with ``short`` or for ``cover`` / ``refute``.
     ConfigError, FileNotFoundError
         The design file is invalid or missing.
 
@@ -132,7 +138,8 @@ def simulate(
     from .scenarios import build_jobs, summarize
 
     d = design if isinstance(design, SimDesign) else load_sim_design(design)
-    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm)
+    jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm,
+                      time_constants=time_constants)
     done = 0
 
     def _advance(_i: int, _result: dict) -> None:

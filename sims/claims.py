@@ -77,8 +77,9 @@ support it, else UNDECIDED.
   episode agrees and at least one is decided, REFUTED when one disagrees.
 * ``insertion`` and ``large-error`` also: "insertion region" — for each
   combined episode the contact-phase analysis
-  (:func:`toolkit.analysis.contact_phase.predict`, at the nominal
-  calibration and μ, with the episode's drawn normal tilt) predicts whether
+  (:func:`predict_episode`: the approach of the image-based loop at the
+  episode's drawn calibration and normal tilt, the contact gains at the
+  nominal calibration and μ) predicts whether
   its start inserts; an episode agreeing supports it, a decided one
   disagreeing refutes it; CONFIRMED when every episode is decided and agrees.
 """
@@ -222,11 +223,12 @@ def timeout_outcome(result: dict, cfg: Any, concerns: str = "convergence",
     moving = _peg_moving(result, W) if getattr(cfg, "task", "position") == "insertion" else None
     if e_b < DECREASE_FRACTION * e_a or moving:
         still = f"still decreasing ({falls})" if e_b < DECREASE_FRACTION * e_a else f"{moving} ({falls})"
+        longer = "; a longer run may decide it" if getattr(cfg, "task", None) == "insertion" else ""
         if t_need > t_max:
             return UNDECIDED, (f"timeout, too short: at rate {r:.3g}/s {e0:.0f} → {eps:g} px needs {need} "
-                               f"> t_max {t_max:g} s; {still}")
+                               f"> t_max {t_max:g} s; {still}{longer}")
         return UNDECIDED, (f"timeout, progressing but slower than λ implies: {still}; at rate "
-                           f"{r:.3g}/s {eps:g} px by {need} ≤ t_max {t_max:g} s")
+                           f"{r:.3g}/s {eps:g} px by {need} ≤ t_max {t_max:g} s{longer}")
     why = f"timeout, image error stopped decreasing: {falls}{'; peg not moving' if moving is not None else ''} " \
           f"(t_max {t_max:g} s)"
     if "stalled" in REFUTING[concerns]:
@@ -467,6 +469,36 @@ def _start_error(cfg: Any) -> np.ndarray:
     return np.concatenate([T[:3, 3], np.asarray(r2thetau(T[:3, :3]), float)])
 
 
+def predict_episode(design: Any, rep: dict, pair: dict, cfg: Any) -> dict:
+    """The contact-phase analysis' prediction for one episode (:func:`toolkit.analysis.contact_phase.predict`).
+
+    The episode's own world: its start (``cfg.eTe0``), the peg's axis tilted by its drawn ``normal_tilt_*``
+    (the world's :meth:`sims.world.PegHoleSpec.fRp`) and the approach of the image-based loop at its drawn
+    calibration (:func:`toolkit.study.contact.vision_task`); the contact gains, μ and the face are those of
+    ``pair`` (for the claim ``toolkit.insertion_study(..., worst_case=False)``: the nominal calibration and μ).
+
+    Parameters
+    ----------
+    design : SimDesign
+    rep : dict
+        ``toolkit.insertion_study(design.design, ...)`` as the caller built it (the claim: ``worst_case=False``).
+    pair : dict
+        Its entry for the episode's combination.
+    cfg : EpisodeConfig
+    """
+    from toolkit import predict_insertion, vision_task
+
+    from .world import PegHoleSpec
+
+    system = design.design.system
+    e = (cfg.errors or {}).get(pair["sensor"], {})
+    fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
+    theta = system.errors_from_dict({f"{s}.{k}": v for s, d in (cfg.errors or {}).items() for k, v in d.items()})
+    task = vision_task(system, design.design.weights[cfg.combination], theta)
+    return predict_insertion(pair["gains"], pair["work_piece"], _start_error(cfg), pair["face"], pair["Mv_nominal"],
+                             rep["t_r_s"], fRp=fRp, task=task)
+
+
 @register("insertion", "large-error")
 def insertion_region_agrees(ctx: Context) -> dict | None:
     """The analysis' insertion region (toolkit.study.contact) predicts each combined episode's outcome."""
@@ -484,14 +516,9 @@ def insertion_region_agrees(ctx: Context) -> dict | None:
     pair = rep["pairs"].get(comb) if comb else None
     if pair is None:
         return None
-    from .world import PegHoleSpec
-
     rows = []
     for label, cfg, r in eps:
-        e = (cfg.errors or {}).get(pair["sensor"], {})
-        fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
-        pred = toolkit.predict_insertion(pair["gains"], pair["work_piece"], _start_error(cfg), pair["face"],
-                                         pair["Mv_nominal"], rep["t_r_s"], fRp=fRp)
+        pred = predict_episode(ctx.design, rep, pair, cfg)
         out, why = episode_outcome(r, cfg, "insertion")
         sim = None if out == UNDECIDED else out == SUPPORTS
         rows.append({"variant": label, "seed": r.get("seed"), "predicted": pred["route"],
@@ -506,8 +533,9 @@ def insertion_region_agrees(ctx: Context) -> dict | None:
         detail += f"; {len(rows) - len(dec)} undecided"
     verdict = (UNDECIDED_VERDICT if not dec else CONFIRMED if len(agree) == len(dec) and len(dec) == len(rows)
                else REFUTED if len(agree) < len(dec) else UNDECIDED_VERDICT)
-    return claim("insertion region", "the analysis' contact phase (toolkit.analysis.contact_phase, nominal "
-                 "calibration and μ, the episode's drawn normal tilt) predicts whether each start inserts",
+    return claim("insertion region", "the analysis' contact phase (toolkit.analysis.contact_phase: the "
+                 "approach of the image-based loop at the episode's drawn calibration and normal tilt, the contact "
+                 "gains and μ at the nominal calibration) predicts whether each start inserts",
                  verdict, detail, episodes=rows)
 
 

@@ -143,6 +143,8 @@ def _cover_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) 
 INSERTION_TIME_CONSTANTS = 8.0
 #: … a large-error one at least as many as its 300 s give the paper's λ = 0.1, κ_c = 0.5 (1 / 0.05 s⁻¹ each)
 LARGE_ERROR_TIME_CONSTANTS = 15.0
+#: the scenarios whose horizon is counted in time constants (``--time-constants`` overrides it), with the default
+HORIZON_TIME_CONSTANTS = {"insertion": INSERTION_TIME_CONSTANTS, "large-error": LARGE_ERROR_TIME_CONSTANTS}
 
 
 def insertion_t_max(design: SimDesign, combination: str, base: float,
@@ -163,7 +165,8 @@ def insertion_t_max(design: SimDesign, combination: str, base: float,
     return float(max(base, time_constants / rate)) if rate > 0 else float(base)
 
 
-def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
+                    time_constants: float | None = None) -> list[Job]:
     """Scenario 2: pure vision, combined, combined without dead-zone."""
     comb = _combination(design, "insertion")
     vision = _camera_pair(design, comb)
@@ -171,7 +174,9 @@ def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: flo
     for s in range(seeds):
         err = sample_errors(design, s, calib_scale)
         base = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, (0, 0, -35.0), (0, 0, 0)), errors=err,
-                             seed=s, t_max=20.0 if short else insertion_t_max(design, comb, 90.0), task="insertion")
+                             seed=s, task="insertion",
+                             t_max=20.0 if short else insertion_t_max(design, comb, 90.0,
+                                                                      time_constants or HORIZON_TIME_CONSTANTS["insertion"]))
         jobs.append(("vision", replace(base, combination=vision), s == 0))
         jobs.append(("combined", base, s == 0))
         if not short:
@@ -185,7 +190,8 @@ LARGE_ERROR_DRAWS = 100
 LARGE_ERROR_MARGIN_PX = 40.0
 
 
-def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float) -> list[Job]:
+def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
+                      time_constants: float | None = None) -> list[Job]:
     """Scenario 3: combined insertion from a large random 6-DOF error (Fig. 9)."""
     comb = _combination(design, "insertion")
     jobs: list[Job] = []
@@ -198,8 +204,9 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
             t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
             r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
             cfg = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, t, r), errors=err,
-                                seed=s, t_max=60.0 if short else insertion_t_max(design, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS),
-                                task="insertion")
+                                seed=s, task="insertion",
+                                t_max=60.0 if short else insertion_t_max(design, comb, 300.0,
+                                                                         time_constants or HORIZON_TIME_CONSTANTS["large-error"]))
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))
@@ -236,7 +243,7 @@ _BUILDERS = {"cover": _cover_jobs, "insertion": _insertion_jobs, "large-error": 
 
 
 def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0,
-               elastic_arm: bool = False) -> list[Job]:
+               elastic_arm: bool = False, time_constants: float | None = None) -> list[Job]:
     """Episodes of a scenario: ``(variant, config, keep_traces)``.
 
     Parameters
@@ -251,17 +258,34 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         Scale of the calibration errors drawn in the design's box (0: perfect).
     elastic_arm : bool
         Every episode with the arm's joint elasticity (:func:`sims.loop.elastic_mount`).
+    time_constants : float, optional
+        Horizon of the insertion and large-error episodes in time constants of the design's vision loop
+        (:func:`insertion_t_max`; default :data:`INSERTION_TIME_CONSTANTS`, :data:`LARGE_ERROR_TIME_CONSTANTS`):
+        a longer run may decide episodes still going in at the default horizon. Refused for the other
+        scenarios and with ``short``.
 
     Raises
     ------
     InputError
-        Unknown scenario or ``seeds < 1``.
+        Unknown scenario; ``seeds < 1``; ``time_constants`` not a finite number > 0, given with ``short``, or
+        given for a scenario other than insertion / large-error.
     """
     if name not in SCENARIOS:
         raise InputError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
     if seeds < 1:
         raise InputError(f"--seeds must be ≥ 1, got {seeds}")
-    jobs = _BUILDERS[name](design, seeds, short, calib_scale)
+    if time_constants is not None:
+        if not (np.isfinite(time_constants) and time_constants > 0):
+            raise InputError(f"--time-constants must be a finite number > 0, got {time_constants}")
+        if name not in HORIZON_TIME_CONSTANTS:
+            raise InputError(f"--time-constants sets the horizon of {' and '.join(HORIZON_TIME_CONSTANTS)} only, "
+                             f"not of {name!r}")
+        if short:
+            raise InputError("--time-constants has no effect with --short (its episodes last 20 s / 60 s)")
+    if name in HORIZON_TIME_CONSTANTS:
+        jobs = _BUILDERS[name](design, seeds, short, calib_scale, time_constants)
+    else:
+        jobs = _BUILDERS[name](design, seeds, short, calib_scale)
     if elastic_arm:
         jobs = [(label, replace(cfg, elastic_arm=True), keep) for label, cfg, keep in jobs]
     return jobs

@@ -67,6 +67,7 @@ _API: dict[str, str] = {
     "check": "toolkit.study.check:check",
     "insertion_study": "toolkit.study.contact:insertion_study",
     "predict_insertion": "toolkit.analysis.contact_phase:predict",
+    "vision_task": "toolkit.study.contact:vision_task",
     # presentation
     "report": "toolkit.present.report:build_report",
     "render_report": "toolkit.present.report:render_report",

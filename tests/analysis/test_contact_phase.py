@@ -83,9 +83,9 @@ def test_tip_offset_uses_the_rodrigues_rotation_of_the_geometry_module():
 
 def test_threshold_tilt_and_entry_push_formulas():
     g = gains(b=500.0, dzf=4.5, dzr=0.7)
-    # κ_f δ_r / (κ_c m_r b_r) = 0.5·0.7 / (0.5·1·5) = 0.14 rad > asin(3/30) = 5.74°: tilted at the chamfer
+    # κ_f δ_r / (κ_c m_r b_r) = 0.5·0.7 / (0.5·1·5) = 0.14 rad > acos(30/30.1) = 4.67°: tilted at the chamfer
     assert cp.threshold_tilt(g) == pytest.approx(0.14)
-    assert np.degrees(cp.entry_tilt_limit(WP)) == pytest.approx(np.degrees(np.arcsin(0.1)))
+    assert cp.entry_tilt_limit(WP) == pytest.approx(np.arccos(30.0 / 30.1))
     assert not cp.chamfer_equilibrium(g, WP)["enters"]
     assert cp.chamfer_equilibrium(gains(), WP)["enters"]          # δ_r = 0.2 N·m: 0.04 rad
     # entrance: push F_qs(d) against 2 μ min(δ_f, δ_r / r)
@@ -280,3 +280,205 @@ def test_single_dead_zone_both_branches_against_the_conditions(m_n_min):
             assert mu <= 0.25 and ok.max() == ds[-1]
         else:
             assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])
+
+
+def _width_at_corner(D: float, H: float, th: float, y: float) -> float:
+    """Independent 2-D geometry: the horizontal width at height ``y`` of a D × H rectangle (the peg's section)
+    tilted by ``th`` whose upper bottom corner is at the origin (the bore's corner), by clipping its outline."""
+    # bottom edge from the upper corner B = (0, 0) down to A, sides up along the tilted axis
+    e = np.array([np.cos(th), -np.sin(th)])          # along the end, B → A (A lower)
+    a = np.array([np.sin(th), np.cos(th)])           # the peg's axis, upwards
+    corners = [np.zeros(2), D * e, D * e + H * a, H * a]
+    xs = []
+    for p0, p1 in zip(corners, corners[1:] + corners[:1]):
+        if (p0[1] - y) * (p1[1] - y) <= 0 and p0[1] != p1[1]:
+            s = (y - p0[1]) / (p1[1] - p0[1])
+            xs.append(p0[0] + s * (p1[0] - p0[0]))
+    return max(xs) - min(xs)
+
+
+def test_bore_entry_tilt_is_where_the_tilted_peg_spans_the_hole_at_its_corner():
+    D, W = WP.peg_side, WP.peg_side + WP.clearance
+    # bisection on the clipped outline: the tilt at which the section through the corner is as wide as the hole
+    lo, hi = 1e-4, 0.3
+    for _ in range(80):
+        m = 0.5 * (lo + hi)
+        lo, hi = (m, hi) if _width_at_corner(D, 0.1, m, 0.0) < W else (lo, m)
+    assert cp.bore_entry_tilt(WP) == pytest.approx(lo, rel=1e-9)
+    assert np.degrees(cp.bore_entry_tilt(WP)) == pytest.approx(4.67, abs=0.01)
+    assert cp.bore_entry_tilt(WP) == pytest.approx(np.sqrt(2 * WP.clearance / D), rel=0.01)   # small-clearance form
+
+
+def test_entry_tilt_limit_is_the_smaller_of_the_chamfer_and_the_bore():
+    assert cp.entry_tilt_limit(WP) == pytest.approx(cp.bore_entry_tilt(WP))
+    assert cp.bore_entry_tilt(WP) < np.arcsin(WP.chamfer / WP.peg_side)
+    loose = PegInHole(clearance=0.001)           # 1 mm: the bore admits 14.6°, the chamfer 5.74°
+    assert cp.entry_tilt_limit(loose) == pytest.approx(np.arcsin(0.1))
+
+
+def test_low_side_toward_axis_by_the_depths_of_the_peg_end():
+    # initial_error's tilt moves the tip away from the axis: the end's side towards the axis is the low one
+    x = cp.initial_error(0.012, 0.03, np.radians(3.0), azimuth=0.7)
+    assert cp.low_side_toward_axis(x, WP) == pytest.approx(1.0)
+    x[3:] *= -1
+    assert cp.low_side_toward_axis(x, WP) == pytest.approx(-1.0)
+    # independent: the depth (z into the hole) of the end's points at ±ρ along the direction to the axis
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        y = np.r_[rng.uniform(-0.02, 0.02, 2), -0.03, rng.uniform(-0.05, 0.05, 2), 0.0]
+        q = cp.tip_offset_error(y, WP)
+        u = -q[:2] / np.hypot(q[0], q[1])
+        R = np.asarray(cp.angvec2r(y[3:]), float)
+        r = np.array([0.0, 0.0, WP.tip_offset])
+        dz = [(R @ (r + s * 0.01 * np.r_[u, 0.0]))[2] for s in (1.0, -1.0)]
+        assert (cp.low_side_toward_axis(y, WP) > 0) == (dz[0] > dz[1])
+
+
+def test_the_face_levels_a_peg_whose_low_side_lands_on_it():
+    g = gains(b=150.0)
+    face = cp.face_equilibrium(g, WP)
+    x = cp.initial_error(0.03, 0.04, np.radians(5.0))           # low side over the hole: kept
+    land = cp.landing(g, WP, x)
+    over = cp.predict(g, WP, x, face, land=land)
+    assert over["low_side_toward_axis"] > 0 and over["landing_tilt_deg"] > 1.0
+    assert over["entry_tilt_deg"] == pytest.approx(np.degrees(cp.threshold_tilt(g)) + over["landing_tilt_deg"])
+    y = x.copy()
+    y[3:] *= -1                                                  # low side on the face: levelled
+    on = cp.predict(g, WP, y, face)
+    assert land["offset_m"] > WP.lead_in and on["landing_offset_m"] > WP.lead_in      # both on the face
+    assert on["low_side_toward_axis"] < 0
+    assert on["entry_tilt_deg"] == pytest.approx(np.degrees(cp.threshold_tilt(g)))
+
+
+@pytest.fixture(scope="module")
+def right_task():
+    from toolkit.spec import load_system
+    from toolkit.study.contact import vision_task
+
+    system = load_system()
+    return system, vision_task(system, {"right": 0.835, "wrist": 0.165})
+
+
+def _pose_ode_landing(task, g, wp, x0, dt=0.05):
+    """Independent integration of the pose: R' = R [ω]×, t' = R v with v = −λκ_c ê_v (RK4 on R and t)."""
+    from scipy.spatial.transform import Rotation
+
+    def f(R, t):
+        e = np.asarray(task(np.r_[t, Rotation.from_matrix(R).as_rotvec()][None]), float)[0]
+        v = -g.lam * g.kappa_c * e
+        W = np.array([[0, -v[5], v[4]], [v[5], 0, -v[3]], [-v[4], v[3], 0]])
+        return R @ W, R @ v[:3]
+    R, t = np.asarray(cp.angvec2r(x0[3:]), float), np.array(x0[:3])
+    assert -cp.tip_offset_error(np.asarray(x0, float), wp)[2] > wp.insertion_depth    # starts above the face
+    prev = None
+    while True:
+        q = cp.tip_offset_error(np.r_[t, Rotation.from_matrix(R).as_rotvec()], wp)
+        if -q[2] <= wp.insertion_depth:
+            s = (-prev[0][2] - wp.insertion_depth) / (q[2] - prev[0][2])
+            qq = prev[0] + s * (q - prev[0])
+            ax = prev[1] + s * (R[:, 2] - prev[1])
+            return float(np.hypot(qq[0], qq[1])), float(np.arccos(ax[2] / np.linalg.norm(ax)))
+        prev = (q, R[:, 2].copy())
+        k1 = f(R, t)
+        k2 = f(R + 0.5 * dt * k1[0], t + 0.5 * dt * k1[1])
+        k3 = f(R + 0.5 * dt * k2[0], t + 0.5 * dt * k2[1])
+        k4 = f(R + dt * k3[0], t + dt * k3[1])
+        R = R + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        t = t + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        U, _, Vt = np.linalg.svd(R)
+        R = U @ Vt
+
+
+def test_nonlinear_approach_against_an_independent_pose_integration(right_task):
+    _, task = right_task
+    g = gains(lam=0.0326)
+    for x0 in (cp.initial_error(0.03, 0.085, np.radians(6.0)), cp.initial_error(0.01, 0.06, np.radians(-4.0), 1.0)):
+        land = cp.landing(g, WP, x0, task=task)
+        off, tilt = _pose_ode_landing(task, g, WP, x0)
+        assert land["offset_m"] == pytest.approx(off, abs=2e-5)            # 20 µm of a 5–12 mm offset
+        assert cp.hole_tilt(land["x"])[0] == pytest.approx(tilt, abs=2e-5)   # rad
+
+
+def test_nonlinear_approach_is_the_linearised_one_near_the_goal(right_task):
+    system, _ = right_task
+    from toolkit.study.contact import vision_task
+
+    g = gains(lam=0.0326)
+    # two cameras, weights not summing to 1, a force sensor among them, a calibration error: ê_v = Σ κ_i ê_i / κ_c
+    w = {"left": 0.3, "right": 0.2, "wrist": 0.5}
+    th = system.errors_from_dict({"left.fx_scale": 0.05, "right.handeye_yaw_deg": 3.0, "left.depth_scale": 0.2})
+    Ms = system.matrices(th)
+    Mv = (0.3 * np.asarray(Ms["left"], float) + 0.2 * np.asarray(Ms["right"], float)) / 0.5
+    assert np.abs(Mv - np.eye(6)).max() > 0.01                  # not the identity: the test can see the weights
+    task = vision_task(system, w, th)
+    x = cp.initial_error(0.02, 0.05, np.radians(3.0), 0.4)
+    eps = 1e-6
+    assert np.asarray(task((eps * x)[None]), float)[0] / eps == pytest.approx(Mv @ x, rel=1e-4, abs=1e-8)
+    # far from it the image-based path bends: Fig. 9's corner start lands elsewhere than the straight decay says
+    _, rt = right_task
+    M = np.asarray(system.matrices(system.box.nominal())["right"], float)
+    far = cp.initial_error(0.04, 0.085, np.radians(6.0))
+    assert abs(cp.landing(g, WP, far, task=rt)["offset_m"] - cp.landing(g, WP, far, M)["offset_m"]) > 5e-4
+
+
+def test_vision_task_needs_a_camera(right_task):
+    system, _ = right_task
+    from toolkit.analysis.robust.domain import PoseModel
+    from toolkit.errors import InputError
+    from toolkit.study.contact import vision_task
+
+    with pytest.raises(InputError, match="no camera"):
+        vision_task(system, {"wrist": 1.0})
+    with pytest.raises(InputError, match="weights must name cameras only"):
+        PoseModel(system, "x", system.box.nominal(), weights={"wrist": 1.0})
+
+
+def test_hole_tilt_is_the_angle_between_the_axes_and_ignores_a_yaw():
+    from scipy.spatial.transform import Rotation
+
+    fRp = np.asarray(cp.angvec2r(np.array([np.radians(10.0), np.radians(-6.0), 0.0])), float)
+    # a pure yaw about the peg's own axis (in the hole's frame) is no tilt
+    x = cp.flange_error(np.r_[0.01, 0.0, -0.03, 0.0, 0.0, np.radians(4.0)], fRp)
+    assert cp.hole_tilt(x, fRp)[0] == pytest.approx(0.0, abs=1e-12)
+    assert cp.low_side_toward_axis(x, WP, fRp) == 0.0
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        y = np.r_[rng.uniform(-0.02, 0.02, 3), rng.uniform(-0.1, 0.1, 3)]
+        # independent: the peg's axis Rp e_z turned by the flange's rotation, seen from the hole (Rpᵀ)
+        axis = fRp.T @ Rotation.from_rotvec(y[3:]).as_matrix() @ fRp @ np.array([0.0, 0.0, 1.0])
+        t, low = cp.hole_tilt(y, fRp)
+        assert t == pytest.approx(np.arccos(axis[2]), abs=1e-12)
+        # the end's lowest point, brute force over the end's rim in the peg's frame, seen in the hole's frame
+        Rh = fRp.T @ Rotation.from_rotvec(y[3:]).as_matrix() @ fRp
+        ang = np.linspace(0, 2 * np.pi, 3601)
+        rim = np.stack([Rh @ np.array([np.cos(a), np.sin(a), 0.0]) for a in ang])
+        deepest = rim[int(np.argmax(rim[:, 2])), :2]
+        assert low @ (deepest / np.linalg.norm(deepest)) == pytest.approx(1.0, abs=1e-5)
+    # with a large yaw about the peg's own axis the low side still points where the end sinks in the hole
+    y = np.r_[0.0, 0.0, -0.03, Rotation.from_euler("zy", [np.radians(90.0), np.radians(3.0)]).as_rotvec()]
+    Rh = Rotation.from_rotvec(y[3:]).as_matrix()
+    rim = np.stack([Rh @ np.array([np.cos(a), np.sin(a), 0.0]) for a in np.linspace(0, 2 * np.pi, 3601)])
+    deepest = rim[int(np.argmax(rim[:, 2])), :2]
+    assert cp.hole_tilt(y)[1] @ (deepest / np.linalg.norm(deepest)) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_a_start_that_does_not_reach_the_face_does_not_insert():
+    g = gains(b=150.0)
+    face = cp.face_equilibrium(g, WP)
+    x = cp.initial_error(0.01, 0.3, 0.0)                         # 300 mm above: 1 time constant is too short
+    land = cp.landing(g, WP, x, t_end=1.0 / (g.lam * g.kappa_c))
+    assert not land["reached"]
+    p = cp.predict(g, WP, x, face, land=land)
+    assert p["route"] == "unreached" and not p["inserts"]
+    assert cp.landing(g, WP, x)["reached"]                       # in the default 8 time constants it does
+
+
+def test_approach_rejects_a_bad_horizon():
+    from toolkit.errors import InputError
+
+    x = cp.initial_error(0.01, 0.05, 0.0)
+    with pytest.raises(InputError, match="steps must be ≥ 2"):
+        cp.landing(gains(), WP, x, steps=1)
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(InputError, match="t_end must be a finite time > 0"):
+            cp.landing(gains(), WP, x, t_end=bad)

@@ -53,7 +53,7 @@ FLAGS = {
              ("--margin", None, False), ("--json", False, False)],
     "simulate": [("design", None, False), ("--scenario -s", None, True), ("--seeds", 3, False), ("--workers", 1, False),
                  ("-o --output --outdir", "sim-out", False), ("--short", False, False), ("--calib-scale", 1.0, False),
-                 ("--elastic-arm", False, False)],
+                 ("--elastic-arm", False, False), ("--time-constants", None, False)],
     "contact": [("design", None, False), ("--envelope", None, False), ("--grid", "9,5,3", False), ("--plot", None, False),
                 ("--json", False, False), ("-o --output --json-file", None, False)],
     "document": [("source", None, False), ("-o --output", "design-document", False), ("--sim", [], False),

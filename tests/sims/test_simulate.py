@@ -29,8 +29,9 @@ def design():
 def tiny_jobs(monkeypatch):
     """The scenario's first two episodes, ``T_MAX`` long."""
 
-    def tiny(name, d, seeds, short=False, calib_scale=1.0, elastic_arm=False):
-        jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm)[:2]
+    def tiny(name, d, seeds, short=False, calib_scale=1.0, elastic_arm=False, time_constants=None):
+        jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm,
+                               time_constants=time_constants)[:2]
         return [(label, replace(cfg, t_max=T_MAX), keep) for label, cfg, keep in jobs]
 
     monkeypatch.setattr(scenarios, "build_jobs", tiny)
@@ -77,3 +78,21 @@ def test_simulate_without_outdir_writes_nothing_and_workers_do_not_change_result
     two = sims.simulate(design, "cover", seeds=1, short=True, workers=2)
     assert one["files"] == [] and list(tmp_path.iterdir()) == []
     assert _physics(one) == _physics(two)
+
+
+def test_cli_simulate_says_how_to_decide_episodes_still_going_in(tiny_jobs, tmp_path, capsys):
+    from toolkit.cli import main
+
+    # the scenario's full episodes (not --short), cut to T_MAX by the fixture: every one times out too short
+    rc = main(["simulate", "--scenario", "insertion", "--seeds", "1", "--time-constants", "9", "-o", str(tmp_path)])
+    out = capsys.readouterr().out
+    m = json.loads((tmp_path / "insertion_metrics.json").read_text())
+    ins = next(c for c in m["claims"] if c["claim"] == "inserts")
+    assert ins["verdict"] == "UNDECIDED" and "timeout, too short" in ins["detail"]
+    assert "still going in at the horizon: try a longer --time-constants (now 9)" in out
+    assert rc == 1
+    # with --short the option is refused (its episodes have fixed lengths), one line, exit 2
+    rc = main(["simulate", "--scenario", "insertion", "--short", "--time-constants", "9", "-o", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no effect with --short" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -68,6 +68,18 @@ def test_insertion_timeout_gives_a_slow_design_the_time_its_rate_needs(design):
     assert insertion_t_max(design, "insertion", 300.0, LARGE_ERROR_TIME_CONSTANTS) == pytest.approx(300.0)
     jobs = build_jobs("large-error", slow, 1)
     assert jobs[0][1].t_max == pytest.approx(15.0 / (0.02 * 0.5))
+    # --time-constants: a longer horizon for both insertion scenarios, the other scenarios untouched
+    assert build_jobs("large-error", slow, 1, time_constants=20.0)[0][1].t_max == pytest.approx(20.0 / 0.01)
+    ins = build_jobs("insertion", slow, 1, time_constants=12.0)
+    assert [cfg.t_max for _, cfg, _ in ins] == pytest.approx([12.0 / 0.01] * len(ins))
+    from toolkit.errors import InputError
+    for bad in (0.0, -3.0, float("inf"), float("nan")):
+        with pytest.raises(InputError, match="--time-constants must be a finite number > 0"):
+            build_jobs("insertion", slow, 1, time_constants=bad)
+    with pytest.raises(InputError, match="horizon of insertion and large-error only, not of 'cover'"):
+        build_jobs("cover", slow, 1, time_constants=12.0)
+    with pytest.raises(InputError, match="no effect with --short"):
+        build_jobs("insertion", slow, 1, short=True, time_constants=12.0)
 
 
 def test_elastic_arm_is_the_joint_compliance_in_series_with_the_mount():

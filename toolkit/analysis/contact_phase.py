@@ -18,13 +18,16 @@ unchanged above its threshold and gives 0 below (§5.2). Teaching by showing
 puts the vision goal exactly at the taught pose (the peg in the hole), so
 calibration errors change the *path* (through ``M_v``), not the goal.
 
-**Approach** (:func:`landing`). In free space the force loop is idle and
-``ẋ = −λ κ_c M_v x`` (first order, at rate λ for the paper's λ): every
-component decays together, so the tip moves along an almost straight line to
-its goal. It reaches the hole's top face with the lateral offset
-``x_land ≈ x_lat · d / z`` (``d`` the insertion depth, ``z`` the height of
-the start above the goal): it enters directly when ``x_land`` is below the
-lead-in ``c + clearance/2`` (the chamfer).
+**Approach** (:func:`approach_paths`, :func:`landing`). In free space the force loop is idle and
+``v_r = −λ κ_c ê_v``. With the vision part's task function (the combination's cameras at a calibration,
+``toolkit.study.contact.vision_task``) the path is the image-based loop's own: it bends, and the tilt
+left at the face can differ from what a straight decay gives. Without it the loop is linearised at the
+goal, ``ẋ = −λ κ_c M_v x``: every component decays together, so the tip moves along an almost straight
+line to its goal, and reaches the hole's top face with the lateral offset ``x_land ≈ x_lat · d / z``
+(``d`` the insertion depth, ``z`` the height of the start above the goal). It enters directly when
+``x_land`` is below the lead-in ``c + clearance/2`` (the chamfer). Landing on the face, a peg whose low
+side lands on the face is levelled by it; one whose low side hangs over the hole rests on the rim and keeps
+its tilt (:func:`low_side_toward_axis`).
 
 **On the top face** (:func:`face_equilibrium`). The vision loop still wants
 to go ``d`` deeper, so the normal force settles where the force loop cancels
@@ -53,7 +56,8 @@ verdict uses the upper bound).
 vision loop's push into a centring force; friction blocks the slide only if
 ``μ ≥ tan 45° = 1`` (the normal reaction, yielded to by the force loop,
 has no component along the chamfer); the contact force is the quasi-static
-force along the chamfer's normal.
+force along the chamfer's normal. The peg passes into the bore only with a tilt below
+:func:`entry_tilt_limit` (the tilt it carries, plus what the torque loop adds on the chamfer).
 
 **Against a wall** (:func:`wall_equilibrium`). Inside the hole, a flange
 offset ``x_w`` from the axis presses the peg on a wall with
@@ -61,8 +65,8 @@ offset ``x_w`` from the axis presses the peg on a wall with
 (when the force loop sees it) within ``μ (b_t/b_n)(m_t/m_n) x_w`` of the
 bottom.
 
-Not modelled: the peg's tilt changing the lever arms, wedging of a tilted
-peg at the hole's entrance (two-point contact), the dynamics between the
+Not modelled: the peg's tilt changing the lever arms, wedging of a tilted peg inside the bore
+(Whitney's two-point contact below the entrance; :func:`wedging_tilt` is information), the dynamics between the
 equilibria (impact: :mod:`toolkit.analysis.contact_force`). The DART
 simulation is the judge of these; ``analyses/contact_region.py`` compares the
 region with it. Units: SI.
@@ -70,12 +74,14 @@ region with it. Units: SI.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
+from toolkit.errors import InputError
 from toolkit.models.contact import PegInHole
 from toolkit.models.geometry import angvec2r
 
@@ -221,14 +227,35 @@ def face_equilibrium(g: ContactGains, wp: PegInHole, lever: float | None = None)
 
 
 def entry_tilt_limit(wp: PegInHole) -> float:
-    """Largest tilt of the peg with which it enters the hole from the chamfer [rad].
+    """Largest tilt of the peg with which it passes the hole's entrance [rad]: the smaller of two limits.
 
-    A peg tilted by θ has the two edges of its end ``D sin θ`` apart in
-    height; beyond the chamfer's depth ``c`` the lower edge meets the wall
-    below the chamfer while the upper one is still on the chamfer or the face
-    (two-point contact, jamming): ``θ < asin(c / D)``.
+    * The chamfer: a peg tilted by θ has the two edges of its end ``D sin θ`` apart in height; beyond the
+      chamfer's depth ``c`` the lower edge meets the wall below the chamfer while the upper one is still on
+      the chamfer or the face: ``θ < asin(c / D)``.
+    * The bore (:func:`bore_entry_tilt`): when the upper edge reaches the entrance's corner, the peg's width
+      there is ``D / cos θ``; it passes only if that fits the hole's side ``D + clearance``:
+      ``θ < acos(D / (D + clearance))`` (≈ sqrt(2·clearance / D), 4.7° for the default work piece). A
+      tilt above it is a two-point contact between the corner and the opposite wall before the upper edge
+      is in: the peg has to level first.
     """
+    return float(min(chamfer_tilt_limit(wp), bore_entry_tilt(wp)))
+
+
+def chamfer_tilt_limit(wp: PegInHole) -> float:
+    """The chamfer's limit of :func:`entry_tilt_limit`, ``asin(c / D)`` [rad]."""
     return float(np.arcsin(min(1.0, wp.chamfer / wp.peg_side)))
+
+
+def bore_entry_tilt(wp: PegInHole) -> float:
+    """Largest tilt with which the peg's upper edge passes the entrance's corner into the bore [rad].
+
+    In the plane of the tilt, a peg of side ``D`` tilted by θ whose upper edge is at the corner of one wall
+    reaches across the hole's side ``W = D + clearance`` at the height of that corner: its end spans
+    ``D cos θ`` and its far side, leaning out by ``tan θ`` over the ``D sin θ`` the lower edge is deeper,
+    adds ``D sin²θ / cos θ``; in all ``D / cos θ``. It fits when ``D / cos θ ≤ W``:
+    ``θ ≤ acos(D / W)``.
+    """
+    return float(np.arccos(wp.peg_side / (wp.peg_side + wp.clearance)))
 
 
 def wedging_tilt(wp: PegInHole, mu: float) -> float:
@@ -271,8 +298,8 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
     offset ``x_e`` down the chamfer (default: the whole lead-in). It enters
     when the larger of ``θ(T)`` and the tilt held at the torque dead-zone's edge
     (:func:`threshold_tilt`), plus the tilt left from the approach
-    (``approach_tilt`` [rad], :func:`landing`), is below ``asin(c / D)``
-    (:func:`entry_tilt_limit`). ``wedging_tilt_deg`` (:func:`wedging_tilt`, at μ) is information: the
+    (``approach_tilt`` [rad], :func:`landing`), is below the entry limit
+    (:func:`entry_tilt_limit`: the chamfer's ``asin(c / D)`` and the bore's ``acos(D / (D + clearance))``). ``wedging_tilt_deg`` (:func:`wedging_tilt`, at μ) is information: the
     tilt below which the peg cannot wedge once in the hole; this tilt estimate is an upper bound too loose
     to judge it (docs/contact.md: DART's tilts at the entrance).
     """
@@ -467,23 +494,120 @@ def tip_offset_error(x: np.ndarray, wp: PegInHole, fRp: np.ndarray | None = None
 
     ``q = Rpᵀ (t + (R(θu) − I) r)`` with ``r = Rp (0, 0, tip_offset)``; ``Rp`` (``fRp``, default ``I``)
     is the peg's axis in the sensor frame (the true normal, ``normal_tilt_*``), which is the hole's axis at
-    the taught pose.
+    the taught pose: one (3, 3) for every error, or one per row of ``x`` (n × 3 × 3 for ``x`` n × 6).
     """
     x = np.asarray(x, float)
-    Rp = np.eye(3) if fRp is None else np.asarray(fRp, float)
-    r = Rp @ np.array([0.0, 0.0, wp.tip_offset])
     X = x.reshape(-1, 6)
+    Rp = np.eye(3) if fRp is None else np.asarray(fRp, float)
+    Rp = np.broadcast_to(Rp, (X.shape[0], 3, 3))
+    r = Rp[:, :, 2] * wp.tip_offset                     # Rp (0, 0, tip_offset), per row
     R = Rotation.from_rotvec(X[:, 3:]).as_matrix()     # R(θu), the same map as toolkit.models.geometry.angvec2r
-    q = (X[:, :3] + np.einsum("nij,j->ni", R, r) - r) @ Rp
+    q = np.einsum("nji,nj->ni", Rp, X[:, :3] + np.einsum("nij,nj->ni", R, r) - r)
     return q.reshape((*x.shape[:-1], 3))
 
 
-def landing(g: ContactGains, wp: PegInHole, x0: np.ndarray, Mv: np.ndarray | None = None,
-            t_end: float | None = None, steps: int = 2000, fRp: np.ndarray | None = None) -> dict:
-    """The approach in free space: where the tip reaches the top face's level [SI].
+def _body_step(P: np.ndarray, V: np.ndarray, dt: float) -> np.ndarray:
+    """Poses ``P`` (n × 6, ``[t; θu]`` of ``e*Te``) moved for ``dt`` by constant body twists ``V`` (n × 6,
+    ``[v; ω]``): the rotation exactly, the translation along the rotation of the step's middle (second order)."""
+    R = Rotation.from_rotvec(P[:, 3:])
+    Rm = R * Rotation.from_rotvec(V[:, 3:] * (0.5 * dt))
+    return np.hstack([P[:, :3] + Rm.apply(V[:, :3] * dt), (R * Rotation.from_rotvec(V[:, 3:] * dt)).as_rotvec()])
 
-    ``x(t) = exp(−λ κ_c M_v t) x0`` (the force loop idle); the tip reaches the
-    face when its height above the goal falls to ``d``.
+
+def approach_paths(g: ContactGains, wp: PegInHole, X0: np.ndarray, Mv: np.ndarray | None = None, *,
+                   task: Callable[[np.ndarray], np.ndarray] | None = None, fRps: list | None = None,
+                   t_end: float | None = None, steps: int | None = None) -> list[dict]:
+    """The approach in free space of several starts at once: where each tip reaches the top face's level [SI].
+
+    The force loop is idle, so ``v_r = −λ κ_c ê_v`` (eq. 10 without the force term). Two models of the
+    vision part:
+
+    * ``task`` (poses ``P`` (n × 6) → ``ê_v`` (n × 6), e.g. :func:`toolkit.study.contact.vision_task`):
+      the nonlinear image-space loop, the flange moved by the body twist ``v_r`` (the twist of the step's
+      middle; the translation along the middle's rotation: second order); its path bends as the image-based
+      law bends it, so the tilt and the offset at the face are the loop's own;
+    * otherwise the loop linearised at the goal, ``x(t) = exp(−λ κ_c M_v t) x0`` (``Mv``, default ``I``).
+
+    Parameters
+    ----------
+    g : ContactGains
+        λ and κ_c set the rate ``λ κ_c``.
+    wp : PegInHole
+    X0 : (n, 6) array
+        Initial flange errors ``[t; θu]`` [m, rad] in the desired flange frame (z < 0: above the goal).
+    Mv : (6, 6) array, optional
+        Vision part of the linearised loop (default ``I``; not used with ``task``).
+    task : callable, optional
+        The vision part's task function, poses (n × 6, SI) → ``ê_v`` (n × 6).
+    fRps : list of (3, 3) arrays or None, optional
+        Per start, the peg's axis in the sensor frame (:func:`tip_offset_error`; default ``I``).
+    t_end : float, optional
+        Horizon [s] (default ``8 / (λ κ_c)``).
+    steps : int, optional
+        Time steps, at least 2 (default 2000 linearised, 400 nonlinear).
+
+    Returns
+    -------
+    list of dict
+        Per start: ``reached`` (the tip reached the face's level within ``t_end``), ``t_s`` (the time it did;
+        0 if it starts below it; ``t_end`` if not reached), ``offset_m`` (lateral tip offset then [m]), ``x``
+        (the flange error then).
+    """
+    X0 = np.atleast_2d(np.asarray(X0, float))
+    n = X0.shape[0]
+    Rps = np.stack([np.eye(3) if f is None else np.asarray(f, float) for f in ([None] * n if fRps is None else fRps)])
+    a = g.lam * g.kappa_c
+    t_end = 8.0 / a if t_end is None else t_end
+    steps = (400 if task is not None else 2000) if steps is None else int(steps)
+    if steps < 2:
+        raise InputError(f"approach_paths: steps must be ≥ 2, got {steps}")
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise InputError(f"approach_paths: t_end must be a finite time > 0 [s], got {t_end}")
+    dt = t_end / (steps - 1)
+    d = wp.insertion_depth
+
+    def tips(X):
+        return tip_offset_error(X, wp, Rps)
+
+    if task is None:
+        E = expm(-a * (np.eye(6) if Mv is None else np.asarray(Mv, float)) * dt)
+
+        def step(X):
+            return X @ E.T
+    else:
+        def step(X):
+            Xm = _body_step(X, -a * np.asarray(task(X), float), 0.5 * dt)
+            return _body_step(X, -a * np.asarray(task(Xm), float), dt)
+    X = X0.copy()
+    q = tips(X)
+    out: list = [None] * n
+    for i in range(n):
+        if -q[i, 2] <= d:
+            out[i] = {"reached": True, "t_s": 0.0, "offset_m": float(np.hypot(q[i, 0], q[i, 1])), "x": X[i].copy()}
+    for k in range(1, steps):
+        if all(o is not None for o in out):
+            break
+        Xn = step(X)
+        qn = tips(Xn)
+        for i in range(n):
+            if out[i] is None and -qn[i, 2] <= d:
+                h0, h1 = -q[i, 2], -qn[i, 2]
+                s = (h0 - d) / (h0 - h1) if h0 != h1 else 1.0
+                qi = q[i] + s * (qn[i] - q[i])
+                out[i] = {"reached": True, "t_s": float((k - 1 + s) * dt), "offset_m": float(np.hypot(qi[0], qi[1])),
+                          "x": X[i] + s * (Xn[i] - X[i])}
+        X, q = Xn, qn
+    for i in range(n):
+        if out[i] is None:
+            out[i] = {"reached": False, "t_s": float(t_end), "offset_m": float(np.hypot(q[i, 0], q[i, 1])),
+                      "x": X[i].copy()}
+    return out
+
+
+def landing(g: ContactGains, wp: PegInHole, x0: np.ndarray, Mv: np.ndarray | None = None, *,
+            t_end: float | None = None, steps: int | None = None, fRp: np.ndarray | None = None,
+            task: Callable[[np.ndarray], np.ndarray] | None = None) -> dict:
+    """The approach in free space of one start: where the tip reaches the top face's level [SI].
 
     Parameters
     ----------
@@ -492,37 +616,55 @@ def landing(g: ContactGains, wp: PegInHole, x0: np.ndarray, Mv: np.ndarray | Non
     x0 : (6,) array
         Initial flange error ``[t; θu]`` [m, rad] (z < 0: above the goal).
     Mv : (6, 6) array, optional
-        Vision part ``Σ κ_i M_i / κ_c`` (default: ``I``, the nominal).
-    t_end : float, optional
-        Horizon [s] (default ``8 / (λ κ_c)``).
+        Vision part of the linearised loop (default ``I``; not used with ``task``).
+    t_end, steps : optional
+        Horizon [s] and time steps (:func:`approach_paths`).
     fRp : (3, 3) array, optional
         The peg's axis in the sensor frame (:func:`tip_offset_error`; default ``I``).
+    task : callable, optional
+        The vision part's task function: the nonlinear loop (:func:`approach_paths`).
 
     Returns
     -------
     dict
-        ``t_s`` (time to reach the face; 0 if the tip starts below it),
+        ``reached``, ``t_s`` (time to reach the face; 0 if the tip starts below it),
         ``offset_m`` (lateral tip offset then), ``x`` (the flange error then).
     """
-    Mv = np.eye(6) if Mv is None else np.asarray(Mv, float)
-    a = g.lam * g.kappa_c
-    t_end = 8.0 / a if t_end is None else t_end
-    ts = np.linspace(0.0, t_end, steps)
-    E = expm(-a * Mv * (ts[1] - ts[0]))
-    xs = np.empty((steps, 6))
-    xs[0] = np.asarray(x0, float)
-    for i in range(1, steps):
-        xs[i] = E @ xs[i - 1]
-    q = tip_offset_error(xs, wp, fRp)
-    h = -q[:, 2]                       # height of the tip above its goal, along the hole's axis
-    d = wp.insertion_depth
-    if h[0] <= d:
-        return {"t_s": 0.0, "offset_m": float(np.hypot(q[0, 0], q[0, 1])), "x": xs[0]}
-    i = int(np.argmax(h <= d)) if np.any(h <= d) else steps - 1
-    s = (h[i - 1] - d) / (h[i - 1] - h[i]) if h[i - 1] != h[i] else 1.0
-    qi = q[i - 1] + s * (q[i] - q[i - 1])
-    return {"t_s": float(ts[i - 1] + s * (ts[i] - ts[i - 1])), "offset_m": float(np.hypot(qi[0], qi[1])),
-            "x": xs[i - 1] + s * (xs[i] - xs[i - 1])}
+    return approach_paths(g, wp, np.asarray(x0, float)[None], Mv, task=task, fRps=[fRp], t_end=t_end,
+                          steps=steps)[0]
+
+
+def hole_tilt(x: np.ndarray, fRp: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """The peg's tilt from the hole's axis for the flange error ``x`` (``[t; θu]``), and its low side.
+
+    The rotation in the hole's frame is ``R_h = Rpᵀ R(θu) Rp`` (``Rp`` = ``fRp``, the peg's axis in the
+    sensor frame; :func:`flange_error` is the inverse map) and the peg's axis there is ``a = R_h e_z``.
+    Returns the angle between the peg's axis and the hole's, ``acos(a_z)`` [rad], and the unit lateral
+    direction, in the hole's frame, of the peg end's lowest side: the end is the plane normal to ``a``, whose
+    steepest way down (deeper, +z) is ``e_z − a_z a``, laterally ``−a_z (a_x, a_y)``, so it is ``−(a_x, a_y)``
+    normalised (zeros for an untilted peg). A yaw about the peg's own axis is not a tilt.
+    """
+    Rp = np.eye(3) if fRp is None else np.asarray(fRp, float)
+    Rh = Rp.T @ np.asarray(angvec2r(np.asarray(x, float)[3:]), float) @ Rp
+    low = -np.array([Rh[0, 2], Rh[1, 2]])
+    n = float(np.hypot(low[0], low[1]))
+    return float(np.arccos(np.clip(Rh[2, 2], -1.0, 1.0))), (low / n if n > 1e-15 else np.zeros(2))
+
+
+def low_side_toward_axis(x: np.ndarray, wp: PegInHole, fRp: np.ndarray | None = None) -> float:
+    """Cosine between the direction of the peg's lowest side and the direction from the tip to the hole's axis.
+
+    For the flange error ``x`` (``[t; θu]``), the low side's direction is :func:`hole_tilt`'s.
+    Positive: the low side hangs over the hole and the peg lands on the face's rim
+    with it (the face cannot level it); negative: the low side lands on the face, whose reaction levels the
+    peg. 0 for an untilted peg or a tip on the axis.
+    """
+    _, low = hole_tilt(x, fRp)
+    q = tip_offset_error(np.asarray(x, float), wp, fRp)
+    nq = float(np.hypot(q[0], q[1]))
+    if nq < 1e-12 or not low.any():
+        return 0.0
+    return float(low @ (-q[:2]) / nq)
 
 
 def initial_error(lateral: float, height: float, tilt: float, azimuth: float = 0.0) -> np.ndarray:
@@ -562,7 +704,8 @@ class RegionPoint:
     landing_offset: float
     t_land: float
     route: str   # "direct" (lands on the chamfer), "face" (slides in from the face), "blocked" (rests on the face),
-    #              "tilted" (reaches the chamfer but tilts beyond the entry limit), "stalled" (too weak a push at
+    #              "tilted" (reaches the chamfer but tilts beyond the entry limit), "unreached" (the approach does not
+    #              reach the face within its horizon), "stalled" (too weak a push at
     #              the entrance, :func:`entry_push`)
     inserts: bool
     peak_force: float
@@ -570,59 +713,90 @@ class RegionPoint:
 
 
 def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibrium, Mv: np.ndarray | None = None,
-            t_r: float = 0.0, fRp: np.ndarray | None = None) -> dict:
+            t_r: float = 0.0, fRp: np.ndarray | None = None, task: Callable[[np.ndarray], np.ndarray] | None = None,
+            land: dict | None = None) -> dict:
     """The analysis' verdict for one initial flange error ``x0 = [t; θu]`` [m, rad] (desired flange frame).
 
-    ``fRp``: the peg's axis in the sensor frame (the true normal; default ``I``).
+    ``fRp``: the peg's axis in the sensor frame (the true normal; default ``I``). ``task``: the vision part's
+    task function for the nonlinear approach (:func:`approach_paths`; default: linearised with ``Mv``);
+    ``land``: the approach's result when already computed.
 
-    Returns ``route`` (``direct``, ``face``, ``blocked``, ``tilted``, ``stalled``), ``inserts``,
-    ``landing_offset_m``, ``t_land_s``, ``peak_force_N`` and ``entry_tilt_deg`` (see :func:`insertion_region`).
+    The tilt the peg carries into the chamfer: all of the approach's when it lands on the chamfer directly;
+    from the face, the approach's when its low side hangs over the hole (:func:`low_side_toward_axis` > 0:
+    it rests on the rim with it), none when its low side lands on the face (the face's reaction levels it).
+
+    Returns ``route`` (``direct``, ``face``, ``blocked``, ``tilted``, ``stalled``; ``unreached`` when the
+    approach does not reach the face within its horizon), ``inserts``,
+    ``landing_offset_m``, ``t_land_s``, ``peak_force_N``, ``landing_tilt_deg``, ``low_side_toward_axis`` and
+    ``entry_tilt_deg`` (see :func:`insertion_region`).
     """
-    land = landing(g, wp, x0, Mv, fRp=fRp)
+    if land is None:
+        land = landing(g, wp, x0, Mv, fRp=fRp, task=task)
+    if not land.get("reached", True):    # the approach does not reach the face in 8 time constants (or is lost)
+        return {"route": "unreached", "inserts": False, "landing_offset_m": land["offset_m"], "t_land_s": land["t_s"],
+                "peak_force_N": 0.0, "entry_tilt_deg": float("nan"),
+                "landing_tilt_deg": float(np.degrees(hole_tilt(land["x"], fRp)[0])), "low_side_toward_axis": 0.0}
     v_a = g.lam * g.kappa_c * g.m_n * wp.insertion_depth
     f_imp = face_normal_force(g, wp) + g.k * v_a * t_r
     pushes = entry_push(g, wp)["enters"]
-    tilt0 = float(np.hypot(land["x"][3], land["x"][4]))     # the approach's tilt left at the face
+    tilt0 = hole_tilt(land["x"], fRp)[0]                     # the approach's tilt left at the face
+    toward = low_side_toward_axis(land["x"], wp, fRp)
     if land["offset_m"] < wp.lead_in:
         ch = chamfer_equilibrium(g, wp, land["offset_m"], tilt0)
         route = "tilted" if not ch["enters"] else "direct" if pushes else "stalled"
         peak = max(ch["normal_force_N"], f_imp)
     else:
-        ch = chamfer_equilibrium(g, wp, None, tilt0)
+        ch = chamfer_equilibrium(g, wp, None, tilt0 if toward > 0 else 0.0)
         route = ("blocked" if not face.slides_in else "tilted" if not ch["enters"] else
                  "face" if pushes else "stalled")
         peak = max(face.normal_force, ch["normal_force_N"], f_imp)
     return {"route": route, "inserts": route in ("direct", "face"), "landing_offset_m": land["offset_m"],
-            "t_land_s": land["t_s"], "peak_force_N": float(peak), "entry_tilt_deg": ch["entry_tilt_deg"]}
+            "t_land_s": land["t_s"], "peak_force_N": float(peak), "entry_tilt_deg": ch["entry_tilt_deg"],
+            "landing_tilt_deg": float(np.degrees(tilt0)), "low_side_toward_axis": toward}
+
+
+def _start_frames(lateral: float, height: float, tilt: float, normal_tilt: float) -> list:
+    """The start's flange errors and peg axes for each sign of the normal's tilt (:func:`region_point`)."""
+    x0 = initial_error(lateral, height, tilt)
+    out = []
+    for sgn in ((1.0, -1.0) if normal_tilt else (0.0,)):
+        fRp = np.asarray(angvec2r(np.array([0.0, sgn * normal_tilt, 0.0])), float)
+        out.append((flange_error(x0, fRp), fRp))
+    return out
+
+
+def _region_point(lateral, height, tilt, ps) -> RegionPoint:
+    """The worse of a start's predictions (one per sign of the normal's tilt): one that does not insert, else
+    the larger peak force, else the larger landing offset; the peak force is the larger of the signs'."""
+    p = max(ps, key=lambda q: (not q["inserts"], q["peak_force_N"], q["landing_offset_m"]))
+    peak = max(q["peak_force_N"] for q in ps)       # the peak force of either sign
+    return RegionPoint(float(lateral), float(height), float(tilt), p["landing_offset_m"], p["t_land_s"], p["route"],
+                       p["inserts"], float(peak), float(np.radians(p["entry_tilt_deg"])))
 
 
 def region_point(g: ContactGains, wp: PegInHole, lateral: float, height: float, tilt: float,
                  face: FaceEquilibrium, Mv: np.ndarray | None = None, t_r: float = 0.0,
-                 normal_tilt: float = 0.0) -> RegionPoint:
+                 normal_tilt: float = 0.0, task: Callable[[np.ndarray], np.ndarray] | None = None) -> RegionPoint:
     """The analysis' verdict for one start of the grid (see :func:`insertion_region`).
 
     ``normal_tilt`` [rad]: the largest tilt of the peg's axis in the sensor frame (the true normal); the
-    start is on the hole's axis (:func:`flange_error`) and the worse of the two signs is kept.
+    start is on the hole's axis (:func:`flange_error`) and the worse of the two signs is kept. ``task``: the
+    vision part's task function for the nonlinear approach (:func:`approach_paths`).
     """
-    x0 = initial_error(lateral, height, tilt)
-    ps = []
-    for sgn in ((1.0, -1.0) if normal_tilt else (0.0,)):
-        fRp = np.asarray(angvec2r(np.array([0.0, sgn * normal_tilt, 0.0])), float)
-        ps.append(predict(g, wp, flange_error(x0, fRp), face, Mv, t_r, fRp=fRp))
-    p = max(ps, key=lambda q: q["landing_offset_m"])
-    return RegionPoint(float(lateral), float(height), float(tilt), p["landing_offset_m"], p["t_land_s"], p["route"],
-                       p["inserts"], p["peak_force_N"], float(np.radians(p["entry_tilt_deg"])))
+    ps = [predict(g, wp, x0, face, Mv, t_r, fRp=fRp, task=task)
+          for x0, fRp in _start_frames(lateral, height, tilt, normal_tilt)]
+    return _region_point(lateral, height, tilt, ps)
 
 
 def insertion_region(g: ContactGains, wp: PegInHole, laterals: np.ndarray, heights: np.ndarray,
                      tilts: np.ndarray, Mv: np.ndarray | None = None, t_r: float = 0.0,
-                     normal_tilt: float = 0.0) -> dict:
+                     normal_tilt: float = 0.0, task: Callable[[np.ndarray], np.ndarray] | None = None) -> dict:
     """The set of initial errors from which the design inserts, on a grid [SI].
 
     A start inserts when its approach lands within the lead-in (``direct``)
     or when the peg resting on the face slides in (``face``,
     :func:`face_equilibrium`), and it then enters from the chamfer with a
-    tilt below the entry limit (:func:`chamfer_equilibrium`) and a push that
+    tilt below the entry limit (:func:`chamfer_equilibrium`, :func:`entry_tilt_limit`) and a push that
     beats the entrance's friction (:func:`entry_push`); otherwise it is
     ``blocked`` on the face, ``tilted`` at the chamfer or ``stalled`` at the
     entrance.
@@ -632,12 +806,15 @@ def insertion_region(g: ContactGains, wp: PegInHole, laterals: np.ndarray, heigh
     laterals, heights, tilts : 1-D arrays
         Lateral offsets [m], heights of the start above the goal [m] and tilts [rad].
     Mv : (6, 6) array, optional
-        Vision part for the approach (default ``I``).
+        Vision part for the linearised approach (default ``I``).
     t_r : float
         Reaction time of the force loop [s] (impact term of the peak force).
     normal_tilt : float
         Largest tilt of the peg's axis in the sensor frame over the error box [rad]
         (``normal_tilt_*``; the worst sign at each start).
+    task : callable, optional
+        The vision part's task function (poses → ``ê_v``) for the nonlinear approach
+        (:func:`approach_paths`); all the grid's starts are integrated together.
 
     Returns
     -------
@@ -648,8 +825,15 @@ def insertion_region(g: ContactGains, wp: PegInHole, laterals: np.ndarray, heigh
     """
     face = face_equilibrium(g, wp)
     ch = chamfer_equilibrium(g, wp)
-    pts = [region_point(g, wp, a, h, t, face, Mv, t_r, normal_tilt)
-           for a in laterals for h in heights for t in tilts]
+    starts = [(a, h, t) for a in laterals for h in heights for t in tilts]
+    frames = [_start_frames(a, h, t, normal_tilt) for a, h, t in starts]
+    flat = [xf for fr in frames for xf in fr]
+    lands = approach_paths(g, wp, np.array([x for x, _ in flat]), Mv, task=task, fRps=[f for _, f in flat])
+    pts, k = [], 0
+    for (a, h, t), fr in zip(starts, frames):
+        ps = [predict(g, wp, x0, face, Mv, t_r, fRp=fRp, land=lands[k + j]) for j, (x0, fRp) in enumerate(fr)]
+        k += len(fr)
+        pts.append(_region_point(a, h, t, ps))
     ins = np.array([p.inserts for p in pts]).reshape(len(laterals), len(heights), len(tilts))
     return {"points": pts, "inserts": ins, "face": face, "chamfer": ch, "wall": wall_equilibrium(g, wp),
             "entry": entry_push(g, wp), "lead_in_m": wp.lead_in}
@@ -675,6 +859,7 @@ def envelope_verdict(region: dict, f_max: float) -> dict:
                           f"{region['lead_in_m'] * 1e3:.2f} mm)",
                "tilted": f"tilted {np.degrees(worst.entry_tilt):.1f}° at the chamfer (contacts, torque dead-zone "
                          f"and the approach's tilt; entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
+               "unreached": "the approach does not reach the top face within 8 time constants",
                "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × friction {e['friction_N']:.3g} N "
                           "at the entrance"}[worst.route]
         note += (f"; {worst.route}, e.g. from {worst.lateral * 1e3:.0f} mm lateral, {worst.height * 1e3:.0f} mm "

@@ -27,6 +27,11 @@ def simulate(
     calib_scale: float = typer.Option(1.0, "--calib-scale", help="Scale of the sampled calibration errors (0: perfect)."),
     elastic_arm: bool = typer.Option(False, "--elastic-arm",
                                      help="Joint elasticity of the arm (harmonic drives, estimate) in series with the mount."),
+    time_constants: float | None = typer.Option(None, "--time-constants",
+                                                help="Horizon of insertion / large-error episodes in time "
+                                                     "constants 1/(λκ_c) of the design (default 8 / 15; at least "
+                                                     "90 s / 300 s): run longer to decide the episodes still "
+                                                     "going in. Not with --short."),
 ) -> None:
     """Run a simulation scenario and report whether it confirms the design."""
     from rich.console import Console
@@ -49,7 +54,7 @@ def simulate(
 
     try:
         summary = sims.simulate(design, scenario, seeds=seeds, short=short, calib_scale=calib_scale, workers=workers,
-                                elastic_arm=elastic_arm,
+                                elastic_arm=elastic_arm, time_constants=time_constants,
                                 outdir=outdir, progress=advance)
     finally:
         prog.stop()
@@ -65,6 +70,14 @@ def simulate(
     out.print(f"wrote {len(summary['files'])} files to {outdir}", markup=False)
     for c in summary["claims"]:
         out.print(f"{c['verdict']:10s} {c['claim']}: {c['detail']}", markup=False, highlight=False)
+    from sims.scenarios import HORIZON_TIME_CONSTANTS
+
+    if scenario in HORIZON_TIME_CONSTANTS and not short and any(
+            c["verdict"] == "UNDECIDED" and ("timeout, progressing" in c["detail"] or "timeout, too short" in c["detail"])
+            for c in summary["claims"]):
+        n = time_constants or HORIZON_TIME_CONSTANTS[scenario]
+        out.print(f"still going in at the horizon: try a longer --time-constants (now {n:g})", markup=False,
+                  highlight=False)
     verdict = summary["verdict"]
     counts = [c["verdict"] for c in summary["claims"]]
     out.print(f"verdict: {verdict} (claims: {counts.count('CONFIRMED')} confirmed, "

@@ -107,7 +107,7 @@ def design_table(d) -> Table:
             t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
                       _fmt(v[f"damping_{n}"]["margin"]))
             t.add_row(f"B {n} torque [N·m·s/rad]", _fmt(float(min(d.damping[n][3:]))),
-                      "tilt at δ_r ≤ entry limit / 2", "")
+                      "tilt at δ_r ≤ chamfer limit / 2", "")
             vz = v[f"dead_zone_{n}"]
             dz = (f"{_fmt(float(min(d.dead_zone[n][:2])))} / {_fmt(float(d.dead_zone[n][2]))} / "
                   f"{_fmt(float(min(d.dead_zone[n][3:5])))}")

@@ -19,10 +19,11 @@ from toolkit.present.robust_plots import _fig, _save
 
 #: colour of each route of :class:`toolkit.analysis.contact_phase.RegionPoint`
 ROUTE_COLOURS = {"direct": "#1b9e77", "face": "#66a61e", "blocked": "#d95f02", "tilted": "#7570b3",
-                 "stalled": "#e7298a"}
+                 "stalled": "#e7298a", "unreached": "#666666"}
 ROUTE_LABELS = {"direct": "inserts: lands on the chamfer", "face": "inserts: slides in from the face",
                 "blocked": "blocked on the top face", "tilted": "tilts beyond entry at the chamfer",
-                "stalled": "stalls at the entrance (push too weak)"}
+                "stalled": "stalls at the entrance (push too weak)",
+                "unreached": "does not reach the face in 8 time constants"}
 
 
 def region_figure(pair: dict, path: str | Path, title: str = "", simulated: Sequence[dict] = ()) -> Path:
@@ -37,6 +38,15 @@ def region_figure(pair: dict, path: str | Path, title: str = "", simulated: Sequ
     simulated : sequence of dict, optional
         ``{"lateral_mm", "height_mm", "tilt_deg", "inserted"}`` per simulated start.
     """
+    plt = _fig()
+    fig = region_plot(pair, title, simulated)
+    _save(fig, path)
+    plt.close(fig)
+    return Path(path)
+
+
+def region_plot(pair: dict, title: str = "", simulated: Sequence[dict] = ()):
+    """The figure of :func:`region_figure` (a matplotlib Figure, not saved)."""
     plt = _fig()
     pts = pair["region"]["points"]
     tilts = sorted({p.tilt for p in pts})
@@ -67,13 +77,14 @@ def region_figure(pair: dict, path: str | Path, title: str = "", simulated: Sequ
     if simulated:
         axes[0][0].scatter([], [], s=110, marker="o", c="k", label="DART: inserted")
         axes[0][0].scatter([], [], s=110, marker="o", facecolors="none", edgecolors="k", label="DART: not inserted")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    legend: dict = {}               # every panel's routes (a route may appear in one tilt's panel only)
+    for ax in axes[0]:
+        for h_, l_ in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(l_, h_)
+    fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=3, fontsize=8, frameon=False)
     f = pair["face"]
     fig.suptitle(title or (f"insertion region (B = {pair['gains'].b_force:.3g} N·s/m, dead-zones "
                            f"{pair['gains'].dz_force:.3g} lateral / {pair['gains'].dz_n:.3g} axial N, {pair['gains'].dz_torque:.3g} N·m): on the face "
                            f"N = {f.normal_force:.3g} N, rests ≤ {f.x_rest * 1e3:.2g} mm off"), fontsize=10)
     fig.tight_layout(rect=(0, 0.12, 1, 0.95))
-    _save(fig, path)
-    plt.close(fig)
-    return Path(path)
+    return fig

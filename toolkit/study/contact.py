@@ -11,6 +11,7 @@ lie inside? Used by ``taskfn contact``, by :func:`toolkit.study.check.verify`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,12 @@ def friction_max(system: System, sensor: str, assumptions: dict) -> float:
     return float(system.force_sensors[sensor].contact.friction) * (1.0 + DEFAULT_FRICTION_SPREAD)
 
 
+def camera_weights(system: System, weights: dict) -> tuple[dict, float]:
+    """The cameras of a combination with κ > 0, and ``κ_c`` their sum."""
+    cams = {s: float(k) for s, k in weights.items() if s in system.cameras and k > 0}
+    return cams, float(sum(cams.values()))
+
+
 def vision_gains(system: System, w: dict, M: dict, sensor: str) -> dict:
     """Gains of the vision part ``M_v = Σ κ_i M_i / κ_c`` over the samples [-].
 
@@ -56,8 +63,7 @@ def vision_gains(system: System, w: dict, M: dict, sensor: str) -> dict:
     λ_min(sym) of the lateral rotation block; ``Mv_nominal``: ``M_v`` at the
     first sample (the nominal point).
     """
-    cams = {s: k for s, k in w.items() if s in system.cameras and k > 0}
-    kc = float(sum(cams.values()))
+    cams, kc = camera_weights(system, w)
     Mv = sum(k * np.asarray(M[s], float) for s, k in cams.items()) / kc
     Mv = Mv.reshape(-1, 6, 6)
     n = np.asarray(system.force_sensors[sensor].contact.points[0].normal, float)
@@ -65,6 +71,39 @@ def vision_gains(system: System, w: dict, M: dict, sensor: str) -> dict:
             "m_n": float(cfm.normal_gain(Mv, n).max()), "m_n_min": float(cfm.normal_gain(Mv, n).min()),
             "m_r": float(lambda_min_sym(Mv[:, 3:5, 3:5]).min()),
             "Mv_nominal": Mv[0]}
+
+
+def vision_task(system: System, weights: dict, theta: np.ndarray | None = None) -> Callable[[np.ndarray], np.ndarray]:
+    """The vision part's task function ``ê_v(p) = Σ κ_i ê_i(p) / κ_c`` of a combination's cameras.
+
+    Parameters
+    ----------
+    system : System
+    weights : dict sensor → κ
+        The combination's weights; force sensors and zero weights are left out, κ_c is the cameras' sum.
+    theta : array, optional
+        Calibration error in the box's order and file units (``system.errors_from_dict``); default nominal.
+
+    Returns
+    -------
+    callable
+        ``P (n × 6, flange errors [t; θu] in SI) → ê_v (n × 6)``: the image-based loop of
+        :class:`toolkit.analysis.robust.domain.PoseModel` with the cameras' weights, for the nonlinear
+        approach of :func:`toolkit.analysis.contact_phase.approach_paths`.
+
+    Raises
+    ------
+    InputError
+        No camera with κ > 0.
+    """
+    from toolkit.analysis.robust.domain import PoseModel
+
+    cams, kc = camera_weights(system, weights)
+    if not kc > 0:
+        raise InputError(f"vision_task: no camera with κ > 0 in {dict(weights)}; the approach needs one")
+    th = system.box.nominal() if theta is None else np.asarray(theta, float)
+    model = PoseModel(system, "approach", th, weights={s: k / kc for s, k in cams.items()})
+    return model.task
 
 
 def contact_gains(design: Design, combination: str, sensor: str, M: dict, k_max: float) -> tuple[cp.ContactGains, dict]:
@@ -138,7 +177,8 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
             wp = design.system.force_sensors[n].contact.work_piece
             lat, hts, tilts = grid_of(env, grid)
             nt = normal_tilt_max(design, n) if normal_tilt else 0.0
-            region = cp.insertion_region(g, wp, lat, hts, tilts, vg["Mv_nominal"], t_r, nt)
+            region = cp.insertion_region(g, wp, lat, hts, tilts, vg["Mv_nominal"], t_r, nt,
+                                         task=vision_task(design.system, w))
             verdict = cp.envelope_verdict(region, f_max)
             verdict["condition"] += (f" (envelope {env['lateral_mm']:g} mm lateral, {env['height_mm']:g} mm above, "
                                      f"{env['tilt_deg']:g}°; peg axis tilted up to {np.degrees(nt):.3g}° in the sensor)")

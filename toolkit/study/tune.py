@@ -443,7 +443,7 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     return dr
 
 
-#: the torque loop may hold the peg at most 1/TILT_SAFETY of the entry tilt limit at its dead-zone's edge
+#: the torque loop may hold the peg at most 1/TILT_SAFETY of the chamfer's tilt limit at its dead-zone's edge
 TILT_SAFETY = 2.0
 
 
@@ -451,7 +451,10 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
     """6. Dead-zones: force from the face's friction and the entrance (eq. 28, one threshold), torque
     ``r·δ_f``; both ≥ 3σ of the noise.
     Then the torque damping: the tilt held at the torque dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)``
-    (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the entry tilt limit / TILT_SAFETY."""
+    (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the chamfer's tilt limit ``asin(c/D)`` /
+    TILT_SAFETY. (Not the entry limit, which the bore's ``acos(D/(D + clearance))`` makes smaller: the
+    stiffer torque loop that half of it asks for, B_r 0.79 instead of 0.64 N·m·s/rad on the default,
+    inserted 3/5 from Fig. 9's starts in DART against 4/5, docs/contact.md.)"""
     dz = {n: np.asarray(v, float).copy() for n, v in st.base.dead_zone.items()}
     damping = {n: np.asarray(v, float).copy() for n, v in design.damping.items()}
     st.tables["friction"] = {}
@@ -467,10 +470,10 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
         tab["torque_dead_zone_Nm"] = float(dz[n][3])
         g = fs["gains"]
         if g is not None:
-            th = cp.entry_tilt_limit(fs["work_piece"]) / TILT_SAFETY
+            th = cp.chamfer_tilt_limit(fs["work_piece"]) / TILT_SAFETY
             br_min = g.kappa_f * float(dz[n][3]) / (g.kappa_c * g.m_r * th)
             tab["torque_damping_min_Nms_per_rad"] = br_min
-            tab["torque_damping_rule"] = (f"b_r ≥ κ_f δ_r / (κ_c m_r θ), θ = entry tilt limit / {TILT_SAFETY:g} = "
+            tab["torque_damping_rule"] = (f"b_r ≥ κ_f δ_r / (κ_c m_r θ), θ = chamfer's tilt limit / {TILT_SAFETY:g} = "
                                           f"{np.degrees(th):.3g}°: the tilt the torque loop holds at its dead-zone")
             damping[n][3:] = np.maximum(damping[n][3:], br_min)
             _entrance(tab, replace(g, dz_force=float(dz[n][0]), dz_force_normal=float(dz[n][2]),

@@ -87,14 +87,21 @@ class PoseModel:
     """Named CasADi Function of the current pose for one output at one calibration error.
 
     ``domain_<output>: p (6: t [m], θu [rad]) → M (6×6), e_hat (6), e_parts (6k),
-    uv (2P, true pixels), z (P, depths [m])``.
+    uv (2P, true pixels), z (P, depths [m])``. ``weights`` (camera → κ) replaces the output's own weights (a
+    combination's cameras without its force sensor; ``output`` then only names the Function): used as given,
+    not normalised, zeros allowed.
     """
 
-    def __init__(self, system: System, output: str, theta: np.ndarray, condition: str = "sym"):
+    def __init__(self, system: System, output: str, theta: np.ndarray, condition: str = "sym",
+                 weights: dict[str, float] | None = None):
         if condition not in CONDITIONS:
             raise InputError(f"domain: condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
         self.condition = condition
-        if output in system.cameras:
+        if weights is not None:     # the cameras of a combination with a force sensor (the contact phase's approach)
+            if not weights or any(n not in system.cameras for n in weights):
+                raise InputError(f"domain: weights must name cameras only, got {', '.join(weights) or 'none'}")
+            weights = {n: float(k) for n, k in weights.items()}
+        elif output in system.cameras:
             weights = {output: 1.0}
         elif output in system.combinations and all(k in system.cameras for k in system.combinations[output]):
             weights = dict(system.combinations[output])
@@ -176,7 +183,7 @@ class PoseModel:
         Rb = Rotation.from_rotvec(base[:, 3:])
         Q = np.hstack([base[:, :3] + Rb.apply(STEP * X[:, :3]),
                        (Rb * Rotation.from_rotvec(STEP * X[:, 3:])).as_rotvec()])   # p · exp(hξ), first order
-        g = (self._task(Q) - np.repeat(E, counts, axis=0)) / STEP
+        g = (self.task(Q) - np.repeat(E, counts, axis=0)) / STEP
         vals = np.einsum("ij,ij->i", X, g)
         vals = np.where(np.isfinite(vals), vals, -np.inf)
         return np.minimum.reduceat(vals, np.r_[0, np.cumsum(counts)[:-1]])
@@ -189,7 +196,7 @@ class PoseModel:
             self._maps[key] = f.map(m, "thread", 2)
         return self._maps[key], m
 
-    def _task(self, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    def task(self, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
         """``ê`` at poses ``P`` (N × 6, SI), without ``M`` (its own, smaller Function)."""
         P = np.atleast_2d(np.asarray(P, float))
         N = P.shape[0]
