@@ -4,9 +4,10 @@ Per physics tick (1 ms) the Python work is kept small: a first-order
 velocity lag (the robot's, from the design's ``robot_lag``), the resolved
 rate ``q̇ = J⁺ v_r`` (minimum joint velocity, joint limits and joint speed
 limits respected), one ``setCommands`` and one ``world.step``, and one read
-of the mount deflection (for the 1 kHz force trace). Vision runs every
-vision period (cameras acquired one after the other, ``inter_camera_delay``
-apart), the force loop every force period.
+of the wrench the mount transmits (the 1 kHz force trace; the force sensor
+reads its mean over the force period). Vision runs every vision period
+(cameras acquired one after the other, ``inter_camera_delay`` apart), the
+force loop every force period.
 
 Failures are outcomes, never exceptions: NaN, a torque limit held, a lost
 target, a jam, a divergence or a timeout end the episode with
@@ -298,8 +299,9 @@ class Traces:
     t, pose, v_r, tip : ndarray
         Every force period: time [s]; ``e*Te`` as ``[t (m); θu (rad)]``; the
         lagged ``v_r`` [m/s, rad/s]; the peg tip in the hole frame [m].
-    defl : (n_steps + 1, 6) ndarray
-        Mount deflection at 1 kHz, ``[θ; δp]`` (DART order) [rad, m].
+    wrench : (n_steps + 1, 6) ndarray
+        Wrench ``[f; t]`` the tool exerts on the environment at 1 kHz, as the mount
+        transmits it (:meth:`sims.world.Plant.transmitted_wrench`) [N, N·m].
     vision_t, uv, pixel_error
         Every vision cycle: time [s]; measured pixels per camera [px]; pixel
         error per camera [px] (NaN when not visible).
@@ -311,7 +313,7 @@ class Traces:
     pose: np.ndarray
     v_r: np.ndarray
     tip: np.ndarray
-    defl: np.ndarray
+    wrench: np.ndarray
     vision_t: np.ndarray
     uv: dict
     pixel_error: dict
@@ -324,7 +326,7 @@ class Traces:
         n_vlog = sched.n_steps // sched.n_vis + 2
         return cls(
             t=np.full(n_log, np.nan), pose=np.full((n_log, 6), np.nan), v_r=np.full((n_log, 6), np.nan),
-            tip=np.full((n_log, 3), np.nan), defl=np.zeros((sched.n_steps + 1, 6)),
+            tip=np.full((n_log, 3), np.nan), wrench=np.zeros((sched.n_steps + 1, 6)),
             vision_t=np.full(n_vlog, np.nan),
             uv={n: np.full((n_vlog, *channels[n].uv_star.shape), np.nan) for n in cams_used},
             pixel_error={n: np.full(n_vlog, np.nan) for n in cams_used},
@@ -484,7 +486,6 @@ class Episode:
     rng: np.random.Generator
     wTe_star: np.ndarray
     hole: HoleFrame | None  # None: no hole (position task)
-    kmount: np.ndarray     # mount stiffness [N/m ×3, N·m/rad ×3]
     tr0: float             # initial translation error [m]
     rot0: float            # initial rotation error [rad]
     depths: dict = field(default_factory=dict)  # camera → z ↦ ẑ (interaction current/mean only)
@@ -634,9 +635,11 @@ class Episode:
     def _force(self, k: int) -> bool:
         """Force loop, 10 ms log and the failure checks (every force period)."""
         plant = self.plant
-        defl = plant.mount_deflection()
-        for n in self.forces_used:
-            self.ctrl.on_wrench(n, self.fsens[n].read(defl, self.rng))
+        if self.forces_used:
+            w = self.traces.wrench[max(k - self.sched.n_force, 0):k]   # the force period just ended
+            w = w.mean(axis=0) if len(w) else np.zeros(6)
+            for n in self.forces_used:
+                self.ctrl.on_wrench(n, self.fsens[n].read(w, self.rng))
         eTe = self.eTw_star @ plant.wTe()
         tip = self.hole.tip(plant.wTtool()) if self.hole is not None else None
         self.traces.log_force(k * self.sched.dt, eTe, self.state.v_f, tip)
@@ -670,7 +673,7 @@ class Episode:
         if st.sat_ticks < TORQUE_LIMIT_TICKS:
             return False
         j = int(np.argmax(lag_err))
-        f_tool = self.kmount[0] * np.linalg.norm(self.traces.defl[max(k - 1, 0), 3:])
+        f_tool = float(np.linalg.norm(self.traces.wrench[max(k - 1, 0), :3]))
         detail = (f"joint {self.plant.spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
                   f"for ≥ {TORQUE_LIMIT_TICKS * self.sched.dt * 1e3:g} ms with {f_tool:.0f} N at the tool")
         return st.fail("torque_limit", k * self.sched.dt, detail)
@@ -688,7 +691,7 @@ class Episode:
                 and dnow > -JAM_ABOVE_HOLE):
             return False
         old = st.depth_hist[-1 - w]
-        fnow = self.kmount[0] * np.linalg.norm(tr.defl[k - 1, 3:])
+        fnow = float(np.linalg.norm(tr.wrench[k - 1, :3]))
         if not (dnow - old[2] < JAM_DEPTH_PROGRESS
                 and np.linalg.norm(st.depth_hist[-1][:2] - old[:2]) < JAM_LATERAL_PROGRESS
                 and st.perr_hist[-1] > JAM_IMAGE_PROGRESS * st.perr_hist[-1 - w] and fnow > JAM_MIN_FORCE):
@@ -714,7 +717,7 @@ class Episode:
             st.cmd[:7] = qd
         plant.arm.setCommands(st.cmd)
         plant.world.step()
-        self.traces.defl[k] = plant.mount.getPositions()  # [θ; δp] (DART order), wrench in result()
+        self.traces.wrench[k] = plant.transmitted_wrench()
 
     def _lock_joints_near_limits(self, k: int, J: np.ndarray, qd: np.ndarray, v_f: np.ndarray) -> np.ndarray:
         """Lock the joints within :data:`JOINT_LIMIT_MARGIN` of a limit and moving
@@ -742,7 +745,7 @@ class Episode:
         eTe = self.eTw_star @ self.plant.wTe()
         tr_e, rot_e = _pose_error(eTe)
         q = self.plant.arm.getPositions()[:7]
-        W, W10 = _wrenches(tr.defl[:n_done], self.kmount, self.sched.n_force)
+        W, W10 = _wrenches(tr.wrench[:n_done], self.sched.n_force)
         fn, tn = np.linalg.norm(W[:, :3], axis=1), np.linalg.norm(W[:, 3:], axis=1)
         fn10, tn10 = np.linalg.norm(W10[:, :3], axis=1), np.linalg.norm(W10[:, 3:], axis=1)
         cpu = time.process_time() - cpu0
@@ -803,13 +806,9 @@ class Episode:
         }
 
 
-def _wrenches(defl: np.ndarray, kmount: np.ndarray, n_force: int) -> tuple[np.ndarray, np.ndarray]:
-    """Wrench ``[f; t]`` [N, N·m] at 1 kHz from the mount deflection ``[θ; δp]``
-    (DART order), and its means over force periods (10 ms)."""
-    W = np.empty_like(defl)
-    W[:, :3] = -kmount[0] * defl[:, 3:]
-    W[:, 3:] = -kmount[3] * defl[:, :3]
-    nb = defl.shape[0] // n_force
+def _wrenches(W: np.ndarray, n_force: int) -> tuple[np.ndarray, np.ndarray]:
+    """The 1 kHz wrench ``[f; t]`` [N, N·m] and its means over force periods (10 ms)."""
+    nb = W.shape[0] // n_force
     W10 = W[: nb * n_force].reshape(nb, n_force, 6).mean(axis=1) if nb else W[:1]
     return W, W10
 
@@ -907,14 +906,13 @@ def elastic_mount(J: np.ndarray, mount: MountSpec, joint_stiffness: np.ndarray =
                    c_rot=mount.c_rot * float(np.sqrt(k_rot / mount.k_rot)))
 
 
-def _apply_mount(plant: Plant, mount: MountSpec, k6: np.ndarray) -> None:
-    """Set the mount's springs (DART FreeJoint: rotations first) and the sensors' stiffness ``k6`` in place."""
+def _apply_mount(plant: Plant, mount: MountSpec) -> None:
+    """Set the mount's springs and dampers (DART FreeJoint: rotations first)."""
     for i in range(3):
         plant.mount.setSpringStiffness(i, mount.k_rot)
         plant.mount.setDampingCoefficient(i, mount.c_rot)
         plant.mount.setSpringStiffness(3 + i, mount.k_lin)
         plant.mount.setDampingCoefficient(3 + i, mount.c_lin)
-    k6[:] = [mount.k_lin] * 3 + [mount.k_rot] * 3
 
 
 def true_world(design: SimDesign, cfg: EpisodeConfig) -> EpisodeConfig:
@@ -973,8 +971,7 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     plant = build_plant(eTf_true, wTe_star, with_hole=with_hole, peg=cfg.peg, mount=cfg.mount,
                         dt=cfg.dt, detector=cfg.detector)
     sensors = _camera_sensors(design, cfg, wTe_star)
-    k6 = np.array([cfg.mount.k_lin] * 3 + [cfg.mount.k_rot] * 3)
-    fsens = {n: ForceSensor(n, k6, cfg.force_noise_scale * np.asarray(f.noise, float))
+    fsens = {n: ForceSensor(n, cfg.force_noise_scale * np.asarray(f.noise, float))
              for n, f in sysm.force_sensors.items()}
     channels = _teach(design, cfg, sensors, cams_used, wTe_star, rng)
     dz = {n: design.dead_zone[n] if cfg.dead_zone is None else np.asarray(cfg.dead_zone, float) for n in forces_used}
@@ -986,12 +983,12 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     tr0, rot0 = _pose_error(_initial_configuration(plant, cfg, wTe_star))
     if cfg.elastic_arm:
         cfg = replace(cfg, mount=elastic_mount(plant.jacobian_paper(), cfg.mount))
-        _apply_mount(plant, cfg.mount, k6)
+        _apply_mount(plant, cfg.mount)
     return Episode(
         cfg=cfg, plant=plant, sched=_schedule(design, cfg, cams_used), weights=weights, gain=gain,
         adaptive=adaptive, cams_used=cams_used, forces_used=forces_used, sensors=sensors, fsens=fsens,
         channels=channels, ctrl=ctrl, rng=rng, wTe_star=wTe_star,
-        hole=_hole_frame(cfg, wTe_star, eTf_true) if with_hole else None, kmount=k6, tr0=tr0, rot0=rot0,
+        hole=_hole_frame(cfg, wTe_star, eTf_true) if with_hole else None, tr0=tr0, rot0=rot0,
         depths=_depth_estimators(design, cfg, cams_used),
     )
 

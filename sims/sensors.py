@@ -4,9 +4,11 @@
   and the true hand-eye ``eTc``, Gaussian pixel noise, quantisation of the
   measured point centroids, and the field of view (a point outside the image
   or behind the camera is not measured).
-* :class:`ForceSensor`: the wrench read from the deflection of the
-  compliant mount (a strain-gauge sensor measures its own elastic
-  deflection): ``τ = −K δ`` in the TRUE sensor frame, plus Gaussian noise.
+* :class:`ForceSensor`: the wrench the compliant mount transmits, in the
+  TRUE sensor frame, averaged over the force period, plus Gaussian noise.
+  Not ``−K δ`` of the mount's deflection: DART integrates the joint springs
+  implicitly, so in contact with this light tool the deflection is not the
+  transmitted wrench (docs/simulation.md, "The force sensor's reading").
 
 Both return signals in the paper's order: pixels ``(u, v)`` per point and
 wrenches ``[f; t]`` (force first). The controller never sees anything else.
@@ -84,29 +86,22 @@ class CameraSensor:
 
 @dataclass(frozen=True, eq=False)
 class ForceSensor:
-    """Wrist F/T sensor reading the compliant mount.
+    """Wrist F/T sensor: the wrench the compliant mount transmits, with noise.
 
     Parameters
     ----------
     name : str
-    k : (6,) ndarray
-        Mount stiffness ``[k_lin ×3, k_rot ×3]`` [N/m, N·m/rad].
     noise : (6,) ndarray
         Standard deviation of the noise [N ×3, N·m ×3].
     """
 
     name: str
-    k: np.ndarray
     noise: np.ndarray
 
-    def wrench(self, deflection: np.ndarray) -> np.ndarray:
-        """Noise-free wrench ``[f; t]`` the tool exerts on the environment
-        (TRUE sensor frame) from the mount deflection ``[δp; θ]``."""
-        return -self.k * deflection
-
-    def read(self, deflection: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Measured wrench (with noise)."""
-        w = -self.k * deflection
+    def read(self, wrench: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Measured wrench ``[f; t]`` [N, N·m]: ``wrench`` (the tool on the environment, TRUE sensor
+        frame; :meth:`sims.world.Plant.transmitted_wrench`) plus Gaussian noise."""
+        w = np.asarray(wrench, float)
         if np.any(self.noise > 0):
             w = w + rng.normal(0.0, 1.0, 6) * self.noise
         return w

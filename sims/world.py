@@ -255,6 +255,16 @@ class Plant:
         """Flange body Jacobian (6×7) with rows ``[v; ω]`` in the flange frame."""
         return self.flange.getJacobian(np.zeros(3))[DART_TO_PAPER]
 
+    def transmitted_wrench(self) -> np.ndarray:
+        """Wrench ``[f; t]`` the tool exerts on the environment, in the tool's (TRUE sensor) frame about its
+        origin [N, N·m]: what the mount transmits in the last step (DART's body force of the tool, which
+        balances the contact forces), not ``−K δ`` of the deflection (:meth:`mount_deflection`): DART
+        integrates the joint springs implicitly (inertia augmented by ``h²K + hC``), and with a 0.4 kg
+        tool at ``h`` = 1 ms the deflection overstates the contact's normal force 2.4× and garbles the
+        moments (docs/simulation.md)."""
+        bf = np.asarray(self.tool.getBodyForce(), float)      # [t; f] (DART order)
+        return np.concatenate([bf[3:], bf[:3]])
+
     def mount_deflection(self) -> np.ndarray:
         """Mount deflection ``[δp; θ]`` of the tool in the sensor frame [m, rad]."""
         x = self.mount.getPositions()

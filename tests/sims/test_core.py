@@ -51,27 +51,46 @@ def test_ik_reaches_offset_pose():
     assert np.all(np.abs(q) <= PA10Spec().q_upper)
 
 
-def test_mount_sign_pressing_gives_positive_fz():
-    """Pushing the peg onto the hole's rim: the wrench the tool exerts on the
-    environment has f_z > 0 along the insertion axis (sensor z)."""
+def _press_on_top_face(drag: float = 0.0, hold_ticks: int = 0):
+    """The peg pushed onto a wall's top face (2 cm sideways of the opening) at 5 mm/s, dragged sideways at
+    ``drag`` m/s, then held still for ``hold_ticks`` ticks."""
     wTe = desired_flange_pose()
     plant = build_plant(np.eye(4), wTe, with_hole=True, detector="ode")
-    # 2 mm sideways of the opening so the tip lands on the top face of a wall
     q0 = ik(plant.arm, plant.flange, wTe @ pose([0.0, 0.0, -0.026], [0, 0, 0]), Q_NOMINAL)
     q0 = ik(plant.arm, plant.flange, wTe @ pose([0.020, 0.0, -0.026], [0, 0, 0]), q0)
     full = np.zeros(plant.arm.getNumDofs())
     full[:7] = q0
     plant.arm.setPositions(full)
     cmd = np.zeros_like(full)
-    v = np.array([0.0, 0.0, 0.005, 0, 0, 0])
-    for _ in range(600):
+    for k in range(600 + hold_ticks):
+        v = np.array([drag, 0.0, 0.005, 0, 0, 0]) if k < 600 else np.zeros(6)
         J = plant.jacobian_paper()
         cmd[:7] = J.T @ np.linalg.solve(J @ J.T, v)
         plant.arm.setCommands(cmd)
         plant.world.step()
-    d = plant.mount_deflection()
-    fz = -2e5 * d[2]
-    assert fz > 20.0
+    return plant
+
+
+def test_mount_sign_pressing_gives_positive_fz():
+    """Pushing the peg onto the hole's rim: the wrench the tool exerts on the
+    environment has f_z > 0 along the insertion axis (sensor z)."""
+    plant = _press_on_top_face()
+    assert plant.transmitted_wrench()[2] > 20.0
+
+
+def test_sensor_reads_the_wrench_that_balances_the_contacts():
+    """At rest on the top face after a sideways drag, the sensor's wrench is the one the contacts exert
+    (DART's constraint forces on the mount's coordinates, ``[t; f]``), obeys Coulomb's cone (μ = 0.3), and
+    the mount's deflection ``−K δ`` is not it: DART integrates the springs implicitly, so with the light
+    tool the deflection overstates the normal force (why the sensor does not read it)."""
+    plant = _press_on_top_face(drag=0.004, hold_ticks=500)
+    w = plant.transmitted_wrench()
+    cf = np.asarray(plant.arm.getConstraintForces())[7:13]          # on the tool, DART order [t; f]
+    assert np.allclose(w, -np.concatenate([cf[3:], cf[:3]]), rtol=5e-3, atol=1e-3)
+    assert np.linalg.norm(plant.mount_velocity()) < 1e-4                # at rest (m/s, rad/s)
+    assert np.hypot(w[0], w[1]) <= 0.3 * w[2] * (1 + 1e-6)
+    k_lin = plant.mount.getSpringStiffness(3)
+    assert -k_lin * plant.mount_deflection()[2] > 1.5 * w[2]
 
 
 def test_noise_free_cover_converges_like_one_camera(design):
