@@ -790,9 +790,19 @@ class Episode:
             res["t_engaged"] = st.t_engaged
             res["image_converged"] = st.image_converged
             res["final_depth_mm"] = float(tr.tip[tr.ilog - 1, 2] * 1e3) if tr.ilog else None
+        res["progress"] = self._progress_dict()
         if keep_traces:
             res["traces"] = self._traces_dict(W, W10)
         return res
+
+    def _progress_dict(self) -> dict:
+        """What judging a timeout needs (:func:`sims.claims.timeout_outcome`), kept for every episode: the
+        tip about once a second and the pixel errors of every vision cycle (a few 10 kB)."""
+        tr, i, iv = self.traces, self.traces.ilog, self.traces.ivis
+        step = max(1, int(round(1.0 / (self.sched.n_force * self.sched.dt))))
+        keep = np.r_[np.arange(0, i, step), [i - 1]] if i else np.arange(0)
+        return {"t": tr.t[keep], "tip": tr.tip[keep], "vision_t": tr.vision_t[:iv],
+                **{f"pixel_error_{n}": tr.pixel_error[n][:iv] for n in self.cams_used}}
 
     def _traces_dict(self, W: np.ndarray, W10: np.ndarray) -> dict:
         tr, cams, i, iv = self.traces, self.cams_used, self.traces.ilog, self.traces.ivis

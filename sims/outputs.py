@@ -216,7 +216,7 @@ def write_scenario(outdir: Path, name: str, summary: dict, jobs: list, results: 
     files = [write_json(outdir / f"{name}_metrics.json", summary)]
     episodes = []
     for (label, _cfg, _), r in zip(jobs, results):
-        episodes.append({"variant": label, **{k: v for k, v in r.items() if k != "traces"}})
+        episodes.append({"variant": label, **{k: v for k, v in r.items() if k not in ("traces", "progress")}})
     files.append(write_json(outdir / f"{name}_episodes.json", episodes))
     traced = {}
     for (label, cfg, _keep), r in zip(jobs, results):
