@@ -15,6 +15,8 @@ from toolkit.analysis import contact_force as cfm
 from toolkit.analysis import contact_phase as cp
 from toolkit.models.contact import PegInHole
 
+SQ2 = np.sqrt(2.0)
+
 WP = PegInHole()
 
 
@@ -88,21 +90,41 @@ def test_threshold_tilt_and_entry_push_formulas():
     assert cp.entry_tilt_limit(WP) == pytest.approx(np.arccos(30.0 / 30.1))
     assert not cp.chamfer_equilibrium(g, WP)["enters"]
     assert cp.chamfer_equilibrium(gains(), WP)["enters"]          # δ_r = 0.2 N·m: 0.04 rad
-    # entrance: push F_qs(d) against 2 μ min(δ_f, δ_r / r)
+    # entrance: push F_qs(d) against 2 (1 + μ)/(1 − μ) min(δ_f, δ_r / r), the chamfer's corner (μ = 0.3: 3.71)
     e = cp.entry_push(gains(b=150.0), WP)
     assert e["push_N"] == pytest.approx(cfm.quasi_static_force(0.5, 0.5, 150.0, 1.0, 0.025, 2e5, 2.0))
-    assert e["unanswered_lateral_N"] == pytest.approx(2.0) and e["friction_N"] == pytest.approx(1.2)
-    assert e["enters"]
+    assert e["unanswered_lateral_N"] == pytest.approx(2.0) and e["needed_N"] == pytest.approx(2 * 1.3 / 0.7 * 2.0)
+    assert not e["enters"]                                        # DART, B 150: rests on the corner (docs/contact.md)
+    assert cp.entry_push(gains(b=500.0), WP)["enters"]            # DART, the system file's B 500: goes in
     weak = cp.ContactGains(lam=0.03, kappa_c=0.835, kappa_f=0.165, b_force=19.7, b_torque=1.67, dz_force=2.1,
                            dz_torque=0.37, m_t=1.0, m_n=1.0, m_r=1.0, mu=0.3, k=2e5)
-    assert not cp.entry_push(weak, WP)["enters"]                  # DART: stalls 1–2.5 mm deep (docs/contact.md)
+    assert not cp.entry_push(weak, WP)["enters"]
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.1, 0.3, 0.6])
+def test_entry_factor_is_coulombs_cone_on_two_45_degree_faces(mu):
+    """Independent statics: the tool's wrench W = (−F_l, 0, F_a) on the chamfer face below x = −D/2 (z into
+    the hole; the face's direction down and inwards s = (1, 0, 1)/√2, its normal into the material
+    −n = (−1, 0, 1)/√2) slides the tip down iff W·s > μ W·(−n); bisection on F_a per face, summed over the
+    corner's two faces, against entry_factor."""
+    s_dir, n_in = np.array([1.0, 0.0, 1.0]) / SQ2, np.array([-1.0, 0.0, 1.0]) / SQ2
+    F_l = 1.7
+    lo, hi = 0.0, 1e3
+    for _ in range(200):
+        F_a = 0.5 * (lo + hi)
+        W = np.array([-F_l, 0.0, F_a])
+        lo, hi = (lo, F_a) if W @ s_dir > mu * (W @ n_in) else (F_a, hi)
+    assert 2 * hi == pytest.approx(cp.entry_factor(mu) * F_l, rel=1e-9)
+    assert cp.entry_mu_limit(cp.entry_factor(mu)) == pytest.approx(mu, abs=1e-12)
 
 
 def test_region_routes_direct_face_and_blocked_and_the_straight_line_landing():
     lat, hts, tilts = np.array([0.0, 0.03]), np.array([0.085]), np.array([0.0])
     hand = cp.insertion_region(gains(), WP, lat, hts, tilts)
     assert [p.route for p in hand["points"]] == ["direct", "blocked"]
-    soft = cp.insertion_region(gains(b=150.0), WP, lat, hts, tilts)
+    # B 150 at μ = 0.3: the corner at the entrance needs 3.71 × 2 N, the push is 3.7 N (DART: it rests there)
+    assert [p.route for p in cp.insertion_region(gains(b=150.0), WP, lat, hts, tilts)["points"]] == ["stalled"] * 2
+    soft = cp.insertion_region(gains(b=150.0, dzf=0.8, dzr=0.12, mu=0.1), WP, lat, hts, tilts)  # needs 2.4 × 0.8 N
     assert [p.route for p in soft["points"]] == ["direct", "face"]
     v = cp.envelope_verdict(soft, f_max=100.0)
     assert v["holds"] and v["kind"] == "claim" and v["value"] == v["bound"] == 2
@@ -236,24 +258,27 @@ def test_dead_zone_window_against_the_definitions_of_its_three_conditions(m_n_mi
 @pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
 def test_dead_zone_window_axial_dead_zone_at_the_face_force_is_the_widest(m_n_min):
     """μ* over axial dead-zones, each by bisection on the conditions' definitions: it grows with δ_n up to N₀
-    and stays there (``mu_star_best`` = 1/√5 at S = 2, factor 1.25)."""
+    and stays there (``mu_star_best``: with P = N, factor·μ = (1 − μ)/(S·2·(1 + μ)), 0.2434 at S = 1, factor
+    1.25)."""
     from dataclasses import replace
 
     g0 = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
     N0 = cp.dead_zone_window(g0, WP)["free_face_force_N"]
     best = [_largest_mu(g0, rel * N0) for rel in (0.25, 0.5, 1.0, 1.5)]
     assert best[0] <= best[1] + 1e-9 and best[1] <= best[2] + 1e-9
-    assert best[2] == pytest.approx(1 / np.sqrt(5), abs=1e-6) and best[3] == pytest.approx(best[2], abs=1e-6)
-    assert cp.dead_zone_window(g0, WP)["mu_star_best"] == pytest.approx(1 / np.sqrt(5))
+    root = max(np.roots([2.5, 3.5, -1.0]).real)                  # 1.25·2·μ(1 + μ) = 1 − μ
+    assert best[2] == pytest.approx(root, abs=1e-6) and best[3] == pytest.approx(best[2], abs=1e-6)
+    assert cp.dead_zone_window(g0, WP)["mu_star_best"] == pytest.approx(root)
     for rel, b in zip((0.25, 0.5, 1.0, 1.5), best):
         assert cp.dead_zone_window(replace(g0, dz_force_normal=rel * N0), WP)["mu_star"] == pytest.approx(b, abs=1e-6)
 
 
 @pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.2])
-def test_single_dead_zone_both_branches_against_the_conditions(m_n_min):
+def test_single_dead_zone_against_the_conditions(m_n_min):
     """One threshold δ for the three force components: μ* is where δ* keeps the face's friction and the
-    entrance (definitions, δ_r = ∞), no threshold on a fine grid keeps them above it; the window's centre
-    while δ* ≤ P₀, else ``factor N₀ / (2S)`` holding the push at itself up to μ = 1/(2S) = 0.25."""
+    entrance (definitions, δ_r = ∞), no threshold on a fine grid keeps them above it; δ* = factor·μ*·N₀ with
+    μ* the root of factor·μ·N₀ = P₀ (1 − μ)/(2 (1 + μ)), below P₀ (a threshold above P₀ holds the push at
+    itself, which never passes the corner)."""
     from dataclasses import replace
 
     g = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
@@ -261,11 +286,8 @@ def test_single_dead_zone_both_branches_against_the_conditions(m_n_min):
     w = cp.dead_zone_window(g, WP)
     N0, P0 = w["free_face_force_N"], w["free_push_N"]
     dz, mu_s = sd["dead_zone_N"], sd["mu_star"]
-    if m_n_min >= 0.7:
-        assert not sd["floored"] and dz == pytest.approx(np.sqrt(1.25 * N0 * P0 / 4)) and dz <= P0
-        assert mu_s == pytest.approx(np.sqrt(P0 / (5 * N0)))
-    else:
-        assert sd["floored"] and dz > P0 and mu_s == pytest.approx(0.25)
+    root = max(np.roots([2.5 * N0, 2.5 * N0 + P0, -P0]).real)
+    assert not sd["floored"] and mu_s == pytest.approx(root) and dz == pytest.approx(1.25 * root * N0) and dz < P0
     assert _window_conditions_hold(g, dz, None, 0.999 * mu_s)
     assert not any(_window_conditions_hold(g, d, None, 1.001 * mu_s) for d in np.linspace(0.05, 3 * dz, 900))
     # the torque dead-zone it reports keeps the face's moment up to μ*
@@ -276,10 +298,7 @@ def test_single_dead_zone_both_branches_against_the_conditions(m_n_min):
         hi = cp.single_dead_zone(g, WP, mu=mu)["entrance_limit_N"]
         ds = np.linspace(0.01, 5 * max(P0, dz), 5000)
         ok = ds[[cp.entry_push(replace(g, dz_force=d, dz_torque=np.inf, mu=mu), WP)["enters"] for d in ds]]
-        if np.isinf(hi):
-            assert mu <= 0.25 and ok.max() == ds[-1]
-        else:
-            assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])
+        assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])
 
 
 def _width_at_corner(D: float, H: float, th: float, y: float) -> float:

@@ -24,10 +24,13 @@ def test_contact_on_the_shipped_system_fails_fig9s_envelope(capsys, tmp_path):
 
 
 def test_contact_of_a_soft_design_inserts_from_an_untilted_envelope(capsys, tmp_path):
-    # the same system with B = 150 N·s/m (DART: slides in from the face, docs/contact.md): from untilted
-    # starts every start inserts; at λ = 0.1 the impact bound (k_max = 4·10⁵ N/m, m_n = 1.5) exceeds F_max = 20 N
+    # the same system with B = 150 N·s/m, a well-lubricated work piece (μ = 0.05) and a 0.8 N force dead-zone:
+    # the face's friction stays below it and the push passes the chamfer's corner (at μ = 0.3 no dead-zone
+    # does both, docs/contact.md); from untilted starts every start inserts; at λ = 0.1 the impact bound
+    # (k_max = 4·10⁵ N/m, m_n = 1.5) exceeds F_max = 20 N
     text = default_system_path().read_text().replace("force_Ns_per_m = 500.0", "force_Ns_per_m = 150.0")
-    text = text.replace("force_N = 2.0, torque_Nm = 0.2 }", "force_N = 4.0, torque_Nm = 0.3 }")
+    text = text.replace("force_N = 2.0, torque_Nm = 0.2 }", "force_N = 0.8, torque_Nm = 0.2 }")
+    text = text.replace("friction = 0.3 ", "friction = 0.05 ")
     f = tmp_path / "soft.toml"
     f.write_text(text)
     rc = main(["contact", str(f), "--grid", "3,2,1", "--envelope", "40,85,0", "--json"])

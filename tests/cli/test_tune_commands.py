@@ -43,15 +43,15 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
     win = tab["window"]
     assert dzv["kind"] == "claim" and dzv["bound"] == pytest.approx(0.3) and dzv["value"] == pytest.approx(win["mu_limit"])
     # one threshold for the three force components where the face's friction and the entrance meet,
-    # sqrt(1.25 N₀ P₀ / 4) (or the 3σ noise floor, 0.6 N)
+    # 1.25 μ* N₀ with 1.25 μ* N₀ = P₀ (1 − μ*) / (2 (1 + μ*)) (or the 3σ noise floor, 0.6 N)
     N0, P0 = win["free_face_force_N"], win["free_push_N"]
-    assert d.dead_zone["wrist"][:3] == pytest.approx([max(np.sqrt(1.25 * N0 * P0 / 4), 3 * 0.2)] * 3)
+    mu_s = max(np.roots([2.5 * N0, 2.5 * N0 + P0, -P0]).real)
+    assert d.dead_zone["wrist"][:3] == pytest.approx([max(1.25 * mu_s * N0, 3 * 0.2)] * 3)
     # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f); the
     # one that would keep the face's moment out up to μ*, (ρ + r μ*) N₀, is recorded, and the claim's value is
     # the smallest of the three limits
     wp = load_system().force_sensors["wrist"].contact.work_piece
     assert d.dead_zone["wrist"][3:] == pytest.approx(wp.tip_offset * d.dead_zone["wrist"][:3])
-    mu_s = np.sqrt(P0 / (5 * N0))
     assert tab["torque_dead_zone_face_Nm"] == pytest.approx((wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_s) * N0)
     face_moment = (d.dead_zone["wrist"][3] / N0 - wp.peg_side / np.sqrt(2)) / wp.tip_offset
     assert dzv["value"] == pytest.approx(max(0.0, min(mu_s, face_moment)))
@@ -186,11 +186,12 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     assert d.assumptions["approach_envelope"] == {"lateral_mm": 40.0, "height_mm": 85.0, "tilt_deg": 6.0}
     ins = d.verdicts["insertion_insertion"]
     assert ins["kind"] == "claim" and ins["value"] <= ins["bound"] and "starts insert" in ins["note"]
-    # the dead-zone claim on the box: the face's friction and the entrance hold up to μ* = 0.304, but the face's
-    # moment at the box's largest vision gain drives the torque loop above μ = 0.168 (docs/contact.md)
+    # the dead-zone claim on the box: the face's friction and the chamfer's corner at the entrance hold up to
+    # μ* = 0.14 (the box's N₀ = 3.74 N, P₀ = 1.74 N), and with δ_r = r·δ_f = 0.065 N·m the face's moment drives
+    # the torque loop at any μ (docs/contact.md)
     dzv = d.verdicts["dead_zone_wrist"]
-    assert not dzv["holds"] and dzv["value"] == pytest.approx(0.168, abs=5e-4)
-    assert "face friction 0.304, face moment 0.168, entrance 0.304" in dzv["note"]
+    assert not dzv["holds"] and dzv["value"] == 0.0
+    assert "face friction 0.14, face moment -0.0373, entrance 0.14" in dzv["note"]
     capsys.readouterr()
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err

@@ -286,34 +286,21 @@ def test_insertion_region_claim_compares_each_start_with_the_analysis():
     assert insertion_region_agrees(ctx)["verdict"] == "REFUTED"
 
 
-def test_insertion_region_predicts_the_tuned_defaults_fig9_campaign(tmp_path):
-    """The tuned default's numbers (λ 0.0326, κ 0.835/0.165, B 19.74 / 0.644, dead-zones 1.425 N / 0.1425 N·m)
-    from Fig. 9's starts at box ×0.5: in DART (docs/contact.md, 2026-12-23 and 2026-12-24) seed 2 stalls
-    4.4 mm deep tilted 5.1° and the other four insert. Seed 2 is the start whose peg reaches the face with
-    its low side over the hole (it keeps its 2.29° into the chamfer; with the torque loop's 2.50° that is 4.79°,
-    0.12° above the bore's 4.67°: a close call, so a drift of the approach shows here); the claim predicts each
-    episode from its own drawn calibration. The DART outcomes are the campaign's, written as results."""
+def test_insertion_region_predicts_the_system_files_fig9_campaign():
+    """The system file's hand-set design (B 500, dead-zones 2 N / 0.2 N·m) from Fig. 9's starts at box ×0.5: in
+    DART (docs/contact.md, 2026-12-24, the transmitted-wrench sensor) all five pegs are held on the top face
+    (jams at −0.4 to 1.0 mm, 10–14 N): the face's friction μN ≈ 3.7 N is above the 2 N dead-zone (eq. 28).
+    The claim predicts each episode from its own drawn calibration; the DART outcomes are the campaign's,
+    written as results."""
     from sims.claims import insertion_region_agrees
     from sims.design import load_sim_design
     from sims.scenarios import build_jobs
-    from toolkit.spec.system_file import default_system_path
 
-    text = default_system_path().read_text()
-    for a, b in (("gain = 0.1 ", "gain = 0.03262966392690317 "),
-                 ("[combinations.insertion]      # §5.2.2 combined vision + force insertion\nright = 0.5\nwrist = 0.5",
-                  "[combinations.insertion]\nright = 0.835074\nwrist = 0.164926"),
-                 ("damping = { force_Ns_per_m = 500.0, torque_Nms_per_rad = 5.0 }",
-                  "damping = { force_Ns_per_m = 19.740326328627187, torque_Nms_per_rad = 0.644287435487434 }"),
-                 ("dead_zone = { force_N = 2.0, torque_Nm = 0.2 }",
-                  "dead_zone = { force_N = 1.4251384665307383, torque_Nm = 0.14251384665307384 }")):
-        assert a in text
-        text = text.replace(a, b)
-    (tmp_path / "tuned.toml").write_text(text)
-    d = load_sim_design(tmp_path / "tuned.toml")
+    d = load_sim_design(None)
     jobs = build_jobs("large-error", d, 5, calib_scale=0.5)
-    stall = _ins("failure", "jam", force=7.5, detail="peg stuck at 4.4 mm depth")
-    ok = _ins("success", "engaged")
-    res = [{**(stall if s == 2 else ok), "seed": s} for s in range(5)]
+    depth = {0: -0.2, 1: -0.1, 2: 1.0, 3: -0.4, 4: -0.1}
+    res = [{**_ins("failure", "jam", force=12.0, detail=f"peg stuck at {depth[s]:.1f} mm depth"), "seed": s}
+           for s in range(5)]
     c = insertion_region_agrees(Context("large-error", d, jobs, res, {}))
-    assert [e["predicted"] for e in c["episodes"]] == ["face", "face", "tilted", "face", "face"]
+    assert [e["predicted"] for e in c["episodes"]] == ["blocked"] * 5
     assert c["verdict"] == "CONFIRMED"

@@ -327,32 +327,70 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
             "enters": bool(g.mu < 1.0 and total < limit)}
 
 
-#: the entrance's push must exceed the friction of the unanswered lateral contact forces this many times
-ENTRY_PUSH_SAFETY = 2.0
+#: the tip's corner at the entrance rests on this many 45° faces of the chamfer (a corner: two)
+ENTRY_CORNER_FACES = 2
+#: the entrance's push must exceed what the corner needs (:func:`entry_factor`) this many times
+ENTRY_PUSH_SAFETY = 1.0
+
+
+def entry_factor(mu: float) -> float:
+    """Axial push per unanswered lateral force that slides the tip's corner off the chamfer, ``2 (1 + μ)/(1 − μ)``
+    [-] (∞ for μ ≥ 1).
+
+    On a 45° face the tool's wrench ``(F_l outwards, F_a down)`` slides it down and in iff
+    ``F_a (1 − μ) > F_l (1 + μ)`` (Coulomb's cone about the face's normal). At a corner the axial push is
+    shared by the two faces, each holding its own lateral component.
+    """
+    if mu >= 1.0:
+        return float("inf")
+    return float(ENTRY_CORNER_FACES * (1.0 + mu) / (1.0 - mu))
+
+
+def entry_mu_limit(q: float) -> float:
+    """The largest μ with ``entry_factor(μ) ≤ q`` [-]: ``(q/c − 1)/(q/c + 1)``, c = ENTRY_CORNER_FACES; 0 when
+    even μ = 0 needs more, 1 for ``q = ∞``."""
+    if not np.isfinite(q):
+        return 1.0
+    r = q / ENTRY_CORNER_FACES
+    return float(max(0.0, (r - 1.0) / (r + 1.0)))
 
 
 def entry_push(g: ContactGains, wp: PegInHole) -> dict:
     """Whether the vision loop pushes the peg past the hole's entrance [SI].
 
-    Entering, a slightly tilted peg touches two walls; lateral contact forces
-    go unanswered by the force loop up to ``F_lat = min(δ_f, δ_r / r)`` (below
-    the force dead-zone, and below the torque dead-zone at the sensor, lever
-    ``r`` = the tip's distance). Their friction ``2 μ F_lat`` opposes the
-    descent; the push is at most the quasi-static axial force with the weakest
-    vision gain, ``N = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_n)``, held at least at
-    the axial dead-zone ``δ_n`` (the force loop does not answer the friction below it). The peg goes
-    in when ``N ≥ ENTRY_PUSH_SAFETY · 2 μ F_lat``. (The factor is fitted to the
-    DART campaigns of docs/contact.md, at μ = 0.3 and the nominal gains: a ratio
-    of 1.98 stalled at 1–2.5 mm depth, 3.1 inserted — one point on each side;
-    an approximation, not a wedging analysis.)
+    The vision's residual lateral push (the goal taught with noise, the calibration errors) presses the tip's
+    corner into a corner of the chamfer, on two 45° faces, and the mount holds that lateral load unanswered up
+    to ``F_lat = min(δ_t, δ_r / r)`` per component (below the force dead-zone, and below the torque dead-zone
+    at the sensor, lever ``r`` = the tip's distance). The push is at most the quasi-static axial force with
+    the weakest vision gain, ``P = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_n)``, held at least at the axial
+    dead-zone ``δ_n``. The corner slides off both faces into the bore when
+    ``P ≥ ENTRY_PUSH_SAFETY · entry_factor(μ) · F_lat`` (:func:`entry_factor`: ``2 (1 + μ)/(1 − μ)``, 3.71 at
+    μ = 0.3); below it the peg rests on the chamfer's bottom edge, or creeps in while the dead-zone chatters
+    (docs/contact.md, "The entrance").
+
+    Returns
+    -------
+    dict
+        ``push_N`` (P), ``unanswered_lateral_N`` (F_lat), ``needed_N`` (``entry_factor(μ) F_lat``), ``ratio``
+        (P / needed) and ``enters``.
     """
     m_n = g.m_n if g.m_n_min is None else g.m_n_min
     N = cfm.quasi_static_force(g.kappa_c, g.kappa_f, g.b_force, m_n, wp.insertion_depth, g.k, g.dz_n)
     f_lat = min(g.dz_force, g.dz_torque / wp.tip_offset)
-    resist = 2.0 * g.mu * f_lat
-    ratio = N / resist if resist > 0 else float("inf")
-    return {"push_N": float(N), "unanswered_lateral_N": float(f_lat), "friction_N": float(resist),
+    need = entry_factor(g.mu) * f_lat if f_lat > 0 else 0.0
+    ratio = N / need if need > 0 else float("inf")
+    return {"push_N": float(N), "unanswered_lateral_N": float(f_lat), "needed_N": float(need),
             "ratio": float(ratio), "enters": bool(ratio >= ENTRY_PUSH_SAFETY)}
+
+
+def _mu_star(N: float, P: float, factor: float) -> float:
+    """The friction where the face's bound ``factor μ N`` meets the entrance's ``P / (S entry_factor(μ))`` [-]:
+    the root in [0, 1) of ``A μ (1 + μ) = P (1 − μ)``, ``A = factor N S c`` (c = ENTRY_CORNER_FACES)."""
+    A = factor * N * ENTRY_PUSH_SAFETY * ENTRY_CORNER_FACES
+    if A <= 0:
+        return 1.0
+    b = A + P
+    return float((-b + np.sqrt(b * b + 4.0 * A * P)) / (2.0 * A))
 
 
 def _free_forces(g: ContactGains, wp: PegInHole) -> tuple[float, float]:
@@ -377,19 +415,21 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     * the face's moment about the sensor, ``(ρ + r μ) N`` (the corner's lever ``ρ = D/√2``, the largest, and
       the friction's ``r``; :func:`face_equilibrium`), must not drive the torque loop: ``δ_r ≥ (ρ + r μ) N``.
       This is sufficient, not necessary: above it the torque loop tilts the peg on the face, which
-      :func:`face_equilibrium` still lets slide in when the tilt is small; in DART such tilts jammed;
-    * the entrance (:func:`entry_push`): ``P ≥ S · 2 μ min(δ_t, δ_r / r)`` (S = ENTRY_PUSH_SAFETY) with ``P``
-      the push at the weakest vision gain ``m_n,min``, ``P = max(P₀, δ_n)``.
+      :func:`face_equilibrium` still lets slide in when the tilt is small;
+    * the entrance (:func:`entry_push`): ``P ≥ S · E(μ) · min(δ_t, δ_r / r)`` (S = ENTRY_PUSH_SAFETY,
+      ``E(μ) = 2 (1 + μ)/(1 − μ)``, :func:`entry_factor`) with ``P`` the push at the weakest vision gain
+      ``m_n,min``, ``P = max(P₀, δ_n)``.
 
     ``mu_limit`` is the largest μ for which the design's three dead-zones keep all three. The window is the
     lateral dead-zones that keep the face's friction and the entrance at friction μ, whatever the torque
-    dead-zone (the unanswered lateral force taken as ``δ_t``, its upper bound): ``[factor μ N, P / (2 S μ)]``.
-    It is empty above ``μ* = sqrt(P / (2 S factor N))``; its geometric centre ``sqrt(factor N P / (2 S))``
-    keeps both up to μ*, and the face's moment then needs ``δ_r ≥ (ρ + r μ*) N`` (``torque_dead_zone_Nm``).
-    With ``m_n,min ≤ m_n``, ``P / N`` is at most 1, reached when ``δ_n ≥ N₀``: the axial dead-zone
-    ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force and the impact bound at first
-    contact unchanged) gives the widest window, ``μ* = 1 / sqrt(2 S factor)`` = 0.447. With one threshold for
-    the three force components see :func:`single_dead_zone`.
+    dead-zone (the unanswered lateral force taken as ``δ_t``, its upper bound): ``[factor μ N, P / (S E(μ))]``.
+    It is empty above μ*, the root of ``factor μ N = P / (S E(μ))`` (:func:`_mu_star`); the dead-zone
+    ``factor μ* N`` keeps both up to μ*, and the face's moment then needs ``δ_r ≥ (ρ + r μ*) N``
+    (``torque_dead_zone_Nm``). With ``m_n,min ≤ m_n``, ``P / N`` is at most 1, reached when ``δ_n ≥ N₀``: the
+    axial dead-zone ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force and the impact
+    bound at first contact unchanged) gives the widest window, μ* = 0.243 at factor 1.25 and S = 1 (below the
+    work piece's μ = 0.3: no dead-zones of this law keep the face's friction and the corner's entrance there).
+    With one threshold for the three force components see :func:`single_dead_zone`.
 
     Returns
     -------
@@ -399,8 +439,8 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
         ``mu_star`` (μ* at ``g``'s δ_n), ``dead_zone_N`` (the lateral dead-zone that keeps the face's friction
         and the entrance up to it), ``torque_dead_zone_Nm`` (the torque dead-zone that keeps the face's moment
         up to it), ``mu_star_best`` (μ* with δ_n ≥ N₀), ``floored`` (``g``'s δ_n holds the push:
-        ``δ_n > P₀``), ``mu_limit`` (for ``g``'s δ_t, δ_n and δ_r:
-        ``min(δ_t / (factor N), (δ_r / N − ρ) / r, P / (2 S min(δ_t, δ_r / r)))``, at least 0), ``limits``
+        ``δ_n > P₀``), ``mu_limit`` (for ``g``'s δ_t, δ_n and δ_r: the smallest of ``δ_t / (factor N)``,
+        ``(δ_r / N − ρ) / r`` and the μ with ``S E(μ) min(δ_t, δ_r / r) = P``, at least 0), ``limits``
         (its three terms: ``face_friction``, ``face_moment``, ``entrance``) and ``window_N`` (the lateral
         dead-zones of the window at friction ``mu``, default ``g.mu``; ``lo > hi`` when it is empty).
     """
@@ -410,21 +450,21 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     m = float(g.mu if mu is None else mu)
     out = {"face_force_N": float(N), "push_N": float(P), "free_face_force_N": float(N0), "free_push_N": float(P0),
            "normal_dead_zone_N": float(N0), "mu_limit": 0.0, "mu_star": 0.0, "dead_zone_N": 0.0,
-           "torque_dead_zone_Nm": 0.0, "mu_star_best": float(1.0 / np.sqrt(2 * S * factor)),
+           "torque_dead_zone_Nm": 0.0, "mu_star_best": _mu_star(1.0, 1.0, factor),
            "floored": bool(g.dz_n > P0), "mu": m, "window_N": [0.0, 0.0],
            "limits": {"face_friction": 0.0, "face_moment": 0.0, "entrance": 0.0}}
     if N <= 0 or P <= 0:
         return out
-    mu_s = float(np.sqrt(P / (2 * S * factor * N)))
+    mu_s = _mu_star(N, P, factor)
     dt, dr = float(g.dz_force), float(g.dz_torque)
     lat = min(dt, dr / r)
     lim = {"face_friction": dt / (factor * N), "face_moment": (dr / N - rho) / r,
-           "entrance": P / (2 * S * lat) if lat > 0 else float("inf")}
-    hi = P / (2 * S * m) if m > 0 else float("inf")
-    out.update({"mu_star": mu_s, "dead_zone_N": float(np.sqrt(factor * N * P / (2 * S))),
+           "entrance": entry_mu_limit(P / (S * lat)) if lat > 0 else 1.0}
+    out.update({"mu_star": mu_s, "dead_zone_N": float(factor * mu_s * N),
                 "torque_dead_zone_Nm": face_moment(wp, N, mu_s),
                 "mu_limit": float(max(0.0, min(lim.values()))) if dt > 0 else 0.0,
-                "limits": {k: float(v) for k, v in lim.items()}, "window_N": [float(factor * m * N), float(hi)]})
+                "limits": {k: float(v) for k, v in lim.items()},
+                "window_N": [float(factor * m * N), float(P / (S * entry_factor(m)))]})
     return out
 
 
@@ -433,30 +473,29 @@ def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     and the entrance [SI].
 
     With ``δ_n = δ_t = δ`` (and the unanswered lateral force ``δ``) the two force conditions of
-    :func:`dead_zone_window` read ``δ ≥ factor μ N₀`` (while ``δ ≤ N₀``) and ``max(P₀, δ) ≥ 2 S μ δ``. While
-    ``δ ≤ P₀`` they meet at ``μ* = sqrt(P₀ / (2 S factor N₀))`` with ``δ* = sqrt(factor N₀ P₀ / (2 S))``; when
-    ``factor N₀ / (2 S)`` is above P₀, the dead-zone ``factor N₀ / (2 S)`` holds the push at itself and keeps
-    both up to ``μ = 1 / (2 S)`` (``floored``). The face's moment is the torque dead-zone's to keep
+    :func:`dead_zone_window` read ``δ ≥ factor μ N₀`` (while ``δ ≤ N₀``) and ``max(P₀, δ) ≥ S E(μ) δ``. A
+    threshold above P₀ would hold the push at itself, which passes the entrance only if ``S E(μ) ≤ 1``, never
+    (``E ≥ 2``): so ``δ ≤ P₀ / (S E(μ))``, and the two meet at μ*, the root of ``factor μ N₀ = P₀ / (S E(μ))``
+    (:func:`_mu_star`), with ``δ* = factor μ* N₀``. The face's moment is the torque dead-zone's to keep
     (:func:`dead_zone_window`'s ``torque_dead_zone_Nm``).
 
     Returns
     -------
     dict
-        ``dead_zone_N`` (δ*), ``mu_star`` (the friction up to which it keeps both), ``floored``,
-        ``torque_dead_zone_Nm`` (the torque dead-zone that keeps the face's moment out of the torque loop up to
-        ``mu_star``: ``(ρ + r μ*) N``) and ``entrance_limit_N``: the largest single threshold the entrance allows at friction ``mu`` (default
-        ``g.mu``), ``P₀ / (2 S μ)``, or ∞ when ``μ ≤ 1 / (2 S)`` (a threshold above P₀ holds the push at itself).
+        ``dead_zone_N`` (δ*), ``mu_star`` (the friction up to which it keeps both), ``floored`` (False: kept for
+        the callers), ``torque_dead_zone_Nm`` (the torque dead-zone that keeps the face's moment out of the
+        torque loop up to ``mu_star``: ``(ρ + r μ*) N₀``) and ``entrance_limit_N``: the largest single threshold
+        the entrance allows at friction ``mu`` (default ``g.mu``), ``P₀ / (S E(μ))``.
     """
     S = ENTRY_PUSH_SAFETY
     N0, P0 = _free_forces(g, wp)
     m = float(g.mu if mu is None else mu)
-    hi = float("inf") if m <= 1 / (2 * S) else P0 / (2 * S * m)
+    hi = float(P0 / (S * entry_factor(m)))
     if N0 <= 0 or P0 <= 0:
         return {"dead_zone_N": 0.0, "mu_star": 0.0, "floored": False, "entrance_limit_N": hi, "torque_dead_zone_Nm": 0.0}
-    floored = factor * N0 / (2 * S) > P0
-    dz = factor * N0 / (2 * S) if floored else float(np.sqrt(factor * N0 * P0 / (2 * S)))
-    mu_s = float(min(dz / (factor * max(N0, dz)), max(P0, dz) / (2 * S * dz)))
-    return {"dead_zone_N": float(dz), "mu_star": mu_s, "floored": bool(floored), "entrance_limit_N": hi,
+    mu_s = _mu_star(N0, P0, factor)
+    dz = float(factor * mu_s * N0)
+    return {"dead_zone_N": dz, "mu_star": mu_s, "floored": False, "entrance_limit_N": hi,
             "torque_dead_zone_Nm": face_moment(wp, max(N0, dz), mu_s)}
 
 
@@ -467,8 +506,7 @@ def threshold_tilt(g: ContactGains) -> float:
     set just above them, noise and impacts cross it); each crossing passes the
     whole moment (§5.2), and the vision loop's rotation balances the torque
     loop's at this tilt. A peg held tilted beyond :func:`entry_tilt_limit`
-    does not enter (the DART campaigns of docs/contact.md: B_r = 5 N·m·s/rad
-    with δ_r = 0.2 N·m inserts, δ_r = 0.7–1.0 N·m does not).
+    does not enter.
     """
     if g.kappa_f <= 0:
         return 0.0
@@ -860,8 +898,8 @@ def envelope_verdict(region: dict, f_max: float) -> dict:
                "tilted": f"tilted {np.degrees(worst.entry_tilt):.1f}° at the chamfer (contacts, torque dead-zone "
                          f"and the approach's tilt; entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
                "unreached": "the approach does not reach the top face within 8 time constants",
-               "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × friction {e['friction_N']:.3g} N "
-                          "at the entrance"}[worst.route]
+               "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × {e['needed_N']:.3g} N, what the "
+                          "chamfer's corner needs at the entrance"}[worst.route]
         note += (f"; {worst.route}, e.g. from {worst.lateral * 1e3:.0f} mm lateral, {worst.height * 1e3:.0f} mm "
                  f"above, {np.degrees(worst.tilt):.0f}° (lands {worst.landing_offset * 1e3:.1f} mm off): {why}")
     return {"condition": "every start of the approach envelope inserts (direct or sliding from the face) "

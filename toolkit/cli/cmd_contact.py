@@ -53,7 +53,7 @@ def _table(c: str, p: dict) -> Table:
     t.add_row("", "wedging tilt (Whitney; information) [°]", f"{ch['wedging_tilt_deg']:.2g}",
               f"at μ_max {g.mu:.2g}")
     e = p["entry"]
-    t.add_row("entrance", "push / friction of F_lat [N]", f"{e['push_N']:.3g} / {e['friction_N']:.3g}",
+    t.add_row("entrance", "push / needed at the corner [N]", f"{e['push_N']:.3g} / {e['needed_N']:.3g}",
               f"ratio ≥ {cp.ENTRY_PUSH_SAFETY:g}")
     t.add_row("wall", "lateral force [N]", f"{w['lateral_force_N']:.3g}", "")
     t.add_row("", "descent stalls above bottom [mm]", f"{w['stall_above_bottom_mm']:.2g}", "")

@@ -391,8 +391,9 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
     m_face = cp.face_moment(wp, win["face_force_N"], mu_nom)
     return {
         "condition": f"μ_limit = min(δ_t / ({fr.DEADZONE_FACTOR:g}·N_face), (δ_r / N_face − ρ) / r, "
-                     "P / (2·S·min(δ_t, δ_r / r))) ≥ μ of the work piece: the top face's friction cannot drive the "
-                     "force loop (eq. 28) nor its moment the torque loop, and the push P passes the entrance "
+                     "the μ with P = S·2(1 + μ)/(1 − μ)·min(δ_t, δ_r / r)) ≥ μ of the work piece: the top face's friction "
+                     "cannot drive the force loop (eq. 28) nor its moment the torque loop, and the push P slides the "
+                     "tip's corner off the chamfer at the entrance "
                      f"(S = {cp.ENTRY_PUSH_SAFETY:g}); δ_t lateral, δ_n axial, δ_r torque dead-zones, "
                      "N_face = max(N₀, δ_n) and P = max(P₀, δ_n) from the design, over the box",
         "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,

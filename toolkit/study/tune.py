@@ -385,9 +385,10 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
     """The force dead-zone [N], one threshold for the three components, at least 3σ of the noise.
 
     :func:`toolkit.analysis.contact_phase.single_dead_zone`: where the face's friction (eq. 28) and the
-    entrance both hold for the largest friction, with the box's vision gains. An axial dead-zone at the face's
-    force widens the window (:func:`~toolkit.analysis.contact_phase.dead_zone_window`) but inserted 1/5 from
-    Fig. 9's starts in DART, against 4/5 (docs/contact.md). Without a camera in the combination: the
+    entrance both hold for the largest friction, with the box's vision gains (an axial dead-zone at the face's
+    force widens the window, :func:`~toolkit.analysis.contact_phase.dead_zone_window`). The DART campaigns that
+    chose between these rules read the mount's deflection (superseded, docs/contact.md). Without a camera in the
+    combination: the
     friction study's ``factor · μ_max · N`` (eq. 28).
     """
     g, wp = fs["gains"], fs["work_piece"]
@@ -412,10 +413,8 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     largest lateral force the two loops leave unanswered is ``δ_f``, the one the entrance condition assumes. The
     torque dead-zone that would keep the top face's moment out of the torque loop up to the force dead-zone's
     friction limit, ``(ρ + r μ*) N_face``, is recorded beside it (the claim ``dead_zone_<sensor>`` checks it);
-    it is not taken: larger torque dead-zones let the contact moments build up unanswered in the hole, and in
-    DART the tuned gains (fixed λ₀) inserted 2/5 with δ_r = 0.31 N·m, 3/5 with 0.24 N·m, 4/5 with 0.20 and
-    0.143 N·m, and with (ρ + r μ*) N_face = 0.193 N·m 4/5 at box ×1 and from Fig. 9's starts as with 0.143, but
-    each campaign with one episode far above the force bound (docs/contact.md).
+    it is not taken (the DART campaigns that chose ``r·δ_f`` read the mount's deflection: superseded,
+    docs/contact.md).
     """
     g, wp = fs["gains"], fs["work_piece"]
     floor = fr.NOISE_SIGMAS * float(np.max(f.noise[3:]))
@@ -452,9 +451,8 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
     ``r·δ_f``; both ≥ 3σ of the noise.
     Then the torque damping: the tilt held at the torque dead-zone's edge, ``κ_f δ_r / (κ_c m_r b_r)``
     (:func:`toolkit.analysis.contact_phase.threshold_tilt`), at most the chamfer's tilt limit ``asin(c/D)`` /
-    TILT_SAFETY. (Not the entry limit, which the bore's ``acos(D/(D + clearance))`` makes smaller: the
-    stiffer torque loop that half of it asks for, B_r 0.79 instead of 0.64 N·m·s/rad on the default,
-    inserted 3/5 from Fig. 9's starts in DART against 4/5, docs/contact.md.)"""
+    TILT_SAFETY (not the entry limit, which the bore's ``acos(D/(D + clearance))`` makes smaller; chosen on
+    DART campaigns that read the mount's deflection, superseded, docs/contact.md)."""
     dz = {n: np.asarray(v, float).copy() for n, v in st.base.dead_zone.items()}
     damping = {n: np.asarray(v, float).copy() for n, v in design.damping.items()}
     st.tables["friction"] = {}
@@ -482,10 +480,10 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
 
 
 def _entrance(tab: dict, g: cp.ContactGains, wp: Any) -> None:
-    """Record the push at the hole's entrance against the friction of the unanswered lateral forces
-    (:func:`toolkit.analysis.contact_phase.entry_push`) at the design's largest μ (``g.mu``)."""
+    """Record the push at the hole's entrance against what the chamfer's corner needs for the unanswered lateral
+    forces (:func:`toolkit.analysis.contact_phase.entry_push`) at the design's largest μ (``g.mu``)."""
     e = cp.entry_push(g, wp)
-    need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * 2.0 * g.mu)        # the largest unanswered lateral force [N]
+    need = e["push_N"] / (cp.ENTRY_PUSH_SAFETY * cp.entry_factor(g.mu))   # the largest unanswered lateral force [N]
     tab["entrance"] = {**e, "mu": g.mu, "largest_unanswered_lateral_force_N": need}
 
 
@@ -493,8 +491,8 @@ def _adaptive(st: _Study, weights: dict, lam: float) -> dict | None:
     """λ(‖e‖∞) from λ₀ = λ down to λ∞ = λ / adaptive_ratio, halfway at adaptive_half_error.
 
     None (a fixed λ) when a combination weights a camera and a force sensor: there λ is the impact bound's, and
-    a gain that falls with the error slows the contact phases. In DART the adaptive law cost the tuned default
-    insertions (Fig. 9's starts at box ×0.5: 2/5 with it, 4/5 without; docs/contact.md). A hand-edited
+    a gain that falls with the error slows the contact phases (in DART, with the earlier deflection reading of
+    the sensor: Fig. 9's starts at box ×0.5 2/5 with it, 4/5 without; docs/contact.md). A hand-edited
     ``[control.adaptive]`` is still verified by :func:`toolkit.study.check.check`.
     """
     if contact_pairs(st.system, weights):
