@@ -799,7 +799,7 @@ class Episode:
         """What judging a timeout needs (:func:`sims.claims.timeout_outcome`), kept for every episode: the
         tip about once a second and the pixel errors of every vision cycle (a few 10 kB)."""
         tr, i, iv = self.traces, self.traces.ilog, self.traces.ivis
-        step = max(1, int(round(1.0 / (self.sched.n_force * self.sched.dt))))
+        step = max(1, round(1.0 / (self.sched.n_force * self.sched.dt)))
         keep = np.r_[np.arange(0, i, step), [i - 1]] if i else np.arange(0)
         return {"t": tr.t[keep], "tip": tr.tip[keep], "vision_t": tr.vision_t[:iv],
                 **{f"pixel_error_{n}": tr.pixel_error[n][:iv] for n in self.cams_used}}
