@@ -673,7 +673,7 @@ class Episode:
         if st.sat_ticks < TORQUE_LIMIT_TICKS:
             return False
         j = int(np.argmax(lag_err))
-        f_tool = float(np.linalg.norm(self.traces.wrench[max(k - 1, 0), :3]))
+        f_tool = float(np.linalg.norm(self.traces.wrench[max(k - self.sched.n_force, 0):max(k, 1), :3].mean(axis=0)))
         detail = (f"joint {self.plant.spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
                   f"for ≥ {TORQUE_LIMIT_TICKS * self.sched.dt * 1e3:g} ms with {f_tool:.0f} N at the tool")
         return st.fail("torque_limit", k * self.sched.dt, detail)
@@ -691,7 +691,7 @@ class Episode:
                 and dnow > -JAM_ABOVE_HOLE):
             return False
         old = st.depth_hist[-1 - w]
-        fnow = float(np.linalg.norm(tr.wrench[k - 1, :3]))
+        fnow = float(np.linalg.norm(tr.wrench[max(k - self.sched.n_force, 0):k, :3].mean(axis=0)))  # the period's mean
         if not (dnow - old[2] < JAM_DEPTH_PROGRESS
                 and np.linalg.norm(st.depth_hist[-1][:2] - old[:2]) < JAM_LATERAL_PROGRESS
                 and st.perr_hist[-1] > JAM_IMAGE_PROGRESS * st.perr_hist[-1 - w] and fnow > JAM_MIN_FORCE):

@@ -90,10 +90,12 @@ def test_threshold_tilt_and_entry_push_formulas():
     assert cp.entry_tilt_limit(WP) == pytest.approx(np.arccos(30.0 / 30.1))
     assert not cp.chamfer_equilibrium(g, WP)["enters"]
     assert cp.chamfer_equilibrium(gains(), WP)["enters"]          # δ_r = 0.2 N·m: 0.04 rad
-    # entrance: push F_qs(d) against 2 (1 + μ)/(1 − μ) min(δ_f, δ_r / r), the chamfer's corner (μ = 0.3: 3.71)
+    # entrance: push F_qs(d) against entry_factor(μ) min(δ_f, δ_r / r), the chamfer's corner (μ = 0.3: 4.88)
     e = cp.entry_push(gains(b=150.0), WP)
     assert e["push_N"] == pytest.approx(cfm.quasi_static_force(0.5, 0.5, 150.0, 1.0, 0.025, 2e5, 2.0))
-    assert e["unanswered_lateral_N"] == pytest.approx(2.0) and e["needed_N"] == pytest.approx(2 * 1.3 / 0.7 * 2.0)
+    a = np.sqrt(2 / 3)
+    assert e["unanswered_lateral_N"] == pytest.approx(2.0) and e["needed_N"] == pytest.approx(
+        2 * (1 + 0.3 * a) / (1 - 0.6 * a) * 2.0)
     assert not e["enters"]                                        # DART, B 150: rests on the corner (docs/contact.md)
     assert cp.entry_push(gains(b=500.0), WP)["enters"]            # DART, the system file's B 500: goes in
     weak = cp.ContactGains(lam=0.03, kappa_c=0.835, kappa_f=0.165, b_force=19.7, b_torque=1.67, dz_force=2.1,
@@ -101,30 +103,31 @@ def test_threshold_tilt_and_entry_push_formulas():
     assert not cp.entry_push(weak, WP)["enters"]
 
 
-@pytest.mark.parametrize("mu", [0.0, 0.1, 0.3, 0.6])
-def test_entry_factor_is_coulombs_cone_on_two_45_degree_faces(mu):
-    """Independent statics: the tool's wrench W = (−F_l, 0, F_a) on the chamfer face below x = −D/2 (z into
-    the hole; the face's direction down and inwards s = (1, 0, 1)/√2, its normal into the material
-    −n = (−1, 0, 1)/√2) slides the tip down iff W·s > μ W·(−n); bisection on F_a per face, summed over the
-    corner's two faces, against entry_factor."""
-    s_dir, n_in = np.array([1.0, 0.0, 1.0]) / SQ2, np.array([-1.0, 0.0, 1.0]) / SQ2
+@pytest.mark.parametrize("mu", [0.0, 0.1, 0.3, 0.5])
+def test_entry_factor_is_the_statics_of_the_chamfers_corner(mu):
+    """Independent 3-D statics: the corner on two 45° faces (inward normals u₁ = (1, 0, −1)/√2,
+    u₂ = (0, 1, −1)/√2, z into the hole) at the threshold of slipping down their seam s = (1, 1, 1)/√3,
+    friction μN_i against s on each: solve (−F_l, −F_l, P) + Σ N_i (u_i − μ s) = 0 for (N₁, N₂, P) with
+    F_l given, against entry_factor (and its inverse)."""
+    u1, u2 = np.array([1.0, 0.0, -1.0]) / SQ2, np.array([0.0, 1.0, -1.0]) / SQ2
+    s_dir = np.ones(3) / np.sqrt(3.0)
     F_l = 1.7
-    lo, hi = 0.0, 1e3
-    for _ in range(200):
-        F_a = 0.5 * (lo + hi)
-        W = np.array([-F_l, 0.0, F_a])
-        lo, hi = (lo, F_a) if W @ s_dir > mu * (W @ n_in) else (F_a, hi)
-    assert 2 * hi == pytest.approx(cp.entry_factor(mu) * F_l, rel=1e-9)
+    A = np.column_stack([u1 - mu * s_dir, u2 - mu * s_dir, [0.0, 0.0, 1.0]])
+    N1, N2, P = np.linalg.solve(A, np.array([F_l, F_l, 0.0]))
+    assert N1 > 0 and N2 > 0 and N1 == pytest.approx(N2)
+    assert P == pytest.approx(cp.entry_factor(mu) * F_l, rel=1e-12)
     assert cp.entry_mu_limit(cp.entry_factor(mu)) == pytest.approx(mu, abs=1e-12)
+    # the seam locks where its friction balances its fall: entry_factor is ∞ from μ = √(3/8)
+    assert np.isinf(cp.entry_factor(np.sqrt(3 / 8) + 1e-12)) and cp.entry_mu_limit(np.inf) == pytest.approx(np.sqrt(3 / 8))
 
 
 def test_region_routes_direct_face_and_blocked_and_the_straight_line_landing():
     lat, hts, tilts = np.array([0.0, 0.03]), np.array([0.085]), np.array([0.0])
     hand = cp.insertion_region(gains(), WP, lat, hts, tilts)
     assert [p.route for p in hand["points"]] == ["direct", "blocked"]
-    # B 150 at μ = 0.3: the corner at the entrance needs 3.71 × 2 N, the push is 3.7 N (DART: it rests there)
+    # B 150 at μ = 0.3: the corner at the entrance needs 4.88 × 2 N, the push is 3.7 N (DART: it rests there)
     assert [p.route for p in cp.insertion_region(gains(b=150.0), WP, lat, hts, tilts)["points"]] == ["stalled"] * 2
-    soft = cp.insertion_region(gains(b=150.0, dzf=0.8, dzr=0.12, mu=0.1), WP, lat, hts, tilts)  # needs 2.4 × 0.8 N
+    soft = cp.insertion_region(gains(b=150.0, dzf=0.8, dzr=0.12, mu=0.1), WP, lat, hts, tilts)  # needs 2.8 × 0.8 N
     assert [p.route for p in soft["points"]] == ["direct", "face"]
     v = cp.envelope_verdict(soft, f_max=100.0)
     assert v["holds"] and v["kind"] == "claim" and v["value"] == v["bound"] == 2
@@ -258,15 +261,15 @@ def test_dead_zone_window_against_the_definitions_of_its_three_conditions(m_n_mi
 @pytest.mark.parametrize("m_n_min", [1.0, 0.7, 0.3])
 def test_dead_zone_window_axial_dead_zone_at_the_face_force_is_the_widest(m_n_min):
     """μ* over axial dead-zones, each by bisection on the conditions' definitions: it grows with δ_n up to N₀
-    and stays there (``mu_star_best``: with P = N, factor·μ = (1 − μ)/(S·2·(1 + μ)), 0.2434 at S = 1, factor
-    1.25)."""
+    and stays there (``mu_star_best``: with P = N, 2·1.25·μ·(1 + aμ) = 1 − 2aμ, a = √(2/3): 0.2184)."""
     from dataclasses import replace
 
     g0 = replace(gains(b=150.0), m_n=1.5, m_n_min=m_n_min)
     N0 = cp.dead_zone_window(g0, WP)["free_face_force_N"]
     best = [_largest_mu(g0, rel * N0) for rel in (0.25, 0.5, 1.0, 1.5)]
     assert best[0] <= best[1] + 1e-9 and best[1] <= best[2] + 1e-9
-    root = max(np.roots([2.5, 3.5, -1.0]).real)                  # 1.25·2·μ(1 + μ) = 1 − μ
+    a = np.sqrt(2 / 3)
+    root = max(np.roots([2.5 * a, 2.5 + 2 * a, -1.0]).real)      # 1.25·2·μ(1 + aμ) = 1 − 2aμ
     assert best[2] == pytest.approx(root, abs=1e-6) and best[3] == pytest.approx(best[2], abs=1e-6)
     assert cp.dead_zone_window(g0, WP)["mu_star_best"] == pytest.approx(root)
     for rel, b in zip((0.25, 0.5, 1.0, 1.5), best):
@@ -277,7 +280,7 @@ def test_dead_zone_window_axial_dead_zone_at_the_face_force_is_the_widest(m_n_mi
 def test_single_dead_zone_against_the_conditions(m_n_min):
     """One threshold δ for the three force components: μ* is where δ* keeps the face's friction and the
     entrance (definitions, δ_r = ∞), no threshold on a fine grid keeps them above it; δ* = factor·μ*·N₀ with
-    μ* the root of factor·μ·N₀ = P₀ (1 − μ)/(2 (1 + μ)), below P₀ (a threshold above P₀ holds the push at
+    μ* the root of factor·μ·N₀ = P₀ / entry_factor(μ), below P₀ (a threshold above P₀ holds the push at
     itself, which never passes the corner)."""
     from dataclasses import replace
 
@@ -286,7 +289,8 @@ def test_single_dead_zone_against_the_conditions(m_n_min):
     w = cp.dead_zone_window(g, WP)
     N0, P0 = w["free_face_force_N"], w["free_push_N"]
     dz, mu_s = sd["dead_zone_N"], sd["mu_star"]
-    root = max(np.roots([2.5 * N0, 2.5 * N0 + P0, -P0]).real)
+    a = np.sqrt(2 / 3)
+    root = max(np.roots([2.5 * N0 * a, 2.5 * N0 + 2 * a * P0, -P0]).real)
     assert not sd["floored"] and mu_s == pytest.approx(root) and dz == pytest.approx(1.25 * root * N0) and dz < P0
     assert _window_conditions_hold(g, dz, None, 0.999 * mu_s)
     assert not any(_window_conditions_hold(g, d, None, 1.001 * mu_s) for d in np.linspace(0.05, 3 * dz, 900))

@@ -43,9 +43,10 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
     win = tab["window"]
     assert dzv["kind"] == "claim" and dzv["bound"] == pytest.approx(0.3) and dzv["value"] == pytest.approx(win["mu_limit"])
     # one threshold for the three force components where the face's friction and the entrance meet,
-    # 1.25 μ* N₀ with 1.25 μ* N₀ = P₀ (1 − μ*) / (2 (1 + μ*)) (or the 3σ noise floor, 0.6 N)
+    # 1.25 μ* N₀ with 1.25 μ* N₀ = P₀ (1 − 2aμ*) / (2 (1 + aμ*)), a = √(2/3) (or the 3σ noise floor, 0.6 N)
     N0, P0 = win["free_face_force_N"], win["free_push_N"]
-    mu_s = max(np.roots([2.5 * N0, 2.5 * N0 + P0, -P0]).real)
+    a = np.sqrt(2 / 3)
+    mu_s = max(np.roots([2.5 * N0 * a, 2.5 * N0 + 2 * a * P0, -P0]).real)
     assert d.dead_zone["wrist"][:3] == pytest.approx([max(1.25 * mu_s * N0, 3 * 0.2)] * 3)
     # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f); the
     # one that would keep the face's moment out up to μ*, (ρ + r μ*) N₀, is recorded, and the claim's value is

@@ -73,6 +73,17 @@ def test_timeout_with_the_error_stopped_refutes_convergence_not_stability():
     assert episode_outcome(r, _cfg(t_max=60.0), "stability")[0] == "undecided"
 
 
+def test_a_timeout_is_judged_on_the_progress_trace_when_its_traces_are_not_kept():
+    """sims.loop keeps ``progress`` (tip at 1 Hz, pixel errors) for every episode: without ``traces`` the
+    plateau is still seen (and the first/last pixel errors alone would read a fall)."""
+    r = _result(t_end=60.0, plateau_from=20.0)
+    r["progress"] = r.pop("traces")
+    out, why = episode_outcome(r, _cfg(t_max=60.0))
+    assert out == "refutes" and "stopped decreasing" in why
+    r.pop("progress")
+    assert episode_outcome(r, _cfg(t_max=60.0))[0] != "refutes"
+
+
 def test_timeout_still_falling_but_slower_than_lambda_is_undecided():
     """λ = 1 predicts 1 px after 3.7 s; the error falls at 0.1 s⁻¹: slower, not a disagreement."""
     out, why = episode_outcome(_result(gain=1.0, rate=0.1), _cfg(gain=1.0))

@@ -327,32 +327,33 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
             "enters": bool(g.mu < 1.0 and total < limit)}
 
 
-#: the tip's corner at the entrance rests on this many 45° faces of the chamfer (a corner: two)
-ENTRY_CORNER_FACES = 2
 #: the entrance's push must exceed what the corner needs (:func:`entry_factor`) this many times
 ENTRY_PUSH_SAFETY = 1.0
+#: ``√(2/3)``: the friction's share along the seam of two 45° faces (the seam falls 35.3° from horizontal)
+_SEAM = float(np.sqrt(2.0 / 3.0))
 
 
 def entry_factor(mu: float) -> float:
-    """Axial push per unanswered lateral force that slides the tip's corner off the chamfer, ``2 (1 + μ)/(1 − μ)``
-    [-] (∞ for μ ≥ 1).
+    """Axial push per unanswered lateral force (each of the two lateral components) that slides the tip's
+    corner off the chamfer's corner, ``2 (1 + μ√(2/3)) / (1 − 2μ√(2/3))`` [-] (∞ from μ = √(3/8) = 0.61).
 
-    On a 45° face the tool's wrench ``(F_l outwards, F_a down)`` slides it down and in iff
-    ``F_a (1 − μ) > F_l (1 + μ)`` (Coulomb's cone about the face's normal). At a corner the axial push is
-    shared by the two faces, each holding its own lateral component.
+    The corner rests on two 45° faces (inward normals ``(1, 0, −1)/√2`` and ``(0, 1, −1)/√2``, z into the
+    hole); in contact with both it can only slide down their seam, ``s = (1, 1, 1)/√3``, friction ``μN``
+    against ``s`` on each. The balance with the tool's push ``(−F_l, −F_l, P)`` at the slip's threshold gives
+    ``F_l = N (1/√2 − 2μ/√3)`` and ``P = N (√2 + 2μ/√3)``. 4.88 at μ = 0.3.
     """
-    if mu >= 1.0:
+    den = 1.0 - 2.0 * _SEAM * mu
+    if den <= 0.0:
         return float("inf")
-    return float(ENTRY_CORNER_FACES * (1.0 + mu) / (1.0 - mu))
+    return float(2.0 * (1.0 + _SEAM * mu) / den)
 
 
 def entry_mu_limit(q: float) -> float:
-    """The largest μ with ``entry_factor(μ) ≤ q`` [-]: ``(q/c − 1)/(q/c + 1)``, c = ENTRY_CORNER_FACES; 0 when
-    even μ = 0 needs more, 1 for ``q = ∞``."""
+    """The largest μ with ``entry_factor(μ) ≤ q`` [-]: ``(q − 2) / (2√(2/3) (1 + q))``; 0 when even μ = 0 needs
+    more (q < 2), √(3/8) for ``q = ∞``."""
     if not np.isfinite(q):
-        return 1.0
-    r = q / ENTRY_CORNER_FACES
-    return float(max(0.0, (r - 1.0) / (r + 1.0)))
+        return float(0.5 / _SEAM)
+    return float(max(0.0, (q - 2.0) / (2.0 * _SEAM * (1.0 + q))))
 
 
 def entry_push(g: ContactGains, wp: PegInHole) -> dict:
@@ -361,11 +362,10 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
     The vision's residual lateral push (the goal taught with noise, the calibration errors) presses the tip's
     corner into a corner of the chamfer, on two 45° faces, and the mount holds that lateral load unanswered up
     to ``F_lat = min(δ_t, δ_r / r)`` per component (below the force dead-zone, and below the torque dead-zone
-    at the sensor, lever ``r`` = the tip's distance). The push is at most the quasi-static axial force with
+    at the sensor, lever ``r`` = the tip's distance); the corner can only slide down the faces' seam. The push is at most the quasi-static axial force with
     the weakest vision gain, ``P = F_qs(κ_c, κ_f, b_n, m_n,min, d, k, δ_n)``, held at least at the axial
     dead-zone ``δ_n``. The corner slides off both faces into the bore when
-    ``P ≥ ENTRY_PUSH_SAFETY · entry_factor(μ) · F_lat`` (:func:`entry_factor`: ``2 (1 + μ)/(1 − μ)``, 3.71 at
-    μ = 0.3); below it the peg rests on the chamfer's bottom edge, or creeps in while the dead-zone chatters
+    ``P ≥ ENTRY_PUSH_SAFETY · entry_factor(μ) · F_lat`` (:func:`entry_factor`, 4.88 at μ = 0.3); below it the peg rests on the chamfer's bottom edge, or creeps in while the dead-zone chatters
     (docs/contact.md, "The entrance").
 
     Returns
@@ -385,12 +385,12 @@ def entry_push(g: ContactGains, wp: PegInHole) -> dict:
 
 def _mu_star(N: float, P: float, factor: float) -> float:
     """The friction where the face's bound ``factor μ N`` meets the entrance's ``P / (S entry_factor(μ))`` [-]:
-    the root in [0, 1) of ``A μ (1 + μ) = P (1 − μ)``, ``A = factor N S c`` (c = ENTRY_CORNER_FACES)."""
-    A = factor * N * ENTRY_PUSH_SAFETY * ENTRY_CORNER_FACES
+    the root in [0, √(3/8)) of ``A μ (1 + aμ) = P (1 − 2aμ)``, ``A = 2 factor N S``, ``a = √(2/3)``."""
+    A, a = 2.0 * factor * N * ENTRY_PUSH_SAFETY, _SEAM
     if A <= 0:
-        return 1.0
-    b = A + P
-    return float((-b + np.sqrt(b * b + 4.0 * A * P)) / (2.0 * A))
+        return float(0.5 / a)
+    b = A + 2.0 * a * P
+    return float((-b + np.sqrt(b * b + 4.0 * A * a * P)) / (2.0 * A * a))
 
 
 def _free_forces(g: ContactGains, wp: PegInHole) -> tuple[float, float]:
@@ -417,7 +417,7 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
       This is sufficient, not necessary: above it the torque loop tilts the peg on the face, which
       :func:`face_equilibrium` still lets slide in when the tilt is small;
     * the entrance (:func:`entry_push`): ``P ≥ S · E(μ) · min(δ_t, δ_r / r)`` (S = ENTRY_PUSH_SAFETY,
-      ``E(μ) = 2 (1 + μ)/(1 − μ)``, :func:`entry_factor`) with ``P`` the push at the weakest vision gain
+      ``E(μ) = 2 (1 + μ√(2/3)) / (1 − 2μ√(2/3))``, :func:`entry_factor`) with ``P`` the push at the weakest vision gain
       ``m_n,min``, ``P = max(P₀, δ_n)``.
 
     ``mu_limit`` is the largest μ for which the design's three dead-zones keep all three. The window is the
@@ -427,7 +427,7 @@ def dead_zone_window(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     ``factor μ* N`` keeps both up to μ*, and the face's moment then needs ``δ_r ≥ (ρ + r μ*) N``
     (``torque_dead_zone_Nm``). With ``m_n,min ≤ m_n``, ``P / N`` is at most 1, reached when ``δ_n ≥ N₀``: the
     axial dead-zone ``δ_n = N₀`` (the smallest that does; it leaves the face's normal force and the impact
-    bound at first contact unchanged) gives the widest window, μ* = 0.243 at factor 1.25 and S = 1 (below the
+    bound at first contact unchanged) gives the widest window, μ* = 0.218 at factor 1.25 and S = 1 (below the
     work piece's μ = 0.3: no dead-zones of this law keep the face's friction and the corner's entrance there).
     With one threshold for the three force components see :func:`single_dead_zone`.
 

@@ -391,7 +391,7 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
     m_face = cp.face_moment(wp, win["face_force_N"], mu_nom)
     return {
         "condition": f"μ_limit = min(δ_t / ({fr.DEADZONE_FACTOR:g}·N_face), (δ_r / N_face − ρ) / r, "
-                     "the μ with P = S·2(1 + μ)/(1 − μ)·min(δ_t, δ_r / r)) ≥ μ of the work piece: the top face's friction "
+                     "the μ with P = S·2(1 + μ√(2/3))/(1 − 2μ√(2/3))·min(δ_t, δ_r / r)) ≥ μ of the work piece: the top face's friction "
                      "cannot drive the force loop (eq. 28) nor its moment the torque loop, and the push P slides the "
                      "tip's corner off the chamfer at the entrance "
                      f"(S = {cp.ENTRY_PUSH_SAFETY:g}); δ_t lateral, δ_n axial, δ_r torque dead-zones, "

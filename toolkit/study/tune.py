@@ -398,7 +398,8 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
     h = replace(g, dz_force=dz, dz_force_normal=dz)
     st.tables["friction"][n].update({
         "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_mm": dz / stdy.k_min * 1e3,
-        "dead_zone_rule": ("one threshold where the face's friction and the entrance meet, sqrt(factor·N₀·P₀ / (2·S)) "
+        "dead_zone_rule": ("one threshold where the face's friction and the chamfer's corner at the entrance meet, "
+                           "factor·μ*·N₀ with factor·μ*·N₀ = P₀ / (S·entry_factor(μ*)) "
                            "(contact_phase.single_dead_zone; docs/contact.md)")})
     cur = st.curves["friction"][n]
     cur["design_N"] = dz
