@@ -188,11 +188,11 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     ins = d.verdicts["insertion_insertion"]
     assert ins["kind"] == "claim" and ins["value"] <= ins["bound"] and "starts insert" in ins["note"]
     # the dead-zone claim on the box: the face's friction and the chamfer's corner at the entrance hold up to
-    # μ* = 0.14 (the box's N₀ = 3.74 N, P₀ = 1.74 N), and with δ_r = r·δ_f = 0.065 N·m the face's moment drives
+    # μ* = 0.131 (the box's N₀ = 3.74 N, P₀ = 1.74 N), and with δ_r = r·δ_f = 0.062 N·m the face's moment drives
     # the torque loop at any μ (docs/contact.md)
     dzv = d.verdicts["dead_zone_wrist"]
     assert not dzv["holds"] and dzv["value"] == 0.0
-    assert "face friction 0.14, face moment -0.0373, entrance 0.14" in dzv["note"]
+    assert "face friction 0.131, face moment -0.0478, entrance 0.131" in dzv["note"]
     capsys.readouterr()
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err

@@ -44,14 +44,14 @@ def test_doc_example_passes_check_and_a_hand_edit_fails():
     assert rep["verdicts"]["gain"]["bound"] == pytest.approx(0.151, rel=0.05)
     assert rep["verdicts"]["damping_wrist"]["bound"] == pytest.approx(7.02, rel=0.05)
     # the dead-zone window: its B, κ give N₀ = 2.67 N on the top face and a push P₀ = 1.78 N, both below the
-    # axial δ_n = 3.75 N, so the face's force and the push are held at it; the lateral δ_t = 1.1 N keeps the
-    # face's friction up to μ = 1.1 / (1.25·3.75) = 0.235 and, the lateral force unanswered (δ_r / r = 1.6 N is
-    # larger), the corner at the entrance up to 2(1 + μ)/(1 − μ) = 3.75 / 1.1: μ = 0.261; the face's moment
-    # (ρ + rμ)·3.75 N binds, up to μ = (0.16 / 3.75 − ρ) / r = 0.215 ≥ the work piece's 0.2
+    # axial δ_n = 3.75 N, so the face's force and the push are held at it; the lateral δ_t = 1.0 N keeps the
+    # face's friction up to μ = 1.0 / (1.25·3.75) = 0.213 (it binds); the face's moment (ρ + rμ)·3.75 N holds up
+    # to (0.16 / 3.75 − ρ) / r = 0.215, and the corner at the entrance (δ_r / r = 1.6 N is larger than δ_t, so
+    # 1.0 N unanswered) up to the μ with 2(1 + aμ)/(1 − 2aμ) = 3.75, a = √(2/3): 0.226
     dz = rep["verdicts"]["dead_zone_wrist"]
-    assert dz["bound"] == pytest.approx(0.2) and dz["value"] == pytest.approx((0.16 / 3.75 - 0.03 / 2**0.5) / 0.1)
-    q = 3.75 / 1.1 / 2
-    assert dz["value"] < 1.1 / (1.25 * 3.75) and dz["value"] < (q - 1) / (q + 1)
+    assert dz["bound"] == pytest.approx(0.2) and dz["value"] == pytest.approx(1.0 / (1.25 * 3.75))
+    a = np.sqrt(2 / 3)
+    assert dz["value"] < (0.16 / 3.75 - 0.03 / 2**0.5) / 0.1 and dz["value"] < (3.75 - 2) / (2 * a * (1 + 3.75))
     assert "N_face = 3.75 N, P = 3.75 N, held at δ_n" in dz["note"] and "N₀ = 2.67 N" in dz["note"]
     assert rep["verdicts"]["contact_impact_insertion"]["value"] == pytest.approx(12.5, rel=0.05)   # e_a = 25 mm
     doc["control"]["gain"] = 25.0
