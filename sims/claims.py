@@ -138,9 +138,14 @@ def camera_rate(result: dict) -> float | None:
     return float(lam) * k
 
 
+def _judging_trace(result: dict) -> dict:
+    """The episode's traces, else its compact ``progress`` trace (:meth:`sims.loop.Episode.result`)."""
+    return result.get("traces") or result.get("progress") or {}
+
+
 def _image_error_window(result: dict) -> tuple[float, float, float] | None:
     """``(e_a, e_b, W)``: max-over-cameras pixel error at the start and end of the last window [px, px, s]."""
-    tr = result.get("traces") or result.get("progress") or {}
+    tr = _judging_trace(result)
     keys = [k for k in tr if k.startswith("pixel_error_")]
     t_end = float(result.get("t_end") or 0.0)
     if keys and "vision_t" in tr:
@@ -167,7 +172,7 @@ def _peg_moving(result: dict, W: float) -> str | None:
     sideways, from the trace ``tip``); ``""`` when it did not; None without a trace."""
     from .loop import JAM_DEPTH_PROGRESS, JAM_LATERAL_PROGRESS
 
-    tr = result.get("traces") or result.get("progress") or {}
+    tr = _judging_trace(result)
     if "tip" not in tr or "t" not in tr:
         return None
     t, tip = np.asarray(tr["t"], float), np.asarray(tr["tip"], float)

@@ -355,6 +355,11 @@ class Traces:
             self.pixel_error[n][i] = cstate.pixel_error.get(n, np.nan) if cstate.visible.get(n, False) else np.nan
         self.ivis = i + 1
 
+    def period_wrench(self, k: int, n_force: int) -> np.ndarray:
+        """Mean of the 1 kHz wrench over the force period before tick ``k`` (zeros before the first step)."""
+        w = self.wrench[max(k - n_force, 0):k]
+        return w.mean(axis=0) if len(w) else np.zeros(6)
+
     def last_tip(self) -> np.ndarray:
         """The last logged peg tip (row 0 before any log) [m]."""
         return self.tip[max(self.ilog - 1, 0)]
@@ -635,31 +640,30 @@ class Episode:
     def _force(self, k: int) -> bool:
         """Force loop, 10 ms log and the failure checks (every force period)."""
         plant = self.plant
-        if self.forces_used:
-            w = self.traces.wrench[max(k - self.sched.n_force, 0):k]   # the force period just ended
-            w = w.mean(axis=0) if len(w) else np.zeros(6)
-            for n in self.forces_used:
-                self.ctrl.on_wrench(n, self.fsens[n].read(w, self.rng))
+        w = self.traces.period_wrench(k, self.sched.n_force)
+        for n in self.forces_used:
+            self.ctrl.on_wrench(n, self.fsens[n].read(w, self.rng))
         eTe = self.eTw_star @ plant.wTe()
         tip = self.hole.tip(plant.wTtool()) if self.hole is not None else None
         self.traces.log_force(k * self.sched.dt, eTe, self.state.v_f, tip)
-        return self._failure_checks(k, eTe)
+        return self._failure_checks(k, eTe, float(np.linalg.norm(w[:3])))
 
-    def _failure_checks(self, k: int, eTe: np.ndarray) -> bool:
+    def _failure_checks(self, k: int, eTe: np.ndarray, f_tool: float) -> bool:
+        """NaN, torque limit, divergence and jam checks; ``f_tool``: the force period's mean force at the tool [N]."""
         st, cfg, t = self.state, self.cfg, k * self.sched.dt
         q = self.plant.arm.getPositions()
         st.near_limits = bool(np.any(q[:7] > self.q_hi_near) or np.any(q[:7] < self.q_lo_near))
         if not np.all(np.isfinite(q)) or not np.all(np.isfinite(st.v_f)):
             return st.fail("nan", t, "non-finite state")
-        if self._torque_limit(k):
+        if self._torque_limit(k, f_tool):
             return True
         tr_e, rot_e = _pose_error(eTe)
         if (tr_e > cfg.diverge_factor * self.tr0 + DIVERGE_TRANSLATION
                 or rot_e > cfg.diverge_factor * self.rot0 + DIVERGE_ROTATION):
             return st.fail("diverged", t, f"pose error {tr_e * 1e3:.0f} mm, {np.rad2deg(rot_e):.0f}°")
-        return self.hole is not None and self._jam(k)
+        return self.hole is not None and self._jam(k, f_tool)
 
-    def _torque_limit(self, k: int) -> bool:
+    def _torque_limit(self, k: int, f_tool: float) -> bool:
         """A SERVO joint at its force limit stops tracking its commanded
         velocity (dartpy reports no motor torque for SERVO joints)."""
         st = self.state
@@ -673,12 +677,11 @@ class Episode:
         if st.sat_ticks < TORQUE_LIMIT_TICKS:
             return False
         j = int(np.argmax(lag_err))
-        f_tool = float(np.linalg.norm(self.traces.wrench[max(k - self.sched.n_force, 0):max(k, 1), :3].mean(axis=0)))
         detail = (f"joint {self.plant.spec.links[j].name} stopped tracking (|q̇ − q̇_cmd| = {lag_err[j]:.4f} rad/s) "
                   f"for ≥ {TORQUE_LIMIT_TICKS * self.sched.dt * 1e3:g} ms with {f_tool:.0f} N at the tool")
         return st.fail("torque_limit", k * self.sched.dt, detail)
 
-    def _jam(self, k: int) -> bool:
+    def _jam(self, k: int, fnow: float) -> bool:
         """Stuck: no progress in depth nor sideways, image error not
         decreasing, in contact, over the jam window."""
         st, cfg, tr = self.state, self.cfg, self.traces
@@ -691,7 +694,6 @@ class Episode:
                 and dnow > -JAM_ABOVE_HOLE):
             return False
         old = st.depth_hist[-1 - w]
-        fnow = float(np.linalg.norm(tr.wrench[max(k - self.sched.n_force, 0):k, :3].mean(axis=0)))  # the period's mean
         if not (dnow - old[2] < JAM_DEPTH_PROGRESS
                 and np.linalg.norm(st.depth_hist[-1][:2] - old[:2]) < JAM_LATERAL_PROGRESS
                 and st.perr_hist[-1] > JAM_IMAGE_PROGRESS * st.perr_hist[-1 - w] and fnow > JAM_MIN_FORCE):
