@@ -42,6 +42,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     elastic_arm: bool = False,
     time_constants: float | None = None,
+    envelope: dict | str | None = None,
 ) -> dict[str, Any]:
     """Run a simulation scenario on a design (what ``taskfn simulate`` does).
 
@@ -84,6 +85,11 @@ def simulate(
         Horizon of the insertion and large-error episodes in time constants ``1/(λ κ_c)`` of the design's
         vision loop (default 8 and 15, :func:`sims.scenarios.insertion_t_max`): run longer to decide the
         episodes the default leaves undecided.
+    envelope : dict or "design", optional
+        large-error only: draw the starts from this approach envelope (``lateral_mm``, ``height_mm``,
+        ``tilt_deg``: lateral in [0, L], height in [H/2, H] above the goal, tilt in [0, T], the box of the
+        analysis' region) instead of Fig. 9's ranges; ``"design"``: the envelope the design says it inserts
+        from (its ``insertion_envelope_<c>`` verdict). The summary then names it (``envelope``).
 
     Returns
     -------
@@ -100,9 +106,10 @@ def simulate(
     ------
     InputError
         Unknown scenario, ``seeds < 1``, ``workers < 1``, ``calib_scale < 0`` or a ``time_constants`` that
-        is not a finite number > 0 or is given with ``short`` or for ``cover`` / ``refute``.
+        is not a finite number > 0 or is given with ``short`` or for ``cover`` / ``refute``; an ``envelope``
+        for another scenario than large-error, or not three numbers ≥ 0.
     ConfigError, FileNotFoundError
-        The design file is invalid or missing.
+        The design file is invalid or missing; ``envelope="design"`` and the design states no envelope.
 
     Examples
     --------
@@ -139,7 +146,7 @@ def simulate(
 
     d = design if isinstance(design, SimDesign) else load_sim_design(design)
     jobs = build_jobs(scenario, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm,
-                      time_constants=time_constants)
+                      time_constants=time_constants, envelope=envelope)
     done = 0
 
     def _advance(_i: int, _result: dict) -> None:
@@ -151,6 +158,11 @@ def simulate(
         progress(0, len(jobs))
     results = run_campaign(None, jobs, workers, progress=_advance if progress is not None else None, design=d)
     summary = summarize(scenario, d, jobs, results)
+    if envelope is not None:
+        from .scenarios import design_envelope
+
+        summary["envelope"] = {**(design_envelope(d) if envelope == "design" else dict(envelope)),
+                               "source": "the design's insertion_envelope verdict" if envelope == "design" else "given"}
     summary["claims"] = judge(scenario, d, jobs, results, summary)
     summary["verdict"] = overall(summary["claims"])
     files = write_scenario(Path(outdir), scenario, summary, jobs, results) if outdir is not None else []

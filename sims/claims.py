@@ -418,14 +418,17 @@ def inserts(ctx: Context) -> dict:
 def inserts_from_envelope(ctx: Context) -> dict:
     """large-error: at least :data:`LARGE_ERROR_SUCCESS` of the episodes insert."""
     eps = _combined(ctx)
-    base = _over_episodes("inserts from Fig. 9's envelope", "", eps, "insertion", "inserted")
+    env = ctx.summary.get("envelope")
+    where = (f"the envelope {env['lateral_mm']:.3g} mm lateral, {0.5 * env['height_mm']:.3g}–{env['height_mm']:.3g} mm "
+             f"above, {env['tilt_deg']:.2g}° ({env['source']})" if env else "Fig. 9's envelope")
+    base = _over_episodes(f"inserts from {where}", "", eps, "insertion", "inserted")
     rows = base["episodes"]
     n = len(rows)
     tr = [r.get("initial_translation_mm") for _, _, r in eps if r.get("initial_translation_mm") is not None]
     rot = [r.get("initial_rotation_deg") for _, _, r in eps if r.get("initial_rotation_deg") is not None]
-    env = (f" (initial errors {min(tr):.0f}–{max(tr):.0f} mm, {min(rot):.1f}–{max(rot):.1f}°)"
-           if tr and rot else "")
-    statement = f"the combined law inserts from Fig. 9's envelope in ≥ {LARGE_ERROR_SUCCESS:.0%} of the episodes{env}"
+    drawn = (f" (initial errors {min(tr):.0f}–{max(tr):.0f} mm, {min(rot):.1f}–{max(rot):.1f}°)"
+             if tr and rot else "")
+    statement = f"the combined law inserts from {where} in ≥ {LARGE_ERROR_SUCCESS:.0%} of the episodes{drawn}"
     sup = sum(x["outcome"] == SUPPORTS for x in rows)
     und = sum(x["outcome"] == UNDECIDED for x in rows)
     if n == 0:
@@ -474,7 +477,7 @@ def _start_error(cfg: Any) -> np.ndarray:
     return np.concatenate([T[:3, 3], np.asarray(r2thetau(T[:3, :3]), float)])
 
 
-def predict_episode(design: Any, rep: dict, pair: dict, cfg: Any) -> dict:
+def predict_episode(design: Any, rep: dict, pair: dict, cfg: Any, goal_task: dict | None = None) -> dict:
     """The contact-phase analysis' prediction for one episode (:func:`toolkit.analysis.contact_phase.predict`).
 
     The episode's own world: its start (``cfg.eTe0``), the peg's axis tilted by its drawn ``normal_tilt_*``
@@ -490,16 +493,22 @@ def predict_episode(design: Any, rep: dict, pair: dict, cfg: Any) -> dict:
     pair : dict
         Its entry for the episode's combination.
     cfg : EpisodeConfig
+    goal_task : dict camera → (6,), optional
+        The episode's ``ê_i`` at the desired pose (its result's ``goal_task``: the goal taught with pixel
+        noise), which moves the approach's goal (:func:`toolkit.vision_task`); default: the episode's own
+        (:func:`sims.loop.taught_goal_tasks`, the same draws).
     """
     from toolkit import predict_insertion, vision_task
 
+    from .loop import taught_goal_tasks
     from .world import PegHoleSpec
 
     system = design.design.system
     e = (cfg.errors or {}).get(pair["sensor"], {})
     fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
     theta = system.errors_from_dict({f"{s}.{k}": v for s, d in (cfg.errors or {}).items() for k, v in d.items()})
-    task = vision_task(system, design.design.weights[cfg.combination], theta)
+    goal = taught_goal_tasks(design, cfg) if goal_task is None else goal_task
+    task = vision_task(system, design.design.weights[cfg.combination], theta, goal_task=goal)
     return predict_insertion(pair["gains"], pair["work_piece"], _start_error(cfg), pair["face"], pair["Mv_nominal"],
                              rep["t_r_s"], fRp=fRp, task=task)
 
@@ -523,7 +532,7 @@ def insertion_region_agrees(ctx: Context) -> dict | None:
         return None
     rows = []
     for label, cfg, r in eps:
-        pred = predict_episode(ctx.design, rep, pair, cfg)
+        pred = predict_episode(ctx.design, rep, pair, cfg, r.get("goal_task"))
         out, why = episode_outcome(r, cfg, "insertion")
         sim = None if out == UNDECIDED else out == SUPPORTS
         rows.append({"variant": label, "seed": r.get("seed"), "predicted": pred["route"],
@@ -539,8 +548,8 @@ def insertion_region_agrees(ctx: Context) -> dict | None:
     verdict = (UNDECIDED_VERDICT if not dec else CONFIRMED if len(agree) == len(dec) and len(dec) == len(rows)
                else REFUTED if len(agree) < len(dec) else UNDECIDED_VERDICT)
     return claim("insertion region", "the analysis' contact phase (toolkit.analysis.contact_phase: the "
-                 "approach of the image-based loop at the episode's drawn calibration and normal tilt, the contact "
-                 "gains and μ at the nominal calibration) predicts whether each start inserts",
+                 "approach of the image-based loop at the episode's drawn calibration, normal tilt and taught goal, "
+                 "the contact gains and μ at the nominal calibration) predicts whether each start inserts",
                  verdict, detail, episodes=rows)
 
 

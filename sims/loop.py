@@ -494,6 +494,7 @@ class Episode:
     tr0: float             # initial translation error [m]
     rot0: float            # initial rotation error [rad]
     depths: dict = field(default_factory=dict)  # camera → z ↦ ẑ (interaction current/mean only)
+    goal_task: dict = field(default_factory=dict)  # camera → ê_i at the desired pose (the taught s*'s noise)
     traces: Traces = field(init=False)
     state: EpisodeState = field(init=False)
     eTw_star: np.ndarray = field(init=False)      # inverse of wTe*
@@ -792,6 +793,7 @@ class Episode:
             res["t_engaged"] = st.t_engaged
             res["image_converged"] = st.image_converged
             res["final_depth_mm"] = float(tr.tip[tr.ilog - 1, 2] * 1e3) if tr.ilog else None
+        res["goal_task"] = {n: v.tolist() for n, v in self.goal_task.items()}
         res["progress"] = self._progress_dict()
         if keep_traces:
             res["traces"] = self._traces_dict(W, W10)
@@ -996,13 +998,49 @@ def _set_up(design: SimDesign, cfg: EpisodeConfig) -> Episode:
     if cfg.elastic_arm:
         cfg = replace(cfg, mount=elastic_mount(plant.jacobian_paper(), cfg.mount))
         _apply_mount(plant, cfg.mount)
+    depths = _depth_estimators(design, cfg, cams_used)
     return Episode(
         cfg=cfg, plant=plant, sched=_schedule(design, cfg, cams_used), weights=weights, gain=gain,
         adaptive=adaptive, cams_used=cams_used, forces_used=forces_used, sensors=sensors, fsens=fsens,
         channels=channels, ctrl=ctrl, rng=rng, wTe_star=wTe_star,
         hole=_hole_frame(cfg, wTe_star, eTf_true) if with_hole else None, tr0=tr0, rot0=rot0,
-        depths=_depth_estimators(design, cfg, cams_used),
+        depths=depths, goal_task=_goal_tasks(channels, sensors, depths, wTe_star),
     )
+
+
+def taught_goal_tasks(design: SimDesign, cfg: EpisodeConfig) -> dict:
+    """An episode's :func:`_goal_tasks` without running it: the same world, sensors and teaching by showing
+    (the first draws of its noise stream) as :func:`_set_up`; ``{}`` when a target is not seen at the desired
+    pose (the episode fails before it starts)."""
+    design.check_errors(cfg.errors)
+    weights = parse_weights(design, cfg.combination)
+    rng = np.random.default_rng(cfg.seed)
+    wTe_star = desired_flange_pose()
+    cams_used = [n for n in design.system.cameras if weights.get(n, 0.0) > 0]
+    cfg = true_world(design, cfg)
+    sensors = _camera_sensors(design, cfg, wTe_star)
+    try:
+        channels = _teach(design, cfg, sensors, cams_used, wTe_star, rng)
+    except _EarlyFailure:
+        return {}
+    return _goal_tasks(channels, sensors, _depth_estimators(design, cfg, cams_used), wTe_star)
+
+
+def _goal_tasks(channels: dict, sensors: dict, depths: dict, wTe_star: np.ndarray) -> dict:
+    """Each camera's task ``ê_i`` at the desired pose, noise-free: what the goal taught with pixel noise leaves
+    (0 for a noise-free ``s*``). The vision loop converges where ``Σ κ_i ê_i = 0``, away from the desired
+    pose by about ``M⁻¹`` times it; the analysis' approach of an episode adds it to its task
+    (:func:`sims.claims.predict_episode`). No random draw: the episode's noise stream is unchanged. A camera
+    whose features are undefined there (a 2.5-D homography) is left out."""
+    out = {}
+    for n, ch in channels.items():
+        uv, Z = sensors[n].project(wTe_star)
+        z = (depths[n](Z),) if n in depths else ()
+        try:
+            out[n] = np.asarray(ch.law.task(ch.normalized(uv), *z), float)
+        except NumericsError:       # a 2.5-D camera's features undefined there: its goal is not known
+            continue
+    return out
 
 
 def run_episode(design: SimDesign, cfg: EpisodeConfig, keep_traces: bool = True) -> dict:

@@ -190,23 +190,80 @@ LARGE_ERROR_DRAWS = 100
 LARGE_ERROR_MARGIN_PX = 40.0
 
 
+#: keys of an approach envelope (the analysis' :func:`toolkit.study.contact.envelope_of`)
+ENVELOPE_KEYS = ("lateral_mm", "height_mm", "tilt_deg")
+
+
+def design_envelope(design: SimDesign, combination: str | None = None) -> dict:
+    """The envelope a design says it inserts from: its ``insertion_envelope_<combination>`` verdict
+    (:func:`toolkit.study.contact.largest_envelope`, written by ``taskfn tune`` and ``taskfn check``).
+
+    Raises
+    ------
+    ConfigError
+        The design file has no such verdict (a system file, or a design written before it existed), or the
+        verdict finds no envelope (share 0).
+    """
+    comb = combination or _combination(design, "insertion")
+    key = f"insertion_envelope_{comb}"
+    v = (getattr(design.design, "verdicts", None) or {}).get(key)
+    src = getattr(design.design, "source", None)
+    if v is None or not all(f"envelope_{k}" in v for k in ENVELOPE_KEYS):
+        raise ConfigError(src, f"verdicts.{key}", "missing: expected the envelope the design inserts from "
+                                                  "(a design written by `taskfn tune`)")
+    if not v.get("holds") or v.get("value", 0.0) <= 0:
+        raise ConfigError(src, f"verdicts.{key}", "finds no envelope the design inserts from (share 0)")
+    return {k: float(v[f"envelope_{k}"]) for k in ENVELOPE_KEYS}
+
+
+def envelope_start(design: SimDesign, errors: dict, sensor: str, lateral_mm: float, height_mm: float,
+                   tilt_deg: float, azimuth: float) -> np.ndarray:
+    """The flange's start for an envelope point, the map the analysis' region uses
+    (:func:`toolkit.insertion_start`: tilted about the lateral axis that moves the tip away from the hole's
+    axis, with the drawn peg axis)."""
+    from toolkit import insertion_start
+    from toolkit.models import angvec2r
+
+    from .world import PegHoleSpec
+
+    e = (errors or {}).get(sensor, {})
+    fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
+    x = insertion_start(lateral_mm, height_mm, tilt_deg, azimuth, fRp)
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(angvec2r(x[3:]), float)
+    T[:3, 3] = x[:3]
+    return T
+
+
 def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
-                      time_constants: float | None = None) -> list[Job]:
-    """Scenario 3: combined insertion from a large random 6-DOF error (Fig. 9)."""
+                      time_constants: float | None = None, envelope: dict | None = None) -> list[Job]:
+    """Scenario 3: combined insertion from a large random 6-DOF error (Fig. 9), or from an envelope.
+
+    Fig. 9's draws: 20–40 mm lateral, 65–85 mm above the goal, 3–6° about each axis. With ``envelope``
+    (``lateral_mm``, ``height_mm``, ``tilt_deg``): the box of the analysis' region, lateral uniform in
+    [0, L] in a random direction, height uniform in [H/2, H] above the goal and tilt uniform in [0, T], about
+    the axis that moves the tip away from the hole's (:func:`envelope_start`).
+    """
     comb = _combination(design, "insertion")
+    sensor = next((n for n, k in design.weights(comb).items() if n in design.system.force_sensors and k > 0), None)
+    t_max = 60.0 if short else insertion_t_max(design, comb, 300.0,
+                                               time_constants or HORIZON_TIME_CONSTANTS["large-error"])
     jobs: list[Job] = []
     for s in range(seeds):
         rng = np.random.default_rng(20_000 + s)
         err = sample_errors(design, s, calib_scale)
         for _ in range(LARGE_ERROR_DRAWS):  # the paper assumes the target is seen at the start
             ang = rng.uniform(0, 2 * np.pi)
-            lat = rng.uniform(20.0, 40.0)
-            t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
-            r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
-            cfg = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, t, r), errors=err,
-                                seed=s, task="insertion",
-                                t_max=60.0 if short else insertion_t_max(design, comb, 300.0,
-                                                                         time_constants or HORIZON_TIME_CONSTANTS["large-error"]))
+            if envelope is None:
+                lat = rng.uniform(20.0, 40.0)
+                t = (lat * np.cos(ang), lat * np.sin(ang), -35.0 - rng.uniform(30.0, 50.0))
+                r = tuple(rng.choice([-1, 1], 3) * rng.uniform(3.0, 6.0, 3))
+                eTe0 = hole_displacement(design, err, t, r)
+            else:
+                L, H, T = (float(envelope[k]) for k in ENVELOPE_KEYS)
+                eTe0 = envelope_start(design, err, sensor, rng.uniform(0.0, L), rng.uniform(0.5 * H, H),
+                                      rng.uniform(0.0, T), ang)
+            cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max)
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))
@@ -243,7 +300,8 @@ _BUILDERS = {"cover": _cover_jobs, "insertion": _insertion_jobs, "large-error": 
 
 
 def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, calib_scale: float = 1.0,
-               elastic_arm: bool = False, time_constants: float | None = None) -> list[Job]:
+               elastic_arm: bool = False, time_constants: float | None = None,
+               envelope: dict | str | None = None) -> list[Job]:
     """Episodes of a scenario: ``(variant, config, keep_traces)``.
 
     Parameters
@@ -263,12 +321,19 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
         (:func:`insertion_t_max`; default :data:`INSERTION_TIME_CONSTANTS`, :data:`LARGE_ERROR_TIME_CONSTANTS`):
         a longer run may decide episodes still going in at the default horizon. Refused for the other
         scenarios and with ``short``.
+    envelope : dict or "design", optional
+        large-error only: draw the starts from this approach envelope (``lateral_mm``, ``height_mm``,
+        ``tilt_deg``; :func:`_large_error_jobs`) instead of Fig. 9's ranges; ``"design"``: the envelope the
+        design says it inserts from (:func:`design_envelope`).
 
     Raises
     ------
     InputError
         Unknown scenario; ``seeds < 1``; ``time_constants`` not a finite number > 0, given with ``short``, or
-        given for a scenario other than insertion / large-error.
+        given for a scenario other than insertion / large-error; ``envelope`` for another scenario than
+        large-error, or not three numbers ≥ 0 with a lateral offset or tilt > 0.
+    ConfigError
+        ``envelope="design"`` and the design states no envelope it inserts from.
     """
     if name not in SCENARIOS:
         raise InputError(f"unknown scenario {name!r} (expected one of: {', '.join(SCENARIOS)})")
@@ -282,13 +347,31 @@ def build_jobs(name: str, design: SimDesign, seeds: int, short: bool = False, ca
                              f"not of {name!r}")
         if short:
             raise InputError("--time-constants has no effect with --short (its episodes last 20 s / 60 s)")
-    if name in HORIZON_TIME_CONSTANTS:
+    if envelope is not None:
+        if name != "large-error":
+            raise InputError(f"--envelope draws the starts of large-error only, not of {name!r}")
+        envelope = design_envelope(design) if envelope == "design" else _checked_envelope(envelope)
+    if name == "large-error":
+        jobs = _large_error_jobs(design, seeds, short, calib_scale, time_constants, envelope)
+    elif name in HORIZON_TIME_CONSTANTS:
         jobs = _BUILDERS[name](design, seeds, short, calib_scale, time_constants)
     else:
         jobs = _BUILDERS[name](design, seeds, short, calib_scale)
     if elastic_arm:
         jobs = [(label, replace(cfg, elastic_arm=True), keep) for label, cfg, keep in jobs]
     return jobs
+
+
+def _checked_envelope(env: Any) -> dict:
+    """An explicit envelope: three numbers ≥ 0 (mm, mm, deg), a height > 0, and a lateral offset or tilt > 0."""
+    if not isinstance(env, dict) or set(env) != set(ENVELOPE_KEYS):
+        raise InputError(f"envelope must be 'design' or {{{', '.join(ENVELOPE_KEYS)}}}, got {env!r}")
+    out = {k: float(env[k]) for k in ENVELOPE_KEYS}
+    if not all(np.isfinite(v) and v >= 0 for v in out.values()) or out["height_mm"] <= 0 \
+            or out["lateral_mm"] + out["tilt_deg"] <= 0:
+        raise InputError(f"envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG ≥ 0 with a height > 0 and a lateral "
+                         f"offset or tilt > 0, got {out}")
+    return out
 
 
 def visible_at_start(design: SimDesign, cfg: EpisodeConfig, margin_px: float = 0.0) -> bool:

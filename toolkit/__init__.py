@@ -68,6 +68,7 @@ _API: dict[str, str] = {
     "insertion_study": "toolkit.study.contact:insertion_study",
     "predict_insertion": "toolkit.analysis.contact_phase:predict",
     "vision_task": "toolkit.study.contact:vision_task",
+    "insertion_start": "toolkit.study.contact:insertion_start",
     # presentation
     "report": "toolkit.present.report:build_report",
     "render_report": "toolkit.present.report:render_report",

@@ -305,6 +305,49 @@ def test_single_dead_zone_against_the_conditions(m_n_min):
         assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])
 
 
+@pytest.mark.parametrize("mu", [0.05, 0.2, 0.3, 0.45])
+def test_force_dead_zones_keep_what_the_window_allows(mu):
+    """The rule tune writes, from the conditions' own definitions: ``single`` keeps the face's friction and the
+    entrance with one threshold; ``window`` (the axial dead-zone at N₀) keeps both where one threshold cannot;
+    above μ*_best no lateral dead-zone on a fine scan keeps both (with any axial one up to 3 N₀), and the
+    ``entrance`` rule keeps the entrance alone, with the axial dead-zone S·E(μ)·δ_t (at least the push P₀ of the
+    damping law) and δ_t at the floor."""
+    from dataclasses import replace
+
+    g = replace(gains(b=150.0), m_n=1.5, m_n_min=0.7)
+    floor = 0.3
+    r = cp.force_dead_zones(g, WP, floor=floor, mu=mu)
+    w = cp.dead_zone_window(g, WP)
+    N0, P0 = w["free_face_force_N"], w["free_push_N"]
+    dt, dn = r["dead_zone_N"], r["normal_dead_zone_N"]
+    both = _window_conditions_hold(g, dt, dn, mu)
+    assert r["enters"] and cp.entry_push(replace(g, dz_force=dt, dz_force_normal=dn, dz_torque=np.inf, mu=mu),
+                                         WP)["enters"]
+    if r["rule"] == "single":
+        assert dt == dn and both and mu <= r["mu_star"]
+    elif r["rule"] == "window":
+        assert dn == pytest.approx(N0) and both and r["mu_star"] < mu <= r["mu_star_best"]
+    else:
+        assert mu > cp.mu_star_best() and dt == floor and not both
+        assert dn == pytest.approx(max(cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * dt, P0))   # at least P₀
+        assert not any(_window_conditions_hold(g, d, n, mu) for d in np.linspace(0.02, 3 * N0, 300)
+                       for n in (None, 0.5 * N0, N0, 3 * N0))
+    assert [cp.force_dead_zones(g, WP, floor=floor, mu=m)["rule"] for m in (0.05, 0.2, 0.3)] == \
+        ["single", "window", "entrance"]
+
+
+def test_mu_star_best_is_where_equal_face_and_push_forces_meet():
+    """μ*_best: 1.25·μ·N = N / entry_factor(μ) (P = N), by bisection of the definition; the corner locks from
+    μ = √(3/8), where no axial dead-zone passes it."""
+    lo, hi = 0.0, 0.6
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 1.25 * mid * cp.entry_factor(mid) <= 1.0 else (lo, mid)
+    assert cp.mu_star_best() == pytest.approx(lo, abs=1e-9) and cp.mu_star_best() == pytest.approx(0.218, abs=5e-4)
+    r = cp.force_dead_zones(gains(b=150.0), WP, floor=0.3, mu=0.62)
+    assert r["rule"] == "entrance" and r["normal_dead_zone_N"] == np.inf and not r["enters"]
+
+
 def _width_at_corner(D: float, H: float, th: float, y: float) -> float:
     """Independent 2-D geometry: the horizontal width at height ``y`` of a D × H rectangle (the peg's section)
     tilted by ``th`` whose upper bottom corner is at the origin (the bore's corner), by clipping its outline."""
@@ -505,3 +548,33 @@ def test_approach_rejects_a_bad_horizon():
     for bad in (0.0, -1.0, float("inf")):
         with pytest.raises(InputError, match="t_end must be a finite time > 0"):
             cp.landing(gains(), WP, x, t_end=bad)
+
+
+def test_largest_envelope_is_the_share_where_the_region_stops_inserting():
+    """The largest share of the envelope's lateral offset and tilt: the region at that share inserts, one
+    bisection step beyond it does not; the design without a share (the system file at μ_max = 0.45: its push,
+    12.5 N, is below what the corner needs for δ_t = 2 N) reports 0 and a verdict that does not hold."""
+    import toolkit as tf
+    from toolkit.spec.design_file import design_from_system
+    from toolkit.study.contact import ENVELOPE_STEPS, insertion_study
+
+    system = tf.load_system()
+    d = design_from_system(system).replace(dead_zone={"wrist": np.array([0.6, 0.6, 6.2, 0.06, 0.06, 0.06])},
+                                          damping={"wrist": np.array([16.0, 16.0, 16.0, 0.27, 0.27, 0.27])},
+                                          gain=0.026, weights={**system.law.weights,
+                                                               "insertion": {"right": 0.835, "wrist": 0.165}})
+    kw = {"samples": 8, "grid": (5, 3, 2)}
+    big = insertion_study(d, largest=True, **kw)["pairs"]["insertion"]
+    s, v = big["largest"]["share"], big["envelope_verdict"]
+    assert 0.0 < s < 1.0 and v["holds"] and v["value"] == s and v["kind"] == "claim"
+    env = big["envelope"]
+
+    def holds(share):
+        e = {**env, "lateral_mm": share * env["lateral_mm"], "tilt_deg": share * env["tilt_deg"]}
+        return insertion_study(d, envelope=e, **kw)["pairs"]["insertion"]["verdict"]["holds"]
+
+    assert holds(s) and not holds(s + 2.0 ** -ENVELOPE_STEPS)
+    assert v["envelope_lateral_mm"] == pytest.approx(s * env["lateral_mm"])
+    assert v["envelope_tilt_deg"] == pytest.approx(s * env["tilt_deg"]) and v["envelope_height_mm"] == env["height_mm"]
+    plain = insertion_study(tf.load_design(tf.default_system_path()), largest=True, **kw)["pairs"]["insertion"]
+    assert plain["largest"]["share"] == 0.0 and not plain["envelope_verdict"]["holds"]

@@ -42,20 +42,25 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
     tab = json.loads((tuned / "tables.json").read_text())["friction"]["wrist"]
     win = tab["window"]
     assert dzv["kind"] == "claim" and dzv["bound"] == pytest.approx(0.3) and dzv["value"] == pytest.approx(win["mu_limit"])
-    # one threshold for the three force components where the face's friction and the entrance meet,
-    # 1.25 μ* N₀ with 1.25 μ* N₀ = P₀ (1 − 2aμ*) / (2 (1 + aμ*)), a = √(2/3) (or the 3σ noise floor, 0.6 N)
+    # the default's μ range reaches 0.45, above μ*_best = 0.218 where the window closes for every design: the
+    # entrance rule, the lateral dead-zone at the 3σ noise floor (0.6 N) and the axial one the push that slides
+    # the tip's corner off the chamfer, 2 (1 + aμ) / (1 − 2aμ) δ_t at μ = 0.45, a = √(2/3) (at least P₀)
     N0, P0 = win["free_face_force_N"], win["free_push_N"]
-    a = np.sqrt(2 / 3)
-    mu_s = max(np.roots([2.5 * N0 * a, 2.5 * N0 + 2 * a * P0, -P0]).real)
-    assert d.dead_zone["wrist"][:3] == pytest.approx([max(1.25 * mu_s * N0, 3 * 0.2)] * 3)
+    a, mu_max = np.sqrt(2 / 3), 0.45
+    assert tab["dead_zone_rule_name"] == "entrance"
+    dt, dn = 3 * 0.2, max(2 * (1 + a * mu_max) / (1 - 2 * a * mu_max) * 3 * 0.2, P0)
+    assert d.dead_zone["wrist"][:3] == pytest.approx([dt, dt, dn])
     # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f); the
-    # one that would keep the face's moment out up to μ*, (ρ + r μ*) N₀, is recorded, and the claim's value is
-    # the smallest of the three limits
+    # one that would keep the face's moment out up to the lateral dead-zone's own friction limit is recorded,
+    # and the claim's value is the smallest of the three limits (the face's moment: below 0)
     wp = load_system().force_sensors["wrist"].contact.work_piece
-    assert d.dead_zone["wrist"][3:] == pytest.approx(wp.tip_offset * d.dead_zone["wrist"][:3])
-    assert tab["torque_dead_zone_face_Nm"] == pytest.approx((wp.peg_side / np.sqrt(2) + wp.tip_offset * mu_s) * N0)
-    face_moment = (d.dead_zone["wrist"][3] / N0 - wp.peg_side / np.sqrt(2)) / wp.tip_offset
-    assert dzv["value"] == pytest.approx(max(0.0, min(mu_s, face_moment)))
+    assert d.dead_zone["wrist"][3:] == pytest.approx(wp.tip_offset * dt)
+    N = max(N0, dn)                                  # the face's force, held at least at the axial dead-zone
+    mu_f = dt / (1.25 * N)
+    rho = wp.peg_side / np.sqrt(2)
+    assert tab["torque_dead_zone_face_Nm"] == pytest.approx((rho + wp.tip_offset * mu_f) * N)
+    face_moment = (d.dead_zone["wrist"][3] / N - rho) / wp.tip_offset
+    assert dzv["value"] == pytest.approx(max(0.0, min(mu_f, face_moment)))
     assert dzv["holds"] == (dzv["value"] >= 0.3)
     # the default system has a contact task: a fixed λ, no adaptive law (it slowed the DART insertions)
     assert d.adaptive is None and "gain_adaptive" not in v
@@ -187,12 +192,14 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     assert d.assumptions["approach_envelope"] == {"lateral_mm": 40.0, "height_mm": 85.0, "tilt_deg": 6.0}
     ins = d.verdicts["insertion_insertion"]
     assert ins["kind"] == "claim" and ins["value"] <= ins["bound"] and "starts insert" in ins["note"]
-    # the dead-zone claim on the box: the face's friction and the chamfer's corner at the entrance hold up to
-    # μ* = 0.131 (the box's N₀ = 3.74 N, P₀ = 1.74 N), and with δ_r = r·δ_f = 0.062 N·m the face's moment drives
-    # the torque loop at any μ (docs/contact.md)
+    # the dead-zone claim on the box: the entrance rule keeps the chamfer's corner up to μ_max = 0.45 and gives up
+    # the face: its friction drives the force loop from μ = 0.6 N / (1.25 · 6.19 N) = 0.078, and with
+    # δ_r = r·δ_f = 0.06 N·m its moment drives the torque loop at any μ (docs/contact.md)
     dzv = d.verdicts["dead_zone_wrist"]
     assert not dzv["holds"] and dzv["value"] == 0.0
-    assert "face friction 0.131, face moment -0.0478, entrance 0.131" in dzv["note"]
+    assert "face friction 0.0776, face moment -0.115, entrance 0.45" in dzv["note"]
+    # the insertion region is the direct landings: some of the envelope's starts insert
+    assert 0 < ins["value"] < ins["bound"]
     capsys.readouterr()
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err

@@ -315,3 +315,67 @@ def test_insertion_region_predicts_the_system_files_fig9_campaign():
     c = insertion_region_agrees(Context("large-error", d, jobs, res, {}))
     assert [e["predicted"] for e in c["episodes"]] == ["blocked"] * 5
     assert c["verdict"] == "CONFIRMED"
+
+
+def test_the_taught_goal_is_the_episodes_own_and_moves_the_predicted_landing():
+    """The goal taught with pixel noise: :func:`sims.loop.taught_goal_tasks` is the episode's own (the same
+    draws as its run), zero without pixel noise and quantisation; the analysis' approach converges to where ``Σκ_i ê_i = 0``,
+    the tip then off the hole's axis by what the noisy ``s*`` implies: the predicted landing moves."""
+    from dataclasses import replace
+
+    import toolkit
+    from sims.claims import predict_episode
+    from sims.loop import run_episode, taught_goal_tasks
+
+    d = load_sim_design()
+    cfg = build_jobs("insertion", d, 1, short=True)[1][1]
+    goal = taught_goal_tasks(d, cfg)
+    r = run_episode(d, replace(cfg, t_max=0.2), keep_traces=False)
+    assert set(goal) == set(r["goal_task"]) and goal
+    for n, v in goal.items():
+        np.testing.assert_allclose(v, r["goal_task"][n], rtol=0, atol=1e-15)
+        assert np.linalg.norm(v) > 0
+    quiet = taught_goal_tasks(d, replace(cfg, pixel_noise=0.0, quant_px=0.0))
+    assert all(np.linalg.norm(v) < 1e-12 for v in quiet.values())
+    # the approach with the taught goal: its end is where the weighted task vanishes
+    w = d.design.weights[cfg.combination]
+    task = toolkit.vision_task(d.design.system, w, goal_task=goal)
+    e0 = task(np.zeros((1, 6)))[0]
+    kc = sum(k for s, k in w.items() if s in d.design.system.cameras)
+    np.testing.assert_allclose(e0, sum(k / kc * np.asarray(goal[s]) for s, k in w.items() if s in goal), atol=1e-12)
+    rep = toolkit.insertion_study(d.design, grid=(1, 1, 1), worst_case=False)
+    pair = rep["pairs"][cfg.combination]
+    free, taught = predict_episode(d, rep, pair, cfg, {}), predict_episode(d, rep, pair, cfg)
+    assert taught["landing_offset_m"] != pytest.approx(free["landing_offset_m"], abs=1e-5)
+
+
+def test_taught_goal_spread_is_the_simulations_teaching():
+    """toolkit.study.contact.taught_goal_spread (first order, Monte Carlo over the noise) against the
+    simulation's own teaching by showing at the nominal calibration: for 300 seeds, the goal the analysis'
+    nonlinear task reaches with
+    the episode's taught ``s*`` (Newton on ``ê_v(x) = 0``), its tip's offset from the hole's axis; medians and
+    90 % points agree to the sampling error (about 10 % at 300 draws)."""
+    from dataclasses import replace
+
+    import toolkit
+    from sims.loop import taught_goal_tasks
+    from toolkit.analysis import contact_phase as cp
+    from toolkit.study.contact import taught_goal_spread
+
+    d = load_sim_design()
+    system, w = d.design.system, d.design.weights["insertion"]
+    wp = system.force_sensors["wrist"].contact.work_piece
+    ref = taught_goal_spread(system, w, wp)
+    cfg = build_jobs("insertion", d, 1, short=True, calib_scale=0.0)[1][1]     # the nominal calibration
+    Mv = np.eye(6)
+    lat = []
+    for s in range(300):
+        task = toolkit.vision_task(system, w, goal_task=taught_goal_tasks(d, replace(cfg, seed=s, quant_px=0.0)))
+        x = np.zeros((1, 6))
+        for _ in range(4):
+            x = x - np.linalg.solve(Mv, task(x)[0])[None]
+        q = cp.tip_offset_error(x, wp) - cp.tip_offset_error(np.zeros((1, 6)), wp)
+        lat.append(np.hypot(q[0, 0], q[0, 1]))
+    assert np.linalg.norm(task(x)) < 1e-9                      # Newton reached the taught goal
+    assert np.median(lat) == pytest.approx(ref["tip_median_m"], rel=0.12)
+    assert np.percentile(lat, 90) == pytest.approx(ref["tip_p90_m"], rel=0.12)

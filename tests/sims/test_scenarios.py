@@ -13,7 +13,8 @@ import pytest
 from sims.campaign import run_campaign
 from sims.design import load_sim_design
 from sims.loop import EpisodeConfig, run_episode
-from sims.scenarios import analysis_verdict, build_jobs, sampled_data_stable, summarize
+from sims.scenarios import analysis_verdict, build_jobs, design_envelope, sampled_data_stable, summarize
+from toolkit.errors import ConfigError, InputError
 from toolkit.models.geometry import pose
 
 
@@ -135,3 +136,34 @@ def test_camera_selection_when_a_target_starts_outside_the_image(design):
     what = [e["what"] for e in r["events"]]
     assert what[0] == "target_lost:right" and "target_seen:right" in what
     assert r["status"] == "success"
+
+
+def test_envelope_draws_are_the_analysis_region_box(design):
+    """``--envelope``: every start in the box of the analysis' region (lateral ≤ L off the hole's axis, H/2 to H
+    above the goal, tilted ≤ T), tilted about the lateral axis that moves the tip away from the axis (the
+    region's worst sign): at perfect calibration the hole's frame is the desired flange frame."""
+    env = {"lateral_mm": 6.0, "height_mm": 80.0, "tilt_deg": 2.0}
+    jobs = build_jobs("large-error", design, 6, calib_scale=0.0, envelope=env)
+    assert len(jobs) == 6
+    for _, cfg, _ in jobs:
+        T = np.asarray(cfg.eTe0, float)
+        lat = T[:2, 3]
+        assert np.linalg.norm(lat) <= 6e-3 + 1e-12 and 40e-3 - 1e-12 <= -T[2, 3] <= 80e-3 + 1e-12
+        angle = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1.0, 1.0)))
+        assert angle <= 2.0 + 1e-9
+        # tilted to move the tip away from the hole's axis: the peg's axis leans along the lateral offset
+        lean = T[:2, :3] @ np.array([0.0, 0.0, 1.0])
+        assert lean @ lat >= -1e-15
+    # Fig. 9's draws are not the envelope's
+    assert not np.allclose(np.asarray(build_jobs("large-error", design, 1, calib_scale=0.0)[0][1].eTe0),
+                           np.asarray(jobs[0][1].eTe0))
+
+
+def test_envelope_is_refused_where_it_has_no_meaning(design):
+    env = {"lateral_mm": 4.0, "height_mm": 80.0, "tilt_deg": 1.0}
+    with pytest.raises(InputError, match="large-error only"):
+        build_jobs("insertion", design, 1, envelope=env)
+    with pytest.raises(InputError, match="lateral offset or tilt > 0"):
+        build_jobs("large-error", design, 1, envelope={**env, "lateral_mm": 0.0, "tilt_deg": 0.0})
+    with pytest.raises(ConfigError, match=r"verdicts\.insertion_envelope_insertion.*missing"):
+        design_envelope(design)          # the system file's own values: no verdicts

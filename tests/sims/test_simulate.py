@@ -29,9 +29,9 @@ def design():
 def tiny_jobs(monkeypatch):
     """The scenario's first two episodes, ``T_MAX`` long."""
 
-    def tiny(name, d, seeds, short=False, calib_scale=1.0, elastic_arm=False, time_constants=None):
+    def tiny(name, d, seeds, short=False, calib_scale=1.0, elastic_arm=False, time_constants=None, envelope=None):
         jobs = REAL_BUILD_JOBS(name, d, seeds, short=short, calib_scale=calib_scale, elastic_arm=elastic_arm,
-                               time_constants=time_constants)[:2]
+                               time_constants=time_constants, envelope=envelope)[:2]
         return [(label, replace(cfg, t_max=T_MAX), keep) for label, cfg, keep in jobs]
 
     monkeypatch.setattr(scenarios, "build_jobs", tiny)

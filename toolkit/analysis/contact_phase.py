@@ -75,7 +75,7 @@ region with it. Units: SI.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm
@@ -497,6 +497,66 @@ def single_dead_zone(g: ContactGains, wp: PegInHole, factor: float = DEADZONE_FA
     dz = float(factor * mu_s * N0)
     return {"dead_zone_N": dz, "mu_star": mu_s, "floored": False, "entrance_limit_N": hi,
             "torque_dead_zone_Nm": face_moment(wp, max(N0, dz), mu_s)}
+
+
+def mu_star_best(factor: float = DEADZONE_FACTOR) -> float:
+    """The largest friction up to which some dead-zones of this law keep both the face's friction and the
+    entrance (:func:`dead_zone_window` with ``P / N = 1``, an axial dead-zone at the face's force): 0.218 at
+    factor 1.25 and S = 1 [-]."""
+    return _mu_star(1.0, 1.0, factor)
+
+
+#: the rules of :func:`force_dead_zones`, in the order they are tried
+DEAD_ZONE_RULES = ("single", "window", "entrance")
+
+
+def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor: float = DEADZONE_FACTOR,
+                     mu: float | None = None) -> dict:
+    """The force dead-zones ``taskfn tune`` writes: lateral ``δ_t`` and axial ``δ_n`` [N], by the friction μ
+    (default ``g.mu``, the design's largest) against the window of :func:`dead_zone_window`.
+
+    * ``single`` (``μ ≤ μ*`` of :func:`single_dead_zone`): the paper's one threshold for the three components,
+      ``δ_t = δ_n = max(factor μ* N₀, floor)``: it keeps the face's friction and the entrance up to μ*;
+    * ``window`` (up to :func:`mu_star_best`): the axial dead-zone at the face's force, ``δ_n = N₀``, which
+      gives the widest window, and ``δ_t = max(factor μ N₀, floor)``, the window's lower end (it keeps the
+      entrance with the largest margin) when it is below the upper end ``N₀ / (S E(μ))``;
+    * ``entrance`` (otherwise): at μ the window is empty for every design of this law, so no dead-zones keep
+      the face's friction out of the force loop *and* pass the entrance. The entrance is kept, because every
+      insertion passes it (a peg landing within the lead-in never slides on the face): ``δ_t = floor`` (the
+      smallest lateral load left unanswered) and ``δ_n = S E(μ) δ_t``, the push the vision builds when the
+      peg is held (the force loop is silent below ``δ_n``), at least the damping law's ``P₀``. The face
+      then holds every peg that lands off the lead-in (eq. 28): the insertion region is the direct landings.
+      From μ = √(3/8) nothing passes the entrance (``E = ∞``): ``δ_n`` is then ``inf`` and ``enters`` False.
+
+    ``floor`` is the noise's (3σ). The torque dead-zone is the caller's (``r δ_t`` keeps the unanswered
+    lateral force at ``δ_t``).
+
+    Returns
+    -------
+    dict
+        ``rule``, ``dead_zone_N`` (δ_t), ``normal_dead_zone_N`` (δ_n), ``mu`` (the friction designed for),
+        ``mu_star`` (single's μ*), ``mu_star_best``, ``window_N`` (at μ with ``δ_n = N₀``; ``lo > hi`` when
+        empty) and ``enters`` (the entrance holds at μ with these dead-zones).
+    """
+    S = ENTRY_PUSH_SAFETY
+    m = float(g.mu if mu is None else mu)
+    N0, P0 = _free_forces(g, wp)
+    single = single_dead_zone(g, wp, factor, mu=m)
+    best = mu_star_best(factor)
+    E = entry_factor(m)
+    lo, hi = factor * m * N0, (N0 / (S * E) if np.isfinite(E) else 0.0)
+    out = {"mu": m, "mu_star": single["mu_star"], "mu_star_best": best, "window_N": [float(lo), float(hi)]}
+    if m <= single["mu_star"]:
+        dz = max(single["dead_zone_N"], floor)
+        rule, dt, dn = "single", dz, dz
+    elif m <= best and max(lo, floor) <= hi:
+        rule, dt, dn = "window", max(lo, floor), N0
+    else:
+        rule, dt = "entrance", floor
+        dn = max(S * E * dt * (1.0 + 1e-9), P0) if np.isfinite(E) else float("inf")   # rounding: P = S E δ_t enters
+    h = replace(g, dz_force=dt, dz_force_normal=dn, dz_torque=wp.tip_offset * dt, mu=m)
+    return {**out, "rule": rule, "dead_zone_N": float(dt), "normal_dead_zone_N": float(dn),
+            "enters": bool(np.isfinite(dn) and entry_push(h, wp)["enters"])}
 
 
 def threshold_tilt(g: ContactGains) -> float:

@@ -66,6 +66,7 @@ def _jsonable(rep: dict) -> dict:
     for c, p in rep["pairs"].items():
         out["pairs"][c] = {"sensor": p["sensor"], "envelope": p["envelope"], "face": p["face"].as_dict(),
                            "chamfer": p["chamfer"], "wall": p["wall"], "entry": p["entry"], "verdict": p["verdict"],
+                           "largest_envelope": p["largest"],
                            "gains": vars(p["gains"]),
                            "region": [{"lateral_mm": q.lateral * 1e3, "height_mm": q.height * 1e3,
                                        "tilt_deg": float(np.degrees(q.tilt)), "landing_offset_mm": q.landing_offset * 1e3,
@@ -92,7 +93,7 @@ def contact(
 
     env, grd = (parse_envelope(envelope) if envelope is not None else None), _grid(grid)
     d = load_design(design if design is not None else default_system_path())
-    rep = insertion_study(d, envelope=env, grid=grd)
+    rep = insertion_study(d, envelope=env, grid=grd, largest=True)
     if plot is not None:
         from toolkit.present.contact_plots import region_figure
 
@@ -105,6 +106,8 @@ def contact(
             console.print("region: " + ", ".join(f"{n} {r}" for r, n in routes.most_common()))
             v = p["verdict"]
             console.print(escape(("INSERTS   " if v["holds"] else "FAILS     ") + f"'{c}': {v['note']}"))
+            if not v["holds"]:
+                console.print(escape(f"largest envelope that inserts: {p['envelope_verdict']['note']}"))
     if not rep["ok"]:
         raise typer.Exit(1)
 

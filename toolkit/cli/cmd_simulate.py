@@ -32,6 +32,11 @@ def simulate(
                                                      "constants 1/(λκ_c) of the design (default 8 / 15; at least "
                                                      "90 s / 300 s): run longer to decide the episodes still "
                                                      "going in. Not with --short."),
+    envelope: str | None = typer.Option(None, "--envelope",
+                                        help="large-error: draw the starts from the envelope LATERAL,HEIGHT,TILT "
+                                             "(mm, mm, deg: lateral 0–L, height H/2–H above the goal, tilt 0–T) "
+                                             "instead of Fig. 9's, or 'design': the one the design says it "
+                                             "inserts from."),
 ) -> None:
     """Run a simulation scenario and report whether it confirms the design."""
     from rich.console import Console
@@ -41,6 +46,9 @@ def simulate(
 
     if design is not None and not design.exists():
         raise FileNotFoundError(2, "No such file", str(design))
+    from toolkit.cli._common import parse_envelope
+
+    env = envelope if envelope in (None, "design") else parse_envelope(envelope)
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=Console(stderr=True))
     task = None
@@ -54,7 +62,7 @@ def simulate(
 
     try:
         summary = sims.simulate(design, scenario, seeds=seeds, short=short, calib_scale=calib_scale, workers=workers,
-                                elastic_arm=elastic_arm, time_constants=time_constants,
+                                elastic_arm=elastic_arm, time_constants=time_constants, envelope=env,
                                 outdir=outdir, progress=advance)
     finally:
         prog.stop()

@@ -64,6 +64,11 @@ def region_plot(pair: dict, title: str = "", simulated: Sequence[dict] = ()):
                 label="direct entry limit (tilt 0)")
         ax.add_patch(plt.Rectangle((0, 0), env["lateral_mm"], env["height_mm"], fill=False, ec="k", lw=1.5,
                                    label="approach envelope"))
+        big = pair.get("largest")
+        if big is not None and 0 < big["share"] < 1 and np.degrees(t) <= big["tilt_deg"] + 1e-9:   # its tilts only
+            ax.add_patch(plt.Rectangle((0, 0.5 * big["height_mm"]), big["lateral_mm"], 0.5 * big["height_mm"],
+                                       fill=False, ec="tab:green", lw=1.5, ls="--",
+                                       label=f"largest envelope that inserts (tilt ≤ {big['tilt_deg']:.2g}°)"))
         for s in simulated:
             if abs(s["tilt_deg"] - np.degrees(t)) < 0.5:
                 ax.scatter([s["lateral_mm"]], [s["height_mm"]], s=110, marker="o", facecolors="k" if s["inserted"]

@@ -58,7 +58,7 @@ _ASSUMPTION_KEYS = {"error_box", "samples", "method", "seed", "worst_cases", "st
                     "normal_force_N", "initial_error_px", "convergence_px", "compute_delay_steps", "kappa_min",
                     "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "approach_envelope", "notes"}
 _VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note",
-                 "peak_force_N", "force_margin_N"}
+                 "peak_force_N", "force_margin_N", "envelope_lateral_mm", "envelope_height_mm", "envelope_tilt_deg"}
 _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_system_sha256", "created",
                     "command", "solver"}
 
@@ -430,7 +430,8 @@ def _verdicts(r: _Reader, v: dict) -> dict:
         if not isinstance(t["holds"], bool):
             raise r.fail(f"{path}.holds", f"must be true or false, got {t['holds']!r}")
         d: dict[str, Any] = {"condition": t["condition"], "holds": t["holds"]}
-        for k in ("value", "bound", "margin", "relative_margin", "peak_force_N", "force_margin_N"):
+        for k in ("value", "bound", "margin", "relative_margin", "peak_force_N", "force_margin_N",
+                  "envelope_lateral_mm", "envelope_height_mm", "envelope_tilt_deg"):
             if k in t:
                 d[k] = r.number(t, k, path)
         for k in ("unit", "kind", "note"):

@@ -416,22 +416,30 @@ def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:
         cc = contact_conditions(ci, L.lam_top)
         verdicts[f"contact_static_{c}"] = cc["static"]
         verdicts[f"contact_impact_{c}"] = cc["impact"]
-        verdicts[f"insertion_{c}"] = _insertion_verdict(L, c, ci)
+        verdicts[f"insertion_{c}"], verdicts[f"insertion_envelope_{c}"] = _insertion_verdicts(L, c, ci)
         limits.setdefault("contact", {})[c] = {"lambda_impact_per_s": cc["lambda_impact"], "r_min": cc["r_min"],
                                                "kappa_ratio": cc["ratio"], "approach_speed_m_per_s": cc["v_a_m_per_s"],
                                                **{k: v for k, v in ci.items() if k != "cameras"}}
 
 
-def _insertion_verdict(L: _Loop, combination: str, ci: dict) -> dict:
-    """``insertion_<c>``: the approach envelope lies inside the insertion region (:mod:`toolkit.study.contact`)."""
-    ph = contact_phase(L.design, L.M, ci["k"], ci["t_r"])[combination]
+def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dict]:
+    """``insertion_<c>``: the approach envelope lies inside the insertion region, and ``insertion_envelope_<c>``:
+    the largest share of it that does (:mod:`toolkit.study.contact`)."""
+    ph = contact_phase(L.design, L.M, ci["k"], ci["t_r"], largest=True)[combination]
     v = dict(ph["verdict"])
     f, ch = ph["face"], ph["chamfer"]
     v["note"] += (f"; face: N = {f.normal_force:.3g} N, rests ≤ {f.x_rest * 1e3:.2g} mm off (lead-in "
                   f"{f.lead_in * 1e3:.3g} mm); chamfer: tilt {ch['tilt_deg']:.2g}°, at the torque dead-zone "
                   f"{ch['threshold_tilt_deg']:.2g}° (limit {ch['entry_tilt_limit_deg']:.2g}°); "
                   "wedging of a tilted peg in the hole is not analysed")
-    return v
+    g = ph["taught_goal"]
+    env = dict(ph["envelope_verdict"])
+    if g is not None:
+        goal = (f"; not in the landings: the goal taught with {max(g['sigma_px'].values()):g} px noise puts the tip "
+                f"{g['tip_median_m'] * 1e3:.2g} mm (median), {g['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis")
+        v["note"] += goal
+        env["note"] += goal
+    return v, env
 
 
 def _assumed_samples(design: Design) -> np.ndarray:

@@ -73,7 +73,8 @@ def vision_gains(system: System, w: dict, M: dict, sensor: str) -> dict:
             "Mv_nominal": Mv[0]}
 
 
-def vision_task(system: System, weights: dict, theta: np.ndarray | None = None) -> Callable[[np.ndarray], np.ndarray]:
+def vision_task(system: System, weights: dict, theta: np.ndarray | None = None,
+                goal_task: dict | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """The vision part's task function ``ê_v(p) = Σ κ_i ê_i(p) / κ_c`` of a combination's cameras.
 
     Parameters
@@ -83,6 +84,11 @@ def vision_task(system: System, weights: dict, theta: np.ndarray | None = None) 
         The combination's weights; force sensors and zero weights are left out, κ_c is the cameras' sum.
     theta : array, optional
         Calibration error in the box's order and file units (``system.errors_from_dict``); default nominal.
+    goal_task : dict camera → (6,) array, optional
+        Each camera's ``ê_i`` at the desired pose when its ``s*`` was taught with noise (the simulation
+        records it per episode): with the paper's constant ``C`` the taught task is the model's plus that
+        offset, ``ê_i(p) + ê_i(goal)``, so the loop converges away from the desired pose. Default: a
+        noise-free ``s*``.
 
     Returns
     -------
@@ -103,7 +109,14 @@ def vision_task(system: System, weights: dict, theta: np.ndarray | None = None) 
         raise InputError(f"vision_task: no camera with κ > 0 in {dict(weights)}; the approach needs one")
     th = system.box.nominal() if theta is None else np.asarray(theta, float)
     model = PoseModel(system, "approach", th, weights={s: k / kc for s, k in cams.items()})
-    return model.task
+    if not goal_task:
+        return model.task
+    e0 = sum((k / kc * np.asarray(goal_task.get(s, np.zeros(6)), float) for s, k in cams.items()), np.zeros(6))
+
+    def task(P: np.ndarray) -> np.ndarray:
+        return model.task(P) + e0
+
+    return task
 
 
 def contact_gains(design: Design, combination: str, sensor: str, M: dict, k_max: float) -> tuple[cp.ContactGains, dict]:
@@ -138,8 +151,121 @@ def grid_of(env: dict, grid: tuple[int, int, int] = DEFAULT_GRID) -> tuple[np.nd
     return lat, hts, tilts
 
 
+#: noise draws of :func:`taught_goal_spread` (a fixed seed: the same figures every run)
+GOAL_DRAWS = 4000
+
+
+def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL_DRAWS, seed: int = 0) -> dict | None:
+    """Where the goal taught with pixel noise puts the peg's tip (teaching by showing) [SI].
+
+    ``s*`` is measured at the desired pose with each camera's ``pixel_noise`` (σ, normalised by the focal
+    length: ``n_i``). With the paper's constant ``C_i = Ŵ_i⁻¹ L̂_i*⁺`` the vision loop converges where
+    ``Σ κ_i C_i (s_i − s_i* − n_i) = 0``: to first order at ``x_g = M_v⁻¹ Σ (κ_i/κ_c) C_i n_i`` (``M_v`` the
+    combination's vision part at the nominal calibration), and the tip's goal is off the hole's axis by
+    :func:`toolkit.analysis.contact_phase.tip_offset_error` of it. Monte Carlo over ``n`` (``draws``, fixed
+    ``seed``). The simulation teaches the same way; its episodes' own offsets enter
+    ``taskfn simulate``'s predictions (:func:`vision_task`'s ``goal_task``).
+
+    Returns
+    -------
+    dict or None
+        ``sigma_px`` (camera → σ), ``tip_median_m``, ``tip_p90_m`` (the tip's lateral offset at the goal) and
+        ``tilt_p90_rad``; None for cameras without the constant ``C`` (2.5-D features, or an interaction
+        other than ``desired``) or without noise.
+    """
+    from toolkit.paper import CameraLaw
+
+    cams, kc = camera_weights(system, weights)
+    if not kc > 0 or system.law.interaction != "desired" or any(system.cameras[n].is_25d for n in cams):
+        return None
+    sig = {n: float(system.cameras[n].pixel_noise) for n in cams}
+    if not any(v > 0 for v in sig.values()):
+        return None
+    rng = np.random.default_rng(seed)
+    Mv = sum(k / kc * np.asarray(system.subsystem_M(n, {}), float) for n, k in cams.items())
+    rhs = np.zeros((6, draws))
+    for n, k in cams.items():
+        c = system.cameras[n]
+        P = np.asarray(c.desired_points_camera(), float)
+        C = CameraLaw.from_desired((P[:, :2] / P[:, 2:3]).reshape(-1), P[:, 2], np.asarray(c.eTc, float),
+                                   interaction="desired").C
+        f = float(np.asarray(c.intrinsics.matrix(), float)[0, 0])
+        rhs += k / kc * C @ (sig[n] / f * rng.standard_normal((C.shape[1], draws)))
+    X = np.linalg.solve(Mv, rhs).T
+    q = cp.tip_offset_error(X, wp) - cp.tip_offset_error(np.zeros((1, 6)), wp)
+    lat = np.hypot(q[:, 0], q[:, 1])
+    tilt = np.array([cp.hole_tilt(x)[0] for x in X])
+    return {"sigma_px": sig, "tip_median_m": float(np.median(lat)), "tip_p90_m": float(np.percentile(lat, 90)),
+            "tilt_p90_rad": float(np.percentile(tilt, 90))}
+
+
+def insertion_start(lateral_mm: float, height_mm: float, tilt_deg: float, azimuth: float = 0.0,
+                    fRp: np.ndarray | None = None) -> np.ndarray:
+    """The flange's initial error ``[t; θu]`` [m, rad] of a start of the approach envelope, the map of the
+    region's grid: ``lateral_mm`` off the hole's axis in the direction ``azimuth`` [rad], ``height_mm`` above
+    the goal, tilted ``tilt_deg`` about the lateral axis that moves the tip away from the axis
+    (:func:`toolkit.analysis.contact_phase.initial_error`), in the flange's frame for the peg's axis ``fRp``
+    in the sensor frame (:func:`toolkit.analysis.contact_phase.flange_error`; default ``I``)."""
+    x_h = cp.initial_error(lateral_mm * 1e-3, height_mm * 1e-3, np.radians(tilt_deg), azimuth)
+    return cp.flange_error(x_h, fRp)
+
+
+#: bisection steps of :func:`largest_envelope` (the share to 2⁻⁸ of the envelope)
+ENVELOPE_STEPS = 8
+
+
+def largest_envelope(g: cp.ContactGains, wp: Any, env: dict, grid: tuple[int, int, int], Mv: np.ndarray, t_r: float,
+                     normal_tilt: float, task: Any, f_max: float) -> dict:
+    """The largest share ``s`` of an approach envelope from which the design inserts [-].
+
+    The envelope's lateral offset and tilt are scaled by ``s`` (its heights, H/2 to H above the goal, kept):
+    ``s`` is the largest share (bisection, :data:`ENVELOPE_STEPS` steps, taking the region to shrink with ``s``)
+    for which every start of the region's grid (:func:`grid_of`) inserts with the peak force ≤ ``f_max``
+    (:func:`toolkit.analysis.contact_phase.envelope_verdict`). 1 when the whole envelope does, 0 when not even
+    the starts on the axis, untilted, do.
+
+    Returns
+    -------
+    dict
+        ``share``, ``lateral_mm``, ``height_mm``, ``tilt_deg`` (the envelope at that share) and ``starts`` (its
+        grid's size).
+    """
+    def inserts(share: float) -> bool:
+        e = {**env, "lateral_mm": share * env["lateral_mm"], "tilt_deg": share * env["tilt_deg"]}
+        lat, hts, tilts = grid_of(e, grid)
+        region = cp.insertion_region(g, wp, lat, hts, tilts, Mv, t_r, normal_tilt, task=task)
+        return bool(cp.envelope_verdict(region, f_max)["holds"])
+
+    if inserts(1.0):
+        share = 1.0
+    elif not inserts(0.0):
+        share = 0.0
+    else:
+        lo, hi = 0.0, 1.0
+        for _ in range(ENVELOPE_STEPS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if inserts(mid) else (lo, mid)
+        share = lo
+    return {"share": float(share), "lateral_mm": float(share * env["lateral_mm"]), "height_mm": float(env["height_mm"]),
+            "tilt_deg": float(share * env["tilt_deg"]), "starts": int(np.prod(grid))}
+
+
+def envelope_share_verdict(largest: dict) -> dict:
+    """The ``insertion_envelope_<c>`` verdict (kind ``claim``): the envelope the design inserts from
+    (:func:`largest_envelope`), which ``taskfn simulate --scenario large-error --envelope design`` draws from."""
+    s, L, H, T = largest["share"], largest["lateral_mm"], largest["height_mm"], largest["tilt_deg"]
+    note = (f"inserts from every start within {L:.3g} mm lateral, {0.5 * H:.3g}–{H:.3g} mm above, {T:.2g}° "
+            f"({s:.3g} × the approach envelope's lateral offset and tilt)" if s > 0 else
+            "no share of the approach envelope inserts: not even the starts on the axis, untilted")
+    return {"condition": "the largest share of the approach envelope's lateral offset and tilt (its heights kept) "
+                         "from which every start inserts with the peak contact force ≤ F_max",
+            "holds": bool(s > 0), "value": s, "bound": 1.0, "margin": s - 1.0, "unit": "of the envelope",
+            "kind": "claim", "note": note, "envelope_lateral_mm": L, "envelope_height_mm": H, "envelope_tilt_deg": T}
+
+
 def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope: dict | None = None,
-                  grid: tuple[int, int, int] = DEFAULT_GRID, normal_tilt: bool = True) -> dict[str, Any]:
+                  grid: tuple[int, int, int] = DEFAULT_GRID, normal_tilt: bool = True,
+                  largest: bool = False) -> dict[str, Any]:
     """Contact equilibria and insertion region of every (combination, force sensor) pair of a design.
 
     Parameters
@@ -158,13 +284,18 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
     normal_tilt : bool
         Approach along the peg's axis tilted by the largest ``normal_tilt_*`` of the box, worst sign
         (the simulated world's truth); False: the nominal axis.
+    largest : bool
+        Also the largest share of the envelope that inserts (:func:`largest_envelope`; a few region
+        evaluations more) and its verdict.
 
     Returns
     -------
     dict combination → dict
         ``sensor``, ``gains`` (ContactGains), ``face``, ``chamfer``, ``wall``,
         ``region`` (:func:`toolkit.analysis.contact_phase.insertion_region`),
-        ``verdict`` (the ``insertion_<combination>`` verdict) and ``envelope``.
+        ``verdict`` (the ``insertion_<combination>`` verdict), ``envelope`` and ``taught_goal``
+        (:func:`taught_goal_spread`: not in the region's landings); with ``largest``, also
+        ``largest`` (:func:`largest_envelope`) and ``envelope_verdict`` (:func:`envelope_share_verdict`).
     """
     env = envelope_of(design.assumptions) if envelope is None else envelope
     f_max = float(design.assumptions.get("max_contact_force_N", 20.0))
@@ -185,11 +316,16 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
             out[c] = {"sensor": n, "gains": g, "face": region["face"], "chamfer": region["chamfer"],
                       "wall": region["wall"], "entry": region["entry"], "region": region, "verdict": verdict, "envelope": env,
                       "work_piece": wp, "Mv_nominal": vg["Mv_nominal"]}
+            out[c]["taught_goal"] = taught_goal_spread(design.system, w, wp)
+            if largest:
+                big = (largest_envelope(g, wp, env, grid, vg["Mv_nominal"], t_r, nt, vision_task(design.system, w), f_max)
+                       if not verdict["holds"] else {"share": 1.0, **env, "starts": int(np.prod(grid))})
+                out[c].update(largest=big, envelope_verdict=envelope_share_verdict(big))
     return out
 
 
 def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple[int, int, int] = DEFAULT_GRID,
-                    samples: int | None = None, worst_case: bool = True) -> dict[str, Any]:
+                    samples: int | None = None, worst_case: bool = True, largest: bool = False) -> dict[str, Any]:
     """The contact phase of a design on its own sample set (what ``taskfn contact`` prints).
 
     Parameters
@@ -206,6 +342,9 @@ def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple
         True: the worst vision gains over the samples and the largest μ of the
         design's range (the design's claim). False: the nominal calibration and
         the system's μ (to compare with a simulation at perfect calibration).
+    largest : bool
+        Also the largest share of the envelope that inserts (:func:`largest_envelope`, in each pair's
+        ``largest`` and ``envelope_verdict``).
 
     Returns
     -------
@@ -245,7 +384,8 @@ def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple
         raise InputError(f"{design.source or design.name}: the design has no force sensor (no contact phase)")
     k_max = max(stiffness_range(design.system, s, a)[1] for s in names)
     t_r = reaction_time(design.rates.force_period, design.rates.robot_lag, int(a.get("compute_delay_steps", 0)))
-    pairs = contact_phase(design, M, k_max, t_r, envelope=envelope, grid=grid, normal_tilt=worst_case)
+    pairs = contact_phase(design, M, k_max, t_r, envelope=envelope, grid=grid, normal_tilt=worst_case,
+                          largest=largest)
     if not pairs:
         raise InputError(f"{design.source or design.name}: no combination weights both a camera and a force sensor")
     return {"pairs": pairs, "ok": all(p["verdict"]["holds"] for p in pairs.values()), "samples": len(thetas),

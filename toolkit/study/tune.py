@@ -232,10 +232,27 @@ def _vision_gain(st: _Study, weights: dict) -> float:
     return float(min(lam_candidates))
 
 
+def _mu_max(st: _Study, f: Any) -> float:
+    """The largest friction of the design's μ range for a force sensor [-]."""
+    return float(f.contact.friction) * (1.0 + st.o.friction_spread)
+
+
 def _pre_dead_zones(st: _Study) -> dict:
-    """The noise floor of the force dead-zone (3σ) [N], known before B: the dead-zone itself follows from the
-    face's normal force, which follows from B (step 6); the impact bound only needs the floor."""
-    return {n: fr.NOISE_SIGMAS * float(f.noise[0]) for n, f in st.system.force_sensors.items()}
+    """The force dead-zones known before B [N ×3, N·m ×3], for the impact bound (its floor is the axial one).
+
+    The lateral dead-zone follows from the face's normal force, which follows from B (step 6): here its noise
+    floor (3σ). When the design's largest μ is above :func:`toolkit.analysis.contact_phase.mu_star_best`
+    the window is empty for every B and step 6 takes the ``entrance`` rule, whose axial dead-zone
+    ``S E(μ) δ_t`` does not depend on B: the impact bound takes it from the start."""
+    out = {}
+    for n, f in st.system.force_sensors.items():
+        floor = fr.NOISE_SIGMAS * float(f.noise[0])
+        v = np.full(6, floor)
+        mu = _mu_max(st, f)
+        if mu > cp.mu_star_best():
+            v[2] = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * floor
+        out[n] = v
+    return out
 
 
 def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict | None, Ms: dict) -> tuple[float, dict]:
@@ -249,7 +266,7 @@ def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict |
             B = np.asarray(st.base.damping[n], float) * bs / float(np.min(st.base.damping[n][:3]))
         else:
             B = damp[n]
-        dzv = np.full(6, dz_pre[n])
+        dzv = np.asarray(dz_pre[n], float)
         ci = contact_inputs(st.system, weights[c], n, Ms, B, dzv, st.assume, st.rates.force_period, st.tau, st.dly)
         f_imp = cfm.impact_force(lam, ci["kappa_c"], ci["kappa_f"], ci["b"], ci["m_n"], ci["e_a"], ci["k"], ci["t_r"],
                                  ci["dead_zone"])
@@ -381,33 +398,51 @@ def _friction_study(st: _Study, design: Design, M: dict, n: str, f: Any, kf: flo
     return stdy, {"gains": g, "normal_force_N": N, "work_piece": wp}
 
 
-def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> float:
-    """The force dead-zone [N], one threshold for the three components, at least 3σ of the noise.
+def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> tuple[float, float]:
+    """The force dead-zones ``(δ_t, δ_n)`` [N], lateral and axial, at least 3σ of the noise.
 
-    :func:`toolkit.analysis.contact_phase.single_dead_zone`: where the face's friction (eq. 28) and the
-    entrance both hold for the largest friction, with the box's vision gains (an axial dead-zone at the face's
-    force widens the window, :func:`~toolkit.analysis.contact_phase.dead_zone_window`). The DART campaigns that
-    chose between these rules read the mount's deflection (superseded, docs/contact.md). Without a camera in the
-    combination: the
-    friction study's ``factor · μ_max · N`` (eq. 28).
+    :func:`toolkit.analysis.contact_phase.force_dead_zones` at the design's largest friction, with the box's
+    vision gains: one threshold where the face's friction (eq. 28) and the entrance meet when that keeps both
+    (``single``); the axial dead-zone at the face's force when only that does (``window``); else the
+    entrance alone (``entrance``: the window is empty at that μ for every design of this law), the lateral
+    dead-zone at the noise floor and the axial one the push that slides the tip's corner off the chamfer.
+    Without a camera in the combination: the friction study's ``factor · μ_max · N`` (eq. 28).
     """
     g, wp = fs["gains"], fs["work_piece"]
     if g is None:
-        return float(stdy.dead_zone_N)
-    dz = float(max(cp.single_dead_zone(g, wp)["dead_zone_N"], fr.NOISE_SIGMAS * float(f.noise[0])))
-    h = replace(g, dz_force=dz, dz_force_normal=dz)
+        return float(stdy.dead_zone_N), float(stdy.dead_zone_N)
+    floor = fr.NOISE_SIGMAS * float(f.noise[0])
+    rule = cp.force_dead_zones(g, wp, floor=floor)
+    dt, dn = rule["dead_zone_N"], rule["normal_dead_zone_N"]
+    if not np.isfinite(dn):
+        raise InputError(f"tune: at the design's largest friction μ = {rule['mu']:.3g} the tip's corner locks on the "
+                         f"chamfer (μ ≥ √(3/8) = 0.61) whatever the push: no dead-zones pass the entrance "
+                         f"(force_sensors.{n}.contact.friction, --friction-spread)")
+    h = replace(g, dz_force=dt, dz_force_normal=dn)
+    texts = {"single": "one threshold where the face's friction and the chamfer's corner at the entrance meet, "
+                       "factor·μ*·N₀ with factor·μ*·N₀ = P₀ / (S·entry_factor(μ*))",
+             "window": "the axial dead-zone at the face's force N₀ (the widest window), the lateral one at the "
+                       "window's lower end factor·μ_max·N₀",
+             "entrance": "the entrance alone (the window is empty at μ_max for every design of this law): the "
+                         "lateral dead-zone at the noise floor, the axial one S·entry_factor(μ_max)·δ_t, the push "
+                         "that slides the tip's corner off the chamfer"}
     st.tables["friction"][n].update({
-        "dead_zone_N": dz, "residual_force_N": dz, "residual_penetration_mm": dz / stdy.k_min * 1e3,
-        "dead_zone_rule": ("one threshold where the face's friction and the chamfer's corner at the entrance meet, "
-                           "factor·μ*·N₀ with factor·μ*·N₀ = P₀ / (S·entry_factor(μ*)) "
-                           "(contact_phase.single_dead_zone; docs/contact.md)")})
+        "dead_zone_N": dt, "normal_dead_zone_N": dn, "residual_force_N": dt,
+        "residual_penetration_mm": dt / stdy.k_min * 1e3, "dead_zone_rule_name": rule["rule"],
+        "dead_zone_rule": texts[rule["rule"]] + " (contact_phase.force_dead_zones; docs/contact.md)",
+        "dead_zone_rule_detail": {k: v for k, v in rule.items() if k != "rule"}})
+    if rule["rule"] == "entrance":
+        st.progress(f"contact: at μ_max = {rule['mu']:.3g} no dead-zones keep the face's friction and pass the "
+                    f"entrance (window empty above μ = {rule['mu_star_best']:.3g}): the entrance is kept "
+                    f"(δ_t = {dt:.3g} N, δ_n = {dn:.3g} N); a peg landing off the lead-in is held on the face")
     cur = st.curves["friction"][n]
-    cur["design_N"] = dz
-    cur["entrance_limit_N"] = [cp.single_dead_zone(h, wp, mu=float(m))["entrance_limit_N"] for m in cur["mu"]]
-    return dz
+    cur["design_N"] = dt
+    cur["entrance_limit_N"] = [cp.entry_push(h, wp)["push_N"] / (cp.ENTRY_PUSH_SAFETY * cp.entry_factor(float(m)))
+                               for m in cur["mu"]]
+    return dt, dn
 
 
-def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> float:
+def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float, dz_normal: float) -> float:
     """Torque dead-zone ``δ_r = r·δ_f`` [N·m] (r: the tip's distance from the sensor), at least 3σ of the noise.
 
     A lateral force at the tip then reaches the torque loop's threshold when it reaches the force loop's, so the
@@ -422,7 +457,7 @@ def _torque_dead_zone(st: _Study, n: str, f: Any, fs: dict, dz_force: float) -> 
     if g is None:
         return floor
     mu_nom = float(f.contact.friction)
-    h = replace(g, dz_force=dz_force, dz_force_normal=dz_force)
+    h = replace(g, dz_force=dz_force, dz_force_normal=dz_normal)
     dr = float(max(wp.tip_offset * dz_force, floor))
     g1 = replace(h, dz_torque=np.inf, mu=mu_nom)
     win = cp.dead_zone_window(replace(h, dz_torque=dr), wp, mu=mu_nom)
@@ -463,9 +498,9 @@ def _dead_zones(st: _Study, design: Design, M: dict) -> tuple[dict, dict]:
             continue
         stdy, fs = _friction_study(st, design, M, n, f, kf)
         tab = st.tables["friction"][n]
-        dz_force = _force_dead_zone(st, n, f, fs, stdy)
-        dz[n][:3] = dz_force
-        dz[n][3:] = _torque_dead_zone(st, n, f, fs, dz_force)
+        dz_force, dz_normal = _force_dead_zone(st, n, f, fs, stdy)
+        dz[n][:3] = dz_force, dz_force, dz_normal
+        dz[n][3:] = _torque_dead_zone(st, n, f, fs, dz_force, dz_normal)
         tab["torque_dead_zone_Nm"] = float(dz[n][3])
         g = fs["gains"]
         if g is not None:
@@ -620,6 +655,11 @@ def _certify(Phi: np.ndarray, n: int) -> tuple[lmi.Certificate, list[int], float
             n = max(1, n // 2)
 
 
+#: when P from the ``lyapunov_samples`` worst samples does not cover every sample, the samples are doubled up to
+#: this many times as many
+LYAPUNOV_GROWTH = 4
+
+
 def _lyapunov_verdict(holds: bool, r_all: float | None, note: str) -> dict:
     """A ``lyapunov_<c>`` verdict; ``value``/``margin`` only when finite (the design file holds finite numbers)."""
     v: dict[str, Any] = {"condition": LYAPUNOV_CONDITION, "holds": holds}
@@ -635,12 +675,17 @@ def _lyapunov_one(st: _Study, M: dict, w: dict, lam: float) -> tuple[dict, dict]
     """``lyapunov_<c>`` verdict and table of one combination; a solver failure is a verdict, not an error."""
     loop = tu.MultirateLoop(M, w, st.sched, st.tau, st.dly)
     Phi = lmi.reduce_lifted(loop.monodromy(lam))
+    n = st.o.lyapunov_samples
     try:
-        cert, idx, r_all = _certify(Phi, st.o.lyapunov_samples)
+        cert, idx, r_all = _certify(Phi, n)
+        ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
+        while not ok and n < LYAPUNOV_GROWTH * st.o.lyapunov_samples and n < len(Phi):
+            n *= 2                  # a P from more of the worst samples (slow loops: the contraction is near 1)
+            cert, idx, r_all = _certify(Phi, n)
+            ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
     except SolverError as exc:
         verdict = _lyapunov_verdict(False, None, f"lyapunov: not certified (solver failed: {exc})")
         return verdict, {"verified": False, "status": "solver failed", "error": str(exc)}
-    ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
     note = (f"holds on the sampled set ({describe_set(st.system, st.thetas)}); P from the {len(idx)} worst, checked "
             f"with NumPy on all; cond(P) = {cert.condition_number:.3g}") if ok else "not found"
     return _lyapunov_verdict(ok, r_all, note), {**cert.as_dict(), "contraction_all_samples": r_all}
