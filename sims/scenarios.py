@@ -210,29 +210,30 @@ def design_envelope(design: SimDesign, combination: str | None = None) -> dict:
     src = getattr(design.design, "source", None)
     if v is None or not all(f"envelope_{k}" in v for k in ENVELOPE_KEYS):
         raise ConfigError(src, f"verdicts.{key}", "missing: expected the envelope the design inserts from "
-                                                  "(a design written by `taskfn tune`)")
+                                                  "(re-run `taskfn tune` with this version, or pass --envelope "
+                                                  "LATERAL,HEIGHT,TILT; `taskfn contact` prints the largest)")
     if not v.get("holds") or v.get("value", 0.0) <= 0:
         raise ConfigError(src, f"verdicts.{key}", "finds no envelope the design inserts from (share 0)")
     return {k: float(v[f"envelope_{k}"]) for k in ENVELOPE_KEYS}
 
 
-def envelope_start(design: SimDesign, errors: dict, sensor: str, lateral_mm: float, height_mm: float,
-                   tilt_deg: float, azimuth: float) -> np.ndarray:
-    """The flange's start for an envelope point, the map the analysis' region uses
-    (:func:`toolkit.insertion_start`: tilted about the lateral axis that moves the tip away from the hole's
-    axis, with the drawn peg axis)."""
+def envelope_start(design: SimDesign, errors: dict, lateral_mm: float, height_mm: float, tilt_deg: float,
+                   azimuth: float) -> np.ndarray:
+    """The flange's start ``e*Te0`` for an envelope point, given in the true hole's frame as the analysis'
+    region gives it (:func:`toolkit.insertion_start` with the peg's axis along the hole's: ``lateral_mm`` off
+    its axis in the direction ``azimuth`` [rad], ``height_mm`` above the goal, tilted ``tilt_deg`` about the
+    lateral axis that moves the tip away from the axis), turned into the desired flange frame like
+    :func:`hole_displacement` (the true ``eTf`` and the drawn peg axis, :func:`hole_rotation`)."""
     from toolkit import insertion_start
     from toolkit.models import angvec2r
 
-    from .world import PegHoleSpec
-
-    e = (errors or {}).get(sensor, {})
-    fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
-    x = insertion_start(lateral_mm, height_mm, tilt_deg, azimuth, fRp)
-    T = np.eye(4)
-    T[:3, :3] = np.asarray(angvec2r(x[3:]), float)
-    T[:3, 3] = x[:3]
-    return T
+    x = insertion_start(lateral_mm, height_mm, tilt_deg, azimuth)
+    D = np.eye(4)
+    D[:3, :3] = np.asarray(angvec2r(x[3:]), float)
+    D[:3, 3] = x[:3]
+    C = np.eye(4)
+    C[:3, :3] = hole_rotation(design, errors)
+    return C @ D @ C.T
 
 
 def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
@@ -245,7 +246,6 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
     the axis that moves the tip away from the hole's (:func:`envelope_start`).
     """
     comb = _combination(design, "insertion")
-    sensor = next((n for n, k in design.weights(comb).items() if n in design.system.force_sensors and k > 0), None)
     t_max = 60.0 if short else insertion_t_max(design, comb, 300.0,
                                                time_constants or HORIZON_TIME_CONSTANTS["large-error"])
     jobs: list[Job] = []
@@ -261,8 +261,8 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
                 eTe0 = hole_displacement(design, err, t, r)
             else:
                 L, H, T = (float(envelope[k]) for k in ENVELOPE_KEYS)
-                eTe0 = envelope_start(design, err, sensor, rng.uniform(0.0, L), rng.uniform(0.5 * H, H),
-                                      rng.uniform(0.0, T), ang)
+                eTe0 = envelope_start(design, err, rng.uniform(0.0, L), rng.uniform(0.5 * H, H), rng.uniform(0.0, T),
+                                      ang)
             cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max)
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
@@ -369,8 +369,9 @@ def _checked_envelope(env: Any) -> dict:
     out = {k: float(env[k]) for k in ENVELOPE_KEYS}
     if not all(np.isfinite(v) and v >= 0 for v in out.values()) or out["height_mm"] <= 0 \
             or out["lateral_mm"] + out["tilt_deg"] <= 0:
-        raise InputError(f"envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG ≥ 0 with a height > 0 and a lateral "
-                         f"offset or tilt > 0, got {out}")
+        got = ",".join(f"{out[k]:g}" for k in ENVELOPE_KEYS)
+        raise InputError(f"--envelope must be LATERAL_MM,HEIGHT_MM,TILT_DEG ≥ 0 with a height > 0 and a lateral "
+                         f"offset or tilt > 0, got {got}")
     return out
 
 

@@ -305,8 +305,9 @@ def test_single_dead_zone_against_the_conditions(m_n_min):
         assert ok.max() == pytest.approx(hi, abs=ds[1] - ds[0])
 
 
+@pytest.mark.parametrize("floor", [0.3, 2.0])
 @pytest.mark.parametrize("mu", [0.05, 0.2, 0.3, 0.45])
-def test_force_dead_zones_keep_what_the_window_allows(mu):
+def test_force_dead_zones_keep_what_the_window_allows(mu, floor):
     """The rule tune writes, from the conditions' own definitions: ``single`` keeps the face's friction and the
     entrance with one threshold; ``window`` (the axial dead-zone at N₀) keeps both where one threshold cannot;
     above μ*_best no lateral dead-zone on a fine scan keeps both (with any axial one up to 3 N₀), and the
@@ -315,7 +316,6 @@ def test_force_dead_zones_keep_what_the_window_allows(mu):
     from dataclasses import replace
 
     g = replace(gains(b=150.0), m_n=1.5, m_n_min=0.7)
-    floor = 0.3
     r = cp.force_dead_zones(g, WP, floor=floor, mu=mu)
     w = cp.dead_zone_window(g, WP)
     N0, P0 = w["free_face_force_N"], w["free_push_N"]
@@ -326,14 +326,18 @@ def test_force_dead_zones_keep_what_the_window_allows(mu):
     if r["rule"] == "single":
         assert dt == dn and both and mu <= r["mu_star"]
     elif r["rule"] == "window":
-        assert dn == pytest.approx(N0) and both and r["mu_star"] < mu <= r["mu_star_best"]
+        assert dn == pytest.approx(N0) and both and mu <= r["mu_star_best"]
     else:
-        assert mu > cp.mu_star_best() and dt == floor and not both
+        assert dt == floor and (mu > cp.mu_star_best() or floor > r["window_N"][1])
         assert dn == pytest.approx(max(cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * dt, P0))   # at least P₀
-        assert not any(_window_conditions_hold(g, d, n, mu) for d in np.linspace(0.02, 3 * N0, 300)
-                       for n in (None, 0.5 * N0, N0, 3 * N0))
-    assert [cp.force_dead_zones(g, WP, floor=floor, mu=m)["rule"] for m in (0.05, 0.2, 0.3)] == \
-        ["single", "window", "entrance"]
+        if mu > cp.mu_star_best():
+            assert not both and not any(_window_conditions_hold(g, d, n, mu) for d in np.linspace(0.02, 3 * N0, 300)
+                                        for n in (None, 0.5 * N0, N0, 3 * N0))
+    if floor == 0.3:
+        assert [cp.force_dead_zones(g, WP, floor=floor, mu=m)["rule"] for m in (0.05, 0.2, 0.3)] == \
+            ["single", "window", "entrance"]
+    else:       # a noise floor above the entrance's limit of one threshold: the window, or the entrance rule
+        assert r["rule"] in ("window", "entrance") and dt == floor
 
 
 def test_mu_star_best_is_where_equal_face_and_push_forces_meet():
@@ -578,3 +582,30 @@ def test_largest_envelope_is_the_share_where_the_region_stops_inserting():
     assert v["envelope_tilt_deg"] == pytest.approx(s * env["tilt_deg"]) and v["envelope_height_mm"] == env["height_mm"]
     plain = insertion_study(tf.load_design(tf.default_system_path()), largest=True, **kw)["pairs"]["insertion"]
     assert plain["largest"]["share"] == 0.0 and not plain["envelope_verdict"]["holds"]
+
+
+def test_a_peg_held_at_a_goal_tilted_beyond_whitneys_wedges():
+    """The vision loop holds the peg at its own goal's tilt (the goal taught with noise): the goal is where the
+    task vanishes (loop_goal, Newton), and a goal tilted beyond the wedging tilt (Whitney: 0.65° at μ = 0.3)
+    turns a direct landing into ``wedged``; below it the prediction is unchanged."""
+    import toolkit as tf
+
+    d = tf.load_design("toolkit/data/default_system.toml")
+    rep = tf.insertion_study(d, grid=(1, 1, 1), worst_case=False)
+    pair = rep["pairs"]["insertion"]
+    g, wp, w = pair["gains"], pair["work_piece"], d.weights["insertion"]
+    limit = np.degrees(cp.wedging_tilt(wp, g.mu))
+    x0 = cp.initial_error(0.0, 0.06, 0.0)
+    routes = {}
+    for tilt_deg in (0.3, 1.0):
+        off = np.zeros(6)
+        off[3] = -np.radians(tilt_deg)          # ê = x + off near the goal: the loop settles at x = −off
+        cams = {s: off for s in w if s in d.system.cameras}
+        task = tf.vision_task(d.system, w, goal_task=cams)
+        xg = cp.loop_goal(task)
+        assert np.linalg.norm(task(xg[None])) < 1e-9
+        assert np.degrees(cp.hole_tilt(xg)[0]) == pytest.approx(tilt_deg, rel=0.1)
+        p = cp.predict(g, wp, x0, pair["face"], pair["Mv_nominal"], rep["t_r_s"], task=task)
+        routes[tilt_deg] = p["route"]
+        assert p["goal_tilt_deg"] == pytest.approx(np.degrees(cp.hole_tilt(xg)[0]))
+    assert 0.3 < limit < 1.0 and routes == {0.3: "direct", 1.0: "wedged"}

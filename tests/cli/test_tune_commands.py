@@ -50,6 +50,10 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
     assert tab["dead_zone_rule_name"] == "entrance"
     dt, dn = 3 * 0.2, max(2 * (1 + a * mu_max) / (1 - 2 * a * mu_max) * 3 * 0.2, P0)
     assert d.dead_zone["wrist"][:3] == pytest.approx([dt, dt, dn])
+    # the impact bound takes that axial dead-zone from the start: the quasi-static force is held at it and the
+    # impact force stays at F_max / force_margin = 16 N
+    assert v["contact_static_insertion"]["value"] == pytest.approx(dn, rel=1e-9)
+    assert v["contact_impact_insertion"]["holds"] and v["contact_impact_insertion"]["value"] <= 16.0 * (1 + 1e-6)
     # the torque dead-zone answers a lateral force at the tip at the force dead-zone's level (δ_r = r·δ_f); the
     # one that would keep the face's moment out up to the lateral dead-zone's own friction limit is recorded,
     # and the claim's value is the smallest of the three limits (the face's moment: below 0)
@@ -204,3 +208,26 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err
     assert rc == 0, err
+
+
+@pytest.mark.slow
+def test_tune_keeps_one_threshold_when_the_entrance_needs_more_than_the_force_bound(tmp_path, capsys):
+    """μ = 0.39 (μ_max 0.585): the entrance needs a push of E(0.585)·0.6 N ≈ 40 N, above F_max / 1.25 = 16 N; μ = 0.45
+    (μ_max 0.675): the corner locks whatever the push. Both tune (exit 0) with one threshold and say the
+    entrance does not hold, instead of driving λ to 0."""
+    from toolkit.spec.system_file import default_system_path
+
+    text = default_system_path().read_text()
+    for mu, why in ((0.39, "needs an axial push of"), (0.45, "locks the tip's corner")):
+        src = tmp_path / f"mu{mu}.toml"
+        src.write_text(text.replace("friction = 0.3  ", f"friction = {mu}  ", 1))
+        out = tmp_path / f"t{mu}"
+        capsys.readouterr()
+        assert main(["tune", str(src), "-o", str(out) + "/", "--samples", "16", "--worst-cases", "1",
+                     "--lyapunov-samples", "0", "--json-file", str(out / "t.json")]) == 0
+        cap = capsys.readouterr()
+        said = " ".join((cap.out + cap.err).split())          # the progress lines, unwrapped
+        assert why in said and "the entrance does not hold" in said
+        tab = json.loads((out / "t.json").read_text())["friction"]["wrist"]
+        dz = load_design(out / "design.toml").dead_zone["wrist"]
+        assert tab["dead_zone_rule_name"] == "single-fallback" and dz[0] == dz[1] == dz[2]

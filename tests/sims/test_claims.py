@@ -379,3 +379,24 @@ def test_taught_goal_spread_is_the_simulations_teaching():
     assert np.linalg.norm(task(x)) < 1e-9                      # Newton reached the taught goal
     assert np.median(lat) == pytest.approx(ref["tip_median_m"], rel=0.12)
     assert np.percentile(lat, 90) == pytest.approx(ref["tip_p90_m"], rel=0.12)
+
+
+def test_the_loop_settles_at_the_taught_goal_the_analysis_computes():
+    """The sign and size of the taught goal: one camera, started at the desired pose, λ = 1, never stopping
+    (ε = 0 px): DART's flange settles where the analysis' task with the episode's taught goal vanishes
+    (toolkit.analysis.contact_phase.loop_goal), 6.5 mm away for seed 3, to 5 % (the images' own noise at
+    λ = 1); the noise-free goal is the desired pose itself."""
+    import toolkit
+    from sims.loop import run_episode, taught_goal_tasks
+    from toolkit.analysis import contact_phase as cp
+
+    d = load_sim_design()
+    cfg = EpisodeConfig(combination="right=1", eTe0=np.eye(4), seed=3, t_max=20.0, gain=1.0, epsilon_px=0.0,
+                        task="position")
+    r = run_episode(d, cfg, keep_traces=False)
+    xg = cp.loop_goal(toolkit.vision_task(d.design.system, {"right": 1.0}, goal_task=taught_goal_tasks(d, cfg)))
+    sim, ana = np.asarray(r["final_error_xyz_mm"]), xg[:3] * 1e3
+    assert np.linalg.norm(ana) > 5.0
+    assert np.linalg.norm(sim - ana) < 0.05 * np.linalg.norm(ana)
+    assert r["final_rotation_deg"] == pytest.approx(np.degrees(np.linalg.norm(xg[3:])), rel=0.1)
+    assert np.linalg.norm(cp.loop_goal(toolkit.vision_task(d.design.system, {"right": 1.0}))) < 1e-9

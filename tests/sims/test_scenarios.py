@@ -159,6 +159,32 @@ def test_envelope_draws_are_the_analysis_region_box(design):
                            np.asarray(jobs[0][1].eTe0))
 
 
+def test_envelope_starts_in_a_drawn_world_are_the_regions_map_in_the_true_hole(design):
+    """With calibration errors (the peg's axis tilted in the sensor frame): every start, seen in the true hole's
+    frame (sims.scenarios.hole_rotation), is within the envelope's box and tilted away from the axis; and the
+    sim's start is the analysis' map, toolkit.insertion_start with the drawn peg axis (eTf = I here)."""
+    import toolkit
+    from sims.scenarios import envelope_start, hole_rotation
+    from sims.world import PegHoleSpec
+    from toolkit.models import angvec2r
+
+    env = {"lateral_mm": 6.0, "height_mm": 80.0, "tilt_deg": 2.0}
+    for _, cfg, _ in build_jobs("large-error", design, 4, calib_scale=1.0, envelope=env):
+        C = hole_rotation(design, cfg.errors)
+        assert np.degrees(np.arccos(np.clip(C[2, 2], -1, 1))) > 1.0         # a tilted world
+        T = np.asarray(cfg.eTe0, float)
+        t_h, R_h = C.T @ T[:3, 3], C.T @ T[:3, :3] @ C
+        assert np.linalg.norm(t_h[:2]) <= 6e-3 + 1e-12 and 40e-3 - 1e-12 <= -t_h[2] <= 80e-3 + 1e-12
+        assert np.degrees(np.arccos(np.clip((np.trace(R_h) - 1) / 2, -1.0, 1.0))) <= 2.0 + 1e-9
+        assert (R_h @ np.array([0.0, 0.0, 1.0]))[:2] @ t_h[:2] >= -1e-15
+    e = cfg.errors["wrist"]
+    fRp = PegHoleSpec(axis_tilt_deg=(e["normal_tilt_x_deg"], e["normal_tilt_y_deg"])).fRp()
+    x = toolkit.insertion_start(5.0, 60.0, 1.5, 0.7, fRp)
+    T = envelope_start(design, cfg.errors, 5.0, 60.0, 1.5, 0.7)
+    np.testing.assert_allclose(T[:3, 3], x[:3], atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3], np.asarray(angvec2r(x[3:]), float), atol=1e-12)
+
+
 def test_envelope_is_refused_where_it_has_no_meaning(design):
     env = {"lateral_mm": 4.0, "height_mm": 80.0, "tilt_deg": 1.0}
     with pytest.raises(InputError, match="large-error only"):

@@ -96,3 +96,27 @@ def test_cli_simulate_says_how_to_decide_episodes_still_going_in(tiny_jobs, tmp_
     err = capsys.readouterr().err
     assert rc == 2 and "no effect with --short" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_simulate_draws_from_the_envelope_the_design_states(tiny_jobs, tmp_path):
+    """``envelope="design"`` reads the design file's ``insertion_envelope_<c>`` verdict (written as tune writes
+    it, here by hand), names it in the summary and in the claim; a design without one is refused."""
+    from sims.scenarios import design_envelope
+    from toolkit.errors import ConfigError
+    from toolkit.spec.design_file import design_from_system, save_design
+    from toolkit.spec.system_file import load_system
+
+    base = design_from_system(load_system())
+    v = {"condition": "the largest share …", "holds": True, "value": 0.1, "bound": 0.0, "margin": 0.1,
+         "unit": "share", "kind": "claim", "note": "hand-made", "envelope_lateral_mm": 4.0,
+         "envelope_height_mm": 80.0, "envelope_tilt_deg": 0.5}
+    path = tmp_path / "d.toml"
+    save_design(base.replace(verdicts={"insertion_envelope_insertion": v}), path)
+    d = load_sim_design(path)
+    assert design_envelope(d) == {"lateral_mm": 4.0, "height_mm": 80.0, "tilt_deg": 0.5}
+    s = sims.simulate(d, "large-error", seeds=1, short=True, envelope="design")
+    assert s["envelope"]["lateral_mm"] == 4.0 and "design" in s["envelope"]["source"]
+    claim = next(c for c in s["claims"] if c["claim"].startswith("inserts from"))
+    assert "4 mm lateral, 40–80 mm above, 0.5°" in claim["claim"]
+    with pytest.raises(ConfigError, match="insertion_envelope_insertion"):
+        sims.simulate(load_sim_design(), "large-error", seeds=1, short=True, envelope="design")

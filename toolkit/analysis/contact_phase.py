@@ -515,7 +515,8 @@ def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor:
     """The force dead-zones ``taskfn tune`` writes: lateral ``δ_t`` and axial ``δ_n`` [N], by the friction μ
     (default ``g.mu``, the design's largest) against the window of :func:`dead_zone_window`.
 
-    * ``single`` (``μ ≤ μ*`` of :func:`single_dead_zone`): the paper's one threshold for the three components,
+    * ``single`` (``μ ≤ μ*`` of :func:`single_dead_zone`, and the floored threshold still below the entrance's
+      ``P₀ / (S E(μ))``): the paper's one threshold for the three components,
       ``δ_t = δ_n = max(factor μ* N₀, floor)``: it keeps the face's friction and the entrance up to μ*;
     * ``window`` (up to :func:`mu_star_best`): the axial dead-zone at the face's force, ``δ_n = N₀``, which
       gives the widest window, and ``δ_t = max(factor μ N₀, floor)``, the window's lower end (it keeps the
@@ -546,7 +547,7 @@ def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor:
     E = entry_factor(m)
     lo, hi = factor * m * N0, (N0 / (S * E) if np.isfinite(E) else 0.0)
     out = {"mu": m, "mu_star": single["mu_star"], "mu_star_best": best, "window_N": [float(lo), float(hi)]}
-    if m <= single["mu_star"]:
+    if m <= single["mu_star"] and max(single["dead_zone_N"], floor) <= single["entrance_limit_N"]:
         dz = max(single["dead_zone_N"], floor)
         rule, dt, dn = "single", dz, dz
     elif m <= best and max(lo, floor) <= hi:
@@ -810,6 +811,21 @@ class RegionPoint:
     entry_tilt: float = 0.0   # tilt at the chamfer: contacts + torque dead-zone + what the approach left [rad]
 
 
+def loop_goal(task: Callable[[np.ndarray], np.ndarray], steps: int = 6, h: float = 1e-7) -> np.ndarray:
+    """Where the vision loop converges: the flange error ``x_g`` with ``ê_v(x_g) = 0`` [m, rad] (Newton from
+    the desired pose, the Jacobian by central differences). 0 when the task vanishes at the desired pose; the
+    goal taught with pixel noise moves it (:func:`toolkit.study.contact.vision_task`'s ``goal_task``)."""
+    x = np.zeros((1, 6))
+    for _ in range(steps):
+        f = np.asarray(task(x), float)[0]
+        if np.linalg.norm(f) < 1e-13:
+            break
+        E = np.eye(6) * h
+        J = (np.asarray(task(x + E), float) - np.asarray(task(x - E), float)).T / (2 * h)
+        x = x - np.linalg.solve(J, f)[None]
+    return x[0]
+
+
 def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibrium, Mv: np.ndarray | None = None,
             t_r: float = 0.0, fRp: np.ndarray | None = None, task: Callable[[np.ndarray], np.ndarray] | None = None,
             land: dict | None = None) -> dict:
@@ -823,10 +839,15 @@ def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibriu
     from the face, the approach's when its low side hangs over the hole (:func:`low_side_toward_axis` > 0:
     it rests on the rim with it), none when its low side lands on the face (the face's reaction levels it).
 
-    Returns ``route`` (``direct``, ``face``, ``blocked``, ``tilted``, ``stalled``; ``unreached`` when the
-    approach does not reach the face within its horizon), ``inserts``,
-    ``landing_offset_m``, ``t_land_s``, ``peak_force_N``, ``landing_tilt_deg``, ``low_side_toward_axis`` and
-    ``entry_tilt_deg`` (see :func:`insertion_region`).
+    In the hole the vision loop holds the peg at the tilt of its own goal (:func:`loop_goal` of ``task``: the
+    goal taught with pixel noise is tilted): above the wedging tilt (:func:`wedging_tilt`, Whitney) the
+    two-point contact comes before the depth μD, where friction can hold the peg whatever the push
+    (``wedged``).
+
+    Returns ``route`` (``direct``, ``face``, ``blocked``, ``tilted``, ``stalled``, ``wedged``; ``unreached``
+    when the approach does not reach the face within its horizon), ``inserts``,
+    ``landing_offset_m``, ``t_land_s``, ``peak_force_N``, ``landing_tilt_deg``, ``low_side_toward_axis``,
+    ``entry_tilt_deg`` (see :func:`insertion_region`) and ``goal_tilt_deg``.
     """
     if land is None:
         land = landing(g, wp, x0, Mv, fRp=fRp, task=task)
@@ -848,9 +869,13 @@ def predict(g: ContactGains, wp: PegInHole, x0: np.ndarray, face: FaceEquilibriu
         route = ("blocked" if not face.slides_in else "tilted" if not ch["enters"] else
                  "face" if pushes else "stalled")
         peak = max(face.normal_force, ch["normal_force_N"], f_imp)
+    goal_tilt = hole_tilt(loop_goal(task), fRp)[0] if task is not None else 0.0
+    if route in ("direct", "face") and goal_tilt > wedging_tilt(wp, g.mu):
+        route = "wedged"
     return {"route": route, "inserts": route in ("direct", "face"), "landing_offset_m": land["offset_m"],
             "t_land_s": land["t_s"], "peak_force_N": float(peak), "entry_tilt_deg": ch["entry_tilt_deg"],
-            "landing_tilt_deg": float(np.degrees(tilt0)), "low_side_toward_axis": toward}
+            "landing_tilt_deg": float(np.degrees(tilt0)), "low_side_toward_axis": toward,
+            "goal_tilt_deg": float(np.degrees(goal_tilt))}
 
 
 def _start_frames(lateral: float, height: float, tilt: float, normal_tilt: float) -> list:

@@ -66,7 +66,7 @@ def _jsonable(rep: dict) -> dict:
     for c, p in rep["pairs"].items():
         out["pairs"][c] = {"sensor": p["sensor"], "envelope": p["envelope"], "face": p["face"].as_dict(),
                            "chamfer": p["chamfer"], "wall": p["wall"], "entry": p["entry"], "verdict": p["verdict"],
-                           "largest_envelope": p["largest"],
+                           "largest_envelope": p["largest"], "taught_goal": p.get("taught_goal"),
                            "gains": vars(p["gains"]),
                            "region": [{"lateral_mm": q.lateral * 1e3, "height_mm": q.height * 1e3,
                                        "tilt_deg": float(np.degrees(q.tilt)), "landing_offset_mm": q.landing_offset * 1e3,
@@ -108,6 +108,12 @@ def contact(
             console.print(escape(("INSERTS   " if v["holds"] else "FAILS     ") + f"'{c}': {v['note']}"))
             if not v["holds"]:
                 console.print(escape(f"largest envelope that inserts: {p['envelope_verdict']['note']}"))
+            tg = p.get("taught_goal")
+            if tg is not None:
+                console.print(escape(f"not in the region: the goal taught with {max(tg['sigma_px'].values()):g} px "
+                                     f"noise puts the tip {tg['tip_median_m'] * 1e3:.2g} mm (median), "
+                                     f"{tg['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis (lead-in "
+                                     f"{p['work_piece'].lead_in * 1e3:.3g} mm)"))
     if not rep["ok"]:
         raise typer.Exit(1)
 

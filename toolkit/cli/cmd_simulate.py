@@ -47,8 +47,17 @@ def simulate(
     if design is not None and not design.exists():
         raise FileNotFoundError(2, "No such file", str(design))
     from toolkit.cli._common import parse_envelope
+    from toolkit.errors import InputError
 
-    env = envelope if envelope in (None, "design") else parse_envelope(envelope)
+    env = None
+    if envelope is not None:
+        if envelope.strip().lower() == "design":
+            env = "design"
+        else:
+            try:
+                env = parse_envelope(envelope)
+            except InputError as exc:
+                raise InputError(f"{exc} (or 'design': the envelope the design inserts from)") from None
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=Console(stderr=True))
     task = None

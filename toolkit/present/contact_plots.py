@@ -19,10 +19,11 @@ from toolkit.present.robust_plots import _fig, _save
 
 #: colour of each route of :class:`toolkit.analysis.contact_phase.RegionPoint`
 ROUTE_COLOURS = {"direct": "#1b9e77", "face": "#66a61e", "blocked": "#d95f02", "tilted": "#7570b3",
-                 "stalled": "#e7298a", "unreached": "#666666"}
+                 "stalled": "#e7298a", "wedged": "#e6ab02", "unreached": "#666666"}
 ROUTE_LABELS = {"direct": "inserts: lands on the chamfer", "face": "inserts: slides in from the face",
                 "blocked": "blocked on the top face", "tilted": "tilts beyond entry at the chamfer",
                 "stalled": "stalls at the entrance (push too weak)",
+                "wedged": "wedges in the hole (the goal's tilt above Whitney's)",
                 "unreached": "does not reach the face in 8 time constants"}
 
 

@@ -227,19 +227,27 @@ def largest_envelope(g: cp.ContactGains, wp: Any, env: dict, grid: tuple[int, in
     Returns
     -------
     dict
-        ``share``, ``lateral_mm``, ``height_mm``, ``tilt_deg`` (the envelope at that share) and ``starts`` (its
-        grid's size).
+        ``share``, ``lateral_mm``, ``height_mm``, ``tilt_deg`` (the envelope at that share), ``starts`` (its
+        grid's size) and ``why`` (at share 0: the region's note on the untilted starts on the axis).
+
+    It is the largest along one ray (lateral offset and tilt scaled together): other shapes may insert too
+    (a larger offset untilted, a larger tilt on the axis).
     """
+    notes: dict = {}
+
     def inserts(share: float) -> bool:
         e = {**env, "lateral_mm": share * env["lateral_mm"], "tilt_deg": share * env["tilt_deg"]}
         lat, hts, tilts = grid_of(e, grid)
         region = cp.insertion_region(g, wp, lat, hts, tilts, Mv, t_r, normal_tilt, task=task)
-        return bool(cp.envelope_verdict(region, f_max)["holds"])
+        v = cp.envelope_verdict(region, f_max)
+        notes[share] = v["note"]
+        return bool(v["holds"])
 
+    why = ""
     if inserts(1.0):
         share = 1.0
     elif not inserts(0.0):
-        share = 0.0
+        share, why = 0.0, notes[0.0]
     else:
         lo, hi = 0.0, 1.0
         for _ in range(ENVELOPE_STEPS):
@@ -247,19 +255,21 @@ def largest_envelope(g: cp.ContactGains, wp: Any, env: dict, grid: tuple[int, in
             lo, hi = (mid, hi) if inserts(mid) else (lo, mid)
         share = lo
     return {"share": float(share), "lateral_mm": float(share * env["lateral_mm"]), "height_mm": float(env["height_mm"]),
-            "tilt_deg": float(share * env["tilt_deg"]), "starts": int(np.prod(grid))}
+            "tilt_deg": float(share * env["tilt_deg"]), "starts": int(np.prod(grid)), "why": why}
 
 
-def envelope_share_verdict(largest: dict) -> dict:
+def envelope_share_verdict(largest: dict, why: str = "") -> dict:
     """The ``insertion_envelope_<c>`` verdict (kind ``claim``): the envelope the design inserts from
-    (:func:`largest_envelope`), which ``taskfn simulate --scenario large-error --envelope design`` draws from."""
+    (:func:`largest_envelope`), which ``taskfn simulate --scenario large-error --envelope design`` draws from.
+    It holds when some share does (value ``s``, bound 0); ``why``: the note of the region at share 0, for a
+    design without one."""
     s, L, H, T = largest["share"], largest["lateral_mm"], largest["height_mm"], largest["tilt_deg"]
     note = (f"inserts from every start within {L:.3g} mm lateral, {0.5 * H:.3g}–{H:.3g} mm above, {T:.2g}° "
-            f"({s:.3g} × the approach envelope's lateral offset and tilt)" if s > 0 else
-            "no share of the approach envelope inserts: not even the starts on the axis, untilted")
+            f"({s:.3g} × the approach envelope's lateral offset and tilt; the goal without its taught noise)"
+            if s > 0 else "no share of the approach envelope inserts" + (f": {why}" if why else ""))
     return {"condition": "the largest share of the approach envelope's lateral offset and tilt (its heights kept) "
-                         "from which every start inserts with the peak contact force ≤ F_max",
-            "holds": bool(s > 0), "value": s, "bound": 1.0, "margin": s - 1.0, "unit": "of the envelope",
+                         "from which every start inserts with the peak contact force ≤ F_max (> 0)",
+            "holds": bool(s > 0), "value": s, "bound": 0.0, "margin": s, "unit": "share",
             "kind": "claim", "note": note, "envelope_lateral_mm": L, "envelope_height_mm": H, "envelope_tilt_deg": T}
 
 
@@ -319,8 +329,8 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
             out[c]["taught_goal"] = taught_goal_spread(design.system, w, wp)
             if largest:
                 big = (largest_envelope(g, wp, env, grid, vg["Mv_nominal"], t_r, nt, vision_task(design.system, w), f_max)
-                       if not verdict["holds"] else {"share": 1.0, **env, "starts": int(np.prod(grid))})
-                out[c].update(largest=big, envelope_verdict=envelope_share_verdict(big))
+                       if not verdict["holds"] else {"share": 1.0, **env, "starts": int(np.prod(grid)), "why": ""})
+                out[c].update(largest=big, envelope_verdict=envelope_share_verdict(big, big["why"]))
     return out
 
 

@@ -237,22 +237,36 @@ def _mu_max(st: _Study, f: Any) -> float:
     return float(f.contact.friction) * (1.0 + st.o.friction_spread)
 
 
-def _pre_dead_zones(st: _Study) -> dict:
-    """The force dead-zones known before B [N ×3, N·m ×3], for the impact bound (its floor is the axial one).
+def _pre_dead_zones(st: _Study, final: dict | None = None) -> dict:
+    """The force dead-zones the impact bound assumes [N ×3, N·m ×3] (its floor is the axial one).
 
-    The lateral dead-zone follows from the face's normal force, which follows from B (step 6): here its noise
-    floor (3σ). When the design's largest μ is above :func:`toolkit.analysis.contact_phase.mu_star_best`
-    the window is empty for every B and step 6 takes the ``entrance`` rule, whose axial dead-zone
-    ``S E(μ) δ_t`` does not depend on B: the impact bound takes it from the start."""
+    Before B is known (``final`` None): the noise floor (3σ), and when the design's largest μ is above
+    :func:`toolkit.analysis.contact_phase.mu_star_best` the axial dead-zone of step 6's ``entrance`` rule,
+    ``S E(μ) δ_t``, which does not depend on B. ``final``: step 6's dead-zones, for the re-run when they hold
+    more axial force than assumed (``tune`` re-runs steps 3-6 once with them)."""
     out = {}
     for n, f in st.system.force_sensors.items():
         floor = fr.NOISE_SIGMAS * float(f.noise[0])
         v = np.full(6, floor)
-        mu = _mu_max(st, f)
-        if mu > cp.mu_star_best():
-            v[2] = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * floor
+        if final is not None and n in final:
+            v[2] = max(floor, float(final[n][2]))
+        else:
+            dn = _entrance_axial(st, f, floor)
+            if dn is not None:
+                v[2] = dn
         out[n] = v
     return out
+
+
+def _entrance_axial(st: _Study, f: Any, floor: float) -> float | None:
+    """The axial dead-zone of the ``entrance`` rule, ``S E(μ_max) δ_t`` with ``δ_t`` the floor, when μ_max is
+    above μ*_best and the push it holds stays below the impact target F_max / force_margin; None otherwise
+    (the tuner then keeps one threshold, and says that the entrance does not hold)."""
+    mu = _mu_max(st, f)
+    if mu <= cp.mu_star_best():
+        return None
+    dn = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * floor
+    return dn if np.isfinite(dn) and dn < st.o.max_contact_force_N / st.o.force_margin else None
 
 
 def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict | None, Ms: dict) -> tuple[float, dict]:
@@ -283,6 +297,11 @@ def _contact_gain(st: _Study, weights: dict, dz_pre: dict, lam_vision: float) ->
     st.tables["contact_gain"] = {"lambda_vision_per_s": lam_vision, "F_target_N": f_target}
     if contact_pairs(st.system, weights):
         if _impact_at(st, weights, dz_pre, lam, None, st.M0)[0] > f_target:
+            f0 = _impact_at(st, weights, dz_pre, lam * 1e-9, None, st.M0)[0]
+            if f0 > f_target:       # the quasi-static force alone (at least the axial dead-zone) is above it
+                raise InputError(f"tune: no gain λ > 0 keeps the impact force ≤ F_max / force_margin = "
+                                 f"{f_target:.3g} N: the quasi-static force alone is {f0:.3g} N (the axial "
+                                 "dead-zone or the contact stiffness; --max-contact-force)")
             lo_, hi_ = 0.0, lam
             while hi_ - lo_ > tu.BISECT_RTOL * hi_:
                 mid = 0.5 * (lo_ + hi_)
@@ -414,10 +433,17 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> tuple[f
     floor = fr.NOISE_SIGMAS * float(f.noise[0])
     rule = cp.force_dead_zones(g, wp, floor=floor)
     dt, dn = rule["dead_zone_N"], rule["normal_dead_zone_N"]
-    if not np.isfinite(dn):
-        raise InputError(f"tune: at the design's largest friction μ = {rule['mu']:.3g} the tip's corner locks on the "
-                         f"chamfer (μ ≥ √(3/8) = 0.61) whatever the push: no dead-zones pass the entrance "
-                         f"(force_sensors.{n}.contact.friction, --friction-spread)")
+    f_target = st.o.max_contact_force_N / st.o.force_margin
+    if rule["rule"] == "entrance" and not (np.isfinite(dn) and dn < f_target):
+        # the push the corner needs is above the force bound (or infinite: the corner locks from μ = 0.61)
+        single = cp.single_dead_zone(g, wp)
+        dt = dn = float(max(single["dead_zone_N"], floor))
+        rule = {**rule, "rule": "single-fallback", "dead_zone_N": dt, "normal_dead_zone_N": dn, "enters": False}
+        need = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(rule["mu"]) * floor
+        why = (f"needs an axial push of {need:.3g} N, not below the impact target {f_target:.3g} N"
+               if np.isfinite(need) else "locks the tip's corner whatever the push (μ ≥ √(3/8) = 0.61)")
+        st.progress(f"contact: at μ_max = {rule['mu']:.3g} the entrance {why}: one threshold ({dt:.3g} N) is kept "
+                    "and the entrance does not hold")
     h = replace(g, dz_force=dt, dz_force_normal=dn)
     texts = {"single": "one threshold where the face's friction and the chamfer's corner at the entrance meet, "
                        "factor·μ*·N₀ with factor·μ*·N₀ = P₀ / (S·entry_factor(μ*))",
@@ -425,7 +451,9 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> tuple[f
                        "window's lower end factor·μ_max·N₀",
              "entrance": "the entrance alone (the window is empty at μ_max for every design of this law): the "
                          "lateral dead-zone at the noise floor, the axial one S·entry_factor(μ_max)·δ_t, the push "
-                         "that slides the tip's corner off the chamfer"}
+                         "that slides the tip's corner off the chamfer",
+             "single-fallback": "one threshold where the face's friction and the entrance meet: the entrance's "
+                                "axial push is not below F_max / force_margin, and the entrance does not hold"}
     st.tables["friction"][n].update({
         "dead_zone_N": dt, "normal_dead_zone_N": dn, "residual_force_N": dt,
         "residual_penetration_mm": dt / stdy.k_min * 1e3, "dead_zone_rule_name": rule["rule"],
@@ -678,14 +706,18 @@ def _lyapunov_one(st: _Study, M: dict, w: dict, lam: float) -> tuple[dict, dict]
     n = st.o.lyapunov_samples
     try:
         cert, idx, r_all = _certify(Phi, n)
-        ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
-        while not ok and n < LYAPUNOV_GROWTH * st.o.lyapunov_samples and n < len(Phi):
-            n *= 2                  # a P from more of the worst samples (slow loops: the contraction is near 1)
-            cert, idx, r_all = _certify(Phi, n)
-            ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
     except SolverError as exc:
         verdict = _lyapunov_verdict(False, None, f"lyapunov: not certified (solver failed: {exc})")
         return verdict, {"verified": False, "status": "solver failed", "error": str(exc)}
+    ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
+    while not ok and n < LYAPUNOV_GROWTH * st.o.lyapunov_samples and n < len(Phi):
+        n *= 2                      # a P from more of the worst samples (slow loops: the contraction is near 1)
+        st.progress(f"discrete Lyapunov certificate: not found on {n // 2} samples, trying the {n} worst")
+        try:
+            cert, idx, r_all = _certify(Phi, n)
+        except SolverError:         # keep the last answer (not certified)
+            break
+        ok = bool(cert.verified and r_all < 1 - lmi.CERT_MARGIN)
     note = (f"holds on the sampled set ({describe_set(st.system, st.thetas)}); P from the {len(idx)} worst, checked "
             f"with NumPy on all; cond(P) = {cert.condition_number:.3g}") if ok else "not found"
     return _lyapunov_verdict(ok, r_all, note), {**cert.as_dict(), "contraction_all_samples": r_all}
@@ -748,9 +780,15 @@ def tune(system: System, options: TuneOptions | None = None, *, progress: Progre
     weights = _design_weights(st)                                     # 2.
     lam_vision = _vision_gain(st, weights)                            # 3.
     dz_pre = _pre_dead_zones(st)
-    lam = _contact_gain(st, weights, dz_pre, lam_vision)
-    lam, _, design, M = _settle_gain(st, weights, dz_pre, lam)        # 4.-5.
-    dz, damping = _dead_zones(st, design, M)                          # 6.
+    for _rerun in range(2):
+        lam = _contact_gain(st, weights, dz_pre, lam_vision)
+        lam, _, design, M = _settle_gain(st, weights, dz_pre, lam)    # 4.-5.
+        dz, damping = _dead_zones(st, design, M)                      # 6.
+        if all(dz[n][2] <= dz_pre[n][2] * (1 + 1e-9) for n in dz_pre if n in dz):
+            break
+        # step 6 holds more axial force than the impact bound assumed: bound λ with it (once)
+        st.progress("contact: the dead-zones hold more axial force than the impact bound assumed: λ again with them")
+        dz_pre = _pre_dead_zones(st, final=dz)
     design = design.replace(dead_zone=dz, damping=damping)
     design = design.replace(adaptive=_adaptive(st, weights, lam))     # 7.
     design = design.replace(assumptions=_assumptions(st), provenance=_provenance(system),     # 8.
