@@ -89,7 +89,7 @@ def simulate(
         large-error only: draw the starts from this approach envelope (``lateral_mm``, ``height_mm``,
         ``tilt_deg``: lateral in [0, L], height in [H/2, H] above the goal, tilt in [0, T], the box of the
         analysis' region) instead of Fig. 9's ranges; ``"design"``: the envelope the design says it inserts
-        from (its ``insertion_envelope_<c>`` verdict). The summary then names it (``envelope``).
+        from (its ``envelope_<c>`` verdict). The summary then names it (``envelope``).
 
     Returns
     -------
@@ -162,7 +162,7 @@ def simulate(
         from .scenarios import design_envelope
 
         summary["envelope"] = {**(design_envelope(d) if envelope == "design" else dict(envelope)),
-                               "source": "the design's insertion_envelope verdict" if envelope == "design" else "given"}
+                               "source": "the design's envelope_<c> verdict" if envelope == "design" else "given"}
     summary["claims"] = judge(scenario, d, jobs, results, summary)
     summary["verdict"] = overall(summary["claims"])
     files = write_scenario(Path(outdir), scenario, summary, jobs, results) if outdir is not None else []

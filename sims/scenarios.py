@@ -195,7 +195,7 @@ ENVELOPE_KEYS = ("lateral_mm", "height_mm", "tilt_deg")
 
 
 def design_envelope(design: SimDesign, combination: str | None = None) -> dict:
-    """The envelope a design says it inserts from: its ``insertion_envelope_<combination>`` verdict
+    """The envelope a design says it inserts from: its ``envelope_<combination>`` verdict
     (:func:`toolkit.study.contact.largest_envelope`, written by ``taskfn tune`` and ``taskfn check``).
 
     Raises
@@ -205,7 +205,7 @@ def design_envelope(design: SimDesign, combination: str | None = None) -> dict:
         verdict finds no envelope (share 0).
     """
     comb = combination or _combination(design, "insertion")
-    key = f"insertion_envelope_{comb}"
+    key = f"envelope_{comb}"
     v = (getattr(design.design, "verdicts", None) or {}).get(key)
     src = getattr(design.design, "source", None)
     if v is None or not all(f"envelope_{k}" in v for k in ENVELOPE_KEYS):

@@ -191,5 +191,5 @@ def test_envelope_is_refused_where_it_has_no_meaning(design):
         build_jobs("insertion", design, 1, envelope=env)
     with pytest.raises(InputError, match="lateral offset or tilt > 0"):
         build_jobs("large-error", design, 1, envelope={**env, "lateral_mm": 0.0, "tilt_deg": 0.0})
-    with pytest.raises(ConfigError, match=r"verdicts\.insertion_envelope_insertion.*missing"):
+    with pytest.raises(ConfigError, match=r"verdicts\.envelope_insertion.*missing"):
         design_envelope(design)          # the system file's own values: no verdicts

@@ -99,7 +99,7 @@ def test_cli_simulate_says_how_to_decide_episodes_still_going_in(tiny_jobs, tmp_
 
 
 def test_simulate_draws_from_the_envelope_the_design_states(tiny_jobs, tmp_path):
-    """``envelope="design"`` reads the design file's ``insertion_envelope_<c>`` verdict (written as tune writes
+    """``envelope="design"`` reads the design file's ``envelope_<c>`` verdict (written as tune writes
     it, here by hand), names it in the summary and in the claim; a design without one is refused."""
     from sims.scenarios import design_envelope
     from toolkit.errors import ConfigError
@@ -111,12 +111,12 @@ def test_simulate_draws_from_the_envelope_the_design_states(tiny_jobs, tmp_path)
          "unit": "share", "kind": "claim", "note": "hand-made", "envelope_lateral_mm": 4.0,
          "envelope_height_mm": 80.0, "envelope_tilt_deg": 0.5}
     path = tmp_path / "d.toml"
-    save_design(base.replace(verdicts={"insertion_envelope_insertion": v}), path)
+    save_design(base.replace(verdicts={"envelope_insertion": v}), path)
     d = load_sim_design(path)
     assert design_envelope(d) == {"lateral_mm": 4.0, "height_mm": 80.0, "tilt_deg": 0.5}
     s = sims.simulate(d, "large-error", seeds=1, short=True, envelope="design")
     assert s["envelope"]["lateral_mm"] == 4.0 and "design" in s["envelope"]["source"]
     claim = next(c for c in s["claims"] if c["claim"].startswith("inserts from"))
     assert "4 mm lateral, 40–80 mm above, 0.5°" in claim["claim"]
-    with pytest.raises(ConfigError, match="insertion_envelope_insertion"):
+    with pytest.raises(ConfigError, match="envelope_insertion"):
         sims.simulate(load_sim_design(), "large-error", seeds=1, short=True, envelope="design")

@@ -416,14 +416,14 @@ def _contact_verdicts(L: _Loop, verdicts: dict, limits: dict) -> None:
         cc = contact_conditions(ci, L.lam_top)
         verdicts[f"contact_static_{c}"] = cc["static"]
         verdicts[f"contact_impact_{c}"] = cc["impact"]
-        verdicts[f"insertion_{c}"], verdicts[f"insertion_envelope_{c}"] = _insertion_verdicts(L, c, ci)
+        verdicts[f"insertion_{c}"], verdicts[f"envelope_{c}"] = _insertion_verdicts(L, c, ci)
         limits.setdefault("contact", {})[c] = {"lambda_impact_per_s": cc["lambda_impact"], "r_min": cc["r_min"],
                                                "kappa_ratio": cc["ratio"], "approach_speed_m_per_s": cc["v_a_m_per_s"],
                                                **{k: v for k, v in ci.items() if k != "cameras"}}
 
 
 def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dict]:
-    """``insertion_<c>``: the approach envelope lies inside the insertion region, and ``insertion_envelope_<c>``:
+    """``insertion_<c>``: the approach envelope lies inside the insertion region, and ``envelope_<c>``:
     the largest share of it that does (:mod:`toolkit.study.contact`)."""
     ph = contact_phase(L.design, L.M, ci["k"], ci["t_r"], largest=True)[combination]
     v = dict(ph["verdict"])

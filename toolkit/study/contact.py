@@ -259,7 +259,7 @@ def largest_envelope(g: cp.ContactGains, wp: Any, env: dict, grid: tuple[int, in
 
 
 def envelope_share_verdict(largest: dict, why: str = "") -> dict:
-    """The ``insertion_envelope_<c>`` verdict (kind ``claim``): the envelope the design inserts from
+    """The ``envelope_<c>`` verdict (kind ``claim``): the envelope the design inserts from
     (:func:`largest_envelope`), which ``taskfn simulate --scenario large-error --envelope design`` draws from.
     It holds when some share does (value ``s``, bound 0); ``why``: the note of the region at share 0, for a
     design without one."""
