@@ -862,12 +862,14 @@ def _depth_estimators(design: SimDesign, cfg: EpisodeConfig, cams_used: list) ->
 
 def _teach(design: SimDesign, cfg: EpisodeConfig, sensors: dict, cams_used: list,
            wTe_star: np.ndarray, rng: np.random.Generator) -> dict:
-    """Teaching by showing: ``s*`` measured at the desired pose, with the
-    ESTIMATED intrinsics and depths (scaled by the ``depth_scale`` error)."""
+    """Teaching by showing: ``s*`` measured at the desired pose (the mean of the camera's ``teach_images``
+    images), with the ESTIMATED intrinsics and depths (scaled by the ``depth_scale`` error)."""
     channels = {}
     for n in cams_used:
         c = design.system.cameras[n]
-        uv_star, seen = sensors[n].capture(wTe_star, rng)
+        shots = [sensors[n].capture(wTe_star, rng) for _ in range(max(1, int(getattr(c, "teach_images", 1))))]
+        uv_star = shots[0][0] if len(shots) == 1 else np.mean([uv for uv, _ in shots], axis=0)
+        seen = all(ok for _, ok in shots)
         if not seen:
             raise _EarlyFailure("target_not_visible_at_desired_pose", n)
         A_hat_inv = np.linalg.inv(c.intrinsics.matrix())

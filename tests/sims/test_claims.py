@@ -349,7 +349,8 @@ def test_the_taught_goal_is_the_episodes_own_and_moves_the_predicted_landing():
     assert taught["landing_offset_m"] != pytest.approx(free["landing_offset_m"], abs=1e-5)
 
 
-def test_taught_goal_spread_is_the_simulations_teaching():
+@pytest.mark.parametrize("images", [1, 4])
+def test_taught_goal_spread_is_the_simulations_teaching(images):
     """toolkit.study.contact.taught_goal_spread (first order, Monte Carlo over the noise) against the
     simulation's own teaching by showing at the nominal calibration: for 300 seeds, the goal the analysis'
     nonlinear task reaches with
@@ -363,9 +364,16 @@ def test_taught_goal_spread_is_the_simulations_teaching():
     from toolkit.study.contact import taught_goal_spread
 
     d = load_sim_design()
+    if images > 1:      # the goal taught from the mean of `images` images (teach_images)
+        cams = {n: replace(c, teach_images=images) for n, c in d.design.system.cameras.items()}
+        d = replace(d, design=d.design.replace(system=replace(d.design.system, cameras=cams)))
     system, w = d.design.system, d.design.weights["insertion"]
     wp = system.force_sensors["wrist"].contact.work_piece
     ref = taught_goal_spread(system, w, wp)
+    one = taught_goal_spread(load_sim_design().design.system, w, wp)
+    assert ref["tip_median_m"] == pytest.approx(one["tip_median_m"] / np.sqrt(images), rel=1e-4)   # σ / √n (first order)
+    # the images to average for ≤ a third of the lead-in at 90 %: 16 from one image (4.0 mm → 1.0 mm)
+    assert one["teach_images_needed"] == 16 and one["tip_p90_m"] / 4 <= one["target_m"]
     cfg = build_jobs("insertion", d, 1, short=True, calib_scale=0.0)[1][1]     # the nominal calibration
     Mv = np.eye(6)
     lat = []

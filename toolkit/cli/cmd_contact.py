@@ -110,10 +110,12 @@ def contact(
                 console.print(escape(f"largest envelope that inserts: {p['envelope_verdict']['note']}"))
             tg = p.get("taught_goal")
             if tg is not None:
-                console.print(escape(f"not in the region: the goal taught with {max(tg['sigma_px'].values()):g} px "
+                more = (f"; teach with ≥ {tg['teach_images_needed']} averaged images (teach_images) for ≤ "
+                        f"{tg['target_m'] * 1e3:.2g} mm" if tg["teach_images_needed"] > tg["teach_images"] else "")
+                console.print(escape(f"not in the region: the goal taught with {max(tg['sigma_px'].values()):.2g} px "
                                      f"noise puts the tip {tg['tip_median_m'] * 1e3:.2g} mm (median), "
                                      f"{tg['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis (lead-in "
-                                     f"{p['work_piece'].lead_in * 1e3:.3g} mm)"))
+                                     f"{p['work_piece'].lead_in * 1e3:.3g} mm){more}"))
     if not rep["ok"]:
         raise typer.Exit(1)
 

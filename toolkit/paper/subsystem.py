@@ -127,7 +127,7 @@ class CameraSubsystem:
         Depth estimate: per point (``ẑ* = z*`` nominally) or one constant
         depth [m] for all points.
     pixel_noise : float
-        Standard deviation of the pixel noise [px] (simulation).
+        Standard deviation of the pixel noise [px] (the simulation's images; the contact analysis' taught goal).
     features : {"points", "2.5d"}
         ``points``: 2-D image points (eq. 16-17, the analysis and the
         simulation). ``2.5d``: 2.5-D features from the homography of a planar
@@ -135,6 +135,8 @@ class CameraSubsystem:
         :meth:`task_jacobian` and the directional test
         (:mod:`toolkit.analysis.directional`) analyse them; :meth:`matrices`
         (point features) raises :class:`~toolkit.errors.InputError`.
+    teach_images : int
+        Images averaged when the goal ``s*`` is taught by showing (its noise is ``pixel_noise / √n``).
     """
 
     name: str
@@ -146,6 +148,7 @@ class CameraSubsystem:
     depth: Any = "per-point"
     pixel_noise: float = 0.0
     features: str = "points"
+    teach_images: int = 1
 
     kind = "camera"
     errors = CAMERA_ERRORS

@@ -264,8 +264,8 @@ def _camera(r: _Reader, name: str, c: Any, params: list) -> CameraSubsystem:
     path = f"cameras.{name}"
     if not isinstance(c, dict):
         raise r.fail(path, "must be a table")
-    r.keys(c, path, {"intrinsics", "image_size", "pose", "depth", "pixel_noise_px", "target", "errors", "features"},
-           {"intrinsics", "pose", "target"})
+    r.keys(c, path, {"intrinsics", "image_size", "pose", "depth", "pixel_noise_px", "teach_images", "target", "errors",
+                     "features"}, {"intrinsics", "pose", "target"})
     feats = c.get("features", "points")
     if feats not in FEATURE_KINDS:
         raise r.fail(f"{path}.features", f"must be one of {', '.join(map(repr, FEATURE_KINDS))}, got {feats!r}")
@@ -285,6 +285,9 @@ def _camera(r: _Reader, name: str, c: Any, params: list) -> CameraSubsystem:
             raise r.fail(f"{path}.depth", "must be \"per-point\" or { constant_mm = <depth> }")
         depth = r.number(depth, "constant_mm", f"{path}.depth", positive=True) * 1e-3
     noise = r.number(c, "pixel_noise_px", path, 0.0, nonneg=True)
+    teach = r.number(c, "teach_images", path, 1.0, positive=True)
+    if teach != int(teach):
+        raise r.fail(f"{path}.teach_images", f"must be an integer ≥ 1 (images averaged to teach s*), got {teach:g}")
     tgt = r.table(c, "target", path)
     tp = f"{path}.target"
     r.keys(tgt, tp, {"pose", "points_mm"}, {"pose", "points_mm"})
@@ -300,7 +303,7 @@ def _camera(r: _Reader, name: str, c: Any, params: list) -> CameraSubsystem:
         u, v = np.asarray(normalized_to_pixel(K.matrix(), project(cP[j])), float).reshape(-1)[:2]
         if not (0 <= u <= sz[0] and 0 <= v <= sz[1]):
             raise r.fail(f"{tp}.points_mm[{j}]", f"projects outside the {int(sz[0])}×{int(sz[1])} image at the desired pose (u={u:.0f}, v={v:.0f} px)")
-    cam = CameraSubsystem(name, K, eTc, cTo, P, (int(sz[0]), int(sz[1])), depth, noise, feats)
+    cam = CameraSubsystem(name, K, eTc, cTo, P, (int(sz[0]), int(sz[1])), depth, noise, feats, teach_images=int(teach))
     if feats == "points":
         L = np.asarray(cam.matrices()["L_hat_star"])
         rk = numerical_rank(L, 1e-8)

@@ -435,8 +435,10 @@ def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dic
     g = ph["taught_goal"]
     env = dict(ph["envelope_verdict"])
     if g is not None:
-        goal = (f"; not in the landings: the goal taught with {max(g['sigma_px'].values()):g} px noise puts the tip "
-                f"{g['tip_median_m'] * 1e3:.2g} mm (median), {g['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis")
+        goal = (f"; not in the landings: the goal taught with {max(g['sigma_px'].values()):.2g} px noise puts the tip "
+                f"{g['tip_median_m'] * 1e3:.2g} mm (median), {g['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis"
+                + (f" (teach with ≥ {g['teach_images_needed']} averaged images for ≤ {g['target_m'] * 1e3:.2g} mm)"
+                   if g["teach_images_needed"] > g["teach_images"] else ""))
         v["note"] += goal
         env["note"] += goal
     return v, env

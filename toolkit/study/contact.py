@@ -153,13 +153,16 @@ def grid_of(env: dict, grid: tuple[int, int, int] = DEFAULT_GRID) -> tuple[np.nd
 
 #: noise draws of :func:`taught_goal_spread` (a fixed seed: the same figures every run)
 GOAL_DRAWS = 4000
+#: the taught goal's tip offset at 90 % should be at most this share of the lead-in (the approach's own landing
+#: offset takes the rest): :func:`taught_goal_spread`'s ``teach_images_needed``
+TEACH_TARGET = 1.0 / 3.0
 
 
 def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL_DRAWS, seed: int = 0) -> dict | None:
     """Where the goal taught with pixel noise puts the peg's tip (teaching by showing) [SI].
 
-    ``s*`` is measured at the desired pose with each camera's ``pixel_noise`` (σ, normalised by the focal
-    length: ``n_i``). With the paper's constant ``C_i = Ŵ_i⁻¹ L̂_i*⁺`` the vision loop converges where
+    ``s*`` is measured at the desired pose with each camera's ``pixel_noise`` over its ``teach_images`` images
+    (σ / √n, normalised by the focal length: ``n_i``). With the paper's constant ``C_i = Ŵ_i⁻¹ L̂_i*⁺`` the vision loop converges where
     ``Σ κ_i C_i (s_i − s_i* − n_i) = 0``: to first order at ``x_g = M_v⁻¹ Σ (κ_i/κ_c) C_i n_i`` (``M_v`` the
     combination's vision part at the nominal calibration), and the tip's goal is off the hole's axis by
     :func:`toolkit.analysis.contact_phase.tip_offset_error` of it. Monte Carlo over ``n`` (``draws``, fixed
@@ -169,16 +172,19 @@ def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL
     Returns
     -------
     dict or None
-        ``sigma_px`` (camera → σ), ``tip_median_m``, ``tip_p90_m`` (the tip's lateral offset at the goal) and
-        ``tilt_p90_rad``; None for cameras without the constant ``C`` (2.5-D features, or an interaction
-        other than ``desired``) or without noise.
+        ``sigma_px`` (camera → σ / √n of the taught image), ``tip_median_m``, ``tip_p90_m`` (the tip's lateral
+        offset at the goal), ``tilt_p90_rad``, ``teach_images`` (n, the smallest of the cameras') and
+        ``teach_images_needed``: the images to average for a 90 % offset of at most ``target_m`` =
+        :data:`TEACH_TARGET` × the lead-in (the offset falls as 1/√n); None for cameras without the constant
+        ``C`` (2.5-D features, or an interaction other than ``desired``) or without noise.
     """
     from toolkit.paper import CameraLaw
 
     cams, kc = camera_weights(system, weights)
     if not kc > 0 or system.law.interaction != "desired" or any(system.cameras[n].is_25d for n in cams):
         return None
-    sig = {n: float(system.cameras[n].pixel_noise) for n in cams}
+    sig = {n: float(system.cameras[n].pixel_noise) / np.sqrt(max(1, int(system.cameras[n].teach_images)))
+           for n in cams}
     if not any(v > 0 for v in sig.values()):
         return None
     rng = np.random.default_rng(seed)
@@ -195,8 +201,13 @@ def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL
     q = cp.tip_offset_error(X, wp) - cp.tip_offset_error(np.zeros((1, 6)), wp)
     lat = np.hypot(q[:, 0], q[:, 1])
     tilt = np.array([cp.hole_tilt(x)[0] for x in X])
-    return {"sigma_px": sig, "tip_median_m": float(np.median(lat)), "tip_p90_m": float(np.percentile(lat, 90)),
-            "tilt_p90_rad": float(np.percentile(tilt, 90))}
+    p90 = float(np.percentile(lat, 90))
+    n_now = min(max(1, int(system.cameras[n].teach_images)) for n in cams)
+    target = TEACH_TARGET * wp.lead_in
+    need = int(np.ceil(n_now * (p90 / target) ** 2 - 1e-9)) if p90 > target else n_now
+    return {"sigma_px": sig, "tip_median_m": float(np.median(lat)), "tip_p90_m": p90,
+            "tilt_p90_rad": float(np.percentile(tilt, 90)), "teach_images": n_now, "teach_images_needed": need,
+            "target_m": float(target)}
 
 
 def insertion_start(lateral_mm: float, height_mm: float, tilt_deg: float, azimuth: float = 0.0,
