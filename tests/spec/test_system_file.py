@@ -108,7 +108,8 @@ CASES = [
     ("negative-gain", _set(["control", "gain"], -0.1), "control.gain", "must be > 0, got -0.1"),
     ("teach-images-fraction", _set(["cameras", "left", "teach_images"], 2.5), "cameras.left.teach_images",
      "must be an integer ≥ 1 (images averaged to teach s*), got 2.5"),
-    ("teach-images-zero", _set(["cameras", "left", "teach_images"], 0), "cameras.left.teach_images", "must be > 0"),
+    ("teach-images-zero", _set(["cameras", "left", "teach_images"], 0), "cameras.left.teach_images",
+     "must be an integer ≥ 1 (images averaged to teach s*), got 0"),
     ("zero-damping", _set(["force_sensors", "wrist", "damping", "force_Ns_per_m"], 0.0),
      "force_sensors.wrist.damping.force_Ns_per_m", "must be > 0"),
     ("zero-normal", _set(["force_sensors", "wrist", "contact", "normal"], [0.0, 0.0, 0.0]),
@@ -251,3 +252,10 @@ def test_cli_subprocess_bad_file_exits_2_without_traceback(default_doc, tmp_path
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [f"taskfn: error: {path}: combinations.cover: κ must be ≥ 0 and sum to 1, got 0.7"]
     assert "Traceback" not in p.stderr and p.stdout == ""
+
+
+def test_teach_images_is_read_per_camera(default_doc):
+    doc = copy.deepcopy(default_doc)
+    doc["cameras"]["left"]["teach_images"] = 16
+    s = parse_system(doc)
+    assert s.cameras["left"].teach_images == 16 and s.cameras["right"].teach_images == 1

@@ -65,8 +65,8 @@ offset ``x_w`` from the axis presses the peg on a wall with
 (when the force loop sees it) within ``μ (b_t/b_n)(m_t/m_n) x_w`` of the
 bottom.
 
-Not modelled: the peg's tilt changing the lever arms, wedging of a tilted peg inside the bore
-(Whitney's two-point contact below the entrance; :func:`wedging_tilt` is information), the dynamics between the
+Not modelled: the peg's tilt changing the lever arms, the two-point contact of a tilted peg inside the bore
+(Whitney's wedging is judged only on the loop's goal tilt, :func:`predict`'s ``wedged``), the dynamics between the
 equilibria (impact: :mod:`toolkit.analysis.contact_force`). The DART
 simulation is the judge of these; ``analyses/contact_region.py`` compares the
 region with it. Units: SI.
@@ -299,7 +299,7 @@ def chamfer_equilibrium(g: ContactGains, wp: PegInHole, entry_offset: float | No
     when the larger of ``θ(T)`` and the tilt held at the torque dead-zone's edge
     (:func:`threshold_tilt`), plus the tilt left from the approach
     (``approach_tilt`` [rad], :func:`landing`), is below the entry limit
-    (:func:`entry_tilt_limit`: the chamfer's ``asin(c / D)`` and the bore's ``acos(D / (D + clearance))``). ``wedging_tilt_deg`` (:func:`wedging_tilt`, at μ) is information: the
+    (:func:`entry_tilt_limit`: the chamfer's ``asin(c / D)`` and the bore's ``acos(D / (D + clearance))``). ``wedging_tilt_deg`` (:func:`wedging_tilt`, at μ) is compared with the loop's goal tilt (:func:`predict`), not with these: the
     tilt below which the peg cannot wedge once in the hole; this tilt estimate is an upper bound too loose
     to judge it (docs/contact.md: DART's tilts at the entrance).
     """
@@ -984,7 +984,8 @@ def envelope_verdict(region: dict, f_max: float) -> dict:
                          f"and the approach's tilt; entry limit {ch['entry_tilt_limit_deg']:.1f}°)",
                "unreached": "the approach does not reach the top face within 8 time constants",
                "stalled": f"push {e['push_N']:.3g} N < {ENTRY_PUSH_SAFETY:g} × {e['needed_N']:.3g} N, what the "
-                          "chamfer's corner needs at the entrance"}[worst.route]
+                          "chamfer's corner needs at the entrance",
+               "wedged": "the loop's goal is tilted beyond the wedging tilt (Whitney)"}[worst.route]
         note += (f"; {worst.route}, e.g. from {worst.lateral * 1e3:.0f} mm lateral, {worst.height * 1e3:.0f} mm "
                  f"above, {np.degrees(worst.tilt):.0f}° (lands {worst.landing_offset * 1e3:.1f} mm off): {why}")
     return {"condition": "every start of the approach envelope inserts (direct or sliding from the face) "

@@ -50,7 +50,7 @@ def _table(c: str, p: dict) -> Table:
     t.add_row("", "tilt at entry [°]", f"{ch['tilt_deg']:.2g}", f"{ch['entry_tilt_limit_deg']:.2g}")
     t.add_row("", "tilt at the torque dead-zone [°]", f"{ch['threshold_tilt_deg']:.2g}",
               f"{ch['entry_tilt_limit_deg']:.2g}")
-    t.add_row("", "wedging tilt (Whitney; information) [°]", f"{ch['wedging_tilt_deg']:.2g}",
+    t.add_row("", "wedging tilt (Whitney; vs the goal's tilt) [°]", f"{ch['wedging_tilt_deg']:.2g}",
               f"at μ_max {g.mu:.2g}")
     e = p["entry"]
     t.add_row("entrance", "push / needed at the corner [N]", f"{e['push_N']:.3g} / {e['needed_N']:.3g}",
@@ -110,10 +110,11 @@ def contact(
                 console.print(escape(f"largest envelope that inserts: {p['envelope_verdict']['note']}"))
             tg = p.get("taught_goal")
             if tg is not None:
-                more = (f"; teach with ≥ {tg['teach_images_needed']} averaged images (teach_images) for ≤ "
+                more = (f"; teach from ≥ {tg['teach_images_needed']} averaged images (teach_images) for ≤ "
                         f"{tg['target_m'] * 1e3:.2g} mm" if tg["teach_images_needed"] > tg["teach_images"] else "")
-                console.print(escape(f"not in the region: the goal taught with {max(tg['sigma_px'].values()):.2g} px "
-                                     f"noise puts the tip {tg['tip_median_m'] * 1e3:.2g} mm (median), "
+                console.print(escape(f"not in the region: the goal taught from {tg['teach_images']} image(s) with "
+                                     f"{tg['pixel_noise_px']:g} px noise puts the tip {tg['tip_median_m'] * 1e3:.2g} "
+                                     f"mm (median), "
                                      f"{tg['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis (lead-in "
                                      f"{p['work_piece'].lead_in * 1e3:.3g} mm){more}"))
     if not rep["ok"]:

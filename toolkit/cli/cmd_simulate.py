@@ -46,18 +46,7 @@ def simulate(
 
     if design is not None and not design.exists():
         raise FileNotFoundError(2, "No such file", str(design))
-    from toolkit.cli._common import parse_envelope
-    from toolkit.errors import InputError
-
-    env = None
-    if envelope is not None:
-        if envelope.strip().lower() == "design":
-            env = "design"
-        else:
-            try:
-                env = parse_envelope(envelope)
-            except InputError as exc:
-                raise InputError(f"{exc} (or 'design': the envelope the design inserts from)") from None
+    env = _envelope_arg(envelope)
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=Console(stderr=True))
     task = None
@@ -100,6 +89,21 @@ def simulate(
     out.print(f"verdict: {verdict} (claims: {counts.count('CONFIRMED')} confirmed, "
               f"{counts.count('REFUTED')} refuted, {counts.count('UNDECIDED')} undecided)", highlight=False)
     raise typer.Exit(0 if verdict == "CONFIRMED" else 1)
+
+
+def _envelope_arg(text: str | None) -> dict | str | None:
+    """``--envelope``: None, ``"design"`` (any case) or ``LATERAL,HEIGHT,TILT`` → the envelope dict."""
+    from toolkit.cli._common import parse_envelope
+    from toolkit.errors import InputError
+
+    if text is None:
+        return None
+    if text.strip().lower() == "design":
+        return "design"
+    try:
+        return parse_envelope(text)
+    except InputError as exc:
+        raise InputError(f"{exc} (or 'design': the envelope the design inserts from)") from None
 
 
 def _num(x, spec: str) -> str:

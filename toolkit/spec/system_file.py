@@ -285,8 +285,8 @@ def _camera(r: _Reader, name: str, c: Any, params: list) -> CameraSubsystem:
             raise r.fail(f"{path}.depth", "must be \"per-point\" or { constant_mm = <depth> }")
         depth = r.number(depth, "constant_mm", f"{path}.depth", positive=True) * 1e-3
     noise = r.number(c, "pixel_noise_px", path, 0.0, nonneg=True)
-    teach = r.number(c, "teach_images", path, 1.0, positive=True)
-    if teach != int(teach):
+    teach = r.number(c, "teach_images", path, 1.0)
+    if teach != int(teach) or teach < 1:
         raise r.fail(f"{path}.teach_images", f"must be an integer ≥ 1 (images averaged to teach s*), got {teach:g}")
     tgt = r.table(c, "target", path)
     tp = f"{path}.target"

@@ -431,13 +431,14 @@ def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dic
     v["note"] += (f"; face: N = {f.normal_force:.3g} N, rests ≤ {f.x_rest * 1e3:.2g} mm off (lead-in "
                   f"{f.lead_in * 1e3:.3g} mm); chamfer: tilt {ch['tilt_deg']:.2g}°, at the torque dead-zone "
                   f"{ch['threshold_tilt_deg']:.2g}° (limit {ch['entry_tilt_limit_deg']:.2g}°); "
-                  "wedging of a tilted peg in the hole is not analysed")
+                  "wedging judged on the loop's goal tilt per episode, not on these tilts")
     g = ph["taught_goal"]
     env = dict(ph["envelope_verdict"])
     if g is not None:
-        goal = (f"; not in the landings: the goal taught with {max(g['sigma_px'].values()):.2g} px noise puts the tip "
+        goal = (f"; not in the landings: the goal taught from {g['teach_images']} image(s) with "
+                f"{g['pixel_noise_px']:g} px noise puts the tip "
                 f"{g['tip_median_m'] * 1e3:.2g} mm (median), {g['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis"
-                + (f" (teach with ≥ {g['teach_images_needed']} averaged images for ≤ {g['target_m'] * 1e3:.2g} mm)"
+                + (f" (teach from ≥ {g['teach_images_needed']} averaged images for ≤ {g['target_m'] * 1e3:.2g} mm)"
                    if g["teach_images_needed"] > g["teach_images"] else ""))
         v["note"] += goal
         env["note"] += goal

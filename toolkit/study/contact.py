@@ -172,7 +172,8 @@ def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL
     Returns
     -------
     dict or None
-        ``sigma_px`` (camera → σ / √n of the taught image), ``tip_median_m``, ``tip_p90_m`` (the tip's lateral
+        ``sigma_px`` (camera → σ / √n of the taught image), ``pixel_noise_px`` (the largest σ of one image),
+        ``tip_median_m``, ``tip_p90_m`` (the tip's lateral
         offset at the goal), ``tilt_p90_rad``, ``teach_images`` (n, the smallest of the cameras') and
         ``teach_images_needed``: the images to average for a 90 % offset of at most ``target_m`` =
         :data:`TEACH_TARGET` × the lead-in (the offset falls as 1/√n); None for cameras without the constant
@@ -205,7 +206,8 @@ def taught_goal_spread(system: System, weights: dict, wp: Any, draws: int = GOAL
     n_now = min(max(1, int(system.cameras[n].teach_images)) for n in cams)
     target = TEACH_TARGET * wp.lead_in
     need = int(np.ceil(n_now * (p90 / target) ** 2 - 1e-9)) if p90 > target else n_now
-    return {"sigma_px": sig, "tip_median_m": float(np.median(lat)), "tip_p90_m": p90,
+    return {"sigma_px": sig, "pixel_noise_px": max(float(system.cameras[n].pixel_noise) for n in cams),
+            "tip_median_m": float(np.median(lat)), "tip_p90_m": p90,
             "tilt_p90_rad": float(np.percentile(tilt, 90)), "teach_images": n_now, "teach_images_needed": need,
             "target_m": float(target)}
 

@@ -784,7 +784,7 @@ def tune(system: System, options: TuneOptions | None = None, *, progress: Progre
         lam = _contact_gain(st, weights, dz_pre, lam_vision)
         lam, _, design, M = _settle_gain(st, weights, dz_pre, lam)    # 4.-5.
         dz, damping = _dead_zones(st, design, M)                      # 6.
-        if all(dz[n][2] <= dz_pre[n][2] * (1 + 1e-9) for n in dz_pre if n in dz):
+        if _rerun or all(dz[n][2] <= dz_pre[n][2] * (1 + 1e-9) for n in dz_pre if n in dz):
             break
         # step 6 holds more axial force than the impact bound assumed: bound λ with it (once)
         st.progress("contact: the dead-zones hold more axial force than the impact bound assumed: λ again with them")
