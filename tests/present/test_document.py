@@ -125,19 +125,26 @@ def test_design_verdicts_listed_with_kind_and_required_decide(doc):
         "convergence_cover": {"condition": "time to 1 px", "holds": True, "value": 150.0, "unit": "s", "kind": "information"},
         "insertion_insertion": {"condition": "every start inserts", "holds": False, "kind": "claim"},
         "lyapunov_cover": {"condition": "V decreases", "holds": True, "kind": "certificate"},
+        "envelope_insertion": {"condition": "the largest share that inserts", "holds": True, "value": 0.1, "bound": 0.0,
+                               "unit": "share", "kind": "claim", "envelope_lateral_mm": 4.0, "envelope_height_mm": 85.0,
+                               "envelope_tilt_deg": 0.6},
     }
     design = dataclasses.replace(load_design(default_system_path()), verdicts=verdicts)
     rows = {r["claim"]: r for r in verdict_rows(doc.report, design)}
     assert {n: rows[n]["kind"] for n in design.verdicts} == {n: v["kind"] for n, v in design.verdicts.items()}
     assert rows["gain"]["result"] == "holds: value 0.03 1/s vs bound 0.068 1/s"
     assert rows["insertion_insertion"]["result"].startswith("not certified")
+    # the envelope claim gives the envelope itself and the simulation that confirms it
+    assert rows["envelope_insertion"]["result"].endswith("envelope 4 mm lateral, 42.5–85 mm above, 0.6°")
+    assert "--scenario large-error --envelope design" in rows["envelope_insertion"]["reproduce"]
     assert rows["convergence_cover"]["result"] == "information: 150 s" and rows["convergence_cover"]["holds"] is None
     # a system file loaded as a design: `taskfn report` reproduces the report's rows
     assert rows["left"]["reproduce"].startswith("taskfn report --samples 256")
     assert "taskfn contact" in rows["insertion_insertion"]["reproduce"]
     assert all("taskfn check" in rows[n]["reproduce"] for n in design.verdicts)
     # a claim that does not hold is reported, not a failure of the design
-    assert not any(rows[n]["required"] for n in ("convergence_cover", "insertion_insertion", "lyapunov_cover"))
+    assert not any(rows[n]["required"] for n in ("convergence_cover", "insertion_insertion", "lyapunov_cover",
+                                                 "envelope_insertion"))
     design = dataclasses.replace(design, verdicts={**verdicts, "gain": {**verdicts["gain"], "holds": False}},
                                  source="tuned/design.toml", provenance={"command": "taskfn tune"})
     rows = {r["claim"]: r for r in verdict_rows(doc.report, design, source=design.source)}

@@ -315,7 +315,12 @@ def verdict_rows(rep: dict, design: Any = None, sims: Sequence[dict] = (), sourc
             if kind == "information":  # a value to know, not a condition: its "bound" is a reference
                 val = (f": {_num(v.get('value'))}{unit}" + (f" (reference {_num(v['bound'])}{unit})" if "bound" in v else "")
                        if "value" in v else "") + (f"; {v['note']}" if v.get("note") else "")
+            if "envelope_lateral_mm" in v:      # the envelope the design inserts from, and how to confirm it
+                val += (f"; envelope {_num(v['envelope_lateral_mm'])} mm lateral, {_num(0.5 * v['envelope_height_mm'])}–"
+                        f"{_num(v['envelope_height_mm'])} mm above, {_num(v['envelope_tilt_deg'])}°")
             cmd = f"taskfn check{dsrc}" + (f"`; `taskfn contact{dsrc}" if kind == "claim" else "")
+            if "envelope_lateral_mm" in v:
+                cmd += f"`; `taskfn simulate{dsrc} --scenario large-error --envelope design"
             rows.append({"claim": name, "condition": v["condition"], "required": kind == "required",
                          "holds": None if kind == "information" else bool(v["holds"]),
                          "result": word + val, "kind": kind, "established": _design_established(name, kind),
