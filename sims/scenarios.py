@@ -88,9 +88,14 @@ def hole_displacement(design: SimDesign, errors: dict | None, xyz_mm, rpy_deg) -
     through the flange: the insertion starts in front of the hole on its axis (§5.2), whatever the peg's
     tilt in the gripper. The analysis' :func:`toolkit.analysis.contact_phase.flange_error` is the same map.
     """
+    return _in_hole_frame(design, errors, displacement(xyz_mm, rpy_deg))
+
+
+def _in_hole_frame(design: SimDesign, errors: dict | None, D: np.ndarray) -> np.ndarray:
+    """A displacement ``D`` (4×4) given in the true hole's frame, as the flange's start ``e*Te0``."""
     C = np.eye(4)
     C[:3, :3] = hole_rotation(design, errors)
-    return C @ displacement(xyz_mm, rpy_deg) @ C.T
+    return C @ D @ C.T
 
 
 def sample_errors(design: SimDesign, seed: int, scale: float = 1.0) -> dict:
@@ -231,9 +236,7 @@ def envelope_start(design: SimDesign, errors: dict, lateral_mm: float, height_mm
     D = np.eye(4)
     D[:3, :3] = np.asarray(angvec2r(x[3:]), float)
     D[:3, 3] = x[:3]
-    C = np.eye(4)
-    C[:3, :3] = hole_rotation(design, errors)
-    return C @ D @ C.T
+    return _in_hole_frame(design, errors, D)
 
 
 def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,

@@ -506,12 +506,14 @@ def mu_star_best(factor: float = DEADZONE_FACTOR) -> float:
     return _mu_star(1.0, 1.0, factor)
 
 
-#: the rules of :func:`force_dead_zones`, in the order they are tried
-DEAD_ZONE_RULES = ("single", "window", "entrance")
+def entrance_normal_dead_zone(mu: float, lateral: float) -> float:
+    """The axial dead-zone of the ``entrance`` rule, ``S E(μ) δ_t`` [N]: the push that slides the tip's corner
+    off the chamfer with the lateral dead-zone ``lateral`` left unanswered (∞ from μ = √(3/8))."""
+    return float(ENTRY_PUSH_SAFETY * entry_factor(mu) * lateral)
 
 
 def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor: float = DEADZONE_FACTOR,
-                     mu: float | None = None) -> dict:
+                     mu: float | None = None, max_normal: float = np.inf) -> dict:
     """The force dead-zones ``taskfn tune`` writes: lateral ``δ_t`` and axial ``δ_n`` [N], by the friction μ
     (default ``g.mu``, the design's largest) against the window of :func:`dead_zone_window`.
 
@@ -527,7 +529,10 @@ def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor:
       smallest lateral load left unanswered) and ``δ_n = S E(μ) δ_t``, the push the vision builds when the
       peg is held (the force loop is silent below ``δ_n``), at least the damping law's ``P₀``. The face
       then holds every peg that lands off the lead-in (eq. 28): the insertion region is the direct landings.
-      From μ = √(3/8) nothing passes the entrance (``E = ∞``): ``δ_n`` is then ``inf`` and ``enters`` False.
+    * ``single-fallback`` (with a finite ``max_normal``, the force bound): the ``entrance`` rule's axial
+      dead-zone is not below it, or infinite (from μ = √(3/8) the corner locks whatever the push): the one
+      threshold of ``single``, floored, and ``enters`` False. Without ``max_normal`` the ``entrance`` rule is
+      returned as it is (``δ_n = ∞`` from μ = √(3/8), ``enters`` False).
 
     ``floor`` is the noise's (3σ). The torque dead-zone is the caller's (``r δ_t`` keeps the unanswered
     lateral force at ``δ_t``).
@@ -537,7 +542,8 @@ def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor:
     dict
         ``rule``, ``dead_zone_N`` (δ_t), ``normal_dead_zone_N`` (δ_n), ``mu`` (the friction designed for),
         ``mu_star`` (single's μ*), ``mu_star_best``, ``window_N`` (at μ with ``δ_n = N₀``; ``lo > hi`` when
-        empty) and ``enters`` (the entrance holds at μ with these dead-zones).
+        empty), ``enters`` (the entrance holds at μ with these dead-zones) and, for ``single-fallback``,
+        ``entrance_normal_N`` (the axial dead-zone the entrance would need).
     """
     S = ENTRY_PUSH_SAFETY
     m = float(g.mu if mu is None else mu)
@@ -554,10 +560,13 @@ def force_dead_zones(g: ContactGains, wp: PegInHole, floor: float = 0.0, factor:
         rule, dt, dn = "window", max(lo, floor), N0
     else:
         rule, dt = "entrance", floor
-        dn = max(S * E * dt * (1.0 + 1e-9), P0) if np.isfinite(E) else float("inf")   # rounding: P = S E δ_t enters
+        dn = max(entrance_normal_dead_zone(m, dt) * (1.0 + 1e-9), P0)     # rounding: P = S E δ_t enters
+        if np.isfinite(max_normal) and not dn < max_normal:
+            rule, out["entrance_normal_N"] = "single-fallback", entrance_normal_dead_zone(m, dt)
+            dt = dn = max(single["dead_zone_N"], floor)
     h = replace(g, dz_force=dt, dz_force_normal=dn, dz_torque=wp.tip_offset * dt, mu=m)
     return {**out, "rule": rule, "dead_zone_N": float(dt), "normal_dead_zone_N": float(dn),
-            "enters": bool(np.isfinite(dn) and entry_push(h, wp)["enters"])}
+            "enters": bool(rule != "single-fallback" and np.isfinite(dn) and entry_push(h, wp)["enters"])}
 
 
 def threshold_tilt(g: ContactGains) -> float:

@@ -271,12 +271,12 @@ def largest_envelope(g: cp.ContactGains, wp: Any, env: dict, grid: tuple[int, in
             "tilt_deg": float(share * env["tilt_deg"]), "starts": int(np.prod(grid)), "why": why}
 
 
-def envelope_share_verdict(largest: dict, why: str = "") -> dict:
+def envelope_share_verdict(largest: dict) -> dict:
     """The ``envelope_<c>`` verdict (kind ``claim``): the envelope the design inserts from
     (:func:`largest_envelope`), which ``taskfn simulate --scenario large-error --envelope design`` draws from.
-    It holds when some share does (value ``s``, bound 0); ``why``: the note of the region at share 0, for a
-    design without one."""
+    It holds when some share does (value ``s``, bound 0); at share 0 its note says why (``largest["why"]``)."""
     s, L, H, T = largest["share"], largest["lateral_mm"], largest["height_mm"], largest["tilt_deg"]
+    why = largest.get("why", "")
     note = (f"inserts from every start within {L:.3g} mm lateral, {0.5 * H:.3g}–{H:.3g} mm above, {T:.2g}° "
             f"({s:.3g} × the approach envelope's lateral offset and tilt; the goal without its taught noise)"
             if s > 0 else "no share of the approach envelope inserts" + (f": {why}" if why else ""))
@@ -331,8 +331,8 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
             wp = design.system.force_sensors[n].contact.work_piece
             lat, hts, tilts = grid_of(env, grid)
             nt = normal_tilt_max(design, n) if normal_tilt else 0.0
-            region = cp.insertion_region(g, wp, lat, hts, tilts, vg["Mv_nominal"], t_r, nt,
-                                         task=vision_task(design.system, w))
+            task = vision_task(design.system, w)
+            region = cp.insertion_region(g, wp, lat, hts, tilts, vg["Mv_nominal"], t_r, nt, task=task)
             verdict = cp.envelope_verdict(region, f_max)
             verdict["condition"] += (f" (envelope {env['lateral_mm']:g} mm lateral, {env['height_mm']:g} mm above, "
                                      f"{env['tilt_deg']:g}°; peg axis tilted up to {np.degrees(nt):.3g}° in the sensor)")
@@ -341,9 +341,9 @@ def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope
                       "work_piece": wp, "Mv_nominal": vg["Mv_nominal"]}
             out[c]["taught_goal"] = taught_goal_spread(design.system, w, wp)
             if largest:
-                big = (largest_envelope(g, wp, env, grid, vg["Mv_nominal"], t_r, nt, vision_task(design.system, w), f_max)
+                big = (largest_envelope(g, wp, env, grid, vg["Mv_nominal"], t_r, nt, task, f_max)
                        if not verdict["holds"] else {"share": 1.0, **env, "starts": int(np.prod(grid)), "why": ""})
-                out[c].update(largest=big, envelope_verdict=envelope_share_verdict(big, big["why"]))
+                out[c].update(largest=big, envelope_verdict=envelope_share_verdict(big))
     return out
 
 

@@ -54,7 +54,7 @@ from toolkit.study.check import (
     verify,
     vision_part,
 )
-from toolkit.study.contact import contact_gains
+from toolkit.study.contact import contact_gains, friction_max
 from toolkit.study.options import DEFAULTS, TuneOptions
 from toolkit.study.samples import describe_set, robust_worst_cases, sample_directions, sample_set, worst_cases
 
@@ -232,11 +232,6 @@ def _vision_gain(st: _Study, weights: dict) -> float:
     return float(min(lam_candidates))
 
 
-def _mu_max(st: _Study, f: Any) -> float:
-    """The largest friction of the design's μ range for a force sensor [-]."""
-    return float(f.contact.friction) * (1.0 + st.o.friction_spread)
-
-
 def _pre_dead_zones(st: _Study, final: dict | None = None) -> dict:
     """The force dead-zones the impact bound assumes [N ×3, N·m ×3] (its floor is the axial one).
 
@@ -250,23 +245,18 @@ def _pre_dead_zones(st: _Study, final: dict | None = None) -> dict:
         v = np.full(6, floor)
         if final is not None and n in final:
             v[2] = max(floor, float(final[n][2]))
-        else:
-            dn = _entrance_axial(st, f, floor)
-            if dn is not None:
+        else:       # the entrance rule's axial dead-zone when μ_max is above μ*_best and it is below the force bound
+            mu = friction_max(st.system, n, st.assume)
+            dn = cp.entrance_normal_dead_zone(mu, floor)
+            if mu > cp.mu_star_best() and dn < _force_target(st):
                 v[2] = dn
         out[n] = v
     return out
 
 
-def _entrance_axial(st: _Study, f: Any, floor: float) -> float | None:
-    """The axial dead-zone of the ``entrance`` rule, ``S E(μ_max) δ_t`` with ``δ_t`` the floor, when μ_max is
-    above μ*_best and the push it holds stays below the impact target F_max / force_margin; None otherwise
-    (the tuner then keeps one threshold, and says that the entrance does not hold)."""
-    mu = _mu_max(st, f)
-    if mu <= cp.mu_star_best():
-        return None
-    dn = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(mu) * floor
-    return dn if np.isfinite(dn) and dn < st.o.max_contact_force_N / st.o.force_margin else None
+def _force_target(st: _Study) -> float:
+    """The impact target F_max / force_margin [N]."""
+    return st.o.max_contact_force_N / st.o.force_margin
 
 
 def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict | None, Ms: dict) -> tuple[float, dict]:
@@ -292,7 +282,7 @@ def _impact_at(st: _Study, weights: dict, dz_pre: dict, lam: float, damp: dict |
 def _contact_gain(st: _Study, weights: dict, dz_pre: dict, lam_vision: float) -> float:
     """Contact tasks: λ with F_imp(λ, b(λ)) ≤ F_max / force_margin, b(λ) = damping_margin·b_safe(λ)
     (b grows with λ, so F_imp is increasing in λ: bisection)."""
-    f_target = st.o.max_contact_force_N / st.o.force_margin
+    f_target = _force_target(st)
     lam = lam_vision
     st.tables["contact_gain"] = {"lambda_vision_per_s": lam_vision, "F_target_N": f_target}
     if contact_pairs(st.system, weights):
@@ -366,7 +356,7 @@ def _damping_for(st: _Study, weights: dict, lam: float) -> tuple[dict, Design, d
 
 def _settle_gain(st: _Study, weights: dict, dz_pre: dict, lam: float) -> tuple[float, dict, Design, dict]:
     """After the coupled-loop raises of B, λ shrinks (× 0.9) until the impact force holds again."""
-    f_target = st.o.max_contact_force_N / st.o.force_margin
+    f_target = _force_target(st)
     pairs = contact_pairs(st.system, weights)
     for _outer in range(20):
         damping, design, M = _damping_for(st, weights, lam)
@@ -431,15 +421,11 @@ def _force_dead_zone(st: _Study, n: str, f: Any, fs: dict, stdy: Any) -> tuple[f
     if g is None:
         return float(stdy.dead_zone_N), float(stdy.dead_zone_N)
     floor = fr.NOISE_SIGMAS * float(f.noise[0])
-    rule = cp.force_dead_zones(g, wp, floor=floor)
+    f_target = _force_target(st)
+    rule = cp.force_dead_zones(g, wp, floor=floor, max_normal=f_target)
     dt, dn = rule["dead_zone_N"], rule["normal_dead_zone_N"]
-    f_target = st.o.max_contact_force_N / st.o.force_margin
-    if rule["rule"] == "entrance" and not (np.isfinite(dn) and dn < f_target):
-        # the push the corner needs is above the force bound (or infinite: the corner locks from μ = 0.61)
-        single = cp.single_dead_zone(g, wp)
-        dt = dn = float(max(single["dead_zone_N"], floor))
-        rule = {**rule, "rule": "single-fallback", "dead_zone_N": dt, "normal_dead_zone_N": dn, "enters": False}
-        need = cp.ENTRY_PUSH_SAFETY * cp.entry_factor(rule["mu"]) * floor
+    if rule["rule"] == "single-fallback":
+        need = rule["entrance_normal_N"]
         why = (f"needs an axial push of {need:.3g} N, not below the impact target {f_target:.3g} N"
                if np.isfinite(need) else "locks the tip's corner whatever the push (μ ≥ √(3/8) = 0.61)")
         st.progress(f"contact: at μ_max = {rule['mu']:.3g} the entrance {why}: one threshold ({dt:.3g} N) is kept "
