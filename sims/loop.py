@@ -40,6 +40,8 @@ from .sensors import CameraSensor, ForceSensor
 from .world import DEFAULT_FRICTION, Q_NOMINAL, MountSpec, PegHoleSpec, Plant, build_plant, ik
 
 # ---------------------------------------------------------------- thresholds
+#: Second key of the stream the teaching images after the first are drawn from (``[seed, TEACH_STREAM]``).
+TEACH_STREAM = 7
 #: Damping δ of the resolved rate ``q̇ = Jᵀ (J Jᵀ + δ I)⁻¹ v_r`` [m², rad²] (numerical only).
 RATE_DAMPING = 1e-10
 #: Damping δ of the re-solved rate once joints near a limit are locked [m², rad²].
@@ -863,11 +865,17 @@ def _depth_estimators(design: SimDesign, cfg: EpisodeConfig, cams_used: list) ->
 def _teach(design: SimDesign, cfg: EpisodeConfig, sensors: dict, cams_used: list,
            wTe_star: np.ndarray, rng: np.random.Generator) -> dict:
     """Teaching by showing: ``s*`` measured at the desired pose (the mean of the camera's ``teach_images``
-    images), with the ESTIMATED intrinsics and depths (scaled by the ``depth_scale`` error)."""
+    images), with the ESTIMATED intrinsics and depths (scaled by the ``depth_scale`` error).
+
+    The first image of each camera is drawn from the episode's stream ``rng``, the further ones from their
+    own stream (seeded by the episode's seed and :data:`TEACH_STREAM`): changing ``teach_images`` changes
+    the taught goal only, every later draw of the episode stays the same."""
     channels = {}
+    extra = np.random.default_rng([int(cfg.seed), TEACH_STREAM])
     for n in cams_used:
         c = design.system.cameras[n]
-        shots = [sensors[n].capture(wTe_star, rng) for _ in range(max(1, int(getattr(c, "teach_images", 1))))]
+        more = max(1, int(getattr(c, "teach_images", 1))) - 1
+        shots = [sensors[n].capture(wTe_star, rng)] + [sensors[n].capture(wTe_star, extra) for _ in range(more)]
         uv_star = shots[0][0] if len(shots) == 1 else np.mean([uv for uv, _ in shots], axis=0)
         seen = all(ok for _, ok in shots)
         if not seen:

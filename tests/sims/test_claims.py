@@ -349,7 +349,15 @@ def test_the_taught_goal_is_the_episodes_own_and_moves_the_predicted_landing():
     assert taught["landing_offset_m"] != pytest.approx(free["landing_offset_m"], abs=1e-5)
 
 
-@pytest.mark.parametrize("images", [1, 4])
+def _teaching(d, images):
+    """The design ``d`` with every camera's goal taught from the mean of ``images`` images (teach_images)."""
+    from dataclasses import replace
+
+    cams = {n: replace(c, teach_images=images) for n, c in d.design.system.cameras.items()}
+    return replace(d, design=d.design.replace(system=replace(d.design.system, cameras=cams)))
+
+
+@pytest.mark.parametrize("images", [1, 16])     # 16: the default system's
 def test_taught_goal_spread_is_the_simulations_teaching(images):
     """toolkit.study.contact.taught_goal_spread (first order, Monte Carlo over the noise) against the
     simulation's own teaching by showing at the nominal calibration: for 300 seeds, the goal the analysis'
@@ -363,14 +371,11 @@ def test_taught_goal_spread_is_the_simulations_teaching(images):
     from toolkit.analysis import contact_phase as cp
     from toolkit.study.contact import taught_goal_spread
 
-    d = load_sim_design()
-    if images > 1:      # the goal taught from the mean of `images` images (teach_images)
-        cams = {n: replace(c, teach_images=images) for n, c in d.design.system.cameras.items()}
-        d = replace(d, design=d.design.replace(system=replace(d.design.system, cameras=cams)))
+    d = _teaching(load_sim_design(), images)
     system, w = d.design.system, d.design.weights["insertion"]
     wp = system.force_sensors["wrist"].contact.work_piece
     ref = taught_goal_spread(system, w, wp)
-    one = taught_goal_spread(load_sim_design().design.system, w, wp)
+    one = taught_goal_spread(_teaching(d, 1).design.system, w, wp)
     assert ref["tip_median_m"] == pytest.approx(one["tip_median_m"] / np.sqrt(images), rel=1e-4)   # σ / √n (first order)
     # the images to average for ≤ a third of the lead-in at 90 %: 16 from one image (4.0 mm → 1.0 mm)
     assert one["teach_images_needed"] == 16 and one["tip_p90_m"] / 4 <= one["target_m"]
@@ -392,13 +397,13 @@ def test_taught_goal_spread_is_the_simulations_teaching(images):
 def test_the_loop_settles_at_the_taught_goal_the_analysis_computes():
     """The sign and size of the taught goal: one camera, started at the desired pose, λ = 1, never stopping
     (ε = 0 px): DART's flange settles where the analysis' task with the episode's taught goal vanishes
-    (toolkit.analysis.contact_phase.loop_goal), 6.5 mm away for seed 3, to 5 % (the images' own noise at
-    λ = 1); the noise-free goal is the desired pose itself."""
+    (toolkit.analysis.contact_phase.loop_goal), 6.5 mm away for seed 3 taught from one image, to 5 % (the
+    images' own noise at λ = 1); the noise-free goal is the desired pose itself."""
     import toolkit
     from sims.loop import run_episode, taught_goal_tasks
     from toolkit.analysis import contact_phase as cp
 
-    d = load_sim_design()
+    d = _teaching(load_sim_design(), 1)
     cfg = EpisodeConfig(combination="right=1", eTe0=np.eye(4), seed=3, t_max=20.0, gain=1.0, epsilon_px=0.0,
                         task="position")
     r = run_episode(d, cfg, keep_traces=False)
@@ -408,3 +413,17 @@ def test_the_loop_settles_at_the_taught_goal_the_analysis_computes():
     assert np.linalg.norm(sim - ana) < 0.05 * np.linalg.norm(ana)
     assert r["final_rotation_deg"] == pytest.approx(np.degrees(np.linalg.norm(xg[3:])), rel=0.1)
     assert np.linalg.norm(cp.loop_goal(toolkit.vision_task(d.design.system, {"right": 1.0}))) < 1e-9
+
+
+def test_teach_images_change_the_taught_goal_only():
+    """The teaching images after the first come from their own stream (sims.loop.TEACH_STREAM): with 16
+    images the goal moves towards the noise-free one, and the episode's later draws are those of the
+    one-image episode (the same seed draws the same pixel noise after teaching)."""
+    from sims.loop import _set_up, taught_goal_tasks
+
+    d1, d16 = _teaching(load_sim_design(), 1), _teaching(load_sim_design(), 16)
+    cfg = EpisodeConfig(combination="right=1", eTe0=np.eye(4), seed=3, t_max=1.0, task="position")
+    g1, g16 = taught_goal_tasks(d1, cfg)["right"], taught_goal_tasks(d16, cfg)["right"]
+    assert np.linalg.norm(g16) < 0.6 * np.linalg.norm(g1)
+    e1, e16 = _set_up(d1, cfg), _set_up(d16, cfg)
+    np.testing.assert_array_equal(e1.rng.normal(size=8), e16.rng.normal(size=8))
