@@ -27,7 +27,7 @@ from sims.campaign import run_campaign
 from sims.claims import SUPPORTS, UNDECIDED, episode_outcome, predict_episode
 from sims.design import load_sim_design
 from sims.loop import EpisodeConfig
-from sims.scenarios import LARGE_ERROR_TIME_CONSTANTS, insertion_t_max, sample_errors
+from sims.scenarios import LARGE_ERROR_TIME_CONSTANTS, insertion_t_max, jam_window, sample_errors
 from sims.world import PegHoleSpec
 from toolkit.io import write_text_atomic
 from toolkit.models import angvec2r
@@ -75,7 +75,8 @@ def main() -> None:
                 fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
                 x0 = flange_error(initial_error(lat * 1e-3, h * 1e-3, np.radians(t)), fRp)
                 cfg = EpisodeConfig(combination=comb, eTe0=_pose(x0), errors=err, seed=a.seed,
-                                    t_max=insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS), task="insertion")
+                                    t_max=insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS), task="insertion",
+                                    jam_window_s=jam_window(d, comb))
                 pred = predict_episode(d, rep, pair, cfg)      # the same prediction as taskfn simulate's claim
                 starts.append({"lateral_mm": lat, "height_mm": h, "tilt_deg": t, "predicted": pred["route"],
                                "predicted_inserts": pred["inserts"]})

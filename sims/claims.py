@@ -68,7 +68,11 @@ support it, else UNDECIDED.
 * ``large-error``: "inserts from Fig. 9's envelope": CONFIRMED when at least
   :data:`LARGE_ERROR_SUCCESS` (4/5) of the episodes insert, REFUTED when that
   is out of reach even if every undecided episode inserted, else UNDECIDED;
-  and the force bound.
+  and the force bound. A design whose ``insertion_<c>`` verdict does not hold
+  does not claim it: its claim is then "does not insert from Fig. 9's
+  envelope", CONFIRMED when fewer than 4/5 insert even if every undecided
+  episode did, REFUTED when 4/5 insert. From an envelope (``--envelope``) the
+  claim is always the positive one.
 * ``refute``: "analysis verdicts agree with the simulation": per episode the
   analysis' ``stable_eig`` verdict (:func:`sims.scenarios.analysis_verdict`)
   against the episode's outcome for ``convergence`` (stable ↔ supports,
@@ -431,14 +435,20 @@ def inserts_from_envelope(ctx: Context) -> dict:
     statement = f"the combined law inserts from {where} in ≥ {LARGE_ERROR_SUCCESS:.0%} of the episodes{drawn}"
     sup = sum(x["outcome"] == SUPPORTS for x in rows)
     und = sum(x["outcome"] == UNDECIDED for x in rows)
+    denied = None if env or not eps else _denied(ctx, eps[0][1].combination)
     if n == 0:
         verdict = UNDECIDED_VERDICT
     elif sup >= LARGE_ERROR_SUCCESS * n:
-        verdict = CONFIRMED
+        verdict = REFUTED if denied else CONFIRMED
     elif sup + und >= LARGE_ERROR_SUCCESS * n:
         verdict = UNDECIDED_VERDICT
     else:
-        verdict = REFUTED
+        verdict = CONFIRMED if denied else REFUTED
+    if denied:
+        base["claim"] = f"does not insert from {where} ({denied['key']})"
+        statement = (f"the design does not claim insertion from {where}: its {denied['key']} verdict does not "
+                     f"hold ({denied['value']:g}/{denied['bound']:g} {denied['unit']} insert by the analysis), so "
+                     f"fewer than {LARGE_ERROR_SUCCESS:.0%} of the episodes insert{drawn}")
     fails = _count([r["reason"] for _, _, r in eps if r.get("status") != "success"])
     detail = f"{sup}/{n} inserted ({sup / n:.0%} vs ≥ {LARGE_ERROR_SUCCESS:.0%})" if n else "no episode"
     if fails:
@@ -446,6 +456,17 @@ def inserts_from_envelope(ctx: Context) -> dict:
     if und:
         detail += f"; {und} undecided"
     return {**base, "statement": statement, "verdict": verdict, "detail": detail, "threshold": LARGE_ERROR_SUCCESS}
+
+
+def _denied(ctx: Context, combination: str) -> dict | None:
+    """The design's ``insertion_<combination>`` verdict (Fig. 9's envelope) when it does not hold, with its key;
+    None when it holds or the design has none (a system file)."""
+    key = f"insertion_{combination}"
+    v = (getattr(ctx.design.design, "verdicts", None) or {}).get(key)
+    if not v or v.get("holds", True):
+        return None
+    return {"key": key, "value": float(v.get("value", float("nan"))), "bound": float(v.get("bound", float("nan"))),
+            "unit": str(v.get("unit", ""))}
 
 
 @register("insertion", "large-error")

@@ -150,24 +150,45 @@ INSERTION_TIME_CONSTANTS = 8.0
 LARGE_ERROR_TIME_CONSTANTS = 15.0
 #: the scenarios whose horizon is counted in time constants (``--time-constants`` overrides it), with the default
 HORIZON_TIME_CONSTANTS = {"insertion": INSERTION_TIME_CONSTANTS, "large-error": LARGE_ERROR_TIME_CONSTANTS}
+#: the jam watch's window in time constants of the vision loop (at least :class:`EpisodeConfig`'s 10 s): a peg
+#: resting on the chamfer creeps down it while the dead-zones chatter, at a speed that scales with the loop's
+#: rate (the tuned default, 1/(λκ_c) = 46 s, rests ≈ 30 s at 2 µm/s sideways and then goes in)
+JAM_TIME_CONSTANTS = 1.0
 
 
-def insertion_t_max(design: SimDesign, combination: str, base: float,
-                    time_constants: float = INSERTION_TIME_CONSTANTS) -> float:
-    """Timeout of an insertion episode [s]: ``base``, or longer for a slow design.
+def vision_time_constant(design: SimDesign, combination: str) -> float:
+    """Time constant ``1 / (λ(d) κ_c)`` of the vision loop of an insertion [s] (``inf`` without a camera).
 
-    At least ``time_constants`` (default :data:`INSERTION_TIME_CONSTANTS`) time constants ``1 / (λ(d) κ_c)`` of the
-    vision loop, with ``λ(d)`` the design's gain at an error of the insertion depth
-    (its adaptive law if any) and ``κ_c`` the cameras' weight: a design slower than
-    the paper's λ = 0.1 gets the time its own rate needs (a timeout is then a
-    real failure, not a run too short to decide).
+    ``λ(d)`` is the design's gain at an error of the insertion depth (its adaptive law if any) and ``κ_c``
+    the cameras' weight in ``combination``.
     """
     w = design.weights(combination)
     kc = sum(k for n, k in w.items() if n in design.system.cameras)
     f = next(iter(design.system.force_sensors.values()), None)
     d = f.contact.work_piece.insertion_depth if f is not None else 0.025
     rate = design.law.gain_at(d) * kc
-    return float(max(base, time_constants / rate)) if rate > 0 else float(base)
+    return 1.0 / rate if rate > 0 else float("inf")
+
+
+def insertion_t_max(design: SimDesign, combination: str, base: float,
+                    time_constants: float = INSERTION_TIME_CONSTANTS) -> float:
+    """Timeout of an insertion episode [s]: ``base``, or longer for a slow design.
+
+    At least ``time_constants`` (default :data:`INSERTION_TIME_CONSTANTS`) time constants
+    (:func:`vision_time_constant`): a design slower than the paper's λ = 0.1 gets the time its own rate
+    needs (a timeout is then a real failure, not a run too short to decide).
+    """
+    tau = vision_time_constant(design, combination)
+    return float(max(base, time_constants * tau)) if np.isfinite(tau) else float(base)
+
+
+def jam_window(design: SimDesign, combination: str) -> float:
+    """The jam watch's window of an insertion episode [s]: :data:`JAM_TIME_CONSTANTS` time constants
+    (:func:`vision_time_constant`), at least :class:`EpisodeConfig`'s default (10 s): a slow design's
+    peg progresses as slowly, and a fixed window counts its creep into the bore as a jam."""
+    tau = vision_time_constant(design, combination)
+    floor = EpisodeConfig.jam_window_s
+    return float(max(floor, JAM_TIME_CONSTANTS * tau)) if np.isfinite(tau) else float(floor)
 
 
 def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
@@ -179,7 +200,7 @@ def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: flo
     for s in range(seeds):
         err = sample_errors(design, s, calib_scale)
         base = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, (0, 0, -35.0), (0, 0, 0)), errors=err,
-                             seed=s, task="insertion",
+                             seed=s, task="insertion", jam_window_s=jam_window(design, comb),
                              t_max=20.0 if short else insertion_t_max(design, comb, 90.0,
                                                                       time_constants or HORIZON_TIME_CONSTANTS["insertion"]))
         jobs.append(("vision", replace(base, combination=vision), s == 0))
@@ -266,7 +287,8 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
                 L, H, T = (float(envelope[k]) for k in ENVELOPE_KEYS)
                 eTe0 = envelope_start(design, err, rng.uniform(0.0, L), rng.uniform(0.5 * H, H), rng.uniform(0.0, T),
                                       ang)
-            cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max)
+            cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max,
+                                jam_window_s=jam_window(design, comb))
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))

@@ -205,6 +205,24 @@ def test_large_error_needs_four_out_of_five():
     assert judge("large-error", _design(), *_jobs(*maybe), {})[0]["verdict"] == "UNDECIDED"
 
 
+def test_large_error_of_a_design_that_does_not_claim_figure_9():
+    """A design whose insertion_<c> verdict does not hold claims the opposite: fewer than 4/5 insert from
+    Fig. 9's envelope (CONFIRMED by 0/5, REFUTED by 4/5, UNDECIDED while the undecided could reach 4/5)."""
+    jam = _ins("failure", "jam", detail="peg stuck")
+    d = _design()
+    d.design.verdicts = {"insertion_cover": {"holds": False, "value": 17.0, "bound": 135.0, "unit": "starts"}}
+    c = judge("large-error", d, *_jobs(*[("combined", jam)] * 5), {})[0]
+    assert c["verdict"] == "CONFIRMED" and c["claim"].startswith("does not insert from Fig. 9's envelope")
+    assert "insertion_cover" in c["claim"] and "17/135 starts" in c["statement"]
+    four = [("combined", _ins())] * 4 + [("combined", jam)]
+    assert judge("large-error", d, *_jobs(*four), {})[0]["verdict"] == "REFUTED"
+    maybe = [("combined", _ins())] * 3 + [("combined", jam), ("combined", _ins("failure", "lost_target"))]
+    assert judge("large-error", d, *_jobs(*maybe), {})[0]["verdict"] == "UNDECIDED"
+    d.design.verdicts["insertion_cover"]["holds"] = True      # a design that claims it: the positive claim
+    c = judge("large-error", d, *_jobs(*four), {})[0]
+    assert c["verdict"] == "CONFIRMED" and c["claim"] == "inserts from Fig. 9's envelope"
+
+
 def _row(variant, outcome, stable, reason="r"):
     decided = outcome != "undecided"
     return {"variant": variant, "seed": 0, "outcome": outcome, "outcome_reason": reason, "stable_eig": stable,

@@ -193,3 +193,26 @@ def test_envelope_is_refused_where_it_has_no_meaning(design):
         build_jobs("large-error", design, 1, envelope={**env, "lateral_mm": 0.0, "tilt_deg": 0.0})
     with pytest.raises(ConfigError, match=r"verdicts\.envelope_insertion.*missing"):
         design_envelope(design)          # the system file's own values: no verdicts
+
+
+def test_jam_window_and_horizon_are_the_vision_loops_time_constants(design, tmp_path):
+    """The jam watch's window is one time constant 1/(λ κ_c) of the vision loop (at least 10 s), the horizon
+    eight (insertion) or fifteen (large error): the paper's λ = 0.1 with κ_c = 0.5 watches 20 s; a design at
+    λ = 0.025 with κ_c = 0.8 watches 50 s; every episode of a scenario carries them."""
+    from sims.scenarios import jam_window, vision_time_constant
+
+    assert vision_time_constant(design, "insertion") == pytest.approx(1 / (0.1 * 0.5))
+    assert jam_window(design, "insertion") == pytest.approx(20.0)
+    from toolkit.spec.system_file import default_system_path
+
+    text = default_system_path().read_text()
+    for old, new in (("gain = 0.1 ", "gain = 0.025 "), ("right = 0.5\nwrist = 0.5", "right = 0.8\nwrist = 0.2")):
+        assert old in text
+        text = text.replace(old, new)
+    slow = tmp_path / "slow.toml"
+    slow.write_text(text)
+    d = load_sim_design(slow)
+    assert jam_window(d, "insertion") == pytest.approx(1 / (0.025 * 0.8))
+    for name, tc in (("insertion", 8.0), ("large-error", 15.0)):
+        jobs = build_jobs(name, d, 1)
+        assert all(cfg.jam_window_s == pytest.approx(50.0) and cfg.t_max == pytest.approx(tc * 50.0) for _, cfg, _ in jobs)

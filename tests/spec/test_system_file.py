@@ -255,7 +255,10 @@ def test_cli_subprocess_bad_file_exits_2_without_traceback(default_doc, tmp_path
 
 
 def test_teach_images_is_read_per_camera(default_doc):
+    """The shipped default teaches from 16 images; a camera without the key teaches from one."""
+    assert parse_system(default_doc).cameras["right"].teach_images == 16
     doc = copy.deepcopy(default_doc)
-    doc["cameras"]["left"]["teach_images"] = 16
+    doc["cameras"]["left"]["teach_images"] = 4
+    del doc["cameras"]["right"]["teach_images"]
     s = parse_system(doc)
-    assert s.cameras["left"].teach_images == 16 and s.cameras["right"].teach_images == 1
+    assert s.cameras["left"].teach_images == 4 and s.cameras["right"].teach_images == 1
