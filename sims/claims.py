@@ -68,11 +68,12 @@ support it, else UNDECIDED.
 * ``large-error``: "inserts from Fig. 9's envelope": CONFIRMED when at least
   :data:`LARGE_ERROR_SUCCESS` (4/5) of the episodes insert, REFUTED when that
   is out of reach even if every undecided episode inserted, else UNDECIDED;
-  and the force bound. A design whose ``insertion_<c>`` verdict does not hold
-  does not claim it: its claim is then "does not insert from Fig. 9's
-  envelope", CONFIRMED when fewer than 4/5 insert even if every undecided
-  episode did, REFUTED when 4/5 insert. From an envelope (``--envelope``) the
-  claim is always the positive one.
+  and the force bound. A design whose ``insertion_<c>`` verdict says that
+  fewer than 4/5 of Fig. 9's starts insert does not claim it: its claim is
+  then "does not insert from Fig. 9's envelope", CONFIRMED when fewer than
+  4/5 insert even if every undecided episode did, REFUTED when 4/5 insert.
+  From an envelope (``--envelope``), and for a system file (no verdicts: the
+  paper's claim), the claim is the positive one.
 * ``refute``: "analysis verdicts agree with the simulation": per episode the
   analysis' ``stable_eig`` verdict (:func:`sims.scenarios.analysis_verdict`)
   against the episode's outcome for ``convergence`` (stable ↔ supports,
@@ -444,13 +445,17 @@ def inserts_from_envelope(ctx: Context) -> dict:
         verdict = UNDECIDED_VERDICT
     else:
         verdict = CONFIRMED if denied else REFUTED
+    bar = f"vs ≥ {LARGE_ERROR_SUCCESS:.0%}"
     if denied:
         base["claim"] = f"does not insert from {where} ({denied['key']})"
-        statement = (f"the design does not claim insertion from {where}: its {denied['key']} verdict does not "
-                     f"hold ({denied['value']:g}/{denied['bound']:g} {denied['unit']} insert by the analysis), so "
-                     f"fewer than {LARGE_ERROR_SUCCESS:.0%} of the episodes insert{drawn}")
+        statement = (f"the design does not claim insertion from {where}: by its {denied['key']} verdict "
+                     f"{denied['value']:g}/{denied['bound']:g} {denied['unit']} insert, fewer than "
+                     f"{LARGE_ERROR_SUCCESS:.0%}; so fewer than {LARGE_ERROR_SUCCESS:.0%} of the episodes insert{drawn}")
+        bar = f"vs < {LARGE_ERROR_SUCCESS:.0%}"
+        flip = {SUPPORTS: REFUTES, REFUTES: SUPPORTS, UNDECIDED: UNDECIDED}   # an insertion refutes the denial
+        base["episodes"] = [{**x, "outcome": flip[x["outcome"]]} for x in rows]
     fails = _count([r["reason"] for _, _, r in eps if r.get("status") != "success"])
-    detail = f"{sup}/{n} inserted ({sup / n:.0%} vs ≥ {LARGE_ERROR_SUCCESS:.0%})" if n else "no episode"
+    detail = f"{sup}/{n} inserted ({sup / n:.0%} {bar})" if n else "no episode"
     if fails:
         detail += f"; failures: {fails}"
     if und:
@@ -459,14 +464,18 @@ def inserts_from_envelope(ctx: Context) -> dict:
 
 
 def _denied(ctx: Context, combination: str) -> dict | None:
-    """The design's ``insertion_<combination>`` verdict (Fig. 9's envelope) when it does not hold, with its key;
-    None when it holds or the design has none (a system file)."""
+    """The design's ``insertion_<combination>`` verdict (Fig. 9's envelope) when it says that fewer than
+    :data:`LARGE_ERROR_SUCCESS` of the envelope's starts insert (``value / bound``), with its key; None when the
+    share is larger (the verdict may fail on one start, or on the force alone: the force has its own claim), or
+    the design has no such verdict (a system file states none, and is held to the paper's claim)."""
     key = f"insertion_{combination}"
     v = (getattr(ctx.design.design, "verdicts", None) or {}).get(key)
     if not v or v.get("holds", True):
         return None
-    return {"key": key, "value": float(v.get("value", float("nan"))), "bound": float(v.get("bound", float("nan"))),
-            "unit": str(v.get("unit", ""))}
+    value, bound = float(v.get("value", np.nan)), float(v.get("bound", np.nan))
+    if not (np.isfinite(value) and np.isfinite(bound) and bound > 0 and value / bound < LARGE_ERROR_SUCCESS):
+        return None
+    return {"key": key, "value": value, "bound": bound, "unit": str(v.get("unit", ""))}
 
 
 @register("insertion", "large-error")

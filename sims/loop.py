@@ -702,7 +702,7 @@ class Episode:
                 and st.perr_hist[-1] > JAM_IMAGE_PROGRESS * st.perr_hist[-1 - w] and fnow > JAM_MIN_FORCE):
             return False
         detail = (f"peg stuck at {dnow * 1e3:.1f} mm depth with {fnow:.0f} N for "
-                  f"{cfg.jam_window_s:.3g} s (image error {st.perr_hist[-1]:.1f} px)")
+                  f"{cfg.jam_window_s:.4g} s (image error {st.perr_hist[-1]:.1f} px)")
         return st.fail("jam", k * self.sched.dt, detail)
 
     # ---------------------------------------------------------- robot, 1 kHz

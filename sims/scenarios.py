@@ -31,7 +31,7 @@ from toolkit.errors import ConfigError, InputError
 from toolkit.models import pose
 
 from .design import SimDesign
-from .loop import EpisodeConfig
+from .loop import EpisodeConfig, parse_weights
 
 DEG = np.pi / 180.0
 MM = 1e-3
@@ -150,19 +150,18 @@ INSERTION_TIME_CONSTANTS = 8.0
 LARGE_ERROR_TIME_CONSTANTS = 15.0
 #: the scenarios whose horizon is counted in time constants (``--time-constants`` overrides it), with the default
 HORIZON_TIME_CONSTANTS = {"insertion": INSERTION_TIME_CONSTANTS, "large-error": LARGE_ERROR_TIME_CONSTANTS}
-#: the jam watch's window in time constants of the vision loop (at least :class:`EpisodeConfig`'s 10 s): a peg
-#: resting on the chamfer creeps down it while the dead-zones chatter, at a speed that scales with the loop's
-#: rate (the tuned default, 1/(λκ_c) = 46 s, rests ≈ 30 s at 2 µm/s sideways and then goes in)
+#: the jam watch's window in time constants of the vision loop (:func:`jam_window`)
 JAM_TIME_CONSTANTS = 1.0
 
 
 def vision_time_constant(design: SimDesign, combination: str) -> float:
     """Time constant ``1 / (λ(d) κ_c)`` of the vision loop of an insertion [s] (``inf`` without a camera).
 
-    ``λ(d)`` is the design's gain at an error of the insertion depth (its adaptive law if any) and ``κ_c``
-    the cameras' weight in ``combination``.
+    ``λ(d)`` is the design's gain at an error of the insertion depth (its adaptive law if any; a law whose
+    gain grows near the goal is faster there, so this is the longer of its time constants) and ``κ_c`` the
+    cameras' weight in ``combination``.
     """
-    w = design.weights(combination)
+    w = parse_weights(design, combination)
     kc = sum(k for n, k in w.items() if n in design.system.cameras)
     f = next(iter(design.system.force_sensors.values()), None)
     d = f.contact.work_piece.insertion_depth if f is not None else 0.025
@@ -182,13 +181,19 @@ def insertion_t_max(design: SimDesign, combination: str, base: float,
     return float(max(base, time_constants * tau)) if np.isfinite(tau) else float(base)
 
 
-def jam_window(design: SimDesign, combination: str) -> float:
+def jam_window(design: SimDesign, combination: str, t_max: float = np.inf) -> float:
     """The jam watch's window of an insertion episode [s]: :data:`JAM_TIME_CONSTANTS` time constants
-    (:func:`vision_time_constant`), at least :class:`EpisodeConfig`'s default (10 s): a slow design's
-    peg progresses as slowly, and a fixed window counts its creep into the bore as a jam."""
+    (:func:`vision_time_constant`), at least :class:`EpisodeConfig`'s default (10 s), at most half the
+    episode ``t_max`` (a window as long as the episode could never see a jam: the ``--short`` runs).
+
+    The watch's thresholds are distances (0.1 mm deeper, 0.2 mm sideways): over one time constant they
+    are a creep speed that scales with the loop's rate. A slow design's peg creeps as slowly (the tuned
+    default's, 1/(λκ_c) = 46 s, goes 2.5 µm/s deeper on the chamfer for ≈ 30 s before it drops in), and a
+    window fixed in seconds counted that as a jam."""
     tau = vision_time_constant(design, combination)
     floor = EpisodeConfig.jam_window_s
-    return float(max(floor, JAM_TIME_CONSTANTS * tau)) if np.isfinite(tau) else float(floor)
+    w = float(max(floor, JAM_TIME_CONSTANTS * tau)) if np.isfinite(tau) else float(floor)
+    return float(min(w, 0.5 * t_max))
 
 
 def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: float,
@@ -199,11 +204,12 @@ def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: flo
     jobs: list[Job] = []
     for s in range(seeds):
         err = sample_errors(design, s, calib_scale)
+        t_max = 20.0 if short else insertion_t_max(design, comb, 90.0,
+                                                   time_constants or HORIZON_TIME_CONSTANTS["insertion"])
         base = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, (0, 0, -35.0), (0, 0, 0)), errors=err,
-                             seed=s, task="insertion", jam_window_s=jam_window(design, comb),
-                             t_max=20.0 if short else insertion_t_max(design, comb, 90.0,
-                                                                      time_constants or HORIZON_TIME_CONSTANTS["insertion"]))
-        jobs.append(("vision", replace(base, combination=vision), s == 0))
+                             seed=s, task="insertion", jam_window_s=jam_window(design, comb, t_max), t_max=t_max)
+        jobs.append(("vision", replace(base, combination=vision, jam_window_s=jam_window(design, vision, t_max)),
+                     s == 0))
         jobs.append(("combined", base, s == 0))
         if not short:
             jobs.append(("combined-no-dead-zone", replace(base, use_dead_zone=False), s == 0))
@@ -288,7 +294,7 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
                 eTe0 = envelope_start(design, err, rng.uniform(0.0, L), rng.uniform(0.5 * H, H), rng.uniform(0.0, T),
                                       ang)
             cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max,
-                                jam_window_s=jam_window(design, comb))
+                                jam_window_s=jam_window(design, comb, t_max))
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))

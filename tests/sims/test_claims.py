@@ -206,21 +206,33 @@ def test_large_error_needs_four_out_of_five():
 
 
 def test_large_error_of_a_design_that_does_not_claim_figure_9():
-    """A design whose insertion_<c> verdict does not hold claims the opposite: fewer than 4/5 insert from
-    Fig. 9's envelope (CONFIRMED by 0/5, REFUTED by 4/5, UNDECIDED while the undecided could reach 4/5)."""
+    """A design whose insertion_<c> verdict says fewer than 4/5 of Fig. 9's starts insert claims the opposite:
+    fewer than 4/5 insert (CONFIRMED by 0/5, REFUTED by 4/5, UNDECIDED while the undecided could reach 4/5);
+    each inserting episode refutes it. A verdict that fails with ≥ 4/5 of its starts inserting (one start, or
+    the force alone), an envelope's campaign and a system file (no verdicts) keep the positive claim."""
     jam = _ins("failure", "jam", detail="peg stuck")
     d = _design()
     d.design.verdicts = {"insertion_cover": {"holds": False, "value": 17.0, "bound": 135.0, "unit": "starts"}}
     c = judge("large-error", d, *_jobs(*[("combined", jam)] * 5), {})[0]
     assert c["verdict"] == "CONFIRMED" and c["claim"].startswith("does not insert from Fig. 9's envelope")
     assert "insertion_cover" in c["claim"] and "17/135 starts" in c["statement"]
+    assert "(0% vs < 80%)" in c["detail"] and {x["outcome"] for x in c["episodes"]} == {"supports"}
     four = [("combined", _ins())] * 4 + [("combined", jam)]
     assert judge("large-error", d, *_jobs(*four), {})[0]["verdict"] == "REFUTED"
     maybe = [("combined", _ins())] * 3 + [("combined", jam), ("combined", _ins("failure", "lost_target"))]
     assert judge("large-error", d, *_jobs(*maybe), {})[0]["verdict"] == "UNDECIDED"
-    d.design.verdicts["insertion_cover"]["holds"] = True      # a design that claims it: the positive claim
     c = judge("large-error", d, *_jobs(*four), {})[0]
-    assert c["verdict"] == "CONFIRMED" and c["claim"] == "inserts from Fig. 9's envelope"
+    assert [x["outcome"] for x in c["episodes"]] == ["refutes"] * 4 + ["supports"]
+    env = {"lateral_mm": 4.0, "height_mm": 85.0, "tilt_deg": 0.6, "source": "the design's envelope_<c> verdict"}
+    c = judge("large-error", d, *_jobs(*four), {"envelope": env})[0]   # from an envelope: the positive claim
+    assert c["verdict"] == "CONFIRMED" and c["claim"].startswith("inserts from the envelope")
+    for v in ({"holds": True}, {"holds": False, "value": 134.0, "bound": 135.0},     # claims it / one start fails
+              {"holds": False, "value": 135.0, "bound": 135.0}):                      # the force alone fails
+        d.design.verdicts["insertion_cover"] = {**v, "unit": "starts"}
+        c = judge("large-error", d, *_jobs(*four), {})[0]
+        assert c["verdict"] == "CONFIRMED" and c["claim"] == "inserts from Fig. 9's envelope", v
+    c = judge("large-error", _design(), *_jobs(*[("combined", jam)] * 5), {})[0]     # a system file: no verdicts
+    assert c["verdict"] == "REFUTED" and c["claim"] == "inserts from Fig. 9's envelope"
 
 
 def _row(variant, outcome, stable, reason="r"):

@@ -196,15 +196,17 @@ def test_envelope_is_refused_where_it_has_no_meaning(design):
 
 
 def test_jam_window_and_horizon_are_the_vision_loops_time_constants(design, tmp_path):
-    """The jam watch's window is one time constant 1/(λ κ_c) of the vision loop (at least 10 s), the horizon
-    eight (insertion) or fifteen (large error): the paper's λ = 0.1 with κ_c = 0.5 watches 20 s; a design at
-    λ = 0.025 with κ_c = 0.8 watches 50 s; every episode of a scenario carries them."""
+    """The jam watch's window is one time constant 1/(λ κ_c) of the vision loop (at least 10 s, at most half
+    the episode), the horizon eight (insertion) or fifteen (large error): the paper's λ = 0.1 with κ_c = 0.5
+    watches 20 s, its vision-only variant (κ_c = 1) 10 s; a design at λ = 0.025 with κ_c = 0.8 watches 50 s
+    (vision alone 40 s), 10 s in a --short insertion (20 s episodes); a weight set without a camera, 10 s."""
     from sims.scenarios import jam_window, vision_time_constant
+    from toolkit.spec.system_file import default_system_path
 
     assert vision_time_constant(design, "insertion") == pytest.approx(1 / (0.1 * 0.5))
     assert jam_window(design, "insertion") == pytest.approx(20.0)
-    from toolkit.spec.system_file import default_system_path
-
+    assert jam_window(design, "right=1") == pytest.approx(10.0)
+    assert vision_time_constant(design, "wrist=1") == np.inf and jam_window(design, "wrist=1") == 10.0
     text = default_system_path().read_text()
     for old, new in (("gain = 0.1 ", "gain = 0.025 "), ("right = 0.5\nwrist = 0.5", "right = 0.8\nwrist = 0.2")):
         assert old in text
@@ -214,5 +216,10 @@ def test_jam_window_and_horizon_are_the_vision_loops_time_constants(design, tmp_
     d = load_sim_design(slow)
     assert jam_window(d, "insertion") == pytest.approx(1 / (0.025 * 0.8))
     for name, tc in (("insertion", 8.0), ("large-error", 15.0)):
-        jobs = build_jobs(name, d, 1)
-        assert all(cfg.jam_window_s == pytest.approx(50.0) and cfg.t_max == pytest.approx(tc * 50.0) for _, cfg, _ in jobs)
+        for label, cfg, _ in build_jobs(name, d, 1):
+            assert cfg.t_max == pytest.approx(tc * 50.0)
+            assert cfg.jam_window_s == pytest.approx(40.0 if label == "vision" else 50.0)
+    assert all(cfg.jam_window_s == 10.0 for _, cfg, _ in build_jobs("insertion", d, 1, short=True))
+    fast = tmp_path / "fast.toml"
+    fast.write_text(default_system_path().read_text().replace("gain = 0.1 ", "gain = 1.0 "))
+    assert jam_window(load_sim_design(fast), "insertion") == 10.0     # τ = 2 s: the 10 s floor

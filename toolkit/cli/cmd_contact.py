@@ -112,7 +112,7 @@ def contact(
             if tg is not None:
                 more = (f"; teach from ≥ {tg['teach_images_needed']} averaged images (teach_images) for ≤ "
                         f"{tg['target_m'] * 1e3:.2g} mm" if tg["teach_images_needed"] > tg["teach_images"] else "")
-                console.print(escape(f"not in the region: the goal taught from {tg['teach_images']} image(s) with "
+                console.print(escape(f"not in the region: the goal taught from {tg['teach_images']} image{'s' if tg['teach_images'] > 1 else ''} with "
                                      f"{tg['pixel_noise_px']:g} px noise puts the tip {tg['tip_median_m'] * 1e3:.2g} "
                                      f"mm (median), "
                                      f"{tg['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis (lead-in "

@@ -36,7 +36,9 @@ def simulate(
                                         help="large-error: draw the starts from the envelope LATERAL,HEIGHT,TILT "
                                              "(mm, mm, deg: lateral 0–L, height H/2–H above the goal, tilt 0–T) "
                                              "instead of Fig. 9's, or 'design': the one the design says it "
-                                             "inserts from."),
+                                             "inserts from. Without it, a design whose insertion_<c> verdict "
+                                             "says fewer than 80 % of Fig. 9's starts insert claims it does "
+                                             "not insert from them."),
 ) -> None:
     """Run a simulation scenario and report whether it confirms the design."""
     from rich.console import Console

@@ -435,7 +435,7 @@ def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dic
     g = ph["taught_goal"]
     env = dict(ph["envelope_verdict"])
     if g is not None:
-        goal = (f"; not in the landings: the goal taught from {g['teach_images']} image(s) with "
+        goal = (f"; not in the landings: the goal taught from {g['teach_images']} image{'s' if g['teach_images'] > 1 else ''} with "
                 f"{g['pixel_noise_px']:g} px noise puts the tip "
                 f"{g['tip_median_m'] * 1e3:.2g} mm (median), {g['tip_p90_m'] * 1e3:.2g} mm (90 %) off the axis"
                 + (f" (teach from ≥ {g['teach_images_needed']} averaged images for ≤ {g['target_m'] * 1e3:.2g} mm)"
