@@ -33,7 +33,7 @@ FLAGS = {
                ("--margin", 1e-09, False), ("--max-scale", 20.0, False), ("--weakest", 5, False),
                ("--json", False, False), ("-o --output --json-file", None, False), ("--plot", None, False)],
     "certify": [("system", None, False), ("--of", None, False), ("--params", None, False), ("--scale", 1.0, False),
-                ("--margin", 1e-09, False), ("--max-cells", 1000, False), ("--cells", False, False),
+                ("--margin", 1e-09, False), ("--max-cells", 2000, False), ("--cells", False, False),
                 ("--json", False, False), ("-o --output --json-file", None, False), ("--plot", None, False)],
     "domain": [("system", None, False), ("--of", None, False), ("--with-errors --nominal-only", True, False),
                ("--t-range", 250.0, False), ("--r-range", 60.0, False), ("--grid", 61, False), ("--condition", "sym", False),

@@ -278,13 +278,13 @@ def certify(
     params: str | None = typer.Option(None, "--params", help="Comma-separated sensor.param to vary (a slice; others at 0). Default: all."),
     scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
     margin: float = MARGIN_OPT,
-    max_cells: int = typer.Option(1000, "--max-cells", min=1, help="Budget of cells per output."),
+    max_cells: int = typer.Option(2000, "--max-cells", min=1, help="Budget of cells per output."),
     cells: bool = typer.Option(False, "--cells", help="Include every cell in the JSON."),
     json_out: bool = JSON_OPT,
     out_file: Path | None = JSON_FILE_OPT,
     plot: Path | None = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
 ) -> None:
-    """Prove λ_min(sym M) ≥ margin over whole cells (affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
+    """Prove λ_min(sym M) ≥ margin over whole cells (Taylor models and affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
     from toolkit.present.robust_reports import certify_report
 
     sysobj = load_system(system)

@@ -3,23 +3,25 @@
 A verdict from samples (``toolkit.analysis.robust.worstcase``, sweeps) is *sampled*:
 it says nothing between the points. Here a cell ``C`` of the error box is
 *certified* when a rigorous lower bound of ``λ_min(sym M(θ))`` over all of
-``C`` exceeds the margin (:class:`CellBounder`): affine arithmetic over the
-CasADi expression graph of ``M`` (:mod:`.affine`, rounding accounted for)
-encloses ``sym M`` on the cell as ``S_0 + Σ ε_k A_k + E``; concavity of
-``λ_min`` and Weyl's inequality turn that into a bound.
+``C`` exceeds the margin (:class:`CellBounder`): over the CasADi expression
+graph of ``M`` (rounding accounted for), a second-order Taylor model
+(:mod:`toolkit.native.taylor`) encloses ``sym M`` on the cell as
+``S(c) + Σ ε_k A_k + Σ ε_k ε_l Q_kl + R`` with a third-order remainder, and
+affine arithmetic (:mod:`toolkit.native.affine`) as ``S_0 + Σ ε_k A_k + R``;
+concavity of ``λ_min``, Loewner bounds of the quadratic terms and Weyl's
+inequality turn each into a bound, and the larger one is kept.
 
-Cells that are not certified are split (the dimension with the largest
-``‖A_k‖₂``, largest cells first) up to a budget: the refinement
-concentrates near the boundary ``λ_min = margin``. A cell whose centre
-violates the condition (re-verified through the numpy backend) is
+Cells that are not certified are split along the dimension whose two halves
+have the largest smaller bound (largest cells first) up to a budget: the
+refinement concentrates near the boundary ``λ_min = margin``. A cell whose
+centre violates the condition (re-verified through the numpy backend) is
 *refuted*; the others are *undecided*. The result lists every leaf cell
 with its status and the certified / refuted / undecided volume fractions.
 
-Limitation measured on the default system (docs/robustness.md): ``M``
-contains the pseudo-inverse of an interaction matrix with condition number
-≈ 511, so affine enclosures are tight only on small cells, in particular
-along ``depth_scale``; full 11-D boxes stay undecided within a few thousand
-cells, while 2-D slices certify most of their area.
+On the default system the full 11-D box of a camera is certified in about
+1600 cells (docs/robustness.md, "Certified cells"); a semidefinite force
+sensor (eq. 27) needs cells small enough that the quadratic variation of
+its rank-1 ``M`` stays below the slack it is given.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import numpy as np
 
 from toolkit.errors import InputError
 from toolkit.native.affine import AffineFunction
+from toolkit.native.taylor import TaylorFunction
 from toolkit.paper.positivity import DEFAULT_MARGIN, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
@@ -55,34 +58,122 @@ VERTEX_DIMS = 6
 STATUSES = ("certified", "refuted", "undecided")
 
 
+def _sym(X: np.ndarray) -> np.ndarray:
+    return 0.5 * (X + np.swapaxes(X, -1, -2))
+
+
+def _spectral(X: np.ndarray, fn) -> np.ndarray:
+    """``V fn(Λ) Vᵀ`` of symmetric matrices ``X = V Λ Vᵀ`` (stacks)."""
+    w, V = np.linalg.eigh(X)
+    return np.einsum("...ij,...j,...kj->...ik", V, fn(w), V, optimize=True)
+
+
+def _vertex_bound(S0: np.ndarray, A: np.ndarray, E: np.ndarray, extra_scale: np.ndarray, want_vertex: bool = False) -> tuple:
+    """``min_{ε ∈ [-1,1]^D} λ_min(S0 + Σ ε_k A_k) − ρ(E)``, a rigorous lower bound, and ``‖A_k‖₂``.
+
+    ``λ_min`` is concave, so the minimum over the top :data:`VERTEX_DIMS`
+    dimensions (largest ``‖A_k‖₂``) is at one of their ``2^T`` vertices; the
+    other dimensions are bounded in the Loewner order, ``ε_k A_k ⪰ −|A_k|``
+    (``|A| = V |Λ| Vᵀ``; never weaker than Weyl's ``−‖A_k‖₂ I``); ``E ≥ 0``
+    bounds the remainder entrywise, and ``‖R‖₂ ≤ ρ(E)`` for ``|R_ij| ≤ E_ij``
+    (Perron–Frobenius). Rounding of the eigen-decompositions and sums is
+    allowed for by ``EIG_ROUND_RTOL`` times the magnitudes involved
+    (``extra_scale``: those of terms already folded into ``S0``).
+
+    Parameters
+    ----------
+    S0 : (B, n, n)
+    A : (B, D, n, n)
+        Symmetric.
+    E : (B, n, n)
+        Nonnegative, symmetric.
+    extra_scale : (B,)
+    want_vertex : bool
+        Also return the minimising vertex (``±1`` on the enumerated dimensions, 0 on the others).
+
+    Returns
+    -------
+    lb : (B,)
+    normA : (B, D)
+    vertex : (B, D), with ``want_vertex``
+    """
+    B, D = A.shape[:2]
+    normA = np.abs(np.linalg.eigvalsh(A)).max(axis=-1) * (1.0 + EIG_ROUND_RTOL)  # (B, D)
+    T = min(VERTEX_DIMS, D)
+    top = np.argsort(-normA, axis=1)[:, :T]
+    rest = np.ones((B, D), bool)
+    np.put_along_axis(rest, top, False, axis=1)
+    absA = _spectral(np.where(rest[:, :, None, None], A, 0.0), np.abs).sum(axis=1) if D > T else 0.0
+    V = np.array(np.meshgrid(*[[-1.0, 1.0]] * T, indexing="ij")).reshape(T, -1).T if T else np.zeros((1, 0))
+    At = np.take_along_axis(A, top[:, :, None, None], axis=1)
+    Xv = (S0 - absA)[:, None] + np.einsum("vt,btij->bvij", V, At, optimize=True)
+    lv = np.linalg.eigvalsh(Xv)[..., 0]
+    lam = lv.min(axis=1)
+    fro = np.sqrt((E * E).sum(axis=(1, 2)))
+    rho = np.minimum(np.linalg.eigvalsh(E)[:, -1] + EIG_ROUND_RTOL * fro, fro * (1.0 + 4.0 * np.finfo(float).eps))
+    scale = np.linalg.norm(S0, axis=(1, 2)) + 2.0 * normA.sum(axis=1) + fro + extra_scale
+    lb = lam - np.nextafter(rho, np.inf) - EIG_ROUND_RTOL * np.maximum(scale, 1.0)
+    if not want_vertex:
+        return lb, normA
+    vertex = np.zeros((B, D))
+    np.put_along_axis(vertex, top, V[np.argmin(lv, axis=1)], axis=1)
+    return lb, normA, vertex
+
+
 class CellBounder:
     """Rigorous lower bound of ``λ_min(sym M(u))`` over boxes of ``u``.
 
-    Affine arithmetic (:mod:`.affine`) over the graph of ``M`` gives, on a
-    cell ``u = c + r ⊙ ε`` (``ε ∈ [-1, 1]^d``),
+    Two enclosures of ``sym M`` on a cell ``u = c + r ⊙ ε`` (``ε ∈ [-1, 1]^d``)
+    are computed over the CasADi graph of ``M``, and the larger of their two
+    bounds is returned (both are valid):
 
-    .. math:: \\operatorname{sym} M(u) = S_0 + \\sum_k ε_k A_k + E(u), \\qquad |E_{ij}| ≤ e_{ij},
+    * **affine** (:mod:`toolkit.native.affine`):
+      ``sym M(u) = S_0 + Σ_k ε_k A_k + R``, ``|R_ij| ≤ e_ij``;
+    * **second-order Taylor model** (:mod:`toolkit.native.taylor`), the default
+      ``taylor=True``:
 
-    with symmetric ``A_k``. Since ``λ_min`` is concave, the minimum of
-    ``λ_min(S_0 + Σ_{k ∈ T} ε_k A_k)`` over the cube is attained at a vertex:
+      .. math:: \\operatorname{sym} M(u) = S(c) + \\sum_k ε_k A_k + \\sum_{k,l} ε_k ε_l Q_{kl} + R, \\qquad |R_{ij}| ≤ e_{ij},
+
+      with ``S(c)`` the value at the centre, ``A_k = r_k ∂ sym M/∂u_k`` and
+      ``Q_kl = r_k r_l ∂² sym M/∂u_k∂u_l / 2`` (symmetric in ``k, l``) and a
+      remainder ``e`` of third order in the cell's width. The quadratic part
+      is bounded below in the Loewner order,
+      ``Σ ε_k² Q_kk + Σ_{k<l} 2 ε_k ε_l Q_kl ⪰ −Σ_k (Q_kk)₋ − Σ_{k<l} |2 Q_kl|``
+      (``(Q)₋`` the negative part, ``|Q|`` the matrix absolute value), then
+      again with the positive parts kept through the tangent of ``ε²`` at
+      the minimising vertex ``τ`` of the first bound,
+      ``ε_k² (Q_kk)₊ ⪰ (2 τ_k ε_k − τ_k²)(Q_kk)₊`` (linear in ``ε``, exact at
+      ``ε_k = τ_k``), or entrywise (``ε_k² Q_kk = Q_kk/2 + (ε_k² − ½) Q_kk``,
+      the rest into ``e``); the best of the three is kept.
+
+    Then, since ``λ_min`` is concave, the minimum of
+    ``λ_min(S + Σ_{k ∈ T} ε_k A_k)`` over the cube is attained at a vertex:
     it is enumerated for the ``T`` = :data:`VERTEX_DIMS` dimensions with the
-    largest ``‖A_k‖₂``; the other dimensions and ``E`` are bounded by Weyl's
-    inequality (``λ_min(X + Y) ≥ λ_min(X) − ‖Y‖₂``; ``‖E‖₂ ≤ ‖E‖_F``):
+    largest ``‖A_k‖₂``; the other dimensions are bounded by ``ε_k A_k ⪰ −|A_k|``
+    and the remainder by ``‖R‖₂ ≤ ρ(e)`` (:func:`_vertex_bound`):
 
-    .. math:: λ_{min}(\\operatorname{sym} M(u)) ≥ \\min_{v ∈ \\{±1\\}^T} λ_{min}(S_0 + Σ_T v_k A_k)
-              − Σ_{k ∉ T} ‖A_k‖₂ − ‖e‖_F − ε_{eig}.
+    .. math:: λ_{min}(\\operatorname{sym} M(u)) ≥ \\min_{v ∈ \\{±1\\}^T} λ_{min}(S − L_Q − Σ_{k ∉ T} |A_k| + Σ_T v_k A_k)
+              − ρ(e) − ε_{eig}.
+
+    An enclosure that is undefined on the cell (``1/x`` or ``sqrt`` of a range
+    reaching 0) gives ``−inf``.
 
     Parameters
     ----------
     M_fun : casadi.Function
         SX Function ``u (d) → M (n×n)``.
+    extra_symbols : int
+        Extra noise symbols of the affine enclosure (:class:`~toolkit.native.affine.AffineFunction`).
+    taylor : bool
+        Also bound with the second-order Taylor model (default).
     """
 
-    def __init__(self, M_fun: ca.Function, extra_symbols: int = 0):
+    def __init__(self, M_fun: ca.Function, extra_symbols: int = 0, taylor: bool = True):
         if not M_fun.is_a("SXFunction"):
             M_fun = M_fun.expand()
         self.M_fun = M_fun
         self.A_M = AffineFunction(M_fun, extra_symbols)
+        self.T_M = TaylorFunction(M_fun) if taylor else None
         self.n = M_fun.size1_out(0)
         self.d = M_fun.nnz_in(0)
         if M_fun.size2_out(0) != self.n or M_fun.nnz_out(0) != self.n * self.n:
@@ -98,46 +189,125 @@ class CellBounder:
         Ms = np.asarray(self._maps[B](U.T).full()).reshape(self.n, B, self.n).transpose(1, 0, 2)
         return np.linalg.eigvalsh(sym_part(Ms))[:, 0]
 
-    def bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower bounds over cells ``[lo_b, hi_b]`` (B × d each), and split scores ``‖A_k‖₂`` (B × d)."""
+    @staticmethod
+    def _cells(lo, hi):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        B, d = lo.shape
         c = 0.5 * (lo + hi)
-        r = np.nextafter(np.maximum(hi - c, c - lo), np.inf)
+        return c, np.nextafter(np.maximum(hi - c, c - lo), np.inf)
+
+    def _mat(self, x: np.ndarray) -> np.ndarray:
+        """Output nonzeros (column-major ``i + j n``) with trailing axes ``(…, B)`` → ``(B, …, n, n)``."""
         n = self.n
+        lead = x.shape[1:-1]
+        y = np.moveaxis(x, -1, 0).reshape((x.shape[-1], n, n, *lead))  # [b, j, i, …]
+        return np.moveaxis(y, (1, 2), (-1, -2))  # [b, …, i, j]
+
+    def affine_bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The affine-arithmetic bound over cells ``[lo_b, hi_b]`` (B × d each), and its split scores (B × d)."""
+        c, r = self._cells(lo, hi)
+        d = c.shape[1]
         with np.errstate(all="ignore"):
             (x0, xa, xe), = self.A_M(c, r)
-            # column-major vec: entry i + j n → [b, i, j]
-            C = x0.T.reshape(B, n, n).transpose(0, 2, 1)
-            D = xa.shape[1]
-            A = xa.transpose(2, 1, 0).reshape(B, D, n, n).transpose(0, 1, 3, 2)
-            E = xe.T.reshape(B, n, n).transpose(0, 2, 1)
-            S0 = 0.5 * (C + np.swapaxes(C, -1, -2))
-            A = 0.5 * (A + np.swapaxes(A, -1, -2))
-            E = 0.5 * (E + np.swapaxes(E, -1, -2))
-            e = np.nextafter(np.sqrt((E * E).sum(axis=(1, 2))) * (1.0 + 4.0 * np.finfo(float).eps), np.inf)
-            e = np.where(np.isnan(e), np.inf, e)
-            ok = np.isfinite(S0).all(axis=(1, 2)) & np.isfinite(A).all(axis=(1, 2, 3)) & np.isfinite(e)
+            S0 = _sym(self._mat(x0))
+            A = _sym(self._mat(xa))
+            E = _sym(self._mat(xe))
+            ok = np.isfinite(S0).all(axis=(1, 2)) & np.isfinite(A).all(axis=(1, 2, 3)) & np.isfinite(E).all(axis=(1, 2))
             S0 = np.where(ok[:, None, None], S0, 0.0)
             A = np.where(ok[:, None, None, None], A, 0.0)
-            normA = np.abs(np.linalg.eigvalsh(A)).max(axis=-1) * (1.0 + EIG_ROUND_RTOL)  # (B, d)
-            T = min(VERTEX_DIMS, D)
-            top = np.argsort(-normA, axis=1)[:, :T]
-            rest = np.ones((B, D), bool)
-            np.put_along_axis(rest, top, False, axis=1)
-            tail = (normA * rest).sum(axis=1)
-            V = np.array(np.meshgrid(*[[-1.0, 1.0]] * T, indexing="ij")).reshape(T, -1).T if T else np.zeros((1, 0))
-            At = np.take_along_axis(A, top[:, :, None, None], axis=1)
-            Xv = S0[:, None] + np.einsum("vt,btij->bvij", V, At, optimize=True)
-            lam = np.linalg.eigvalsh(Xv)[..., 0].min(axis=1)
-            scale = np.linalg.norm(S0, axis=(1, 2)) + normA.sum(axis=1)
-            lb = lam - tail - np.where(ok, e, 0.0) - EIG_ROUND_RTOL * np.maximum(scale, 1.0)
+            E = np.where(ok[:, None, None], E, 0.0)
+            lb, normA = _vertex_bound(S0, A, E, np.zeros(c.shape[0]))
             lb = np.where(ok, lb, -np.inf)
         # split score: the linear part of each dimension, plus the nonlinear error attributed to the widest ones
+        e = np.sqrt((E * E).sum(axis=(1, 2)))
         rn = r / np.maximum(r.max(axis=1, keepdims=True), 1e-300)
         extra = normA[:, d:].sum(axis=1) if normA.shape[1] > d else 0.0
-        score = np.where(ok[:, None], normA[:, :d] + (np.where(ok, e, 0.0) + extra)[:, None] * rn, r)
+        score = np.where(ok[:, None], normA[:, :d] + (e + extra)[:, None] * rn, r)
         return lb, score
+
+    def taylor_bound(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """The second-order Taylor-model bound over cells ``[lo_b, hi_b]`` (B × d each), ``-inf`` where undefined."""
+        c, r = self._cells(lo, hi)
+        d = c.shape[1]
+        with np.errstate(all="ignore"):
+            (x0, xa, xq, xe), = self.T_M(c, r)
+            S = _sym(self._mat(x0))
+            A = _sym(self._mat(xa))
+            Q = _sym(self._mat(xq))  # [b, k, l, i, j]
+            E = _sym(self._mat(xe))
+            ok = (np.isfinite(S).all(axis=(1, 2)) & np.isfinite(A).all(axis=(1, 2, 3))
+                  & np.isfinite(Q).all(axis=(1, 2, 3, 4)) & np.isfinite(E).all(axis=(1, 2)))
+            S = np.where(ok[:, None, None], S, 0.0)
+            A = np.where(ok[:, None, None, None], A, 0.0)
+            Q = np.where(ok[:, None, None, None, None], Q, 0.0)
+            E = np.where(ok[:, None, None], E, 0.0)
+            Qd = np.einsum("bkkij->bkij", Q)
+            qmag = np.abs(Q).sum(axis=(1, 2, 3, 4))
+            # Loewner: ε_k² Q_kk = ε_k² (P_k − N_k) ⪰ −N_k, 2 ε_k ε_l Q_kl ⪰ −|2 Q_kl|
+            iu = np.triu_indices(d, 1)
+            w, V = np.linalg.eigh(Qd)
+            Pk = np.einsum("...ij,...j,...kj->...ik", V, np.maximum(w, 0.0), V, optimize=True)
+            LQ = np.einsum("...ij,...j,...kj->...ik", V, np.maximum(-w, 0.0), V, optimize=True).sum(axis=1)
+            if d > 1:
+                LQ = LQ + _spectral(2.0 * Q[:, iu[0], iu[1]], np.abs).sum(axis=1)
+            lb1, _, v = _vertex_bound(S - LQ, A, E, qmag, want_vertex=True)
+            # and ε_k² P_k ⪰ (2 τ_k ε_k − τ_k²) P_k (tangent of ε² at τ_k), exact at the vertex ε_k = τ_k:
+            # τ = the vertex found minimising, a second linear model
+            tau = v[:, :, None, None]
+            lb3, _ = _vertex_bound(S - LQ - (tau * tau * Pk).sum(axis=1), A + 2.0 * tau * Pk, E, qmag)
+            lb1 = np.maximum(lb1, lb3)
+            # entrywise: the diagonal terms centred, |ε_k² − ½| ≤ ½
+            Eq = E + np.abs(Q).sum(axis=(1, 2)) - 0.5 * np.abs(Qd).sum(axis=1)
+            lb2, _ = _vertex_bound(S + 0.5 * Qd.sum(axis=1), A, Eq, qmag)
+            return np.where(ok, np.maximum(lb1, lb2), -np.inf)
+
+    def bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds over cells ``[lo_b, hi_b]`` (B × d each), and cheap split scores (B × d).
+
+        The bound is the larger of :meth:`affine_bound` and, with ``taylor=True``,
+        :meth:`taylor_bound`. The scores are the affine bound's (``‖A_k‖₂`` plus
+        a share of the nonlinear error); :meth:`split_scores` is the better
+        choice for the cells that are to be split.
+        """
+        lb, score = self.affine_bound(lo, hi)
+        if self.T_M is not None:
+            lb = np.maximum(lb, self.taylor_bound(lo, hi))
+        return lb, score
+
+    def split_scores(self, lo: np.ndarray, hi: np.ndarray, score: np.ndarray) -> np.ndarray:
+        """Split scores of cells to be split: the smaller Taylor-model bound of the two halves along each dimension.
+
+        A split along ``k`` succeeds when both halves are certified, so the
+        score of ``k`` is ``min(bound(lower half), bound(upper half))``: it
+        weighs the width of each dimension with the sensitivity of ``M`` to
+        it, the nonlinear remainder included. Fixed dimensions
+        (``hi_k = lo_k``) are never chosen. Cells whose halves are all
+        undefined keep ``score`` (the affine bound's); without the Taylor
+        model, ``score``.
+        """
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if self.T_M is None or lo.shape[0] == 0:
+            return score
+        B, d = lo.shape
+        mid = 0.5 * (lo + hi)
+        ks = [k for k in range(d) if (hi[:, k] > lo[:, k]).any()]
+        Ls, Hs = [], []
+        for k in ks:
+            h1, l2 = hi.copy(), lo.copy()
+            h1[:, k] = mid[:, k]
+            l2[:, k] = mid[:, k]
+            Ls += [lo, l2]
+            Hs += [h1, hi]
+        L = np.concatenate(Ls)
+        H = np.concatenate(Hs)
+        lb = np.concatenate([self.taylor_bound(L[s:s + BATCH], H[s:s + BATCH]) for s in range(0, L.shape[0], BATCH)])
+        child = np.full((B, d), -np.inf)
+        child[:, ks] = lb.reshape(len(ks), 2, B).min(axis=1).T
+        child = np.where(hi > lo, child, -np.inf)
+        fin = np.isfinite(child).any(axis=1)
+        # higher is better; the finite ones above 0, the others 0
+        base = np.where(np.isfinite(child), child, np.inf).min(axis=1, keepdims=True)
+        probe = np.where(np.isfinite(child), child - np.where(fin[:, None], base, 0.0) + 1.0, 0.0)
+        return np.where(fin[:, None], probe, score)
 
 
 @dataclass(frozen=True)
@@ -287,6 +457,9 @@ def certify_cells(
             scores.append(sc)
         lb = np.concatenate(lbs)
         sc = np.concatenate(scores)
+        open_ = ~np.asarray(holds(lb, margin), bool)
+        if open_.any():
+            sc[open_] = bounder.split_scores(L[open_], H[open_], sc[open_])
         cv = bounder.point(0.5 * (L + H))
         n_bounded += L.shape[0]
         for b in range(L.shape[0]):
