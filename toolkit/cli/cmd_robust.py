@@ -347,6 +347,8 @@ def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
     con = console()
     con.print(t)
     for r in rep["results"]:
+        if r.get("complete") and "lower_bound" in r:
+            con.print(f"{r['output']}: certified λ_min(sym M) ≥ {r['lower_bound']:.4g} over the whole region")
         if r.get("method") == "composition":
             parts = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} ({m['n_cells']} cells)" for m in r["members"])
             con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")

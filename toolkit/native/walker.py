@@ -3,12 +3,13 @@
 A ``casadi.Function`` of SX type is a straight-line program over work
 variables ``w[0..sz_w)`` (``Function.n_instructions``,
 ``instruction_id/input/output/constant``). This module reads it once and
-yields typed operations; the three evaluators of the model ``M(θ)`` are
+yields typed operations; the four evaluators of the model ``M(θ)`` are
 emitters over this one walk:
 
 * the C emitter of the compiled backend (:func:`toolkit.native.codegen.emit_c_model`),
 * the batched numpy model (:func:`toolkit.native.evaluate.numpy_model`),
-* the affine-arithmetic evaluator (:class:`toolkit.native.affine.AffineFunction`).
+* the affine-arithmetic evaluator (:class:`toolkit.native.affine.AffineFunction`),
+* the second-order Taylor-model evaluator (:class:`toolkit.native.taylor.TaylorFunction`).
 
 Each emitter supports its own subset of operations and reports the others
 with its own error.

@@ -394,6 +394,7 @@ class Certificate:
             "fractions": self.fractions,
             "n_cells": len(self.cells),
             "n_bounded": self.n_bounded,
+            "lower_bound": float(min(c.lower_bound for c in self.cells)) if self.cells else float("nan"),
             "complete": self.complete,
             "time_s": self.time_s,
             "method": self.method,
