@@ -9,7 +9,7 @@ import sympy as sp
 from scipy.optimize import minimize
 
 from toolkit.analysis.robust.certify import CellBounder, certification_matrix, certify
-from toolkit.analysis.robust.worstcase import WorstCaseProblem
+from toolkit.analysis.robust.worstcase import WorstCaseProblem, condition_value
 from toolkit.cli import main
 from toolkit.spec.system_file import load_system
 
@@ -97,3 +97,17 @@ def test_full_box_of_left_at_half_scale_is_proven(system, capsys):
     assert main(["certify", "--of", "left", "--scale", "0.5"]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("PROVEN")
     assert time.perf_counter() - t0 < 30.0
+
+
+def test_insertion_at_half_scale_is_proven_by_composition(system):
+    # right camera + semidefinite wrist (eq. 27): the wrist gets a negative target from the camera's slack
+    cert = certify(system, "insertion", scale=0.5, max_cells=20000)
+    assert cert.method == "composition" and cert.complete
+    t = {m.output: m.margin for m in cert.members}
+    assert t["right"] > 0.0 > t["wrist"] and all(m.complete for m in cert.members)
+    lb = cert.cells[0].lower_bound
+    assert lb >= cert.margin
+    sb = system.box.scaled(0.5)
+    lo, hi = np.minimum(sb.lo, sb.hi), np.maximum(sb.lo, sb.hi)
+    th = np.random.default_rng(8).uniform(lo, hi, (3000, system.box.dim))
+    assert condition_value(system.evaluate(th)["insertion"], "sym").min() >= lb

@@ -534,15 +534,23 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
             vals[name] = (sub_keys, wc.value)
         else:  # the member does not vary: its value at the fixed errors
             vals[name] = ([], float(np.linalg.eigvalsh(sym_part(np.asarray(system.matrices(th)[name], float)))[0]))
-    # targets: members found positive get a quarter of their worst case; the others (e.g. a
-    # semidefinite point contact, eq. 27) share half of what is left above the margin
+    # targets: when every member is found positive, the least equal targets whose weighted sum is the
+    # margin (each member's cheapest proof); otherwise members found positive get a quarter of their
+    # worst case and the others (e.g. a semidefinite point contact, eq. 27) share 90 % of what is left
+    # above the margin
     pos = [n for n, (_, v) in vals.items() if v > 0]
     neg = [n for n in vals if n not in pos]
     A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
     if not holds(A, margin):
         return None
-    targets = {n: vals[n][1] / 4.0 for n in pos}
-    targets.update({n: -(A - margin) / (2.0 * len(neg) * weights[n]) for n in neg})
+    if not neg:
+        t = margin / sum(weights[n] for n in pos)
+        while not holds(sum(weights[n] * t for n in pos), margin):
+            t = float(np.nextafter(t, np.inf))
+        targets = {n: t for n in pos}
+    else:
+        targets = {n: vals[n][1] / 4.0 for n in pos}
+        targets.update({n: -0.9 * (A - margin) / (len(neg) * weights[n]) for n in neg})
     members = []
     total = 0.0
     for name, (sub_keys, v) in vals.items():
@@ -616,9 +624,10 @@ def certify(
     rigorous (§3: "the sum of positive matrices is a positive matrix"): the
     members depend on disjoint parameters, and by Weyl's inequality
     ``λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)``; each member is certified over
-    its own sub-box with margin ``t_i`` (``Σ κ_i t_i ≥ margin``: a quarter of
-    the worst case found for members found positive, a share of the rest,
-    possibly negative, for the others, e.g. a semidefinite point contact). If every member is complete, the
+    its own sub-box with margin ``t_i`` (``Σ κ_i t_i ≥ margin``: when every
+    member is found positive, ``t_i = margin / Σ κ_i``; otherwise a quarter
+    of the worst case found for members found positive and 90 % of the rest,
+    negative, shared by the others, e.g. a semidefinite point contact). If every member is complete, the
     whole region is one certified cell (``method="composition"``);
     otherwise the combination is refined directly.
 
