@@ -323,6 +323,12 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
         elif st == "refuted":
             con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the box"),
                       soft_wrap=True)
+        elif st == "undecided" and res[o].get("method") == "composition":
+            open_ = [m for m in res[o]["members"] if not m["complete"]]
+            why = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} {m['fractions']['undecided']:.1%} undecided after "
+                            f"{m['n_cells']} cells" for m in open_)
+            con.print(escape(f"FAIL  {o}: not proven by composition: {why} (raise --max-cells, or narrow --params / "
+                             f"--scale)"), soft_wrap=True)
         elif st == "undecided":
             con.print(escape(f"FAIL  {o}: not proven: {f['undecided']:.1%} of the box undecided after "
                              f"{res[o]['n_cells']} cells (raise --max-cells, or narrow --params / --scale)"),
@@ -349,7 +355,7 @@ def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
     for r in rep["results"]:
         if r.get("complete") and "lower_bound" in r:
             con.print(f"{r['output']}: certified λ_min(sym M) ≥ {r['lower_bound']:.4g} over the whole region")
-        if r.get("method") == "composition":
+        if r.get("method") == "composition" and r.get("complete"):
             parts = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} ({m['n_cells']} cells)" for m in r["members"])
             con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")
     con.print(_CERTIFY_NOTE)

@@ -564,20 +564,25 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
         c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells, max_depth=max_depth, compose=False)
         members.append(c)
         if not c.complete:
-            return None
+            break
         total += weights[name] * t
-    if not holds(total, margin):
+    done = all(m.complete for m in members)
+    if done and not holds(total, margin):
         return None
     box = system.box
     sb = box.scaled(scale)
     lo = tuple(float(min(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
     hi = tuple(float(max(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
-    cell = Cell(lo, hi, "certified", float(total), float("nan"), 0)
+    # a member not certified within the budget leaves the combination undecided: refining the combination
+    # directly cannot do better (its cells bound the members' sum, a semidefinite member's rank-1 term included,
+    # and each split bounds two halves per dimension), so the budget is the members'
+    cell = Cell(lo, hi, "certified" if done else "undecided", float(total) if done else float("nan"), float("nan"), 0)
     return Certificate(
         output=output, margin=float(margin), keys=tuple(keys), units=tuple(box.params[box.index(k)].unit for k in keys),
         fixed={k: float(fixed.get(k, 0.0)) for k in rel if k not in keys}, lo=lo, hi=hi, cells=(cell,),
-        fractions={"certified": 1.0, "refuted": 0.0, "undecided": 0.0}, n_bounded=sum(m.n_bounded for m in members),
-        complete=True, time_s=0.0, method="composition", members=tuple(members),
+        fractions={"certified": 1.0 if done else 0.0, "refuted": 0.0, "undecided": 0.0 if done else 1.0},
+        n_bounded=sum(m.n_bounded for m in members), complete=done, time_s=0.0, method="composition",
+        members=tuple(members),
     )
 
 
