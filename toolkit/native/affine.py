@@ -31,8 +31,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from toolkit.errors import CodegenError, InputError
-from toolkit.native.walker import Apply, Const, Input, walk
+from toolkit.native.walker import Apply, Const, Input, RangeProgram
 
 #: rounding allowance per operation, relative to the magnitude of the result
 ROUND = 8.0 * np.finfo(float).eps
@@ -194,7 +193,7 @@ def _new_symbol(w: list, o: int, nxt: int, B: int) -> int:
     return nxt
 
 
-class AffineFunction:
+class AffineFunction(RangeProgram):
     """Affine-arithmetic evaluator of one SX Function with one vector input.
 
     Parameters
@@ -207,18 +206,7 @@ class AffineFunction:
 
     def __init__(self, f: ca.Function, extra_symbols: int = 0):
         self.extra = int(extra_symbols)
-        if not f.is_a("SXFunction"):
-            f = f.expand()
-        if f.n_in() != 1:
-            raise InputError("affine evaluation needs a Function of one vector input")
-        self.f = f
-        self.d = f.nnz_in(0)
-        self.n_w = f.sz_w()
-        self.prog = list(walk(f))
-        for op in self.prog:
-            if isinstance(op, Apply) and op.op not in AFFINE_OPS:
-                raise CodegenError(f"affine evaluation: operation {op.op} is not supported")
-        self.out_nnz = [f.nnz_out(i) for i in range(f.n_out())]
+        super().__init__(f, AFFINE_OPS, "affine evaluation")
 
     def __call__(self, c: np.ndarray, r: np.ndarray) -> list[AffineForm]:
         """Affine forms of every output nonzero over the cells ``u ∈ c ± r``.

@@ -38,9 +38,8 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from toolkit.errors import CodegenError, InputError
 from toolkit.native.affine import ROUND
-from toolkit.native.walker import Apply, Const, Input, walk
+from toolkit.native.walker import Apply, Const, Input, RangeProgram
 
 _INF = np.inf
 
@@ -231,7 +230,7 @@ class TaylorForm(NamedTuple):
     error: np.ndarray
 
 
-class TaylorFunction:
+class TaylorFunction(RangeProgram):
     """Taylor-model (order 2) evaluator of one SX Function with one vector input.
 
     Parameters
@@ -241,31 +240,11 @@ class TaylorFunction:
     """
 
     def __init__(self, f: ca.Function):
-        if not f.is_a("SXFunction"):
-            f = f.expand()
-        if f.n_in() != 1:
-            raise InputError("Taylor-model evaluation needs a Function of one vector input")
-        self.f = f
-        self.d = f.nnz_in(0)
-        self.n_w = f.sz_w()
-        self.prog = list(walk(f))
-        for op in self.prog:
-            if isinstance(op, Apply) and op.op not in TAYLOR_OPS:
-                raise CodegenError(f"Taylor-model evaluation: operation {op.op} is not supported")
-        self.out_nnz = [f.nnz_out(i) for i in range(f.n_out())]
+        super().__init__(f, TAYLOR_OPS, "Taylor-model evaluation")
 
     def __call__(self, c: np.ndarray, r: np.ndarray) -> list[TaylorForm]:
-        """Taylor models of every output nonzero over the cells ``u ∈ c ± r``.
-
-        Parameters
-        ----------
-        c, r : (B, d) arrays
-            Centres and half-widths (``r ≥ 0``) of ``B`` cells.
-
-        Returns
-        -------
-        list over outputs of :class:`TaylorForm`.
-        """
+        """Taylor models (a list over outputs of :class:`TaylorForm`) of every output nonzero over the ``B``
+        cells ``u ∈ c ± r``, ``c`` and ``r ≥ 0`` of shape ``(B, d)``."""
         c = np.asarray(c, float)
         r = np.asarray(r, float)
         B, d = c.shape

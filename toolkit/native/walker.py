@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from toolkit.errors import CodegenError, InputError
+
 #: CasADi operation codes → names (``ca.OP_ADD`` → ``"OP_ADD"``)
 OP_NAMES: dict[int, str] = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
 
@@ -98,3 +100,31 @@ def walk(F: ca.Function) -> Iterator[Op]:
 def output_positions(F: ca.Function) -> list[list[tuple[int, int]]]:
     """Per output ``k``, the (row, column) of each of its nonzeros, in order."""
     return [list(zip(F.sparsity_out(k).row(), F.sparsity_out(k).get_col())) for k in range(F.n_out())]
+
+
+class RangeProgram:
+    """An SX Function of one vector input as a program for a range arithmetic (affine forms, Taylor models):
+    ``f`` (expanded to SX if needed), its operations ``prog`` (:func:`walk`), the input's size ``d``, the work
+    vector's ``n_w`` and each output's nonzeros ``out_nnz``.
+
+    Raises
+    ------
+    InputError
+        ``f`` has more than one input.
+    CodegenError
+        An operation outside ``ops`` (``what`` names the arithmetic in the message).
+    """
+
+    def __init__(self, f: ca.Function, ops, what: str):
+        if not f.is_a("SXFunction"):
+            f = f.expand()
+        if f.n_in() != 1:
+            raise InputError(f"{what} needs a Function of one vector input")
+        self.prog = list(walk(f))
+        for op in self.prog:
+            if isinstance(op, Apply) and op.op not in ops:
+                raise CodegenError(f"{what}: operation {op.op} is not supported")
+        self.f = f
+        self.d = f.nnz_in(0)
+        self.n_w = f.sz_w()
+        self.out_nnz = [f.nnz_out(i) for i in range(f.n_out())]

@@ -77,14 +77,14 @@ def certify_report(system: System, outputs: Sequence[str] | None = None, *, para
         raise InputError(f"certify --params: unknown parameter {unknown[0]!r}; known: {', '.join(system.box.keys)}")
     if system.has_25d:
         return _certify_report_25d(system, _outputs(system, outputs), params, scale, margin, max_cells, cells, t0)
-    certs = []
+    certs, memo = [], {}     # a combination's members are the cameras certified just before
     for o in _outputs(system, outputs):
         ps = None
         if params:
             ps = [p for p in params if p in [system.box.keys[j] for j in WorstCaseProblem(system, o).index]]
             if not ps:
                 continue
-        certs.append(certify(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells))
+        certs.append(certify(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells, memo=memo))
     if not certs:
         raise InputError("certify: no output depends on the parameters given")
     rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale,

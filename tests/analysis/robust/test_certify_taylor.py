@@ -119,3 +119,15 @@ def test_a_composition_whose_member_is_not_certified_in_the_budget_is_undecided(
     assert main(["certify", "--of", "insertion", "--max-cells", "50"]) == 1
     out = capsys.readouterr().out
     assert "FAIL  insertion: not proven by composition: right ≥" in out and "NOT PROVEN  insertion" in out
+
+
+def test_a_combination_reuses_its_members_certified_in_the_same_run(system):
+    """certify_report's memo: 'cover' after 'left' and 'right' takes their certificates (the same region,
+    margin and budget) instead of certifying them again."""
+    memo = {}
+    left = certify(system, "left", scale=0.5, memo=memo)
+    right = certify(system, "right", scale=0.5, memo=memo)
+    cover = certify(system, "cover", scale=0.5, memo=memo)
+    assert cover.complete and cover.method == "composition"
+    assert cover.members[0] is left and cover.members[1] is right
+    assert certify(system, "left", scale=0.5, memo=memo) is left

@@ -516,7 +516,8 @@ def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
     return ca.SX(system.matrices(theta, form="certified", outputs=[output])[output])
 
 
-def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth) -> Certificate | None:
+def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth,
+             memo=None) -> Certificate | None:
     """Certificate of a combination from certificates of its members (or None)."""
     from .worstcase import worst_case
 
@@ -561,7 +562,8 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
                 return None
             total += weights[name] * t
             continue
-        c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells, max_depth=max_depth, compose=False)
+        c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells,
+                    max_depth=max_depth, compose=False, memo=memo)
         members.append(c)
         if not c.complete:
             break
@@ -622,6 +624,7 @@ def certify(
     max_cells: int = DEFAULT_MAX_CELLS,
     max_depth: int = DEFAULT_MAX_DEPTH,
     compose: bool = True,
+    memo: dict | None = None,
 ) -> Certificate:
     """Certify ``λ_min(sym M_output(θ)) ≥ margin`` over the box (or a slice of it).
 
@@ -651,6 +654,10 @@ def certify(
     margin : float
     max_cells, max_depth : int
         Refinement budget.
+    memo : dict, optional
+        Certificates already computed in this run, by output, region, margin and budget (filled here): a
+        combination's members certified again at the same margin are taken from it ('cover' after 'left'
+        and 'right').
 
     Returns
     -------
@@ -664,16 +671,24 @@ def certify(
     (True, 1.0)
     """
     t0 = time.perf_counter()
-    if compose and output in system.combinations:
-        comp = _compose(system, output, scale=scale, params=params, fixed=fixed, margin=margin, max_cells=max_cells, max_depth=max_depth)
-        if comp is not None:
-            return dataclasses.replace(comp, time_s=time.perf_counter() - t0)
     P = WorstCaseProblem(system, output)
     box = system.box
     rel = [box.keys[j] for j in P.index]
     keys = list(params) if params else rel
     fixed = dict(fixed or {})
     _check_keys(box, output, rel, keys, fixed)
+    key = (output, float(scale), tuple(keys), tuple(sorted(fixed.items())), float(margin), int(max_cells),
+           int(max_depth), bool(compose and output in system.combinations))
+    if memo is not None and key in memo:
+        return memo[key]
+    if compose and output in system.combinations:
+        comp = _compose(system, output, scale=scale, params=params, fixed=fixed, margin=margin, max_cells=max_cells,
+                        max_depth=max_depth, memo=memo)
+        if comp is not None:
+            comp = dataclasses.replace(comp, time_s=time.perf_counter() - t0)
+            if memo is not None:
+                memo[key] = comp
+            return comp
     sb = box.scaled(scale)
     lo_k = np.array([min(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
     hi_k = np.array([max(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
@@ -704,7 +719,7 @@ def certify(
     lo_u, hi_u = lo_k / span, hi_k / span
     leaves, nb = certify_cells(bounder, lo_u, hi_u, margin=margin, max_cells=max_cells, max_depth=max_depth, verify=verify)
     cells, fr = _cells_of(leaves, lo_u, hi_u, span)
-    return Certificate(
+    cert = Certificate(
         output=output,
         margin=float(margin),
         keys=tuple(keys),
@@ -718,3 +733,6 @@ def certify(
         complete=fr["certified"] >= 1.0 - 1e-12 and all(c.status == "certified" for c in cells),
         time_s=time.perf_counter() - t0,
     )
+    if memo is not None:
+        memo[key] = cert
+    return cert
