@@ -68,15 +68,16 @@ def main() -> None:
 
     starts, jobs = [], []
     err = sample_errors(d, a.seed, a.calib_scale)
+    t_max = insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS)     # the same for every start
+    window = jam_window(d, comb, t_max)
     for lat in a.laterals:
         for h in a.heights:
             for t in a.tilts:
                 e = err.get(pair["sensor"], {})
                 fRp = PegHoleSpec(axis_tilt_deg=(e.get("normal_tilt_x_deg", 0.0), e.get("normal_tilt_y_deg", 0.0))).fRp()
                 x0 = flange_error(initial_error(lat * 1e-3, h * 1e-3, np.radians(t)), fRp)
-                t_max = insertion_t_max(d, comb, 300.0, LARGE_ERROR_TIME_CONSTANTS)
                 cfg = EpisodeConfig(combination=comb, eTe0=_pose(x0), errors=err, seed=a.seed, t_max=t_max,
-                                    task="insertion", jam_window_s=jam_window(d, comb, t_max))
+                                    task="insertion", jam_window_s=window)
                 pred = predict_episode(d, rep, pair, cfg)      # the same prediction as taskfn simulate's claim
                 starts.append({"lateral_mm": lat, "height_mm": h, "tilt_deg": t, "predicted": pred["route"],
                                "predicted_inserts": pred["inserts"]})

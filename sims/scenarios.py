@@ -201,15 +201,15 @@ def _insertion_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: flo
     """Scenario 2: pure vision, combined, combined without dead-zone."""
     comb = _combination(design, "insertion")
     vision = _camera_pair(design, comb)
+    t_max = 20.0 if short else insertion_t_max(design, comb, 90.0,
+                                               time_constants or HORIZON_TIME_CONSTANTS["insertion"])
+    w_comb, w_vision = jam_window(design, comb, t_max), jam_window(design, vision, t_max)
     jobs: list[Job] = []
     for s in range(seeds):
         err = sample_errors(design, s, calib_scale)
-        t_max = 20.0 if short else insertion_t_max(design, comb, 90.0,
-                                                   time_constants or HORIZON_TIME_CONSTANTS["insertion"])
         base = EpisodeConfig(combination=comb, eTe0=hole_displacement(design, err, (0, 0, -35.0), (0, 0, 0)), errors=err,
-                             seed=s, task="insertion", jam_window_s=jam_window(design, comb, t_max), t_max=t_max)
-        jobs.append(("vision", replace(base, combination=vision, jam_window_s=jam_window(design, vision, t_max)),
-                     s == 0))
+                             seed=s, task="insertion", jam_window_s=w_comb, t_max=t_max)
+        jobs.append(("vision", replace(base, combination=vision, jam_window_s=w_vision), s == 0))
         jobs.append(("combined", base, s == 0))
         if not short:
             jobs.append(("combined-no-dead-zone", replace(base, use_dead_zone=False), s == 0))
@@ -278,6 +278,7 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
     comb = _combination(design, "insertion")
     t_max = 60.0 if short else insertion_t_max(design, comb, 300.0,
                                                time_constants or HORIZON_TIME_CONSTANTS["large-error"])
+    window = jam_window(design, comb, t_max)
     jobs: list[Job] = []
     for s in range(seeds):
         rng = np.random.default_rng(20_000 + s)
@@ -294,7 +295,7 @@ def _large_error_jobs(design: SimDesign, seeds: int, short: bool, calib_scale: f
                 eTe0 = envelope_start(design, err, rng.uniform(0.0, L), rng.uniform(0.5 * H, H), rng.uniform(0.0, T),
                                       ang)
             cfg = EpisodeConfig(combination=comb, eTe0=eTe0, errors=err, seed=s, task="insertion", t_max=t_max,
-                                jam_window_s=jam_window(design, comb, t_max))
+                                jam_window_s=window)
             if visible_at_start(design, cfg, margin_px=LARGE_ERROR_MARGIN_PX):
                 break
         jobs.append(("combined", cfg, s < 3))
