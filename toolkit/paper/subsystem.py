@@ -41,7 +41,13 @@ import numpy as np
 from toolkit.errors import InputError
 from toolkit.models import backend as bk
 from toolkit.models import camera as cam
-from toolkit.models.contact import ContactModel, damping_matrix, multipoint_contact_stiffness, point_contact_stiffness
+from toolkit.models.contact import (
+    ContactModel,
+    damping_matrix,
+    multipoint_contact_stiffness,
+    point_contact_stiffness,
+    point_wrench_map,
+)
 from toolkit.models.features import interaction_for_control, stacked_interaction_matrix
 from toolkit.models.features25d import interaction_25d, reference_depth
 from toolkit.models.geometry import (
@@ -555,8 +561,8 @@ class ForceSubsystem:
     def true_eTf(self, err: Mapping[str, Any] | None = None) -> Any:
         return self.eTf @ _handeye_delta(err, FORCE_ERRORS)
 
-    def stiffness(self, err: Mapping[str, Any] | None = None) -> Any:
-        """True ``K = ∂τ/∂r`` (6×6, sensor frame) under error ``err`` (eq. 24-25)."""
+    def _contact_points(self, err: Mapping[str, Any] | None) -> list[tuple[Any, Any, Any]]:
+        """True stiffness ``k_j`` [N/m], normal ``n_j`` and position ``p_j`` [m] of each contact point under ``err``."""
         scale = 1.0 + _err(err, "stiffness_scale", FORCE_ERRORS)
         tx = _err(err, "normal_tilt_x_deg", FORCE_ERRORS)
         ty = _err(err, "normal_tilt_y_deg", FORCE_ERRORS)
@@ -571,16 +577,41 @@ class ForceSubsystem:
                 return ca.DM(a)
             return a
 
-        pts = self.contact.points
+        return [(scale * c.stiffness, Rt @ _v(c.normal), _v(c.position)) for c in self.contact.points]
+
+    def stiffness(self, err: Mapping[str, Any] | None = None) -> Any:
+        """True ``K = ∂τ/∂r`` (6×6, sensor frame) under error ``err`` (eq. 24-25)."""
+        pts = self._contact_points(err)
         if self.contact.kind == "point":
-            c = pts[0]
-            n = Rt @ _v(c.normal)
-            return point_contact_stiffness(scale * c.stiffness, n)
-        return multipoint_contact_stiffness(
-            [scale * c.stiffness for c in pts],
-            [Rt @ _v(c.normal) for c in pts],
-            [_v(c.position) for c in pts],
-        )
+            k, n, _ = pts[0]
+            return point_contact_stiffness(k, n)
+        return multipoint_contact_stiffness([k for k, _, _ in pts], [n for _, n, _ in pts], [p for _, _, p in pts])
+
+    def rank_one_terms(self, err: Mapping[str, Any] | None, damping: np.ndarray) -> list[tuple[Any, Any, Any]]:
+        """``M`` (eq. 26) as a sum of rank-one terms, ``M = Σ_j k_j a_j b_jᵀ``.
+
+        With ``K = Σ_j k_j g_j g_jᵀ`` (eq. 25: ``g = [n; 0]`` for a point
+        contact, ``g_j = [I; [p_j]×] n_j`` for several points),
+        ``a_j = Ŵ⁻¹ B⁻¹ g_j`` and ``b_j = Wᵀ g_j``. Certification uses it
+        (:class:`toolkit.analysis.robust.certify.RankOneBounder`): for
+        ``k ≥ 0``, ``λ_min(sym(k a bᵀ)) ≥ −k ‖a/c − c b‖² / 4`` for any ``c > 0``.
+
+        Returns
+        -------
+        list of (k [N/m], a (6,) [m/(N·s)], b (6,) [1])
+        """
+        pts = self._contact_points(err)
+        if self.contact.kind == "point":
+            k, n, p = pts[0]
+            pts = [(k, n, 0.0 * p)]
+        B_inv = damping_matrix(1.0 / np.asarray(damping, float))
+        W = twist_transform(self.true_eTf(err))
+        W_hat_inv = twist_transform(inv_transform(self.eTf))
+        out = []
+        for k, n, p in pts:
+            g = point_wrench_map(p) @ n
+            out.append((k, W_hat_inv @ (B_inv @ g), W.T @ g))
+        return out
 
     def matrices(self, err: Mapping[str, Any] | None, damping: np.ndarray) -> dict[str, Any]:
         """``M`` (eq. 26), ``K`` (eq. 24), ``B``, ``W``, ``W_hat``.

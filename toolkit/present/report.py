@@ -230,8 +230,7 @@ def verdict_section(system: System, rep: dict[str, Any]) -> dict[str, Any]:
     failed = [c["output"] for c in conds if not c["holds"]]
     how = (f"sampled ({rep['sampled']['n_samples']} {rep['sampled']['method']} points) and the nominal point"
            + (", worst case by multistart NLP" if wc else "") + ": found, not proven")
-    nxt = (["taskfn certify [SYSTEM] --of NAME: prove the condition on the whole box (--params A,B: on a slice; a "
-            "combination with a force sensor needs a larger --max-cells)",
+    nxt = (["taskfn certify [SYSTEM] --of NAME: prove the condition on the whole box (--params A,B: on a slice)",
             "taskfn tune [SYSTEM] -o design/: gains, damping and dead-zones with their margins"] if not failed else
            [f"taskfn worst-case [SYSTEM] --of {failed[0]}: the worst calibration error",
             f"taskfn radius [SYSTEM] --of {failed[0]}: how far the box holds before the condition breaks"])

@@ -18,10 +18,12 @@ centre violates the condition (re-verified through the numpy backend) is
 *refuted*; the others are *undecided*. The result lists every leaf cell
 with its status and the certified / refuted / undecided volume fractions.
 
-On the default system the full 11-D box of a camera is certified in about
-1600 cells (docs/robustness.md, "Certified cells"); a semidefinite force
-sensor (eq. 27) needs cells small enough that the quadratic variation of
-its rank-1 ``M`` stays below the slack it is given.
+A force sensor's ``M`` (eq. 26) is a sum of rank-one terms ``k_j a_j b_jᵀ``;
+:class:`RankOneBounder` bounds it through ``‖a_j/c_j − c_j b_j‖²``, which is
+exactly 0 for the default wrist (semidefinite, eq. 27): one cell. On the
+default system the full 11-D box of a camera is certified in about 1600
+cells, and the combinations by composition of their members' certificates
+(docs/robustness.md, "Certified cells").
 """
 
 from __future__ import annotations
@@ -54,6 +56,10 @@ DEFAULT_MAX_DEPTH = 60
 BATCH = 128
 #: dimensions whose vertices are enumerated in the concave bound (2**VERTEX_DIMS matrices per cell)
 VERTEX_DIMS = 6
+
+#: noise symbols for the first nonlinear errors of the rank-one enclosure (the normal's sin/cos and their
+#: products: correlated between ``a`` and ``b``, they cancel in ``a/c − c b`` only with their own symbols)
+RANK_ONE_SYMBOLS = 16
 
 STATUSES = ("certified", "refuted", "undecided")
 
@@ -310,6 +316,82 @@ class CellBounder:
         return np.where(fin[:, None], probe, score)
 
 
+class RankOneBounder:
+    """Lower bound of ``λ_min(sym M)`` over boxes for ``M = Σ_j k_j a_j b_jᵀ`` (a force sensor, eq. 26).
+
+    For ``k ≥ 0`` and any scalar ``c > 0``, ``sym(a bᵀ)`` has the
+    eigenvalues ``(aᵀb ± ‖a‖‖b‖)/2`` and 0, and
+    ``‖a‖‖b‖ − aᵀb ≤ ‖a/c − c b‖²/2`` (expand the square:
+    ``‖a/c‖² + ‖c b‖² ≥ 2‖a‖‖b‖``, equality when ``‖a‖ = c²‖b‖``), so by
+    Weyl's inequality
+
+    .. math:: λ_{min}(\\operatorname{sym} M) ≥ −\\frac14 \\sum_j k_j \\lVert a_j/c_j − c_j b_j \\rVert^2 .
+
+    Over a cell, ``c_j² = ‖a_j‖/‖b_j‖`` at its centre; ``k_j`` and the
+    entries of ``a_j/c_j − c_j b_j`` are enclosed by affine arithmetic
+    (:mod:`toolkit.native.affine`, rounding accounted for), and the bound is
+    ``−Σ_j max k_j Σ_i max|d_ij|² / 4`` (``−inf`` where ``k_j`` may be
+    negative). It is never positive: it proves semidefiniteness (exactly
+    0 when ``a_j ∥ b_j``, as for a sensor frame at the flange, eq. 27) or
+    a negative floor, which is what a force member of a combination needs
+    (:func:`_compose`). Where the generic bound of ``M`` is larger it is
+    kept (:class:`CellBounder`, which also gives the split scores).
+
+    Parameters
+    ----------
+    generic : CellBounder
+        Over ``M`` itself.
+    terms : list of (k, a, b) casadi.SX
+        The rank-one terms as functions of ``v`` (:meth:`toolkit.paper.subsystem.ForceSubsystem.rank_one_terms`).
+    v : casadi.SX
+        The cell's variables.
+    """
+
+    def __init__(self, generic: CellBounder, terms, v: ca.SX):
+        self.generic = generic
+        self.n_terms = len(terms)
+        c = ca.SX.sym("c", self.n_terms)
+        ks = ca.vertcat(*[ca.SX(k) for k, _, _ in terms])
+        ds = ca.vertcat(*[ca.SX(a) / c[j] - c[j] * ca.SX(b) for j, (_, a, b) in enumerate(terms)])
+        self._enclose = AffineFunction(ca.Function("rank_one_terms", [ca.vertcat(v, c)], [ks, ds]), RANK_ONE_SYMBOLS)
+        norms = ca.vertcat(*[ca.vertcat(ca.norm_2(ca.SX(a)), ca.norm_2(ca.SX(b))) for _, a, b in terms])
+        self._norms = ca.Function("rank_one_norms", [v], [norms])
+        self._norm_maps: dict = {}
+
+    def point(self, U: np.ndarray) -> np.ndarray:
+        return self.generic.point(U)
+
+    def split_scores(self, lo, hi, score):
+        return self.generic.split_scores(lo, hi, score)
+
+    def rank_one_bound(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """The rank-one bound over cells ``[lo_b, hi_b]`` (B × d each): ``≤ 0``, ``-inf`` where undefined."""
+        c, r = self.generic._cells(lo, hi)
+        B = c.shape[0]
+        if B not in self._norm_maps:
+            self._norm_maps[B] = self._norms.map(B)
+        nrm = np.asarray(self._norm_maps[B](c.T).full()).reshape(self.n_terms, 2, B)
+        with np.errstate(all="ignore"):
+            cj = np.sqrt(nrm[:, 0] / nrm[:, 1])  # (terms, B)
+        cj = np.where(np.isfinite(cj) & (cj > 0), cj, 1.0).T
+        (k0, ka, ke), (d0, da, de) = self._enclose(np.hstack([c, cj]), np.hstack([r, np.zeros_like(cj)]))
+        with np.errstate(all="ignore"):
+            krad = np.nextafter(np.abs(ka).sum(axis=1) + ke, np.inf)
+            k_lo = np.nextafter(k0 - krad, -np.inf)
+            k_hi = np.nextafter(k0 + krad, np.inf)
+            dmax = np.nextafter(np.abs(d0) + np.abs(da).sum(axis=1) + de, np.inf)  # (6 terms, B)
+            sq = (dmax * dmax).reshape(self.n_terms, -1, B).sum(axis=1)  # (terms, B)
+            tot = (np.maximum(k_hi, 0.0) * sq).sum(axis=0) / 4.0
+            lb = -np.nextafter(tot * (1.0 + 64.0 * np.finfo(float).eps), np.inf)
+        ok = np.isfinite(lb) & (k_lo >= 0.0).all(axis=0)
+        return np.where(ok, lb, -np.inf)
+
+    def bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The larger of the rank-one and the generic bound, and the generic split scores."""
+        lb, score = self.generic.bound(lo, hi)
+        return np.maximum(lb, self.rank_one_bound(lo, hi)), score
+
+
 @dataclass(frozen=True)
 class Cell:
     """A leaf cell of the refinement (θ in file units).
@@ -376,6 +458,11 @@ class Certificate:
     method: str = "direct"
     members: tuple = ()
 
+    @property
+    def lower_bound(self) -> float:
+        """The least certified bound of ``λ_min(sym M)`` over the cells (NaN without cells)."""
+        return float(min(c.lower_bound for c in self.cells)) if self.cells else float("nan")
+
     def by_status(self, status: str) -> list[Cell]:
         return [c for c in self.cells if c.status == status]
 
@@ -394,7 +481,7 @@ class Certificate:
             "fractions": self.fractions,
             "n_cells": len(self.cells),
             "n_bounded": self.n_bounded,
-            "lower_bound": float(min(c.lower_bound for c in self.cells)) if self.cells else float("nan"),
+            "lower_bound": self.lower_bound,
             "complete": self.complete,
             "time_s": self.time_s,
             "method": self.method,
@@ -536,38 +623,48 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
         else:  # the member does not vary: its value at the fixed errors
             vals[name] = ([], float(np.linalg.eigvalsh(sym_part(np.asarray(system.matrices(th)[name], float)))[0]))
     # targets: when every member is found positive, the least equal targets whose weighted sum is the
-    # margin (each member's cheapest proof); otherwise members found positive get a quarter of their
-    # worst case and the others (e.g. a semidefinite point contact, eq. 27) share 90 % of what is left
-    # above the margin
+    # margin (each member's cheapest proof); otherwise the members found not positive (e.g. a semidefinite
+    # point contact, eq. 27) are certified first, at a floor: the lower of 1.25 × their worst case found and
+    # 90 % of what a quarter of the others' worst cases leave above the margin; the members found positive
+    # then get equal targets covering the margin and the least bounds actually certified (a semidefinite
+    # member proven ≥ 0 leaves the others the margin)
     pos = [n for n, (_, v) in vals.items() if v > 0]
     neg = [n for n in vals if n not in pos]
     A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
-    if not holds(A, margin):
-        return None
-    if not neg:
-        t = margin / sum(weights[n] for n in pos)
-        while not holds(sum(weights[n] * t for n in pos), margin):
-            t = float(np.nextafter(t, np.inf))
-        targets = {n: t for n in pos}
-    else:
-        targets = {n: vals[n][1] / 4.0 for n in pos}
-        targets.update({n: -0.9 * (A - margin) / (len(neg) * weights[n]) for n in neg})
+    floors = {n: min(1.25 * vals[n][1], -0.9 * (A - margin) / (len(neg) * weights[n])) for n in neg}
     members = []
-    total = 0.0
-    for name, (sub_keys, v) in vals.items():
-        t = targets[name]
-        sub_fixed = {k: val for k, val in fixed.items() if k.startswith(name + ".")}
+    total = 0.0  # Σ κ_i t_i with t_i what member i is certified at
+
+    def member(name: str, t: float) -> bool:
+        """Certify member ``name`` at ``t`` (or check its fixed value); add its share to ``total``."""
+        nonlocal total
+        sub_keys, v = vals[name]
         if not sub_keys:
             if not v > t:
-                return None
+                return False
             total += weights[name] * t
-            continue
+            return True
+        sub_fixed = {k: val for k, val in fixed.items() if k.startswith(name + ".")}
         c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells,
                     max_depth=max_depth, compose=False, memo=memo)
         members.append(c)
-        if not c.complete:
+        if c.complete:  # every cell's bound is ≥ t
+            total += weights[name] * max(t, c.lower_bound)
+        return c.complete
+
+    for name in neg:
+        if not member(name, floors[name]):
             break
-        total += weights[name] * t
+    else:
+        rest = margin - total
+        t = rest / sum(weights[n] for n in pos) if pos else float("nan")
+        while pos and not holds(total + sum(weights[n] * t for n in pos), margin):
+            t = float(np.nextafter(t, np.inf))
+        if pos and not all(t < vals[n][1] for n in pos):
+            return None
+        for name in pos:
+            if not member(name, t):
+                break
     done = all(m.complete for m in members)
     if done and not holds(total, margin):
         return None
@@ -613,6 +710,27 @@ def _cells_of(leaves, lo_u: np.ndarray, hi_u: np.ndarray, span: np.ndarray) -> t
     return cells, fr
 
 
+def _recall(memo: dict | None, key: tuple, margin: float) -> Certificate | None:
+    """A certificate of ``memo[key]`` at ``margin``, or a complete one whose least cell bound reaches it."""
+    for c in (memo or {}).get(key, ()):
+        if c.margin == margin:
+            return c
+        if c.complete and holds(c.lower_bound, margin):  # its cells prove this margin too
+            return dataclasses.replace(c, margin=float(margin))
+    return None
+
+
+def _bounder(system: System, output: str, theta: ca.SX, v: ca.SX) -> CellBounder | RankOneBounder:
+    """The bounder of ``M_output(θ(v))``: :class:`CellBounder`, and for a force sensor :class:`RankOneBounder`."""
+    bounder = CellBounder(ca.Function(f"M_{output}_of_cell", [v], [certification_matrix(system, output, theta)],
+                                      ["v"], ["M"]))
+    sub = system.subsystems.get(output)
+    if sub is not None and sub.kind == "force":
+        terms = sub.rank_one_terms(system.split(theta)[output], system.law.damping[output])
+        bounder = RankOneBounder(bounder, terms, v)
+    return bounder
+
+
 def certify(
     system: System,
     output: str,
@@ -632,12 +750,19 @@ def certify(
     rigorous (§3: "the sum of positive matrices is a positive matrix"): the
     members depend on disjoint parameters, and by Weyl's inequality
     ``λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i)``; each member is certified over
-    its own sub-box with margin ``t_i`` (``Σ κ_i t_i ≥ margin``: when every
-    member is found positive, ``t_i = margin / Σ κ_i``; otherwise a quarter
-    of the worst case found for members found positive and 90 % of the rest,
-    negative, shared by the others, e.g. a semidefinite point contact). If every member is complete, the
-    whole region is one certified cell (``method="composition"``);
-    otherwise the combination is refined directly.
+    its own sub-box with margin ``t_i`` (``Σ κ_i t_i ≥ margin``). When every
+    member is found positive, ``t_i = margin / Σ κ_i``. Otherwise the members
+    found not positive (a semidefinite force sensor, eq. 27, whose rank-one
+    ``M`` is bounded by :class:`RankOneBounder`) are certified first at a
+    floor (the lower of 1.25 × their worst case found and 90 % of what a
+    quarter of the others' worst cases leave above the margin, shared), and
+    the members found positive then get equal targets
+    that cover the margin and the least bounds actually certified. If every
+    member is complete, the whole region is one certified cell
+    (``method="composition"``); if one is not, the combination is undecided
+    (a direct refinement of the sum cannot do better); if no targets can work
+    (a sampled worst case below its target), the combination is refined
+    directly.
 
     Parameters
     ----------
@@ -655,9 +780,9 @@ def certify(
     max_cells, max_depth : int
         Refinement budget.
     memo : dict, optional
-        Certificates already computed in this run, by output, region, margin and budget (filled here): a
-        combination's members certified again at the same margin are taken from it ('cover' after 'left'
-        and 'right').
+        Certificates already computed in this run, by output, region and budget (filled here): one at the
+        same margin, or a complete one whose cells' least bound reaches ``margin``, is returned instead of
+        certifying again (a combination's members: 'cover' after 'left' and 'right').
 
     Returns
     -------
@@ -677,17 +802,18 @@ def certify(
     keys = list(params) if params else rel
     fixed = dict(fixed or {})
     _check_keys(box, output, rel, keys, fixed)
-    key = (output, float(scale), tuple(keys), tuple(sorted(fixed.items())), float(margin), int(max_cells),
-           int(max_depth), bool(compose and output in system.combinations))
-    if memo is not None and key in memo:
-        return memo[key]
+    key = (output, float(scale), tuple(keys), tuple(sorted(fixed.items())), int(max_cells), int(max_depth),
+           bool(compose and output in system.combinations))
+    known = _recall(memo, key, margin)
+    if known is not None:
+        return known
     if compose and output in system.combinations:
         comp = _compose(system, output, scale=scale, params=params, fixed=fixed, margin=margin, max_cells=max_cells,
                         max_depth=max_depth, memo=memo)
         if comp is not None:
             comp = dataclasses.replace(comp, time_s=time.perf_counter() - t0)
             if memo is not None:
-                memo[key] = comp
+                memo.setdefault(key, []).append(comp)
             return comp
     sb = box.scaled(scale)
     lo_k = np.array([min(sb.lo[box.index(k)], sb.hi[box.index(k)]) for k in keys])
@@ -702,8 +828,7 @@ def certify(
             full[box.index(k)] = float(fixed.get(k, 0.0))
     for a_, k in enumerate(keys):
         full[box.index(k)] = v[a_] * float(span[a_])
-    M = certification_matrix(system, output, full)
-    bounder = CellBounder(ca.Function(f"M_{output}_of_cell", [v], [M], ["v"], ["M"]))
+    bounder = _bounder(system, output, full, v)
 
     def theta_of(vv):
         th = np.zeros(box.dim)
@@ -734,5 +859,5 @@ def certify(
         time_s=time.perf_counter() - t0,
     )
     if memo is not None:
-        memo[key] = cert
+        memo.setdefault(key, []).append(cert)
     return cert

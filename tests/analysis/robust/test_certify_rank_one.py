@@ -1,0 +1,168 @@
+"""The rank-one bound of a force sensor's M (eq. 26) and the compositions it decides (taskfn certify)."""
+
+import json
+import re
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from toolkit.analysis.robust.certify import CellBounder, RankOneBounder, certification_matrix, certify
+from toolkit.analysis.robust.worstcase import WorstCaseProblem, condition_value
+from toolkit.cli import main
+from toolkit.spec.system_file import default_system_path, load_system
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_system(None)
+
+
+def _variant(tmp_path_factory, multi_point: bool):
+    """The default system with a wrist sensor whose a_j ∦ b_j: hand-eye errors of the sensor (W ≠ Ŵ) and,
+    with ``multi_point``, an offset rotated sensor frame and two contact points."""
+    s = default_system_path().read_text(encoding="utf-8")
+    s = s.replace("stiffness_scale = [-0.5, 1.0]   # k from 1e5 to 4e5 N/m",
+                  "stiffness_scale = [-0.5, 1.0]\nhandeye_x_mm = [-2.0, 2.0]\nhandeye_roll_deg = [-2.0, 2.0]")
+    if multi_point:
+        s = s.replace("pose = { xyz_mm = [0.0, 0.0, 0.0], rpy_deg = [0.0, 0.0, 0.0] }    # eT̂f",
+                      "pose = { xyz_mm = [0.0, 20.0, 60.0], rpy_deg = [0.0, 0.0, 30.0] }")
+        s = re.sub(r"\[force_sensors\.wrist\.contact\]  #.*?\n\n", (
+            '[force_sensors.wrist.contact]\nmodel = "multi-point"\npoints = [\n'
+            '  { position_mm = [10.0, 0.0, 100.0], normal = [0.0, 0.0, 1.0], stiffness_N_per_m = 1.0e5 },\n'
+            '  { position_mm = [-10.0, 5.0, 100.0], normal = [0.0, 0.6, 0.8], stiffness_N_per_m = 1.0e5 },\n'
+            ']\nfriction = 0.3\n\n'), s, flags=re.S)
+    p = tmp_path_factory.mktemp("rank_one") / ("multi.toml" if multi_point else "offset.toml")
+    p.write_text(s)
+    return load_system(p)
+
+
+@pytest.fixture(scope="module")
+def multi(tmp_path_factory):
+    return _variant(tmp_path_factory, True)
+
+
+@pytest.fixture(scope="module")
+def offset(tmp_path_factory):
+    return _variant(tmp_path_factory, False)
+
+
+def test_sym_of_rank_one_eigenvalues_and_the_scaled_square_bound():
+    # eig sym(a bᵀ) = (aᵀb ± ‖a‖‖b‖)/2 and 0; −‖a/c − c b‖²/4 below the least, equal at c² = ‖a‖/‖b‖
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        a, b = rng.normal(size=6) * rng.uniform(0.01, 10.0), rng.normal(size=6)
+        lam = np.linalg.eigvalsh(0.5 * (np.outer(a, b) + np.outer(b, a)))[0]
+        exact = 0.5 * (a @ b - np.linalg.norm(a) * np.linalg.norm(b))
+        assert lam == pytest.approx(exact, abs=1e-12 * np.linalg.norm(a) * np.linalg.norm(b))
+        c = rng.uniform(0.1, 10.0)
+        assert -0.25 * np.sum((a / c - c * b) ** 2) <= lam + 1e-12
+        cs = np.sqrt(np.linalg.norm(a) / np.linalg.norm(b))
+        assert -0.25 * np.sum((a / cs - cs * b) ** 2) == pytest.approx(exact, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("which", ["default", "multi"])
+def test_rank_one_terms_sum_to_the_matrix_of_eq26(system, multi, which):
+    s = system if which == "default" else multi
+    f = s.subsystems["wrist"]
+    d = s.law.damping["wrist"]
+    rng = np.random.default_rng(2)
+    keys = [k.split(".", 1)[1] for k in s.box.keys if k.startswith("wrist.")]
+    for _ in range(10):
+        e = {k: rng.uniform(-1.0, 1.0) for k in keys}
+        M = np.asarray(f.M(e, d), float)
+        T = sum(k * np.outer(a, b) for k, a, b in f.rank_one_terms(e, d))
+        assert np.abs(M - T).max() <= 1e-12 * max(1.0, np.abs(M).max())
+    assert len(f.rank_one_terms({}, d)) == (1 if which == "default" else 2)
+
+
+def _bounders(s):
+    P = WorstCaseProblem(s, "wrist")
+    M = certification_matrix(s, "wrist", P.theta_sx)
+    generic = CellBounder(ca.Function("M", [P.u], [M]))
+    terms = s.subsystems["wrist"].rank_one_terms(s.split(P.theta_sx)["wrist"], s.law.damping["wrist"])
+    lo = s.box.lo[P.index] / P.span
+    hi = s.box.hi[P.index] / P.span
+    return RankOneBounder(generic, terms, P.u), generic, lo, hi
+
+
+@pytest.mark.parametrize("which", ["offset", "multi"])
+def test_rank_one_bound_is_below_the_sampled_minimum_and_close_to_it(offset, multi, which):
+    b, generic, lo, hi = _bounders(offset if which == "offset" else multi)
+    rng = np.random.default_rng(11)
+    n_cells = 40
+    frac = np.exp(rng.uniform(np.log(0.01), 0.0, (n_cells, 1))) * rng.uniform(0.5, 1.0, (n_cells, lo.size))
+    r = 0.5 * (hi - lo) * frac
+    c = lo + r + rng.random((n_cells, lo.size)) * (hi - lo - 2 * r)
+    lb1 = b.rank_one_bound(c - r, c + r)
+    lb, _ = b.bound(c - r, c + r)
+    lbg, _ = generic.bound(c - r, c + r)
+    assert (lb >= lb1).all() and (lb >= lbg).all() and np.isfinite(lb1).all()
+    ratio = []
+    for k in range(n_cells):
+        E = rng.uniform(-1.0, 1.0, (400, lo.size))
+        E[:32] = np.sign(E[:32])
+        smin = b.point(c[k] + r[k] * E).min()
+        assert lb[k] <= smin and smin < 0.0  # a_j ∦ b_j: the force sensor alone is indefinite here
+        ratio.append(lb1[k] / smin)
+    if which == "offset":
+        # one term: the bound tracks the least eigenvalue (within 40 %, 15 % on the median cell) and is
+        # tighter than the generic enclosures of M on the large cells (with two terms, Weyl's sum of the
+        # terms' floors is looser, and the generic bound is often the one kept)
+        assert max(ratio) < 1.4 and np.median(ratio) < 1.15
+        big = frac.min(axis=1) > 0.3
+        assert big.any() and (lb1[big] > lbg[big]).all()
+
+
+def test_default_wrist_is_proven_semidefinite_in_one_cell(system, capsys):
+    # eq. (27): sensor frame at the flange, a ∥ b for every normal tilt and stiffness: sym M ⪰ 0 exactly
+    cert = certify(system, "wrist", margin=-1e-12)
+    assert cert.complete and len(cert.cells) == 1 and -1e-20 <= cert.lower_bound <= 0.0
+    # at the default margin it is refuted (λ_min = 0 < 1e-9): semidefinite, not definite
+    assert main(["certify", "--of", "wrist"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  wrist: refuted" in out and "semidefinite to rounding: λ_min ≥ -" in out
+
+
+@pytest.mark.slow
+def test_insertion_full_box_is_proven_with_the_default_budget(system, tmp_path, capsys):
+    # the user's path: `taskfn certify --of insertion`, every option at its default
+    out = tmp_path / "ins.json"
+    assert main(["certify", "--of", "insertion", "-o", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    (res,) = rep["results"]
+    assert res["method"] == "composition" and res["complete"] and rep["verdict"]["holds"]
+    m = {x["output"]: x for x in res["members"]}
+    assert m["wrist"]["n_cells"] == 1 and m["wrist"]["lower_bound"] >= -1e-20
+    assert m["right"]["complete"] and m["right"]["margin"] >= 2e-9 and len(res["keys"]) == 14
+    lb = res["lower_bound"]
+    assert lb >= 1e-9
+    th = np.random.default_rng(9).uniform(system.box.lo, system.box.hi, (4000, system.box.dim))
+    assert condition_value(system.evaluate(th)["insertion"], "sym").min() >= lb
+
+
+def test_a_member_certified_earlier_at_a_lower_margin_is_reused_when_its_bound_suffices(system):
+    memo = {}
+    right = certify(system, "right", scale=0.5, memo=memo)
+    ins = certify(system, "insertion", scale=0.5, memo=memo)
+    assert ins.complete and ins.method == "composition"
+    r = {x.output: x for x in ins.members}["right"]
+    assert r.margin > right.margin and r.cells is right.cells  # the same proof, its least bound ≥ the new target
+    assert right.lower_bound >= r.margin
+
+
+def test_an_indefinite_force_member_is_certified_first_and_the_camera_covers_its_bound(offset):
+    # hand-eye errors of the sensor make the wrist indefinite (a ∦ b); at a quarter of the box its rank-one
+    # bound (< 0) is certified first and the camera's target rises by what it takes: Σ κ_i t_i ≥ margin
+    cert = certify(offset, "insertion", scale=0.25, max_cells=400)
+    assert cert.complete and cert.method == "composition"
+    m = {x.output: x for x in cert.members}
+    assert m["wrist"].complete and m["wrist"].lower_bound < 0.0 and m["wrist"].margin <= m["wrist"].lower_bound
+    w = offset.combinations["insertion"]
+    assert w["wrist"] * m["wrist"].lower_bound + w["right"] * m["right"].margin >= cert.margin
+    lb = cert.cells[0].lower_bound
+    sb = offset.box.scaled(0.25)
+    th = np.random.default_rng(3).uniform(np.minimum(sb.lo, sb.hi), np.maximum(sb.lo, sb.hi), (3000, offset.box.dim))
+    vals = condition_value(offset.evaluate(th)["wrist"], "sym")
+    assert vals.min() < 0.0 and vals.min() >= m["wrist"].lower_bound
+    assert condition_value(offset.evaluate(th)["insertion"], "sym").min() >= lb >= cert.margin
