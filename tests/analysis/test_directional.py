@@ -144,9 +144,10 @@ def test_cli_certify_of_a_25d_system_proves_nothing_for_2_5d_outputs_and_the_smo
     res = {r["output"]: r for r in rep["results"]}
     assert res["left"]["method"] == "directional" and rep["verdict"]["status"]["left"] == "undecided"
     assert res["left"]["worst"]["margin"] > 0.4 and res["left"]["fractions"]["certified"] == 0.0
-    assert cli.main(["certify", "--of", "wrist", "--json"]) == 1
+    assert cli.main(["certify", "--of", "wrist", "--json"]) == 0    # semidefinite by design: proven (eq. 27)
     ref = json.loads(capsys.readouterr().out)["results"][0]
     assert res["wrist"]["fractions"] == ref["fractions"] and res["wrist"]["n_cells"] == ref["n_cells"]
+    assert res["wrist"]["complete"] and res["wrist"]["expected"] == "semidefinite"
     # a slice cannot apply to a 2.5-D output: one line, exit 2
     assert cli.main(["certify", path, "--of", "left", "--params", "left.fx_scale"]) == 2
     err = capsys.readouterr().err.strip()

@@ -321,11 +321,8 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
                                                f"not proven (2.5-D: no proof; worst μ = {w['margin']:.4g} found)")),
                       soft_wrap=True)
         elif st == "refuted":
-            lb = res[o].get("lower_bound", float("nan"))
             con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the box"),
                       soft_wrap=True)
-            if -abs(res[o]["margin"]) <= lb < res[o]["margin"]:  # e.g. a force sensor alone
-                con.print(escape(f"      semidefinite to rounding: λ_min ≥ {lb:.2g} certified everywhere (eq. 27)"), soft_wrap=True)
         elif st == "undecided" and res[o].get("method") == "composition":
             open_ = [m for m in res[o]["members"] if not m["complete"]]
             why = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} {m['fractions']['undecided']:.1%} undecided after "
@@ -356,7 +353,10 @@ def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
     con = console()
     con.print(t)
     for r in rep["results"]:
-        if r.get("complete") and "lower_bound" in r:
+        if r.get("complete") and "lower_bound" in r and r.get("expected") == "semidefinite":
+            con.print(f"{r['output']}: certified semidefinite, λ_min(sym M) ≥ {r['lower_bound']:.2g} over the whole "
+                      f"region (rank-1 point contact, eq. 27: required ≥ {r['margin']:.2g})")
+        elif r.get("complete") and "lower_bound" in r:
             con.print(f"{r['output']}: certified λ_min(sym M) ≥ {r['lower_bound']:.4g} over the whole region")
         if r.get("method") == "composition" and r.get("complete"):
             parts = ", ".join(f"{m['output']} ≥ {m['lower_bound']:.3g} ({m['n_cells']} cell{'s' * (m['n_cells'] != 1)})"

@@ -25,6 +25,9 @@ import numpy as np
 #: default relative tolerance for rank / semidefiniteness decisions
 RANK_RTOL = 1e-9
 
+#: a matrix semidefinite by design (a point contact, eq. 27) passes where λ_min(sym M) ≥ −SEMIDEFINITE_RTOL·max|eig(sym M)|
+SEMIDEFINITE_RTOL = 1e-9
+
 #: default margin of the positivity rule: a condition holds where value ≥ DEFAULT_MARGIN
 DEFAULT_MARGIN = 1e-9
 

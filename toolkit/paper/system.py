@@ -93,6 +93,13 @@ class System:
         """Whether a camera servoes 2.5-D features (eq. 18): its margins are the directional test's."""
         return any(c.is_25d for c in self.cameras.values())
 
+    def semidefinite_by_design(self, name: str) -> bool:
+        """Whether output ``name`` is a force sensor with a point contact: ``M_f`` of rank 1 (eq. 27), so its
+        condition is ``λ_min(sym M) ≥ 0`` to rounding (:data:`~toolkit.paper.positivity.SEMIDEFINITE_RTOL`),
+        and its combinations supply the other directions."""
+        s = self.subsystems.get(name)
+        return s is not None and s.kind == "force" and s.contact.kind == "point"
+
     def smooth_part(self) -> System:
         """The system without its 2.5-D cameras: the other sensors, the combinations of those only and
         their calibration errors (outputs whose ``M`` is a smooth function of θ; the same parameter keys)."""

@@ -25,7 +25,15 @@ import numpy as np
 
 from toolkit._version import __version__
 from toolkit.paper.combination import combination_matrix
-from toolkit.paper.positivity import classify, condition_number, holds, lambda_min_sym, min_real_eig, sym
+from toolkit.paper.positivity import (
+    SEMIDEFINITE_RTOL,
+    classify,
+    condition_number,
+    holds,
+    lambda_min_sym,
+    min_real_eig,
+    sym,
+)
 from toolkit.paper.system import System
 
 UNITS = {
@@ -35,10 +43,6 @@ UNITS = {
     "eq9_residual": "1 (Frobenius norm)",
     "theta": "file units of each parameter (see 'unit')",
 }
-
-
-#: relative tolerance under which λ_min(sym M) counts as 0 (semi-definite)
-PSD_RTOL = 1e-9
 
 
 def _sensors_of(system: System, name: str) -> set[str]:
@@ -117,7 +121,7 @@ def sampled_section(system: System, n_samples: int = 4096, seed: int = 0, method
         i = int(np.argmin(lam))
         j = int(np.argmin(rev))
         scale = np.abs(np.linalg.eigvalsh(sym(Ms[name]))).max(axis=-1)
-        psd = lam >= -PSD_RTOL * scale
+        psd = lam >= -SEMIDEFINITE_RTOL * scale
         sensors = _sensors_of(system, name)
         res: dict[str, Any] = {
             "lambda_min_sym": {"min": float(lam[i]), "at": _theta_dict(system, thetas[i], sensors),
@@ -192,12 +196,6 @@ def build_report(system: System, n_samples: int | None = None, seed: int = 0, me
     return rep
 
 
-def _expected_semidefinite(system: System, name: str) -> bool:
-    """A force sensor with a point contact: ``M_f = (k/b) n nᵀ`` is of rank 1 (eq. 27), semi-definite by design."""
-    s = system.subsystems.get(name)
-    return s is not None and s.kind == "force" and s.contact.kind == "point"
-
-
 def verdict_section(system: System, rep: dict[str, Any]) -> dict[str, Any]:
     """The report's one verdict: every required condition over the sampled set (and the worst case found).
 
@@ -212,7 +210,7 @@ def verdict_section(system: System, rep: dict[str, Any]) -> dict[str, Any]:
     for name, res in rep["sampled"]["results"].items():
         lam = res["lambda_min_sym"]
         nom = rep["nominal"]["subsystems"].get(name) or rep["nominal"]["combinations"].get(name)
-        if _expected_semidefinite(system, name):
+        if system.semidefinite_by_design(name):
             ok = lam["fraction_semidefinite"] == 1.0 and nom["definiteness"] != "indefinite"
             conds.append({"output": name, "expected": "semidefinite", "holds": bool(ok),
                           "condition": "λmin(sym M) ≥ 0 (rank-1 point contact, eq. 27: semi-definite expected)",

@@ -33,11 +33,6 @@ def has_25d(system: System) -> bool:
     return system.has_25d
 
 
-def _semidefinite(system: System, name: str) -> bool:
-    s = system.subsystems.get(name)
-    return s is not None and s.kind == "force" and s.contact.kind == "point"
-
-
 def _theta_dict(system: System, theta: np.ndarray) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, float]] = {}
     for p, v in zip(system.box.params, theta):
@@ -61,7 +56,7 @@ def build_report_25d(system: System, n_samples: int = DEFAULT_SAMPLES_25D, seed:
         i = int(np.argmin(v))
         refined = directional_margin(system, o, thetas[i], D)
         worst = min(float(v[i]), refined["margin"])
-        ok = v >= -SEMIDEFINITE_TOL if _semidefinite(system, o) else holds(v)
+        ok = v >= -SEMIDEFINITE_TOL if system.semidefinite_by_design(o) else holds(v)
         sampled[o] = {"min": worst, "at": _theta_dict(system, thetas[i]), "fraction": float(np.mean(ok)),
                       "direction": refined["direction"].tolist()}
     rep = {"taskfn_version": __version__, "kind": "directional",
@@ -82,7 +77,7 @@ def build_report_25d(system: System, n_samples: int = DEFAULT_SAMPLES_25D, seed:
 def _verdict(system: System, rep: dict[str, Any]) -> dict[str, Any]:
     conds = []
     for o, r in rep["sampled"]["results"].items():
-        semi = _semidefinite(system, o)
+        semi = system.semidefinite_by_design(o)
         nom = rep["nominal"][o]
         ok = r["fraction"] == 1.0 and (nom >= -SEMIDEFINITE_TOL if semi else bool(holds(nom))) and \
             (r["min"] >= -SEMIDEFINITE_TOL if semi else bool(holds(r["min"])))

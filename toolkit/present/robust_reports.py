@@ -23,7 +23,7 @@ from toolkit.analysis.robust.worstcase import DEFAULT_SAMPLES, DEFAULT_STARTS, W
 from toolkit.errors import InputError
 from toolkit.io import write_text_atomic
 from toolkit.native.codegen import cache_dir
-from toolkit.paper.positivity import DEFAULT_MARGIN
+from toolkit.paper.positivity import DEFAULT_MARGIN, SEMIDEFINITE_RTOL, sym
 from toolkit.paper.system import System
 
 SCHEMA = "taskfn.robust/1"
@@ -68,6 +68,24 @@ def radius_report(system: System, outputs: Sequence[str] | None = None, conditio
     return {"schema": SCHEMA, "kind": "radius", "system": system.name, "results": res, "time_s": time.perf_counter() - t0}
 
 
+def required_margin(system: System, output: str, margin: float) -> float:
+    """What ``taskfn certify`` proves for ``output``: ``λ_min(sym M) ≥ margin``, or for a sensor semidefinite by
+    design (a point contact, eq. 27, as in ``taskfn report``) ``≥ −SEMIDEFINITE_RTOL · max|eig(sym M(0))|``."""
+    if not system.semidefinite_by_design(output):
+        return margin
+    M0 = system.evaluate(system.box.nominal()[None, :])[output][0]
+    return -SEMIDEFINITE_RTOL * float(np.abs(np.linalg.eigvalsh(sym(M0))).max())
+
+
+def _certify_one(system: System, output: str, *, margin: float, cells: bool, **kw):
+    """One output's certificate at its required margin (:func:`required_margin`) and its JSON."""
+    c = certify(system, output, margin=required_margin(system, output, margin), **kw)
+    d = c.as_dict(cells=cells)
+    if system.semidefinite_by_design(output):
+        d["expected"] = "semidefinite"
+    return c, d
+
+
 def certify_report(system: System, outputs: Sequence[str] | None = None, *, params: Sequence[str] | None = None,
                    scale: float = 1.0, margin: float = DEFAULT_MARGIN, max_cells: int = DEFAULT_MAX_CELLS, cells: bool = False):
     """Certificates of every output: ``({"results": [Certificate.as_dict()…]}, [Certificate…])``."""
@@ -77,18 +95,21 @@ def certify_report(system: System, outputs: Sequence[str] | None = None, *, para
         raise InputError(f"certify --params: unknown parameter {unknown[0]!r}; known: {', '.join(system.box.keys)}")
     if system.has_25d:
         return _certify_report_25d(system, _outputs(system, outputs), params, scale, margin, max_cells, cells, t0)
-    certs, memo = [], {}     # a combination's members are the cameras certified just before
+    certs, results, memo = [], [], {}     # a combination's members are the sensors certified just before
     for o in _outputs(system, outputs):
         ps = None
         if params:
             ps = [p for p in params if p in [system.box.keys[j] for j in WorstCaseProblem(system, o).index]]
             if not ps:
                 continue
-        certs.append(certify(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells, memo=memo))
+        c, d = _certify_one(system, o, scale=scale, params=ps, margin=margin, max_cells=max_cells, memo=memo,
+                            cells=cells)
+        certs.append(c)
+        results.append(d)
     if not certs:
         raise InputError("certify: no output depends on the parameters given")
     rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale,
-           "results": [c.as_dict(cells=cells) for c in certs], "time_s": time.perf_counter() - t0}
+           "results": results, "time_s": time.perf_counter() - t0}
     rep["verdict"] = certify_verdict(rep["results"])
     return rep, certs
 
@@ -135,9 +156,9 @@ def _certify_report_25d(system: System, outs: list[str], params, scale: float, m
             ps = [p for p in params if p in [smooth.box.keys[j] for j in WorstCaseProblem(smooth, o).index]]
             if not ps:
                 continue
-        c = certify(smooth, o, scale=scale, params=ps, margin=margin, max_cells=max_cells)
+        c, d = _certify_one(smooth, o, scale=scale, params=ps, margin=margin, max_cells=max_cells, cells=cells)
         certs.append(c)
-        results.append(c.as_dict(cells=cells))
+        results.append(d)
     if not results:
         raise InputError("certify: no output depends on the parameters given")
     rep = {"schema": SCHEMA, "kind": "certify", "system": system.name, "scale": scale, "results": results,

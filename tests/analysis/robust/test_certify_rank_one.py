@@ -114,14 +114,22 @@ def test_rank_one_bound_is_below_the_sampled_minimum_and_close_to_it(offset, mul
         assert big.any() and (lb1[big] > lbg[big]).all()
 
 
-def test_default_wrist_is_proven_semidefinite_in_one_cell(system, capsys):
+def test_default_wrist_is_proven_semidefinite_in_one_cell(system, tmp_path, capsys):
     # eq. (27): sensor frame at the flange, a ∥ b for every normal tilt and stiffness: sym M ⪰ 0 exactly
     cert = certify(system, "wrist", margin=-1e-12)
     assert cert.complete and len(cert.cells) == 1 and -1e-20 <= cert.lower_bound <= 0.0
-    # at the default margin it is refuted (λ_min = 0 < 1e-9): semidefinite, not definite
-    assert main(["certify", "--of", "wrist"]) == 1
-    out = capsys.readouterr().out
-    assert "FAIL  wrist: refuted" in out and "semidefinite to rounding: λ_min ≥ -" in out
+    # the API's condition at the default margin is refuted (λ_min = 0 < 1e-9: semidefinite, not definite) ...
+    assert not certify(system, "wrist", max_cells=20).complete
+    # ... and `taskfn certify` requires what `taskfn report` requires of it: semidefinite to rounding
+    out = tmp_path / "wrist.json"
+    assert main(["certify", "--of", "wrist", "-o", str(out)]) == 0
+    (r,) = json.loads(out.read_text())["results"]
+    nominal = np.linalg.eigvalsh(np.asarray(system.evaluate(system.box.nominal()[None])["wrist"][0]))
+    assert r["expected"] == "semidefinite" and r["complete"] and r["n_cells"] == 1
+    assert r["margin"] == pytest.approx(-1e-9 * np.abs(nominal).max(), rel=1e-12) and r["lower_bound"] >= r["margin"]
+    assert main(["certify", "--of", "wrist"]) == 0
+    text = capsys.readouterr().out
+    assert "wrist: certified semidefinite, λ_min(sym M) ≥ -" in text and text.strip().splitlines()[-1].startswith("PROVEN")
 
 
 @pytest.mark.slow
