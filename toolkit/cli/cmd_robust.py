@@ -113,7 +113,7 @@ def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, 
     from rich.table import Table
 
     t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g}), 2.5-D: directional test")
-    for c in ("output", "worst μ", "best sample", "time [s]"):
+    for c in ("output", "worst μ", "best sample", escape("time [s]")):
         t.add_column(c)
     for r in res:
         t.add_row(r["output"], fmt(r["value"]), fmt(r["sampled_value"]), f"{r['time_s']:.1f}")
@@ -132,7 +132,7 @@ def _print_worst_case(sysobj, rep: dict, scale: float) -> None:
     from rich.table import Table
 
     t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g})")
-    for c in ("output", "condition", "worst", "sym M there", "best sample", "verified", "time [s]"):
+    for c in ("output", "condition", "worst", "sym M there", "best sample", "verified", escape("time [s]")):
         t.add_column(c)
     for r in rep["results"]:
         t.add_row(r["output"], r["condition"], fmt(r["value"]), r["definiteness"], fmt(r["sampled_value"]),
@@ -230,7 +230,7 @@ def _print_radius(sysobj, rep: dict, margin: float, weakest: int) -> None:
 
     con = console()
     t = Table(title=f"Robustness radius — {sysobj.name} (condition ≥ {margin:g})")
-    for c in ("output", "condition", "status", "box scale s*", "breaks at", "time [s]"):
+    for c in ("output", "condition", "status", "box scale s*", "breaks at", escape("time [s]")):
         t.add_column(c)
     for r in rep["results"]:
         t.add_row(r["output"], r["condition"], r["status"], fmt(r["scale"]), fmt(r["scale_break"]), f"{r['time_s']:.2f}")
@@ -284,7 +284,7 @@ def certify(
     out_file: Path | None = JSON_FILE_OPT,
     plot: Path | None = typer.Option(None, "--plot", help="Margin map with the zero contour and the cells shaded (needs exactly two --params)."),
 ) -> None:
-    """Prove λ_min(sym M) ≥ margin over whole cells (Taylor models and affine arithmetic over the CasADi graph); sampled verdicts stay 'sampled'."""
+    """Prove λ_min(sym M) ≥ margin over whole cells (Taylor models and affine arithmetic over the CasADi graph); a point-contact force sensor is proven semidefinite (eq. 27) whatever the margin; sampled verdicts stay 'sampled'."""
     from toolkit.present.robust_reports import certify_report
 
     sysobj = load_system(system)
@@ -321,12 +321,15 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
                                                f"not proven (2.5-D: no proof; worst μ = {w['margin']:.4g} found)")),
                       soft_wrap=True)
         elif st == "refuted":
-            con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the box"),
-                      soft_wrap=True)
+            semi = " (required semidefinite, eq. 27)" if res[o].get("expected") == "semidefinite" else ""
+            con.print(escape(f"FAIL  {o}: refuted: a re-verified counterexample in {f['refuted']:.1%} of the "
+                             f"box{semi}"), soft_wrap=True)
         elif st == "undecided" and res[o].get("method") == "composition":
             open_ = [m for m in res[o]["members"] if not m["complete"]]
-            why = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} {m['fractions']['undecided']:.1%} undecided after "
-                            f"{m['n_cells']} cells" for m in open_)
+            why = ", ".join(f"{m['output']} ≥ {m['margin']:.3g} "
+                            + (f"refuted in {m['fractions']['refuted']:.1%}" if m["fractions"]["refuted"] > 0 else
+                               f"{m['fractions']['undecided']:.1%} undecided")
+                            + f" after {m['n_cells']} cells" for m in open_)
             con.print(escape(f"FAIL  {o}: not proven by composition: {why} (raise --max-cells, or narrow --params / "
                              f"--scale)"), soft_wrap=True)
         elif st == "undecided":
@@ -343,8 +346,9 @@ def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
     from rich.table import Table
 
     test = "λ_min(sym M); 2.5-D: directional μ" if sysobj.has_25d else "λ_min(sym M)"
-    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, {test} ≥ {margin:g})")
-    for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", "time [s]"):
+    semi = "; point contacts: semidefinite" if any(r.get("expected") == "semidefinite" for r in rep["results"]) else ""
+    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, {test} ≥ {margin:g}{semi})")
+    for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", escape("time [s]")):
         t.add_column(c)
     for r in rep["results"]:
         f = r["fractions"]
@@ -359,9 +363,11 @@ def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
         elif r.get("complete") and "lower_bound" in r:
             con.print(f"{r['output']}: certified λ_min(sym M) ≥ {r['lower_bound']:.4g} over the whole region")
         if r.get("method") == "composition" and r.get("complete"):
-            parts = ", ".join(f"{m['output']} ≥ {m['lower_bound']:.3g} ({m['n_cells']} cell{'s' * (m['n_cells'] != 1)})"
-                              for m in r["members"])
-            con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i) with {parts}")
+            w = sysobj.combinations[r["output"]]
+            parts = " + ".join(f"{w[m['output']]:g} × {m['output']} ≥ {m['lower_bound']:.3g} ("
+                               + ("at its fixed errors" if m.get("method") == "point" else
+                                  f"{m['n_cells']} cell{'s' * (m['n_cells'] != 1)}") + ")" for m in r["members"])
+            con.print(f"{r['output']}: by composition, λ_min(Σ κ_i M_i) ≥ Σ κ_i λ_min(M_i): {parts}")
     con.print(_CERTIFY_NOTE)
 
 

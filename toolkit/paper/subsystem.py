@@ -598,12 +598,16 @@ class ForceSubsystem:
 
         Returns
         -------
-        list of (k [N/m], a (6,) [m/(N·s)], b (6,) [1])
+        list of (k, a, b)
+            ``k`` [N/m]; ``a`` (6,) [m/(N·s) ×3, rad·m/(N·m·s) ×3]; ``b`` (6,) [1 ×3, m ×3] (the torque rows
+            carry the lever arms of ``g``).
         """
         pts = self._contact_points(err)
-        if self.contact.kind == "point":
+        if self.contact.kind == "point":  # eq. (25): linear forces only, at the sensor origin
             k, n, p = pts[0]
             pts = [(k, n, 0.0 * p)]
+        elif self.contact.kind != "multi-point":
+            raise InputError(f"force sensor {self.name!r}: unknown contact model {self.contact.kind!r}")
         B_inv = damping_matrix(1.0 / np.asarray(damping, float))
         W = twist_transform(self.true_eTf(err))
         W_hat_inv = twist_transform(inv_transform(self.eTf))
@@ -619,13 +623,12 @@ class ForceSubsystem:
         ``damping`` is the diagonal of the controller's ``B`` [N·s/m ×3,
         N·m·s/rad ×3] (:attr:`toolkit.paper.law.ControlLaw.damping`).
         """
-        K = self.stiffness(err)
-        B_inv = damping_matrix(1.0 / np.asarray(damping, float))
-        W = twist_transform(self.true_eTf(err))
-        W_hat = twist_transform(self.eTf)
-        W_hat_inv = twist_transform(inv_transform(self.eTf))
-        M = W_hat_inv @ (B_inv @ (K @ W))
-        return {"M": M, "K": K, "B": damping_matrix(damping), "W": W, "W_hat": W_hat}
+        M = None
+        for k, a, b in self.rank_one_terms(err, damping):  # Ŵ⁻¹ B⁻¹ K W = Σ_j k_j a_j b_jᵀ
+            t = k * (a @ b.T) if bk.is_symbolic(a, b) else k * np.outer(a, b)
+            M = t if M is None else M + t
+        return {"M": M, "K": self.stiffness(err), "B": damping_matrix(damping),
+                "W": twist_transform(self.true_eTf(err)), "W_hat": twist_transform(self.eTf)}
 
     def M(self, err: Mapping[str, Any] | None, damping: np.ndarray) -> Any:
         """``Ŵ_f⁻¹ B⁻¹ (∂τ/∂r) W_f`` (eq. 26; eq. 27 for a point contact), 6×6 [s⁻¹]."""

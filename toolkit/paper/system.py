@@ -94,9 +94,12 @@ class System:
         return any(c.is_25d for c in self.cameras.values())
 
     def semidefinite_by_design(self, name: str) -> bool:
-        """Whether output ``name`` is a force sensor with a point contact: ``M_f`` of rank 1 (eq. 27), so its
-        condition is ``λ_min(sym M) ≥ 0`` to rounding (:data:`~toolkit.paper.positivity.SEMIDEFINITE_RTOL`),
-        and its combinations supply the other directions."""
+        """Whether output ``name`` is a force sensor with a point contact: ``M_f`` of rank 1 (eq. 27), at best
+        semidefinite, so what is required of it is ``λ_min(sym M) ≥ 0`` to rounding
+        (:data:`~toolkit.paper.positivity.SEMIDEFINITE_RTOL`) and its combinations supply the other directions.
+        It holds in eq. 27's set-up (sensor frame at the flange, isotropic force damping, no sensor hand-eye
+        error: ``Ŵ⁻¹B⁻¹g ∥ Wᵀg``); an offset or miscalibrated sensor frame makes ``sym M_f`` indefinite, and
+        the requirement fails."""
         s = self.subsystems.get(name)
         return s is not None and s.kind == "force" and s.contact.kind == "point"
 

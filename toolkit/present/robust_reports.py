@@ -69,8 +69,17 @@ def radius_report(system: System, outputs: Sequence[str] | None = None, conditio
 
 
 def required_margin(system: System, output: str, margin: float) -> float:
-    """What ``taskfn certify`` proves for ``output``: ``λ_min(sym M) ≥ margin``, or for a sensor semidefinite by
-    design (a point contact, eq. 27, as in ``taskfn report``) ``≥ −SEMIDEFINITE_RTOL · max|eig(sym M(0))|``."""
+    """The margin ``taskfn certify`` proves for ``output``.
+
+    ``margin``, or for a force sensor with a point contact (semidefinite by design, eq. 27; ``taskfn
+    report`` requires the same of it, relative to each sample's ``max|eig|``)
+    ``−SEMIDEFINITE_RTOL · max|eig(sym M(θ = 0))|`` whatever ``margin``.
+
+    Returns
+    -------
+    float
+        In the units of ``M`` (1 for a camera, s⁻¹ for a force sensor); −4e-7 s⁻¹ for the default wrist.
+    """
     if not system.semidefinite_by_design(output):
         return margin
     M0 = system.evaluate(system.box.nominal()[None, :])[output][0]

@@ -68,11 +68,16 @@ def test_rank_one_terms_sum_to_the_matrix_of_eq26(system, multi, which):
     d = s.law.damping["wrist"]
     rng = np.random.default_rng(2)
     keys = [k.split(".", 1)[1] for k in s.box.keys if k.startswith("wrist.")]
+    from toolkit.models.geometry import inv_transform, twist_transform
+
+    W_hat_inv = twist_transform(inv_transform(f.eTf))
     for _ in range(10):
         e = {k: rng.uniform(-1.0, 1.0) for k in keys}
-        M = np.asarray(f.M(e, d), float)
+        m = f.matrices(e, d)
+        ref = W_hat_inv @ np.diag(1.0 / d) @ m["K"] @ m["W"]  # eq. (26) from K (eq. 24-25) and the frames
         T = sum(k * np.outer(a, b) for k, a, b in f.rank_one_terms(e, d))
-        assert np.abs(M - T).max() <= 1e-12 * max(1.0, np.abs(M).max())
+        assert np.abs(ref - T).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+        assert np.abs(np.asarray(f.M(e, d), float) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
     assert len(f.rank_one_terms({}, d)) == (1 if which == "default" else 2)
 
 
@@ -119,7 +124,7 @@ def test_default_wrist_is_proven_semidefinite_in_one_cell(system, tmp_path, caps
     cert = certify(system, "wrist", margin=-1e-12)
     assert cert.complete and len(cert.cells) == 1 and -1e-20 <= cert.lower_bound <= 0.0
     # the API's condition at the default margin is refuted (λ_min = 0 < 1e-9: semidefinite, not definite) ...
-    assert not certify(system, "wrist", max_cells=20).complete
+    assert certify(system, "wrist", max_cells=20).fractions["refuted"] == 1.0
     # ... and `taskfn certify` requires what `taskfn report` requires of it: semidefinite to rounding
     out = tmp_path / "wrist.json"
     assert main(["certify", "--of", "wrist", "-o", str(out)]) == 0
@@ -174,3 +179,69 @@ def test_an_indefinite_force_member_is_certified_first_and_the_camera_covers_its
     vals = condition_value(offset.evaluate(th)["wrist"], "sym")
     assert vals.min() < 0.0 and vals.min() >= m["wrist"].lower_bound
     assert condition_value(offset.evaluate(th)["insertion"], "sym").min() >= lb >= cert.margin
+
+
+def _pair(tmp_path):
+    """The default system with a second point-contact sensor (its own hand-eye errors) and the combination
+    'pair' = ½ wrist + ½ wrist2, negative almost everywhere."""
+    s = default_system_path().read_text(encoding="utf-8")
+    block = s[s.index("[force_sensors.wrist]"):].replace("force_sensors.wrist", "force_sensors.wrist2")  # to the end
+    block = block.replace("stiffness_scale = [-0.5, 1.0]   # k from 1e5 to 4e5 N/m",
+                          "stiffness_scale = [-0.5, 1.0]\nhandeye_x_mm = [-20.0, 20.0]\nhandeye_roll_deg = [-20.0, 20.0]")
+    s = s + "\n" + block + "\n[combinations.pair]\nwrist = 0.5\nwrist2 = 0.5\n"
+    p = tmp_path / "pair.toml"
+    p.write_text(s)
+    return p
+
+
+def test_a_fixed_member_is_bounded_at_its_point_and_a_false_combination_is_never_proven(tmp_path, capsys):
+    # the first member fixed at θ = 0 (λ_min = 0 exactly), the second negative on most of its slice: no proof
+    path = _pair(tmp_path)
+    s = load_system(path)
+    keys = ["wrist2.handeye_x_mm", "wrist2.handeye_roll_deg"]
+    th = np.zeros((4000, s.box.dim))
+    rng = np.random.default_rng(6)
+    for k in keys:
+        p = s.box.params[s.box.index(k)]
+        th[:, s.box.index(k)] = rng.uniform(p.lo, p.hi, 4000)
+    assert condition_value(s.evaluate(th)["pair"], "sym").min() < -1.0
+    cert = certify(s, "pair", params=keys, margin=0.0, max_cells=200)
+    assert not cert.complete and cert.fractions["certified"] < 1.0
+    assert main(["certify", str(path), "--of", "pair", "--params", ",".join(keys), "--margin", "0"]) == 1
+    assert "NOT PROVEN  pair" in capsys.readouterr().out
+    # a combination that holds on its slice: the fixed wrist is a member certificate at its point (method "point")
+    ins = certify(load_system(None), "insertion", params=["right.u0_px", "right.v0_px"])
+    m = {x.output: x for x in ins.members}
+    assert ins.complete and m["wrist"].method == "point" and m["wrist"].keys == ()
+    w = load_system(None).combinations["insertion"]
+    assert w["wrist"] * m["wrist"].lower_bound + w["right"] * m["right"].lower_bound >= ins.cells[0].lower_bound
+
+
+def test_a_member_of_weight_zero_adds_nothing(tmp_path, capsys):
+    s = default_system_path().read_text(encoding="utf-8")
+    i = s.index("[combinations.insertion]")
+    tail = s[i:]
+    head = tail.split("\n\n", 1)[0]
+    body = "[combinations.insertion]\nright = 1.0\nwrist = 0.0"
+    p = tmp_path / "k0.toml"
+    p.write_text(s[:i] + body + tail[len(head):])
+    system = load_system(p)
+    assert system.combinations["insertion"]["wrist"] == 0.0
+    cert = certify(system, "insertion", scale=0.5)
+    assert cert.complete and [x.output for x in cert.members] == ["right"]
+    assert main(["certify", str(p), "--of", "insertion", "--scale", "0.5"]) == 0
+
+
+def test_a_certificate_is_reused_only_when_complete_and_its_bound_reaches_the_margin(system):
+    from toolkit.analysis.robust.certify import _recall
+
+    memo = {}
+    keys = ["left.u0_px", "left.v0_px"]
+    low = certify(system, "left", params=keys, memo=memo)
+    assert low.complete and 0.5 < low.lower_bound < 0.99
+    key = next(iter(memo))
+    assert _recall(memo, key, low.margin) is low
+    assert _recall(memo, key, 0.5 * low.lower_bound).cells is low.cells                 # reached: reused
+    assert _recall(memo, key, 1.01 * low.lower_bound) is None                           # not reached
+    high = certify(system, "left", params=keys, margin=2.0, max_cells=8, memo=memo)       # incomplete
+    assert not high.complete and _recall(memo, key, 1.5) is None

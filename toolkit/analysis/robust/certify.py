@@ -74,6 +74,13 @@ def _spectral(X: np.ndarray, fn) -> np.ndarray:
     return np.einsum("...ij,...j,...kj->...ik", V, fn(w), V, optimize=True)
 
 
+def _centre_radius(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Centres ``c`` and half-widths ``r`` (rounded up) of the cells ``[lo_b, hi_b]``: ``[lo, hi] ⊆ c ± r``."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = 0.5 * (lo + hi)
+    return c, np.nextafter(np.maximum(hi - c, c - lo), np.inf)
+
+
 def _vertex_bound(S0: np.ndarray, A: np.ndarray, E: np.ndarray, extra_scale: np.ndarray, want_vertex: bool = False) -> tuple:
     """``min_{ε ∈ [-1,1]^D} λ_min(S0 + Σ ε_k A_k) − ρ(E)``, a rigorous lower bound, and ``‖A_k‖₂``.
 
@@ -195,12 +202,6 @@ class CellBounder:
         Ms = np.asarray(self._maps[B](U.T).full()).reshape(self.n, B, self.n).transpose(1, 0, 2)
         return np.linalg.eigvalsh(sym_part(Ms))[:, 0]
 
-    @staticmethod
-    def _cells(lo, hi):
-        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        c = 0.5 * (lo + hi)
-        return c, np.nextafter(np.maximum(hi - c, c - lo), np.inf)
-
     def _mat(self, x: np.ndarray) -> np.ndarray:
         """Output nonzeros (column-major ``i + j n``) with trailing axes ``(…, B)`` → ``(B, …, n, n)``."""
         n = self.n
@@ -210,7 +211,7 @@ class CellBounder:
 
     def affine_bound(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The affine-arithmetic bound over cells ``[lo_b, hi_b]`` (B × d each), and its split scores (B × d)."""
-        c, r = self._cells(lo, hi)
+        c, r = _centre_radius(lo, hi)
         d = c.shape[1]
         with np.errstate(all="ignore"):
             (x0, xa, xe), = self.A_M(c, r)
@@ -232,7 +233,7 @@ class CellBounder:
 
     def taylor_bound(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """The second-order Taylor-model bound over cells ``[lo_b, hi_b]`` (B × d each), ``-inf`` where undefined."""
-        c, r = self._cells(lo, hi)
+        c, r = _centre_radius(lo, hi)
         d = c.shape[1]
         with np.errstate(all="ignore"):
             (x0, xa, xq, xe), = self.T_M(c, r)
@@ -351,22 +352,40 @@ class RankOneBounder:
         self.generic = generic
         self.n_terms = len(terms)
         c = ca.SX.sym("c", self.n_terms)
-        ks = ca.vertcat(*[ca.SX(k) for k, _, _ in terms])
-        ds = ca.vertcat(*[ca.SX(a) / c[j] - c[j] * ca.SX(b) for j, (_, a, b) in enumerate(terms)])
+        # dense outputs: the bound reads 1 stiffness and 6 entries per term, in order
+        ks = ca.densify(ca.vertcat(*[ca.SX(k) for k, _, _ in terms]))
+        ds = ca.densify(ca.vertcat(*[ca.SX(a) / c[j] - c[j] * ca.SX(b) for j, (_, a, b) in enumerate(terms)]))
+        if ks.shape != (self.n_terms, 1) or ds.shape != (6 * self.n_terms, 1):
+            raise InputError(f"certify: rank-one terms must be a scalar and two 6-vectors each, got {ks.shape} "
+                             f"stiffnesses and {ds.shape} entries for {self.n_terms} terms")
         self._enclose = AffineFunction(ca.Function("rank_one_terms", [ca.vertcat(v, c)], [ks, ds]), RANK_ONE_SYMBOLS)
         norms = ca.vertcat(*[ca.vertcat(ca.norm_2(ca.SX(a)), ca.norm_2(ca.SX(b))) for _, a, b in terms])
         self._norms = ca.Function("rank_one_norms", [v], [norms])
         self._norm_maps: dict = {}
 
     def point(self, U: np.ndarray) -> np.ndarray:
+        """``λ_min(sym M)`` at points ``U`` (B × d), floating point (:meth:`CellBounder.point`)."""
         return self.generic.point(U)
 
-    def split_scores(self, lo, hi, score):
+    def split_scores(self, lo: np.ndarray, hi: np.ndarray, score: np.ndarray) -> np.ndarray:
+        """The generic split scores (:meth:`CellBounder.split_scores`)."""
         return self.generic.split_scores(lo, hi, score)
 
     def rank_one_bound(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """The rank-one bound over cells ``[lo_b, hi_b]`` (B × d each): ``≤ 0``, ``-inf`` where undefined."""
-        c, r = self.generic._cells(lo, hi)
+        """The rank-one bound over cells.
+
+        Parameters
+        ----------
+        lo, hi : (B, d) arrays
+            The cells, in the normalised variables ``v``.
+
+        Returns
+        -------
+        (B,) array
+            Lower bounds of ``λ_min(sym M)`` [units of ``M``, s⁻¹ for a force sensor]: ``≤ 0``; ``-inf``
+            where an enclosure is undefined or a stiffness may be negative.
+        """
+        c, r = _centre_radius(lo, hi)
         B = c.shape[0]
         if B not in self._norm_maps:
             self._norm_maps[B] = self._norms.map(B)
@@ -382,7 +401,9 @@ class RankOneBounder:
             dmax = np.nextafter(np.abs(d0) + np.abs(da).sum(axis=1) + de, np.inf)  # (6 terms, B)
             sq = (dmax * dmax).reshape(self.n_terms, -1, B).sum(axis=1)  # (terms, B)
             tot = (np.maximum(k_hi, 0.0) * sq).sum(axis=0) / 4.0
-            lb = -np.nextafter(tot * (1.0 + 64.0 * np.finfo(float).eps), np.inf)
+            # all terms nonnegative, round to nearest: a term's 6 squares and their sum err by ≤ 7 eps, the
+            # product by k and the /4 by 2 eps more, the sum over n terms by n eps: (n + 9) eps relative
+            lb = -np.nextafter(tot * (1.0 + max(64.0, 2.0 * (self.n_terms + 9)) * np.finfo(float).eps), np.inf)
         ok = np.isfinite(lb) & (k_lo >= 0.0).all(axis=0)
         return np.where(ok, lb, -np.inf)
 
@@ -603,84 +624,96 @@ def certification_matrix(system: System, output: str, theta: ca.SX) -> ca.SX:
     return ca.SX(system.matrices(theta, form="certified", outputs=[output])[output])
 
 
+def _point_certificate(system: System, name: str, values: Mapping[str, float]) -> Certificate:
+    """A rigorous bound of ``λ_min(sym M_name)`` at one point (a member that does not vary): one degenerate cell.
+
+    ``values``: the member's errors ("sensor.param" → file units; missing ones at 0).
+    """
+    t0 = time.perf_counter()
+    P = WorstCaseProblem(system, name)
+    rel = [system.box.keys[j] for j in P.index]
+    u = ca.SX.sym("u", len(rel))
+    full = ca.SX.zeros(system.box.dim, 1)
+    for a, k in enumerate(rel):
+        full[system.box.index(k)] = u[a]
+    bounder = _bounder(system, name, full, u)
+    x = np.array([[float(values.get(k, 0.0)) for k in rel]])
+    lb = float(bounder.bound(x, x)[0][0])
+    ok = bool(np.isfinite(lb))
+    cell = Cell((), (), "certified" if ok else "undecided", lb, float(bounder.point(x)[0]), 0)
+    return Certificate(
+        output=name, margin=lb if ok else float("nan"), keys=(), units=(),
+        fixed={k: float(values.get(k, 0.0)) for k in rel}, lo=(), hi=(), cells=(cell,),
+        fractions={"certified": float(ok), "refuted": 0.0, "undecided": float(not ok)}, n_bounded=1, complete=ok,
+        time_s=time.perf_counter() - t0, method="point",
+    )
+
+
 def _compose(system: System, output: str, *, scale, params, fixed, margin, max_cells, max_depth,
              memo=None) -> Certificate | None:
-    """Certificate of a combination from certificates of its members (or None)."""
+    """Certificate of a combination from certificates of its members, or None when no targets can work.
+
+    Members with ``κ = 0`` add exactly 0 (Weyl) and are left out. A member that does not vary (a slice)
+    is bounded at its point (:func:`_point_certificate`) and counted at that bound; the members found not
+    positive are certified first, at a floor: the lower of 1.25 × their worst case found and 90 % of
+    what a quarter of the others' worst cases leave above the margin; the members found positive then
+    get equal targets covering the margin and the bounds certified so far. A member that is not certified
+    at its target leaves the combination undecided (a direct refinement of the sum cannot do better:
+    its cells bound the members' sum, and each split bounds two halves per dimension).
+    """
     from .worstcase import worst_case
 
-    weights = system.combinations[output]
+    weights = {n: float(w) for n, w in system.combinations[output].items() if w > 0}
     P = WorstCaseProblem(system, output)
     rel = [system.box.keys[j] for j in P.index]
     keys = list(params) if params else rel
     fixed = dict(fixed or {})
-    vals = {}
-    for name in weights:
-        sub_keys = [k for k in keys if k.startswith(name + ".")]
-        th = system.errors_from_dict({k: v for k, v in fixed.items() if k.startswith(name + ".")})
-        if sub_keys:
-            wc = worst_case(system, name, "sym", scale=scale, n_samples=256, n_starts=2)
-            vals[name] = (sub_keys, wc.value)
-        else:  # the member does not vary: its value at the fixed errors
-            vals[name] = ([], float(np.linalg.eigvalsh(sym_part(np.asarray(system.matrices(th)[name], float)))[0]))
-    # targets: when every member is found positive, the least equal targets whose weighted sum is the
-    # margin (each member's cheapest proof); otherwise the members found not positive (e.g. a semidefinite
-    # point contact, eq. 27) are certified first, at a floor: the lower of 1.25 × their worst case found and
-    # 90 % of what a quarter of the others' worst cases leave above the margin; the members found positive
-    # then get equal targets covering the margin and the least bounds actually certified (a semidefinite
-    # member proven ≥ 0 leaves the others the margin)
-    pos = [n for n, (_, v) in vals.items() if v > 0]
-    neg = [n for n in vals if n not in pos]
-    A = sum(weights[n] * vals[n][1] / 4.0 for n in pos)
-    floors = {n: min(1.25 * vals[n][1], -0.9 * (A - margin) / (len(neg) * weights[n])) for n in neg}
-    members = []
-    total = 0.0  # Σ κ_i t_i with t_i what member i is certified at
+    sub = {n: [k for k in keys if k.startswith(n + ".")] for n in weights}
+    members: list[Certificate] = []
+    total = 0.0  # Σ κ_i × (what member i is certified at)
+    for name in (n for n in weights if not sub[n]):
+        c = _point_certificate(system, name, {k: v for k, v in fixed.items() if k.startswith(name + ".")})
+        if not c.complete:
+            return None
+        members.append(c)
+        total += weights[name] * c.lower_bound
+    wc = {n: worst_case(system, n, "sym", scale=scale, n_samples=256, n_starts=2).value for n in weights if sub[n]}
+    pos = [n for n in wc if wc[n] > 0]
+    neg = [n for n in wc if n not in pos]
+    A = total + sum(weights[n] * wc[n] / 4.0 for n in pos)
+    floors = {n: min(1.25 * wc[n], -0.9 * (A - margin) / (len(neg) * weights[n])) for n in neg}
 
     def member(name: str, t: float) -> bool:
-        """Certify member ``name`` at ``t`` (or check its fixed value); add its share to ``total``."""
+        """Certify member ``name`` at ``t``; on success add its share to ``total``."""
         nonlocal total
-        sub_keys, v = vals[name]
-        if not sub_keys:
-            if not v > t:
-                return False
-            total += weights[name] * t
-            return True
-        sub_fixed = {k: val for k, val in fixed.items() if k.startswith(name + ".")}
-        c = certify(system, name, scale=scale, params=sub_keys, fixed=sub_fixed, margin=t, max_cells=max_cells,
-                    max_depth=max_depth, compose=False, memo=memo)
+        c = certify(system, name, scale=scale, params=sub[name],
+                    fixed={k: v for k, v in fixed.items() if k.startswith(name + ".")}, margin=t,
+                    max_cells=max_cells, max_depth=max_depth, compose=False, memo=memo)
         members.append(c)
         if c.complete:  # every cell's bound is ≥ t
             total += weights[name] * max(t, c.lower_bound)
         return c.complete
 
-    for name in neg:
-        if not member(name, floors[name]):
-            break
-    else:
-        rest = margin - total
-        t = rest / sum(weights[n] for n in pos) if pos else float("nan")
-        while pos and not holds(total + sum(weights[n] * t for n in pos), margin):
+    ok = all(member(n, floors[n]) for n in neg)  # stops at the first failure
+    if ok and pos:
+        t = (margin - total) / sum(weights[n] for n in pos)
+        while not holds(total + sum(weights[n] * t for n in pos), margin):
             t = float(np.nextafter(t, np.inf))
-        if pos and not all(t < vals[n][1] for n in pos):
+        if not all(t < wc[n] for n in pos):
             return None
-        for name in pos:
-            if not member(name, t):
-                break
-    done = all(m.complete for m in members)
-    if done and not holds(total, margin):
+        ok = all(member(n, t) for n in pos)
+    if ok and not holds(total, margin):
         return None
     box = system.box
     sb = box.scaled(scale)
     lo = tuple(float(min(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
     hi = tuple(float(max(sb.lo[box.index(k)], sb.hi[box.index(k)])) for k in keys)
-    # a member not certified within the budget leaves the combination undecided: refining the combination
-    # directly cannot do better (its cells bound the members' sum, a semidefinite member's rank-1 term included,
-    # and each split bounds two halves per dimension), so the budget is the members'
-    cell = Cell(lo, hi, "certified" if done else "undecided", float(total) if done else float("nan"), float("nan"), 0)
+    cell = Cell(lo, hi, "certified" if ok else "undecided", float(total) if ok else float("nan"), float("nan"), 0)
     return Certificate(
         output=output, margin=float(margin), keys=tuple(keys), units=tuple(box.params[box.index(k)].unit for k in keys),
         fixed={k: float(fixed.get(k, 0.0)) for k in rel if k not in keys}, lo=lo, hi=hi, cells=(cell,),
-        fractions={"certified": 1.0 if done else 0.0, "refuted": 0.0, "undecided": 0.0 if done else 1.0},
-        n_bounded=sum(m.n_bounded for m in members), complete=done, time_s=0.0, method="composition",
+        fractions={"certified": 1.0 if ok else 0.0, "refuted": 0.0, "undecided": 0.0 if ok else 1.0},
+        n_bounded=sum(m.n_bounded for m in members), complete=ok, time_s=0.0, method="composition",
         members=tuple(members),
     )
 
