@@ -23,7 +23,12 @@
 #define CP_TINY 1e-13   /* |M - L I| below this (relative to 1 + |L|): min Re eig = L */
 #define CP_TAU 1e-12    /* certificate tolerance, units of s */
 #define CP_K1 6         /* iterations of the first search in the block pass (the slower lanes go on in the pool) */
+#ifndef CP_G
 #define CP_G 4          /* pool vectors whose searches are interleaved */
+#endif
+#ifndef CP_S
+#define CP_S 4          /* vectors whose first searches are interleaved */
+#endif
 #define CP_KX (CPK > CP_G ? CPK : CP_G)
 #define CP_PV (4 * CP_KX)   /* pool capacity, vectors */
 long taskfn_cp_fallbacks_ = 0;
@@ -36,7 +41,7 @@ long taskfn_cp_stat(int i) { return taskfn_cp_stats_[i]; }
 #endif
 #ifdef TASKFN_CP_TIMERS
 #include <x86intrin.h>
-unsigned long long cp_t_[8];
+unsigned long long cp_t_[16];   /* TSC cycles per section (index: the CP_T calls) */
 #define CP_T0() unsigned long long cp_t0_ = __rdtsc()
 #define CP_T(i) do { unsigned long long t_ = __rdtsc(); cp_t_[i] += t_ - cp_t0_; cp_t0_ = t_; } while (0)
 #else
@@ -241,6 +246,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
     vl done[KX], near[KX], act[KX];
     CP_FOR { act[m] = deg[m] > 2.0; done[m] = ~act[m]; near[m] = done[m] & ~done[m]; }
     CP_STAT(3, NK);
+    CP_T0();
     for (int it = 0; it < maxit; it++) {
         vl alive = zero > one, far = zero > one;
         CP_FOR { alive |= ~done[m]; far |= ~done[m] & ~near[m]; }
@@ -293,7 +299,12 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             #pragma GCC unroll 3
             for (int k = 2; k >= 0; k--)
                 CP_FOR { vd ek = d[m][k + 2] + u[m] * e1[m] + v[m] * e2[m]; e2[m] = e1[m]; e1[m] = ek; }
-            vd Gr[KX], Gi[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
+            /* the Laguerre step n / (G +- sqrt(W)), G = p'/p, W = (n-1)((n-1) G^2 - n p''/p),
+               computed with every term multiplied by p t (t^2 = (|W'| + |Re W'|)/2 below),
+               so that one division is left: step = n p t / (t p' +- t S'), with
+               W' = p^2 W = (n-1)((n-1) p'^2 - n p p'') and S' = sqrt(W') = (t, Im W'/(2t))
+               or (|Im W'|/(2t), +-t) (principal root), whose product with t needs no division */
+            vd Pr[KX], Pi[KX], Dr1[KX], Di1[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
             CP_FOR {
                 vd E0 = e1[m], E1 = e2[m];
                 vd pr = b[m][0] - b[m][1] * zr[m], pi = b[m][1] * zi[m];
@@ -303,30 +314,30 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
                 vd dpr = b[m][1] - tz * qi, dpi = tz * qr;        /* p' = i tz Q + b1 */
                 vd qpr = d[m][1] - tz * q2i, qpi = tz * q2r;      /* Q' = i tz Q2 + d1 */
                 vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
-                vd pp = pr * pr + pi * pi;
-                pz[m] = pp == 0.0;
-                vd ipp = vrcp1(vsel(pz[m], one, pp));
-                Gr[m] = (dpr * pr + dpi * pi) * ipp; Gi[m] = (dpi * pr - dpr * pi) * ipp;      /* p'/p */
-                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;        /* p''/p */
+                pz[m] = (pr == 0.0) & (pi == 0.0);
                 vd n = deg[m], n1 = n - 1.0;
-                vd GGr = Gr[m] * Gr[m] - Gi[m] * Gi[m], GGi = 2.0 * Gr[m] * Gi[m];
-                Wr[m] = n1 * (n1 * GGr - n * Fr); Wi[m] = n1 * (n1 * GGi - n * Fi);
+                vd PPr = dpr * dpr - dpi * dpi, PPi = 2.0 * dpr * dpi;           /* p'^2 */
+                vd QQr = pr * d2r - pi * d2i, QQi = pr * d2i + pi * d2r;         /* p p'' */
+                Wr[m] = n1 * (n1 * PPr - n * QQr); Wi[m] = n1 * (n1 * PPi - n * QQi);
+                Pr[m] = pr; Pi[m] = pi; Dr1[m] = dpr; Di1[m] = dpi;
             }
-            /* complex sqrt of W */
+            /* complex sqrt of W' */
             CP_FOR rw[m] = vsqrt1(Wr[m] * Wr[m] + Wi[m] * Wi[m]);
             CP_FOR t[m] = vsqrt1(0.5 * (rw[m] + vabs(Wr[m])));
             CP_FOR {
-                vl tz0 = t[m] == 0.0;
-                vd h = Wi[m] * 0.5 * vrcp1(vsel(tz0, one, t[m]));
-                vd sr = vsel(Wr[m] >= 0.0, t[m], vabs(h)), si = vsel(Wr[m] >= 0.0, h, vsel(Wi[m] >= 0.0, t[m], -t[m]));
-                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
-                vd ar = Gr[m] + sr, ai = Gi[m] + si, br = Gr[m] - sr, bi = Gi[m] - si;
+                vl tz0 = t[m] == 0.0;                              /* W' = 0: S' = 0 and no factor t */
+                vd tt = 0.5 * (rw[m] + vabs(Wr[m])), h = 0.5 * vabs(Wi[m]);   /* t^2, |Im W'|/2 */
+                vd sr = vsel(Wr[m] >= 0.0, tt, h), si = vsel(Wr[m] >= 0.0, 0.5 * Wi[m], vsel(Wi[m] >= 0.0, tt, -tt));   /* t S' */
+                vd f = vsel(tz0, one, t[m]);
+                vd gr = f * Dr1[m], gi = f * Di1[m];               /* t p' */
+                vd ar = gr + sr, ai = gi + si, br = gr - sr, bi = gi - si;
                 vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
                 vl usea = na >= nb;
                 vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
                 dz[m] = ~(DD > 0.0) | ~(DD < INFINITY);
                 vd iD = deg[m] * vrcp1(vsel(dz[m], one, DD));
-                stepr[m] = Dr * iD; stepi[m] = -Di * iD;
+                vd Nr = f * Pr[m], Ni = f * Pi[m];                 /* t p: step = n t p conj(D) / |D|^2 */
+                stepr[m] = (Nr * Dr + Ni * Di) * iD; stepi[m] = (Ni * Dr - Nr * Di) * iD;
             }
             tol = vbc(CP_TOLL * CP_TOLL);
         }
@@ -343,6 +354,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             near[m] = ss <= (CP_NEAR * CP_NEAR) * zz;
         }
     }
+    CP_T(6);
     vl fin[KX];
     CP_FOR {
         fin[m] = act[m] & done[m];
@@ -373,6 +385,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
         cert[m] |= ok;
         deg[m] = vsel(ok | bad[m], zero, deg[m]);
     }
+    CP_T(7);
 }
 
 /* the last linear or quadratic factor, and the certificate of the result */
@@ -569,7 +582,16 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
     CP_T(2);
     /* the first search, capped at CP_K1 iterations: most lanes converge in
        4-5, and the slow ones would hold up all CPK x 8 */
-    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
+    if (CP_S >= CPK) cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
+    else {
+        #pragma GCC unroll 8
+        for (int m0 = 0; m0 + CP_S <= CPK; m0 += CP_S)
+            cp_stage(c + m0, c0 + m0, best + m0, deg + m0, bad + m0, cert + m0, zr + m0, zi + m0, moving + m0, CP_S, CP_K1, 1);
+        if (CPK % CP_S) {
+            enum { M0 = CPK - CPK % CP_S };
+            cp_stage(c + M0, c0 + M0, best + M0, deg + M0, bad + M0, cert + M0, zr + M0, zi + M0, moving + M0, CPK % CP_S, CP_K1, 1);
+        }
+    }
     CP_T(3);
     for (int m = 0; m < nk; m++) {
         vl ok = cert[m] & ~bad[m];

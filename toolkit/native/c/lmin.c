@@ -145,23 +145,22 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
                 vd r2 = t * r1[m] - 2.0 * q1[m] - e * r0[m];
                 p0[m] = p1[m]; p1[m] = p2; q0[m] = q1[m]; q1[m] = q2; r0[m] = r1[m]; r1[m] = r2;
             }
-        vd G[KX], rad[KX], sq[KX];
+        /* the step -n / (G - sqrt((n-1)(n H - G^2))) (n = 6, G = f'/f, H = G^2 - f''/f)
+           multiplied through by f > 0: -6 f / (f' - sqrt(5 (5 f'^2 - 6 f f''))), one division */
+        vd rad[KX], sq[KX];
         vl pz[KX];
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) {
             pz[m] = ~(p1[m] > 0.0);
-            vd ip = vrcp1(vsel(pz[m], one, p1[m]));
-            G[m] = q1[m] * ip;
-            vd H = G[m] * G[m] - r1[m] * ip;
-            rad[m] = vmax(5.0 * (6.0 * H - G[m] * G[m]), zero);
+            rad[m] = vmax(5.0 * (5.0 * q1[m] * q1[m] - 6.0 * r1[m] * p1[m]), zero);
         }
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) sq[m] = vsqrt1(rad[m]);
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) {
-            vd den = G[m] - sq[m];          /* G < 0 left of every root */
+            vd den = q1[m] - sq[m];          /* f' < 0 left of every root */
             vl dz = ~(den < 0.0);
-            vd step = -6.0 * vrcp1(vsel(dz, vbc(-1.0), den));
+            vd step = -6.0 * p1[m] * vrcp1(vsel(dz, vbc(-1.0), den));
             vl live = ~done[m] & ~pz[m] & ~dz;
             vd xn = vmin(x[m] + vsel(live, step, zero), hi[m]);
             done[m] |= pz[m] | dz | (vabs(xn - x[m]) <= 1e-15);   /* T is scaled to norm <= 1 */

@@ -116,6 +116,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         }
         int nb = nblk - b0 < NP ? (int)(nblk - b0) : NP;
         int fast = !(what & (MINRE_QR_POINT | MINRE_QR_LANES));   /* the default path (not the QR references) */
+        CP_T0();
         int cp = (what & WANT_MINRE) && fast;   /* the characteristic-polynomial path needs lambda_min */
         for (int b = 0; b < NP; b++) {
             long i0 = (b0 + (b < nb ? b : 0)) * W;
@@ -137,6 +138,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                     in[j][l] = theta[(i0 + (l < cnt ? l : cnt - 1)) * DIM + j];
             model(in, out[b]);
         }
+        CP_T(8);
         if ((what & WANT_LMIN) || cp) {
             if (fast) {
                 lmin_list(out, lm, GA, NGA, NULL);
@@ -168,6 +170,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         } else
             for (int b = 0; b < NP; b++)
                 for (int k = 0; k < K; k++) lm[b][k] = vbc(NAN);
+        CP_T(9);
         if (cp)
             for (int b = 0; b < NP; b++) {
                 for (int g0 = 0; g0 < NGEN; g0 += 8) {
@@ -186,6 +189,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                 }
             }
         if (cp) cp_flush(&pool);
+        CP_T(10);
         for (int k = 0; k < K; k++) {
             if ((what & WANT_MINRE) && !(what & MINRE_QR_POINT) && !(what & MINRE_QR_LANES)) {
                 /* computed above (characteristic polynomial) */
