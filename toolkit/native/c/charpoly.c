@@ -214,10 +214,11 @@ static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7],
 
 /* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
    of the distance to the nearest root. A polynomial's first search starts
-   from r (-1 + i): the leftmost root is reached first on 85-89 % of lanes
-   (79-84 % from 0); later searches, on the deflated polynomial, from 2 i r:
-   93-98 % of the remaining lanes (89-90 % from i |z1|) (numpy prototype,
-   default system) */
+   from r (-1 + 2.5 i): the leftmost root is reached first on 89 % of lanes
+   (86 % from r (-1 + i), 79-84 % from 0), and 85 % of lanes converge within
+   4 iterations (80 % from r (-1 + i)) (default system, 10^5 random points);
+   later searches, on the deflated polynomial, from 2 i r: 93-98 % of the
+   remaining lanes (89-90 % from i |z1|) (numpy prototype, default system) */
 static EIG_FN inline __attribute__((always_inline)) void cp_start(const vd c[7], int first, vl fresh, vd *zr, vd *zi)
 {
     const vd one = vbc(1.0);
@@ -225,7 +226,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_start(const vd c[7],
     vd r = vabs(c[0]) * vrcp(vsel(c1 > 0.0, c1, one));
     r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
     *zr = vsel(fresh, first ? -r : vbc(0.0), *zr);
-    *zi = vsel(fresh, first ? r : 2.0 * r, *zi);
+    *zi = vsel(fresh, first ? 2.5 * r : 2.0 * r, *zi);
 }
 
 #define CP_FOR _Pragma("GCC unroll 8") for (int m = 0; m < NK; m++)
