@@ -112,7 +112,7 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
        root by that fraction of itself is the last one, and the last steps of
        a cubically converging iteration are tiny (a root reached in one long
        step needs T = cI, where the Gershgorin bound is already the root). */
-    vd x[KX];
+    vd x[KX], sp[KX];
     vl done[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
     #pragma GCC unroll 8
@@ -124,6 +124,7 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
             x[m] = vsel(nz & (st > lo[m]), vmin(st, hi[m]), lo[m]);   /* a NaN start is not used */
         }
         done[m] = ~(scale[m] > 0.0) | ~(x[m] == x[m]);
+        sp[m] = zero;
     }
     for (int it = 0; it < LM_MAXIT; it++) {
         /* every matrix steps until all have converged, each statement for
@@ -163,7 +164,13 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
             vd step = -6.0 * p1[m] * vrcp1(vsel(dz, vbc(-1.0), den));
             vl live = ~done[m] & ~pz[m] & ~dz;
             vd xn = vmin(x[m] + vsel(live, step, zero), hi[m]);
-            done[m] |= pz[m] | dz | (vabs(xn - x[m]) <= 1e-15);   /* T is scaled to norm <= 1 */
+            /* T is scaled to norm <= 1. Converged: a step below 1e-15, or a step
+               s below 1e-6 and 1e-3 of the previous one s', i.e. in the cubic
+               regime (a multiple root gives a linear rate, s/s' ~ 0.28): the error
+               left, ~K s^3 with K ~ s/s'^3, is below s (s/s')^3 <= 1e-15 */
+            vd sn = vabs(xn - x[m]);
+            done[m] |= pz[m] | dz | (sn <= 1e-15) | ((sn <= 1e-6) & (sn <= 1e-3 * sp[m]));
+            sp[m] = sn;
             x[m] = xn;
         }
     }
