@@ -165,9 +165,8 @@ static EIG_FN void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
    far from overflow for O(1) roots). The 2 NK chains are interleaved. */
 static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7], const vd *best, vl *ok_, const int NK)
 {
-    enum { KX = CP_KX, TX = 2 * CP_KX };
-    vd t[KX][7], r0[TX][4], r1[TX][4];
-    vl ok[TX];
+    enum { KX = CP_KX };
+    vd t[KX][7];
     #pragma GCC unroll 8
     for (int m = 0; m < NK; m++)
         #pragma GCC unroll 7
@@ -192,24 +191,17 @@ static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7],
         vl o = a[0] > 0.0;
         #pragma GCC unroll 7
         for (int k = 1; k < 7; k++) o &= a[k] > 0.0;
-        ok[q] = o;
-        r0[q][0] = a[0]; r0[q][1] = a[2]; r0[q][2] = a[4]; r0[q][3] = a[6];
-        r1[q][0] = a[1]; r1[q][1] = a[3]; r1[q][2] = a[5]; r1[q][3] = vbc(0.0);
+        /* the Routh array's rows below (a0 a2 a4 a6) and (a1 a3 a5), only
+           their entries that are not structurally zero (lengths 3 2 2 1 1),
+           each row times the pivot of the row above: their first entries
+           (b1 c1 d1 e1 f1, with a1) must be positive */
+        vd b1 = a[1] * a[2] - a[0] * a[3], b2 = a[1] * a[4] - a[0] * a[5], b3 = a[1] * a[6];
+        vd c1 = b1 * a[3] - a[1] * b2, c2 = b1 * a[5] - a[1] * b3;
+        vd d1 = c1 * b2 - b1 * c2, d2 = c1 * b3;
+        vd e1 = d1 * c2 - c1 * d2;
+        vd f1 = e1 * d2;
+        ok_[q] = o & (b1 > 0.0) & (c1 > 0.0) & (d1 > 0.0) & (e1 > 0.0) & (f1 > 0.0);
     }
-    #pragma GCC unroll 5
-    for (int row = 2; row < 7; row++)
-        #pragma GCC unroll 16
-        for (int q = 0; q < 2 * NK; q++) {
-            ok[q] &= r1[q][0] > 0.0;
-            vd r2[4];
-            #pragma GCC unroll 3
-            for (int j = 0; j < 3; j++) r2[j] = r1[q][0] * r0[q][j + 1] - r0[q][0] * r1[q][j + 1];
-            r2[3] = vbc(0.0);
-            #pragma GCC unroll 4
-            for (int j = 0; j < 4; j++) { r0[q][j] = r1[q][j]; r1[q][j] = r2[j]; }
-        }
-    #pragma GCC unroll 16
-    for (int q = 0; q < 2 * NK; q++) ok_[q] = ok[q] & (r1[q][0] > 0.0);
 }
 
 /* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
