@@ -118,8 +118,17 @@ static inline __attribute__((always_inline)) vd vacos(vd a) { vd r; for (int l =
 static inline __attribute__((always_inline)) vd vatan(vd a) { vd r; for (int l = 0; l < W; l++) r[l] = atan(a[l]); return r; }
 static inline __attribute__((always_inline)) vd vfabs(vd a) { return vabs(a); }
 
-/* any lane of a mask set */
+/* any lane of a mask set (every lane of a mask is 0 or all ones: the sign
+   bits tell; one instruction on x86 instead of a lane-by-lane reduction) */
+#if defined(__x86_64__) && W == 8 && defined(__AVX512F__)
+static inline __attribute__((always_inline)) int anyl(vl m) { return _mm512_test_epi64_mask((__m512i)m, (__m512i)m) != 0; }
+#elif defined(__x86_64__) && W == 4 && defined(__AVX__)
+static inline __attribute__((always_inline)) int anyl(vl m) { return _mm256_movemask_pd((__m256d)m) != 0; }
+#elif defined(__x86_64__) && W == 2 && defined(__SSE2__)
+static inline __attribute__((always_inline)) int anyl(vl m) { return _mm_movemask_pd((__m128d)m) != 0; }
+#else
 static inline __attribute__((always_inline)) int anyl(vl m) { int a = 0; for (int l = 0; l < W; l++) a |= m[l] != 0; return a; }
+#endif
 #define LM_MAXIT 40
 
 /* FMA contraction is allowed in the eigenvalue routines (never in the model,
