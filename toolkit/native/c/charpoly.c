@@ -23,12 +23,7 @@
 #define CP_TINY 1e-13   /* |M - L I| below this (relative to 1 + |L|): min Re eig = L */
 #define CP_TAU 1e-12    /* certificate tolerance, units of s */
 #define CP_K1 6         /* iterations of the first search in the block pass (the slower lanes go on in the pool) */
-#ifndef CP_G
 #define CP_G 4          /* pool vectors whose searches are interleaved */
-#endif
-#ifndef CP_S
-#define CP_S 4          /* vectors whose first searches are interleaved */
-#endif
 #define CP_KX (CPK > CP_G ? CPK : CP_G)
 #define CP_PV (4 * CP_KX)   /* pool capacity, vectors */
 long taskfn_cp_fallbacks_ = 0;
@@ -575,16 +570,7 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
     CP_T(2);
     /* the first search, capped at CP_K1 iterations: most lanes converge in
        4-5, and the slow ones would hold up all CPK x 8 */
-    if (CP_S >= CPK) cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
-    else {
-        #pragma GCC unroll 8
-        for (int m0 = 0; m0 + CP_S <= CPK; m0 += CP_S)
-            cp_stage(c + m0, c0 + m0, best + m0, deg + m0, bad + m0, cert + m0, zr + m0, zi + m0, moving + m0, CP_S, CP_K1, 1);
-        if (CPK % CP_S) {
-            enum { M0 = CPK - CPK % CP_S };
-            cp_stage(c + M0, c0 + M0, best + M0, deg + M0, bad + M0, cert + M0, zr + M0, zi + M0, moving + M0, CPK % CP_S, CP_K1, 1);
-        }
-    }
+    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
     CP_T(3);
     for (int m = 0; m < nk; m++) {
         vl ok = cert[m] & ~bad[m];
