@@ -36,7 +36,7 @@ long taskfn_cp_stat(int i) { return taskfn_cp_stats_[i]; }
 #endif
 #ifdef TASKFN_CP_TIMERS
 #include <x86intrin.h>
-unsigned long long cp_t_[8];
+unsigned long long cp_t_[16];   /* TSC cycles per section (index: the CP_T calls) */
 #define CP_T0() unsigned long long cp_t0_ = __rdtsc()
 #define CP_T(i) do { unsigned long long t_ = __rdtsc(); cp_t_[i] += t_ - cp_t0_; cp_t0_ = t_; } while (0)
 #else
@@ -160,9 +160,8 @@ static EIG_FN void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
    far from overflow for O(1) roots). The 2 NK chains are interleaved. */
 static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7], const vd *best, vl *ok_, const int NK)
 {
-    enum { KX = CP_KX, TX = 2 * CP_KX };
-    vd t[KX][7], r0[TX][4], r1[TX][4];
-    vl ok[TX];
+    enum { KX = CP_KX };
+    vd t[KX][7];
     #pragma GCC unroll 8
     for (int m = 0; m < NK; m++)
         #pragma GCC unroll 7
@@ -187,32 +186,26 @@ static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7],
         vl o = a[0] > 0.0;
         #pragma GCC unroll 7
         for (int k = 1; k < 7; k++) o &= a[k] > 0.0;
-        ok[q] = o;
-        r0[q][0] = a[0]; r0[q][1] = a[2]; r0[q][2] = a[4]; r0[q][3] = a[6];
-        r1[q][0] = a[1]; r1[q][1] = a[3]; r1[q][2] = a[5]; r1[q][3] = vbc(0.0);
+        /* the Routh array's rows below (a0 a2 a4 a6) and (a1 a3 a5), only
+           their entries that are not structurally zero (lengths 3 2 2 1 1),
+           each row times the pivot of the row above: their first entries
+           (b1 c1 d1 e1 f1, with a1) must be positive */
+        vd b1 = a[1] * a[2] - a[0] * a[3], b2 = a[1] * a[4] - a[0] * a[5], b3 = a[1] * a[6];
+        vd c1 = b1 * a[3] - a[1] * b2, c2 = b1 * a[5] - a[1] * b3;
+        vd d1 = c1 * b2 - b1 * c2, d2 = c1 * b3;
+        vd e1 = d1 * c2 - c1 * d2;
+        vd f1 = e1 * d2;
+        ok_[q] = o & (b1 > 0.0) & (c1 > 0.0) & (d1 > 0.0) & (e1 > 0.0) & (f1 > 0.0);
     }
-    #pragma GCC unroll 5
-    for (int row = 2; row < 7; row++)
-        #pragma GCC unroll 16
-        for (int q = 0; q < 2 * NK; q++) {
-            ok[q] &= r1[q][0] > 0.0;
-            vd r2[4];
-            #pragma GCC unroll 3
-            for (int j = 0; j < 3; j++) r2[j] = r1[q][0] * r0[q][j + 1] - r0[q][0] * r1[q][j + 1];
-            r2[3] = vbc(0.0);
-            #pragma GCC unroll 4
-            for (int j = 0; j < 4; j++) { r0[q][j] = r1[q][j]; r1[q][j] = r2[j]; }
-        }
-    #pragma GCC unroll 16
-    for (int q = 0; q < 2 * NK; q++) ok_[q] = ok[q] & (r1[q][0] > 0.0);
 }
 
 /* Laguerre start for the lanes in `fresh`: r = |c0 / c1|, Newton's estimate
    of the distance to the nearest root. A polynomial's first search starts
-   from r (-1 + i): the leftmost root is reached first on 85-89 % of lanes
-   (79-84 % from 0); later searches, on the deflated polynomial, from 2 i r:
-   93-98 % of the remaining lanes (89-90 % from i |z1|) (numpy prototype,
-   default system) */
+   from r (-1 + 2.5 i): the leftmost root is reached first on 89 % of lanes
+   (86 % from r (-1 + i), 79-84 % from 0), and 85 % of lanes converge within
+   4 iterations (80 % from r (-1 + i)) (default system, 10^5 random points);
+   later searches, on the deflated polynomial, from 2 i r: 93-98 % of the
+   remaining lanes (89-90 % from i |z1|) (numpy prototype, default system) */
 static EIG_FN inline __attribute__((always_inline)) void cp_start(const vd c[7], int first, vl fresh, vd *zr, vd *zi)
 {
     const vd one = vbc(1.0);
@@ -220,7 +213,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_start(const vd c[7],
     vd r = vabs(c[0]) * vrcp(vsel(c1 > 0.0, c1, one));
     r = vsel(c1 > 0.0, vmin(vmax(r, vbc(1e-4)), vbc(10.0)), one);
     *zr = vsel(fresh, first ? -r : vbc(0.0), *zr);
-    *zi = vsel(fresh, first ? r : 2.0 * r, *zi);
+    *zi = vsel(fresh, first ? 2.5 * r : 2.0 * r, *zi);
 }
 
 #define CP_FOR _Pragma("GCC unroll 8") for (int m = 0; m < NK; m++)
@@ -241,6 +234,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
     vl done[KX], near[KX], act[KX];
     CP_FOR { act[m] = deg[m] > 2.0; done[m] = ~act[m]; near[m] = done[m] & ~done[m]; }
     CP_STAT(3, NK);
+    CP_T0();
     for (int it = 0; it < maxit; it++) {
         vl alive = zero > one, far = zero > one;
         CP_FOR { alive |= ~done[m]; far |= ~done[m] & ~near[m]; }
@@ -293,7 +287,12 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             #pragma GCC unroll 3
             for (int k = 2; k >= 0; k--)
                 CP_FOR { vd ek = d[m][k + 2] + u[m] * e1[m] + v[m] * e2[m]; e2[m] = e1[m]; e1[m] = ek; }
-            vd Gr[KX], Gi[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
+            /* the Laguerre step n / (G +- sqrt(W)), G = p'/p, W = (n-1)((n-1) G^2 - n p''/p),
+               computed with every term multiplied by p t (t^2 = (|W'| + |Re W'|)/2 below),
+               so that one division is left: step = n p t / (t p' +- t S'), with
+               W' = p^2 W = (n-1)((n-1) p'^2 - n p p'') and S' = sqrt(W') = (t, Im W'/(2t))
+               or (|Im W'|/(2t), +-t) (principal root), whose product with t needs no division */
+            vd Pr[KX], Pi[KX], Dr1[KX], Di1[KX], Wr[KX], Wi[KX], rw[KX], t[KX];
             CP_FOR {
                 vd E0 = e1[m], E1 = e2[m];
                 vd pr = b[m][0] - b[m][1] * zr[m], pi = b[m][1] * zi[m];
@@ -303,30 +302,30 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
                 vd dpr = b[m][1] - tz * qi, dpi = tz * qr;        /* p' = i tz Q + b1 */
                 vd qpr = d[m][1] - tz * q2i, qpi = tz * q2r;      /* Q' = i tz Q2 + d1 */
                 vd d2r = 2.0 * qr - 2.0 * tz * qpi, d2i = 2.0 * qi + 2.0 * tz * qpr;  /* p'' = 2Q + 2 i tz Q' */
-                vd pp = pr * pr + pi * pi;
-                pz[m] = pp == 0.0;
-                vd ipp = vrcp1(vsel(pz[m], one, pp));
-                Gr[m] = (dpr * pr + dpi * pi) * ipp; Gi[m] = (dpi * pr - dpr * pi) * ipp;      /* p'/p */
-                vd Fr = (d2r * pr + d2i * pi) * ipp, Fi = (d2i * pr - d2r * pi) * ipp;        /* p''/p */
+                pz[m] = (pr == 0.0) & (pi == 0.0);
                 vd n = deg[m], n1 = n - 1.0;
-                vd GGr = Gr[m] * Gr[m] - Gi[m] * Gi[m], GGi = 2.0 * Gr[m] * Gi[m];
-                Wr[m] = n1 * (n1 * GGr - n * Fr); Wi[m] = n1 * (n1 * GGi - n * Fi);
+                vd PPr = dpr * dpr - dpi * dpi, PPi = 2.0 * dpr * dpi;           /* p'^2 */
+                vd QQr = pr * d2r - pi * d2i, QQi = pr * d2i + pi * d2r;         /* p p'' */
+                Wr[m] = n1 * (n1 * PPr - n * QQr); Wi[m] = n1 * (n1 * PPi - n * QQi);
+                Pr[m] = pr; Pi[m] = pi; Dr1[m] = dpr; Di1[m] = dpi;
             }
-            /* complex sqrt of W */
+            /* complex sqrt of W' */
             CP_FOR rw[m] = vsqrt1(Wr[m] * Wr[m] + Wi[m] * Wi[m]);
             CP_FOR t[m] = vsqrt1(0.5 * (rw[m] + vabs(Wr[m])));
             CP_FOR {
-                vl tz0 = t[m] == 0.0;
-                vd h = Wi[m] * 0.5 * vrcp1(vsel(tz0, one, t[m]));
-                vd sr = vsel(Wr[m] >= 0.0, t[m], vabs(h)), si = vsel(Wr[m] >= 0.0, h, vsel(Wi[m] >= 0.0, t[m], -t[m]));
-                sr = vsel(tz0, zero, sr); si = vsel(tz0, zero, si);
-                vd ar = Gr[m] + sr, ai = Gi[m] + si, br = Gr[m] - sr, bi = Gi[m] - si;
+                vl tz0 = t[m] == 0.0;                              /* W' = 0: S' = 0 and no factor t */
+                vd tt = 0.5 * (rw[m] + vabs(Wr[m])), h = 0.5 * vabs(Wi[m]);   /* t^2, |Im W'|/2 */
+                vd sr = vsel(Wr[m] >= 0.0, tt, h), si = vsel(Wr[m] >= 0.0, 0.5 * Wi[m], vsel(Wi[m] >= 0.0, tt, -tt));   /* t S' */
+                vd f = vsel(tz0, one, t[m]);
+                vd gr = f * Dr1[m], gi = f * Di1[m];               /* t p' */
+                vd ar = gr + sr, ai = gi + si, br = gr - sr, bi = gi - si;
                 vd na = ar * ar + ai * ai, nb = br * br + bi * bi;
                 vl usea = na >= nb;
                 vd Dr = vsel(usea, ar, br), Di = vsel(usea, ai, bi), DD = vsel(usea, na, nb);
                 dz[m] = ~(DD > 0.0) | ~(DD < INFINITY);
                 vd iD = deg[m] * vrcp1(vsel(dz[m], one, DD));
-                stepr[m] = Dr * iD; stepi[m] = -Di * iD;
+                vd Nr = f * Pr[m], Ni = f * Pi[m];                 /* t p: step = n t p conj(D) / |D|^2 */
+                stepr[m] = (Nr * Dr + Ni * Di) * iD; stepi[m] = (Ni * Dr - Nr * Di) * iD;
             }
             tol = vbc(CP_TOLL * CP_TOLL);
         }
@@ -343,6 +342,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             near[m] = ss <= (CP_NEAR * CP_NEAR) * zz;
         }
     }
+    CP_T(6);
     vl fin[KX];
     CP_FOR {
         fin[m] = act[m] & done[m];
@@ -373,6 +373,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
         cert[m] |= ok;
         deg[m] = vsel(ok | bad[m], zero, deg[m]);
     }
+    CP_T(7);
 }
 
 /* the last linear or quadratic factor, and the certificate of the result */
