@@ -92,13 +92,11 @@ def _bounders(s):
 
 
 @pytest.mark.parametrize("which", ["offset", "multi"])
-def test_rank_one_bound_is_below_the_sampled_minimum_and_close_to_it(offset, multi, which):
+def test_rank_one_bound_is_below_the_sampled_minimum_and_close_to_it(offset, multi, which, random_cells):
     b, generic, lo, hi = _bounders(offset if which == "offset" else multi)
     rng = np.random.default_rng(11)
     n_cells = 40
-    frac = np.exp(rng.uniform(np.log(0.01), 0.0, (n_cells, 1))) * rng.uniform(0.5, 1.0, (n_cells, lo.size))
-    r = 0.5 * (hi - lo) * frac
-    c = lo + r + rng.random((n_cells, lo.size)) * (hi - lo - 2 * r)
+    c, r, frac = random_cells(lo, hi, n_cells, rng)
     lb1 = b.rank_one_bound(c - r, c + r)
     lb, _ = b.bound(c - r, c + r)
     lbg, _ = generic.bound(c - r, c + r)

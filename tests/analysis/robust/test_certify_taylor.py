@@ -27,14 +27,11 @@ def _bounder(system, output):
 
 
 @pytest.mark.parametrize("output", ["left", "wrist"])
-def test_taylor_bound_is_below_the_sampled_minimum_on_random_cells(system, output):
+def test_taylor_bound_is_below_the_sampled_minimum_on_random_cells(system, output, random_cells):
     b, lo, hi = _bounder(system, output)
     rng = np.random.default_rng(21)
     n_cells = 48
-    # half-widths from 1 % of the box to the whole box, centres anywhere the cell fits
-    frac = np.exp(rng.uniform(np.log(0.01), 0.0, (n_cells, 1))) * rng.uniform(0.5, 1.0, (n_cells, lo.size))
-    r = 0.5 * (hi - lo) * frac
-    c = lo + r + rng.random((n_cells, lo.size)) * (hi - lo - 2 * r)
+    c, r, _ = random_cells(lo, hi, n_cells, rng)
     lb_t = b.taylor_bound(c - r, c + r)
     lb, _ = b.bound(c - r, c + r)
     assert (lb >= lb_t).all()

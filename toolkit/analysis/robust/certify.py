@@ -633,10 +633,7 @@ def _point_certificate(system: System, name: str, values: Mapping[str, float]) -
     P = WorstCaseProblem(system, name)
     rel = [system.box.keys[j] for j in P.index]
     u = ca.SX.sym("u", len(rel))
-    full = ca.SX.zeros(system.box.dim, 1)
-    for a, k in enumerate(rel):
-        full[system.box.index(k)] = u[a]
-    bounder = _bounder(system, name, full, u)
+    bounder = _bounder(system, name, _theta_of(system.box, rel, rel, {}, np.ones(len(rel)), u), u)
     x = np.array([[float(values.get(k, 0.0)) for k in rel]])
     lb = float(bounder.bound(x, x)[0][0])
     ok = bool(np.isfinite(lb))
@@ -669,10 +666,11 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
     keys = list(params) if params else rel
     fixed = dict(fixed or {})
     sub = {n: [k for k in keys if k.startswith(n + ".")] for n in weights}
+    own = {n: {k: v for k, v in fixed.items() if k.startswith(n + ".")} for n in weights}
     members: list[Certificate] = []
     total = 0.0  # Σ κ_i × (what member i is certified at)
     for name in (n for n in weights if not sub[n]):
-        c = _point_certificate(system, name, {k: v for k, v in fixed.items() if k.startswith(name + ".")})
+        c = _point_certificate(system, name, own[name])
         if not c.complete:
             return None
         members.append(c)
@@ -686,9 +684,8 @@ def _compose(system: System, output: str, *, scale, params, fixed, margin, max_c
     def member(name: str, t: float) -> bool:
         """Certify member ``name`` at ``t``; on success add its share to ``total``."""
         nonlocal total
-        c = certify(system, name, scale=scale, params=sub[name],
-                    fixed={k: v for k, v in fixed.items() if k.startswith(name + ".")}, margin=t,
-                    max_cells=max_cells, max_depth=max_depth, compose=False, memo=memo)
+        c = certify(system, name, scale=scale, params=sub[name], fixed=own[name], margin=t, max_cells=max_cells,
+                    max_depth=max_depth, compose=False, memo=memo)
         members.append(c)
         if c.complete:  # every cell's bound is ≥ t
             total += weights[name] * max(t, c.lower_bound)
@@ -741,6 +738,19 @@ def _cells_of(leaves, lo_u: np.ndarray, hi_u: np.ndarray, span: np.ndarray) -> t
         cells.append(Cell(tuple(float(x) for x in l * span), tuple(float(x) for x in h * span), st, lb, cv, dep))
     cells.sort(key=lambda c: (STATUSES.index(c.status), c.lo))
     return cells, fr
+
+
+def _theta_of(box, rel: Sequence[str], keys: Sequence[str], fixed: Mapping[str, float], span: np.ndarray, v):
+    """θ (file units) of a cell's normalised variables ``v`` (casadi.SX or numbers): ``keys`` at ``v ⊙ span``,
+    the other parameters of ``rel`` at ``fixed`` (default 0), the rest 0."""
+    sym = isinstance(v, ca.SX)
+    th = ca.SX.zeros(box.dim, 1) if sym else np.zeros(box.dim)
+    for k in rel:
+        if k not in keys:
+            th[box.index(k)] = float(fixed.get(k, 0.0))
+    for a, k in enumerate(keys):
+        th[box.index(k)] = v[a] * float(span[a])
+    return th
 
 
 def _recall(memo: dict | None, key: tuple, margin: float) -> Certificate | None:
@@ -855,24 +865,10 @@ def certify(
     span = np.where(span > 0, span, 1.0)
     # M as a function of the varying parameters only (normalised), the others fixed
     v = ca.SX.sym("v", len(keys))
-    full = ca.SX.zeros(box.dim, 1)
-    for k in rel:
-        if k not in keys:
-            full[box.index(k)] = float(fixed.get(k, 0.0))
-    for a_, k in enumerate(keys):
-        full[box.index(k)] = v[a_] * float(span[a_])
-    bounder = _bounder(system, output, full, v)
-
-    def theta_of(vv):
-        th = np.zeros(box.dim)
-        for k in rel:
-            th[box.index(k)] = float(fixed.get(k, 0.0))
-        for a_, k in enumerate(keys):
-            th[box.index(k)] = vv[a_] * span[a_]
-        return th
+    bounder = _bounder(system, output, _theta_of(box, rel, keys, fixed, span, v), v)
 
     def verify(vv):
-        return P.verify(theta_of(vv), "sym")
+        return P.verify(_theta_of(box, rel, keys, fixed, span, np.asarray(vv, float)), "sym")
 
     lo_u, hi_u = lo_k / span, hi_k / span
     leaves, nb = certify_cells(bounder, lo_u, hi_u, margin=margin, max_cells=max_cells, max_depth=max_depth, verify=verify)
