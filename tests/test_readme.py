@@ -38,7 +38,7 @@ SMALL = {
 def usage_block() -> list[str]:
     """The command lines of the README's ``## Usage`` code block, comments removed."""
     text = README.read_text()
-    block = re.search(r"## Usage\s+```bash\n(.*?)```", text, re.S)
+    block = re.search(r"## Usage\n.*?```bash\n(.*?)```", text, re.S)
     assert block, "README.md has no ```bash block under ## Usage"
     return [ln.split("#", 1)[0].strip() for ln in block.group(1).splitlines() if ln.strip().startswith("taskfn")]
 

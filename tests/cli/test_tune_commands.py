@@ -79,8 +79,31 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
 
 
 @pytest.mark.slow
-def test_check_accepts_the_tuned_design(tuned):
+def test_check_accepts_the_tuned_design(tuned, capsys):
+    capsys.readouterr()
     assert main(["check", str(tuned / "design.toml")]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("PASS  every required condition of the design holds (")
+
+
+@pytest.mark.slow
+def test_check_says_its_verdict_on_stdout_with_the_comparison(capsys):
+    # the shipped system file's hand-set design: one required condition fails (the impact bound), named with the
+    # comparison it needs, and the summary line names the claims that are not certified; both on stdout
+    capsys.readouterr()
+    assert main(["check", str(default_system_path())]) == 1
+    cap = capsys.readouterr()
+    lines = cap.out.strip().splitlines()
+    assert lines[-2].startswith("FAIL  contact_impact_insertion: F_imp") and "needs ≤ 20 N" in lines[-2]
+    assert lines[-1].startswith("FAIL  1 required condition of the design fails: contact_impact_insertion; "
+                                "not certified (claims, reported only): dead_zone_wrist, insertion_insertion")
+    assert " ≤ 20 " in cap.out and "< 1 " in cap.out and "≥ 1e-09" in cap.out and "≈ " in cap.out   # the table
+    assert "FAIL" not in cap.err
+    # with --json, stdout is the JSON alone and the verdict lines go to stderr
+    assert main(["check", str(default_system_path()), "--json"]) == 1
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["failed"] == ["contact_impact_insertion"]
+    assert cap.err.strip().splitlines()[-1].startswith("FAIL  1 required condition")
 
 
 def _edit(path, out, pattern, repl):
@@ -97,8 +120,9 @@ def test_check_rejects_gain_above_the_sampled_data_limit(tuned, capsys):
     p = _edit(tuned / "design.toml", tuned / "unsafe_gain.toml", r"\[control\]\ngain = [0-9.e+-]+",
               f"[control]\ngain = {1.2 * lam_max}")
     assert main(["check", str(p)]) == 1
-    err = capsys.readouterr().err
-    assert "FAILED gain" in err
+    out = capsys.readouterr().out
+    assert "FAIL  gain: λ < λ_max" in out and "needs < " in out
+    assert "FAIL  " in out.splitlines()[-1] and "gain" in out.splitlines()[-1]   # the summary is the last line
 
 
 @pytest.mark.slow
@@ -108,7 +132,7 @@ def test_check_rejects_damping_below_the_safe_damping(tuned, capsys):
     p = _edit(tuned / "design.toml", tuned / "unsafe_b.toml", r"damping = \[[^\]]*\]",
               f"damping = [{b}, {b}, {b}, 1.0, 1.0, 1.0]")
     assert main(["check", str(p)]) == 1
-    assert "FAILED damping_wrist" in capsys.readouterr().err
+    assert "FAIL  damping_wrist" in capsys.readouterr().out
 
 
 @pytest.mark.slow
@@ -204,7 +228,8 @@ def test_tune_with_the_default_options_writes_a_design(tmp_path, capsys):
     assert "face friction 0.0776, face moment -0.115, entrance 0.45" in dzv["note"]
     # the insertion region is the direct landings: some of the envelope's starts insert
     assert 0 < ins["value"] < ins["bound"]
-    capsys.readouterr()
+    said = capsys.readouterr().out.strip().splitlines()
+    assert said[-1].startswith("PASS  every required condition of the design holds (")   # tune's last line
     rc = main(["check", str(out / "design.toml")])
     err = capsys.readouterr().err
     assert rc == 0, err

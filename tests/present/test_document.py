@@ -23,6 +23,7 @@ from toolkit.present.document import (
     margin_map,
     to_html,
     verdict_rows,
+    verified_verdicts,
 )
 from toolkit.spec.design_file import load_design
 from toolkit.spec.system_file import default_system_path, load_system
@@ -154,6 +155,20 @@ def test_design_verdicts_listed_with_kind_and_required_decide(doc):
     assert rows["gain"]["reproduce"] == "taskfn check tuned/design.toml"
 
 
+def test_document_verifies_the_design_again_instead_of_trusting_the_file():
+    # a file recording a stale verdict (the impact bound "holds") and a Lyapunov certificate that check does not
+    # recompute: the document's verdicts are check's, the certificate is kept and marked as recorded
+    stale = {"contact_impact_insertion": {"condition": "F_imp ≤ F_max", "holds": True, "value": 1.0, "bound": 20.0,
+                                          "kind": "required"},
+             "lyapunov_cover": {"condition": "V decreases", "holds": True, "kind": "certificate", "note": "found"}}
+    design = dataclasses.replace(load_design(default_system_path()), verdicts=stale)
+    got = verified_verdicts(design)
+    assert got["contact_impact_insertion"]["holds"] is False and got["contact_impact_insertion"]["value"] > 20.0
+    assert got["lyapunov_cover"]["holds"] and got["lyapunov_cover"]["note"] == (
+        "found; recorded by taskfn tune, not recomputed by taskfn check")
+    assert set(got) >= {"gain", "damping_wrist", "positivity_cover", "sampled_insertion"}
+
+
 def test_equations_are_mathml_and_no_latex_shows(doc, page):
     maths = MATH.findall(page)
     # 2 display equations of §1, 4 derivations and their 4 sympy matrices
@@ -222,10 +237,15 @@ def test_margin_map_matches_direct_evaluation():
     assert m["lambda_min_sym"][j, i] == pytest.approx(float(lambda_min_sym(M)), abs=1e-9)
 
 
-def test_cli_document_writes_files(tmp_path, simdir):
+def test_cli_document_writes_files(tmp_path, simdir, capsys):
     d, _, png = simdir
     out = tmp_path / "doc"
-    assert main(["document", "-o", str(out), "--samples", "64", "--sim", str(d)]) == 0
+    capsys.readouterr()
+    # the shipped default's own design is checked as `taskfn check` does: its impact bound fails (docs/report.md),
+    # so the document says FAIL on its last line and exits 1, with every file written
+    assert main(["document", "-o", str(out), "--samples", "64", "--sim", str(d)]) == 1
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("FAIL  the design fails: 1 of 13 required conditions fail: contact_impact_insertion; ")
     md = (out / "design-document.md").read_text()
     assert md.startswith("# Design document") and "### Scenario `insertion`: REFUTED" in md
     page = (out / "design-document.html").read_text()

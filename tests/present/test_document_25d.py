@@ -35,16 +35,17 @@ def test_eq18_map_centre_is_exact_calibration_and_drivers_sorted(system):
 
 
 def test_cli_document_of_the_25d_example_default_options(tmp_path):
-    """Default options (64 samples): verdict from the directional report, eq. 18 section, one map per output
-    with a 2.5-D camera, self-contained HTML."""
+    """Default options (64 samples): verdict from the directional report and the file's own design (checked as
+    `taskfn check` does: its hand-set λ and B fail the impact bound, as the default's), eq. 18 section, one map per
+    output with a 2.5-D camera, self-contained HTML."""
     from toolkit import cli
 
     out = tmp_path / "doc"
-    assert cli.main(["document", str(example_25d_system_path()), "-o", str(out)]) == 0
+    assert cli.main(["document", str(example_25d_system_path()), "-o", str(out)]) == 1
     md = (out / "design-document.md").read_text()
     rep = json.loads((out / "report.json").read_text())
-    assert rep["kind"] == "directional" and rep["sampled"]["n_samples"] == 64
-    assert ("**The design PASSES**" in md) == rep["verdict"]["holds"]
+    assert rep["kind"] == "directional" and rep["sampled"]["n_samples"] == 64 and rep["verdict"]["holds"]
+    assert "**The design FAILS**: 1 of 13 required conditions fail (contact_impact_insertion)." in md
     assert "eq. 18 and the directional test" in md and "## 5. Margin maps" in md
     assert sorted(p.name for p in (out / "figures").iterdir()) == [f"map_{o}.png" for o in
                                                                   ("cover", "insertion", "left", "right")]

@@ -76,7 +76,7 @@ def test_cli_report_table_and_output_file(tmp_path, capsys):
     assert "eq. (9)" in text and "cover" in text
     assert json.loads(dest.read_text())["sampled"]["n_samples"] == 64
     # one verdict, the point-contact wrist labelled as expected semi-definite (eq. 27), and what to run next
-    assert "PASS  every required condition holds" in text and "wrist semi-definite as expected" in text
+    assert "PASS  every stability condition holds" in text and "wrist semi-definite as expected" in text
     assert "next: taskfn certify" in text
     v = json.loads(dest.read_text())["verdict"]
     assert v["holds"] and v["failed"] == []
@@ -91,7 +91,7 @@ def test_cli_report_fails_with_exit_1_naming_the_condition(tmp_path, capsys):
     assert main(["report", str(bad), "--samples", "256"]) == 1
     text = capsys.readouterr().out
     assert "FAIL  left: λmin(sym M) ≥ 1e-9 (eq. 17, P = I): min -" in text
-    assert "FAIL  4 of 5 conditions fail: left, right, cover, insertion" in text
+    assert "FAIL  4 of 5 stability conditions fail: left, right, cover, insertion" in text
     assert "PASS" not in text
     assert main(["report", str(bad), "--samples", "256", "--json", "--no-robust"]) == 1
     v = json.loads(capsys.readouterr().out)["verdict"]

@@ -54,7 +54,7 @@ def test_report_of_a_25d_system_is_the_directional_test(capsys):
     assert cli.main(["report", str(example_25d_system_path()), "--samples", "4"]) == 0
     out = capsys.readouterr().out
     assert "2.5-D cameras — the directional test" in out and "camera (2.5d)" in out
-    assert "PASS  every required condition holds (5 matrices; wrist semi-definite as expected)" in out
+    assert "PASS  every stability condition holds (5 matrices; wrist semi-definite as expected)" in out
     from toolkit.present.report import build_report
 
     rep = build_report(load_system(example_25d_system_path()), n_samples=4)

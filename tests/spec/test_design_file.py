@@ -78,6 +78,8 @@ def test_save_is_atomic_and_leaves_no_temp(default_design, tmp_path):
     (lambda d: d["system"]["cameras"]["left"].__setitem__("colour", 1), "system.cameras.left.colour"),
     (lambda d: d.__setitem__("assumptions", {"friction": [0.5, 0.1]}), "assumptions.friction"),
     (lambda d: d.__setitem__("verdicts", {"gain": {"holds": True}}), "verdicts.gain.condition"),
+    (lambda d: d.__setitem__("verdicts", {"gain": {"condition": "λ < λ_max", "holds": True, "sense": "<="}}),
+     "verdicts.gain.sense"),
     (lambda d: d.__setitem__("schema", "taskfn.design/99"), "schema"),
 ])
 def test_invalid_design_names_the_key(default_design, edit, key):

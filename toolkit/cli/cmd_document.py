@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from toolkit.present.document import build_document, write_document
+from toolkit.present.document import build_document, overall_verdict, verdict_line, write_document
 
 
 def document(
@@ -19,23 +19,26 @@ def document(
 ) -> None:
     """Write the design document: verdict table, equations, assumptions, margins, maps, gains, simulation.
 
-    The HTML is one self-contained file (figures embedded, equations as MathML, no network).
+    The HTML is one self-contained file (figures embedded, equations as MathML, no network). Ends with the
+    document's verdict: exit 0 when every required condition holds (PASS), 1 when one fails (FAIL, named; the
+    document is written in both cases), 2 on bad input.
     """
     from toolkit.present.document import load_simulations
     from toolkit.spec.design_file import load_design
-    from toolkit.spec.system_file import load_system
+    from toolkit.spec.system_file import default_system_path
 
     load_simulations(sim)  # a missing or wrong --sim fails in one line before the analysis runs
-    if source is None:
-        system, design = load_system(None), None
-    else:
-        # a system file loads as a design without verdicts: the gains section says it is untuned
-        design = load_design(source)
-        system = design.system
+    # a system file loads as a design without verdicts (the gains section says it is untuned); its own values
+    # are checked like a design's, as `taskfn check SYSTEM.toml` does
+    design = load_design(source if source is not None else default_system_path())
+    system = design.system
     doc = build_document(system, design, sim, n_samples=samples, seed=seed)
     paths = write_document(doc, output)
     for k, p in paths.items():
         print(f"{k}: {p}")
+    print(verdict_line(doc))
+    if not overall_verdict(doc.verdicts)[0]:
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:

@@ -24,7 +24,8 @@ def report(
 ) -> None:
     """Stability report: nominal conditions (eq. 9, 14-17, 26) and a sampled look at the error box.
 
-    Exit 0: every required condition holds (PASS); 1: one fails (FAIL, named); 2: bad input.
+    Exit 0: every stability condition holds (PASS); 1: one fails (FAIL, named); 2: bad input. The design
+    in the file (gain, damping, contact forces, insertion) is checked by `taskfn check`.
     """
     sysobj = load_system(system)
     rep = build_report(sysobj, n_samples=samples, seed=seed, robust=robust, cache="refresh" if recompute else True)

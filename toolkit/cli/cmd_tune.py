@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -55,10 +54,38 @@ def verdict_table(verdicts: dict, title: str) -> Table:
     for name, v in verdicts.items():
         style = None if v["holds"] or v.get("kind") != "required" else "bold red"
         unit = v.get("unit", "")
-        t.add_row(name, _fmt(v["holds"]), _fmt(v.get("value")), _fmt(v.get("bound")),
+        bound = _fmt(v.get("bound"))
+        if bound and v.get("sense"):
+            bound = f"{v['sense']} {bound}"
+        elif bound and v.get("kind") == "information" and "margin" not in v:
+            bound = f"≈ {bound}"       # an estimate to compare with, not a limit (e.g. the asymptotic convergence time)
+        t.add_row(name, _fmt(v["holds"]), _fmt(v.get("value")), bound,
                   _fmt(v.get("margin")), _SHORT_UNITS.get(unit, unit), kinds.get(v.get("kind", ""), v.get("kind", "")),
                   style=style)
     return t
+
+
+def verdict_lines(verdicts: dict, failed: list[str]) -> list[str]:
+    """The verdict lines of ``check`` and ``tune``: one ``FAIL`` line per failing required condition, then one
+    ``PASS``/``FAIL`` summary that also names the claims not certified (reported, never failing)."""
+    req = [k for k, v in verdicts.items() if v.get("kind") == "required"]
+    out = []
+    for k in failed:
+        v = verdicts.get(k)
+        if v is None:       # e.g. a required condition of tune's independent validation sample
+            out.append(f"FAIL  {k}")
+            continue
+        bound = f"{v['sense']} {_fmt(v.get('bound'))}" if v.get("sense") else f"bound {_fmt(v.get('bound'))}"
+        out.append(f"FAIL  {k}: {v['condition']}: value {_fmt(v.get('value'))}, needs {bound} {v.get('unit', '')}".rstrip())
+    claims = [k for k, v in verdicts.items() if v.get("kind") in ("claim", "certificate") and not v["holds"]]
+    tail = f"; not certified (claims, reported only): {', '.join(claims)}" if claims else ""
+    if failed:
+        n = len(failed)
+        out.append(f"FAIL  {n} required condition{'s' if n != 1 else ''} of the design "
+                   f"fail{'' if n != 1 else 's'}: {', '.join(failed)}{tail}")
+    else:
+        out.append(f"PASS  every required condition of the design holds ({len(req)} of {len(req)}){tail}")
+    return out
 
 
 def _json_default(o):
@@ -161,7 +188,11 @@ def tune_command(
     lyapunov: int = typer.Option(8, "--lyapunov-samples",
                                  help="Worst samples seeding the discrete Lyapunov SDP (0: skip; slow)."),
 ) -> None:
-    """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file."""
+    """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file.
+
+    Ends with the design's verdict: exit 0 when every required condition holds on the design sample and the
+    independent validation sample (PASS), 1 when one fails (FAIL, named; the design is written in both cases).
+    """
     from toolkit.present.tuning_plots import all_plots
     from toolkit.study.tune import tune
 
@@ -180,7 +211,7 @@ def tune_command(
         con.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
                       f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
     bad_val = [k for k, x in tb["validation"].items() if not x["holds"] and d.verdicts.get(k, {}).get("kind") == "required"]
-    con.print(f"independent validation sample: "
+    con.print(f"independent validation sample (seed + 1): "
                   f"{'every required condition holds' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
     claims = [k for k, v in d.verdicts.items() if v.get("kind") == "claim"]
     for k in claims:
@@ -193,8 +224,14 @@ def tune_command(
     if json_file is not None:
         write_text_atomic(json_file, text)
     con.print(f"design written to {out}")
+    failed = [k for k, v in d.verdicts.items() if v.get("kind") == "required" and not v["holds"]]
+    failed += [f"{k} (validation sample)" for k in bad_val if k not in failed]
+    for line in verdict_lines(d.verdicts, failed):
+        con.print(escape(line), soft_wrap=True)
     if json_out:
         print(text, end="")
+    if failed:
+        raise typer.Exit(1)
 
 
 def check_command(
@@ -210,14 +247,11 @@ def check_command(
         print(json.dumps({k: v for k, v in rep.items()}, indent=2, default=_json_default))
     else:
         console.print(verdict_table(rep["verdicts"], f"check {design}: {rep.get('set') or str(rep['samples']) + ' calibration errors'}"))
+    con = console_stderr if json_out else console   # with --json, stdout carries the JSON only
+    for line in verdict_lines(rep["verdicts"], rep["failed"]):
+        con.print(escape(line), soft_wrap=True)
     if rep["failed"]:
-        for k in rep["failed"]:
-            v = rep["verdicts"][k]
-            print(f"taskfn check: FAILED {k}: {v['condition']}: value {_fmt(v.get('value'))} vs bound "
-                  f"{_fmt(v.get('bound'))} {v.get('unit', '')}".rstrip(), file=sys.stderr)
         raise typer.Exit(1)
-    if not json_out:
-        console.print("[green]design verified: every required condition holds[/green]")
 
 
 def register(app: typer.Typer) -> None:

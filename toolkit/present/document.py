@@ -344,13 +344,30 @@ def verdict_rows(rep: dict, design: Any = None, sims: Sequence[dict] = (), sourc
 _MARK = {True: "✔ ", False: "✘ ", None: ""}
 
 
-def _verdict_section(rows: list[dict], sims: Sequence[dict]) -> str:
+def overall_verdict(rows: list[dict]) -> tuple[bool, list[str], int]:
+    """The document's verdict from its rows (:func:`verdict_rows`): (holds, the required rows that fail, how many
+    are required)."""
     req = [r for r in rows if r["required"]]
     bad = [r["claim"] for r in req if not r["holds"]]
+    return not bad, bad, len(req)
+
+
+def verdict_line(doc: Document) -> str:
+    """The one-line verdict ``taskfn document`` prints: ``PASS …`` or ``FAIL …`` with the failing conditions."""
+    ok, bad, n = overall_verdict(doc.verdicts)
+    open_claims = [r["claim"] for r in doc.verdicts if r["kind"] == "claim" and not r["holds"]]
+    tail = f"; not certified (claims, reported only): {', '.join(open_claims)}" if open_claims else ""
+    if ok:
+        return f"PASS  the design passes: every required condition holds ({n} of {n}){tail}"
+    return f"FAIL  the design fails: {len(bad)} of {n} required conditions fail: {', '.join(bad)}{tail}"
+
+
+def _verdict_section(rows: list[dict], sims: Sequence[dict]) -> str:
+    _, bad, n = overall_verdict(rows)
     if bad:
-        overall = f"**The design FAILS**: {len(bad)} of {len(req)} required conditions fail ({', '.join(bad)})."
+        overall = f"**The design FAILS**: {len(bad)} of {n} required conditions fail ({', '.join(bad)})."
     else:
-        overall = f"**The design PASSES**: every required condition holds ({len(req)} of {len(req)})."
+        overall = f"**The design PASSES**: every required condition holds ({n} of {n})."
     lines = ["## Verdict", "", overall, ""]
     open_claims = [r["claim"] for r in rows if r["kind"] == "claim" and not r["holds"]]
     if open_claims:
@@ -718,6 +735,21 @@ def _design_section(design: Any) -> str:
     return "\n".join(lines)
 
 
+def verified_verdicts(design: Any) -> dict:
+    """The design's verdicts as ``taskfn check`` computes them now (the file's recorded ones are not trusted: a
+    hand edit or another taskfn version could have made them stale), and the recorded ones check does not
+    recompute (the Lyapunov certificates of ``taskfn tune``), marked as recorded. A system file's own values get
+    the same verdicts as from ``taskfn check SYSTEM.toml``."""
+    from toolkit.study.check import check
+
+    out = dict(check(design)["verdicts"])
+    for k, v in design.verdicts.items():
+        if k not in out:
+            out[k] = {**v, "note": (v.get("note", "") + "; " if v.get("note") else "")
+                      + "recorded by taskfn tune, not recomputed by taskfn check"}
+    return out
+
+
 def build_document(system: System, design: Any = None, sim_results: Sequence[str | Path] = (),
                    n_samples: int | None = None, seed: int = 0) -> Document:
     """Assemble the design document.
@@ -727,7 +759,8 @@ def build_document(system: System, design: Any = None, sim_results: Sequence[str
     system : System
         The system (for a design: ``design.system``, the design's values applied).
     design : toolkit.spec.design_file.Design, optional
-        Adds the gains, bounds and margins section and the design's verdicts.
+        Adds the gains, bounds and margins section and the design's verdicts, verified again
+        (:func:`verified_verdicts`: those of ``taskfn check``).
     sim_results : paths
         Output directories of ``taskfn simulate -o DIR`` (every ``*_metrics.json``
         in them, with the figures beside) or single metrics JSON files.
@@ -742,6 +775,8 @@ def build_document(system: System, design: Any = None, sim_results: Sequence[str
     """
     sims = load_simulations(sim_results)
     rep = build_report(system, n_samples=n_samples, seed=seed)
+    if design is not None:
+        design = design.replace(verdicts=verified_verdicts(design))
     figures: dict[str, bytes] = {}
     math: dict[str, str] = {}
     title = f"Design document — {system.name}"

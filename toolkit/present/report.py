@@ -229,6 +229,8 @@ def verdict_section(system: System, rep: dict[str, Any]) -> dict[str, Any]:
     how = (f"sampled ({rep['sampled']['n_samples']} {rep['sampled']['method']} points) and the nominal point"
            + (", worst case by multistart NLP" if wc else "") + ": found, not proven")
     nxt = (["taskfn certify [SYSTEM] --of NAME: prove the condition on the whole box (--params A,B: on a slice)",
+            "taskfn check [SYSTEM]: the file's design (gain, damping, contact forces, insertion), not part of "
+            "this report",
             "taskfn tune [SYSTEM] -o design/: gains, damping and dead-zones with their margins"] if not failed else
            [f"taskfn worst-case [SYSTEM] --of {failed[0]}: the worst calibration error",
             f"taskfn radius [SYSTEM] --of {failed[0]}: how far the box holds before the condition breaks"])
@@ -337,10 +339,10 @@ def render_verdict(rep: dict[str, Any], console=None) -> None:
     n = len(v["conditions"])
     if v["holds"]:
         semi = [c["output"] for c in v["conditions"] if c["expected"] == "semidefinite"]
-        con.print(escape(f"PASS  every required condition holds ({n} matrices"
+        con.print(escape(f"PASS  every stability condition holds ({n} matrices"
                          + (f"; {', '.join(semi)} semi-definite as expected" if semi else "") + f"): {v['established']}"), soft_wrap=True)
     else:
-        con.print(escape(f"FAIL  {len(v['failed'])} of {n} conditions fail: {', '.join(v['failed'])} "
+        con.print(escape(f"FAIL  {len(v['failed'])} of {n} stability conditions fail: {', '.join(v['failed'])} "
                          f"({v['established']})"), soft_wrap=True)
     for x in v["next"]:
         con.print("next: " + escape(x), soft_wrap=True)

@@ -57,7 +57,9 @@ _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_
 _ASSUMPTION_KEYS = {"error_box", "samples", "method", "seed", "worst_cases", "stiffness_N_per_m", "friction",
                     "normal_force_N", "initial_error_px", "convergence_px", "compute_delay_steps", "kappa_min",
                     "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "approach_envelope", "notes"}
-_VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note",
+#: how a verdict's value compares with its bound when it holds (``value < bound``, …; ``=``: every one counted)
+VERDICT_SENSES = ("<", "≤", ">", "≥", "=")
+_VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note", "sense",
                  "peak_force_N", "force_margin_N", "envelope_lateral_mm", "envelope_height_mm", "envelope_tilt_deg"}
 _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_system_sha256", "created",
                     "command", "solver"}
@@ -439,6 +441,10 @@ def _verdicts(r: _Reader, v: dict) -> dict:
                 if not isinstance(t[k], str):
                     raise r.fail(f"{path}.{k}", "must be a string")
                 d[k] = t[k]
+        if "sense" in t:
+            if t["sense"] not in VERDICT_SENSES:
+                raise r.fail(f"{path}.sense", f"must be one of {', '.join(VERDICT_SENSES)}, got {t['sense']!r}")
+            d["sense"] = t["sense"]
         out[name] = d
     return out
 

@@ -87,7 +87,8 @@ def force_condition(lam: float, kappa_f: float, b: np.ndarray, k_max: float, h: 
     bmin = float(np.min(np.asarray(b, float)[:3]))
     return {"condition": "min(b_force) ≥ b_safe = λ·κ_f·k_max / a_max(T_f, τ_r)  (force loop per direction, robot lag)",
             "holds": bool(bmin >= bsafe), "value": bmin, "bound": bsafe, "margin": bmin - bsafe,
-            "relative_margin": bmin / bsafe if bsafe > 0 else float("inf"), "unit": "N·s/m", "kind": "required"}
+            "relative_margin": bmin / bsafe if bsafe > 0 else float("inf"), "unit": "N·s/m", "kind": "required",
+            "sense": "≥"}
 
 
 def _normal(system: System, sensor: str) -> np.ndarray:
@@ -153,14 +154,14 @@ def contact_conditions(ci: dict, lam_top: float) -> dict:
             "condition": "F_qs = max(κ_c m_n δ / (κ_c m_n/k_max + κ_f/b), min(k_max δ, δ_dz)) ≤ F_max: equilibrium force "
                          "when the vision goal is δ beyond the contact (position_mismatch_mm)",
             "holds": bool(f_qs <= ci["f_max"]), "value": f_qs, "bound": ci["f_max"], "margin": ci["f_max"] - f_qs,
-            "unit": "N", "kind": "required",
+            "unit": "N", "kind": "required", "sense": "≤",
             "note": f"κ_f/κ_c = {ratio:.4g} vs r_min = m_n·b·(δ − F_max/k)/F_max = {r_min:.4g} (b = {ci['b']:.4g} N·s/m, "
                     f"m_n = {ci['m_n']:.4g}, δ = {ci['delta'] * 1e3:g} mm, k_max = {ci['k']:.3g} N/m, δ_dz = {ci['dead_zone']:.3g} N)"},
         "impact": {
             "condition": "F_imp = F_qs(e_a) + k_max·v_a·t_r ≤ F_max with v_a = λ κ_c m_n e_a, t_r = (1+d)T_f + τ_r: "
                          "peak force at first contact (e_a: approach_error_mm, default the insertion depth)",
             "holds": bool(f_imp <= ci["f_max"]), "value": f_imp, "bound": ci["f_max"], "margin": ci["f_max"] - f_imp,
-            "unit": "N", "kind": "required",
+            "unit": "N", "kind": "required", "sense": "≤",
             "note": f"λ = {lam_top:.4g} vs λ_imp = {lam_imp:.4g} 1/s; v_a = {v_a * 1e3:.3g} mm/s, e_a = {ci['e_a'] * 1e3:g} mm, "
                     f"t_r = {ci['t_r'] * 1e3:g} ms"},
         "lambda_impact": lam_imp, "r_min": r_min, "ratio": ratio, "v_a_m_per_s": v_a,
@@ -213,11 +214,12 @@ def _positivity_verdict(M: dict, w: dict, directions: np.ndarray | None = None) 
         return {"condition": "ξᵀ g(ξ) = ξᵀ Σ κ_i J_i(ξ) ξ ≥ margin on every sample row (directional test, 2.5-D; "
                              "J_i the local Jacobians along ξ)",
                 "holds": bool(holds(marg.min(), POSITIVITY_MARGIN)), "value": float(marg.min()),
-                "bound": POSITIVITY_MARGIN, "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required"}
+                "bound": POSITIVITY_MARGIN, "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required",
+                "sense": "≥"}
     marg = lmi.combined_margin(M, w)
     pos = {"condition": "λ_min(sym Σ κ_i M_i) ≥ margin on every sampled θ (paper, P = I)",
            "holds": bool(holds(marg.min(), POSITIVITY_MARGIN)), "value": float(marg.min()), "bound": POSITIVITY_MARGIN,
-           "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required"}
+           "margin": float(marg.min() - POSITIVITY_MARGIN), "kind": "required", "sense": "≥"}
     if pos["holds"]:
         return pos
     Mc = sum(k * M[s] for s, k in w.items())
@@ -313,7 +315,8 @@ def _combination_verdicts(L: _Loop, c: str, w: dict, verdicts: dict, limits: dic
     limits[c] = g.as_dict()
     verdicts[f"sampled_{c}"] = {
         "condition": "ρ(Φ) < 1: multi-rate loop stable at λ for every sampled θ", "holds": bool(rho_w < 1 - tu.RHO_TOL),
-        "value": rho_w, "bound": 1.0, "margin": 1.0 - rho_w, "unit": "per vision period", "kind": "required"}
+        "value": rho_w, "bound": 1.0, "margin": 1.0 - rho_w, "unit": "per vision period", "kind": "required",
+        "sense": "<"}
     verdicts[f"positivity_{c}"] = _positivity_verdict(
         L.M, w, sample_directions(L.system, L.rows, w))
     verdicts[f"convergence_{c}"] = _convergence_verdict(L, c, w, rho, curves)
@@ -327,14 +330,14 @@ def _gain_verdicts(L: _Loop, lam_max: float, verdicts: dict) -> None:
     lam = L.lam
     verdicts["gain"] = {"condition": "λ < λ_max: the multi-rate sampled-data limit (min over combinations)",
                         "holds": bool(lam < lam_max), "value": lam, "bound": lam_max, "margin": lam_max - lam,
-                        "relative_margin": lam_max / lam, "unit": "1/s", "kind": "required"}
+                        "relative_margin": lam_max / lam, "unit": "1/s", "kind": "required", "sense": "<"}
     ad = L.design.adaptive
     if ad is not None:
         top = max(ad["lambda_0"], ad["lambda_inf"])
         verdicts["gain_adaptive"] = {
             "condition": "max(λ₀, λ∞) < λ_max: every gain of the adaptive law below the sampled-data limit",
             "holds": bool(top < lam_max), "value": top, "bound": lam_max, "margin": lam_max - top,
-            "relative_margin": lam_max / top, "unit": "1/s", "kind": "required"}
+            "relative_margin": lam_max / top, "unit": "1/s", "kind": "required", "sense": "<"}
 
 
 def _force_curves(L: _Loop, n: str, kf: float, lam_top: float, k_range: tuple[float, float]) -> dict:
@@ -397,7 +400,7 @@ def dead_zone_verdict(L: _Loop, sensor: str) -> dict:
                      f"(S = {cp.ENTRY_PUSH_SAFETY:g}); δ_t lateral, δ_n axial, δ_r torque dead-zones, "
                      "N_face = max(N₀, δ_n) and P = max(P₀, δ_n) from the design, over the box",
         "holds": bool(win["mu_limit"] >= mu_nom), "value": win["mu_limit"], "bound": mu_nom,
-        "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim",
+        "margin": win["mu_limit"] - mu_nom, "unit": "-", "kind": "claim", "sense": "≥",
         "note": f"'{c}': δ_t = {val:.3g} N, δ_n = {val_n:.3g} N, δ_r = {g.dz_torque:.3g} N·m; limits: "
                 f"face friction {win['limits']['face_friction']:.3g}, face moment {win['limits']['face_moment']:.3g}, "
                 f"entrance {win['limits']['entrance']:.3g}; lateral dead-zones that keep the face's friction and the "

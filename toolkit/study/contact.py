@@ -283,7 +283,7 @@ def envelope_share_verdict(largest: dict) -> dict:
     return {"condition": "the largest share of the approach envelope's lateral offset and tilt (its heights kept) "
                          "from which every start inserts with the peak contact force ≤ F_max (> 0)",
             "holds": bool(s > 0), "value": s, "bound": 0.0, "margin": s, "unit": "share",
-            "kind": "claim", "note": note, "envelope_lateral_mm": L, "envelope_height_mm": H, "envelope_tilt_deg": T}
+            "kind": "claim", "sense": ">", "note": note, "envelope_lateral_mm": L, "envelope_height_mm": H, "envelope_tilt_deg": T}
 
 
 def contact_phase(design: Design, M: dict, k_max: float, t_r: float, *, envelope: dict | None = None,

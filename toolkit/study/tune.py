@@ -681,7 +681,7 @@ def _lyapunov_verdict(holds: bool, r_all: float | None, note: str) -> dict:
         v.update(value=r_all, bound=1.0, margin=1.0 - r_all)
     else:
         v["bound"] = 1.0
-    v.update(unit="contraction of √V per period", kind="certificate", note=note)
+    v.update(unit="contraction of √V per period", kind="certificate", sense="<", note=note)
     return v
 
 
