@@ -167,3 +167,17 @@ def test_eq12_task_function_linearization_is_M(trial, rng, make_camera, camera_e
     m = cam.matrices(err)
     G = np.linalg.inv(np.asarray(m["W_hat"])) @ np.linalg.pinv(np.asarray(m["L_hat_star"]))
     np.testing.assert_allclose(de, np.asarray(m["M"]) @ xi, rtol=0, atol=FD_K * DT**2 * np.linalg.norm(G, np.inf))
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_sampling_refuses_a_seed_that_is_not_an_integer_at_least_0(seed):
+    """numpy's and scipy's generators take seeds ≥ 0: the box says so in one line instead of numpy's ValueError."""
+    import re
+
+    from toolkit.errors import InputError
+    from toolkit.spec import load_system
+
+    box = load_system().box
+    with pytest.raises(InputError, match=f"^{re.escape(f'seed must be an integer ≥ 0, got {seed!r}')}$"):
+        box.sample(4, seed=seed)
+    assert box.sample(4, seed=0).shape == (4, box.dim)

@@ -33,6 +33,7 @@ from scipy.stats import norm, qmc
 
 from toolkit.errors import InputError
 from toolkit.models.geometry import angvec2r, homogeneous, inv_transform
+from toolkit.paper.calibration import check_seed
 from toolkit.paper.positivity import DEFAULT_MARGIN
 from toolkit.paper.system import System
 
@@ -49,7 +50,7 @@ def unit_directions(n: int = DEFAULT_DIRECTIONS, seed: int = 0) -> np.ndarray:
     """``n`` unit twists ``[v; ω]`` spread over the 5-sphere (scrambled Sobol through the normal's inverse
     CDF), after the 12 axes ``±e_k`` [-]."""
     m = int(np.ceil(np.log2(max(n, 1))))
-    z = norm.ppf(np.clip(qmc.Sobol(6, scramble=True, seed=seed).random_base2(m)[: max(n, 1)], 1e-12, 1 - 1e-12))
+    z = norm.ppf(np.clip(qmc.Sobol(6, scramble=True, seed=check_seed(seed)).random_base2(m)[: max(n, 1)], 1e-12, 1 - 1e-12))
     axes = np.vstack([np.eye(6), -np.eye(6)])
     d = np.vstack([axes, z / np.linalg.norm(z, axis=1, keepdims=True)])
     return d[: 12 + n]

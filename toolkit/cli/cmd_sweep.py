@@ -32,7 +32,7 @@ def sweep(
     grid: str | None = typer.Option(None, "--grid", help="Full-factorial grid: points per parameter, e.g. 200,200 (or one count for all); 1 = the nominal value 0."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Number of quasi-random samples."),
     method: str = typer.Option("sobol", "--method", help="Sampler: sobol, lhs or random (scipy.stats.qmc)."),
-    seed: int = typer.Option(0, "--seed", help="Sampler seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampler seed (≥ 0)."),
     fix: list[str] | None = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
     ranges: list[str] | None = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
     output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),

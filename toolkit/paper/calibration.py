@@ -17,6 +17,22 @@ from scipy.stats import qmc
 from toolkit.errors import InputError
 
 
+def check_seed(seed, what: str = "seed") -> int:
+    """``seed`` as an int, or an :class:`InputError` unless it is an integer ≥ 0 (numpy's and scipy's generators
+    take non-negative seeds only).
+
+    >>> check_seed(3)
+    3
+    >>> check_seed(-1)
+    Traceback (most recent call last):
+    ...
+    toolkit.errors.InputError: seed must be an integer ≥ 0, got -1
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"{what} must be an integer ≥ 0, got {seed!r}")
+    return int(seed)
+
+
 @dataclass(frozen=True)
 class ErrorParam:
     """One calibration-error parameter.
@@ -96,7 +112,14 @@ class ErrorBox:
         method : {"sobol", "lhs", "random"}
             Scrambled Sobol, Latin hypercube (scipy.stats.qmc) or uniform.
         seed : int
+            ≥ 0.
+
+        Raises
+        ------
+        InputError
+            A negative or non-integer ``seed``, an unknown ``method``.
         """
+        seed = check_seed(seed)
         if self.dim == 0:
             return np.zeros((n, 0))
         if method == "sobol":

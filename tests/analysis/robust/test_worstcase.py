@@ -54,6 +54,8 @@ def test_unknown_output_and_condition_are_user_errors(system):
         worst_case(system, "nope")
     with pytest.raises(InputError):
         worst_case(system, "left", "trace")
+    with pytest.raises(InputError, match=r"^seed must be an integer ≥ 0, got -1$"):
+        worst_case(system, "left", seed=-1)
 
 
 def test_problem_uses_only_relevant_parameters(system):

@@ -79,3 +79,6 @@ def test_design_errors(box):
         sample_design(10, "halton")
     with pytest.raises(InputError, match="Latin hypercube"):
         sample_design(10**8, "lhs").validate(box)
+    for method in ("sobol", "lhs", "random"):   # before any file is written (numpy would raise a ValueError)
+        with pytest.raises(InputError, match=r"^seed must be an integer ≥ 0, got -1$"):
+            sample_design(10, method, seed=-1).validate(box)

@@ -37,6 +37,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from toolkit.errors import InputError, NumericsError
+from toolkit.paper.calibration import check_seed
 from toolkit.paper.combination import closed_loop_matrix
 from toolkit.paper.positivity import DEFAULT_MARGIN, classify, holds
 from toolkit.paper.positivity import sym as sym_part
@@ -411,7 +412,7 @@ def worst_case(
     n_starts : int
         IPOPT starts from the best distinct seeds.
     seed : int
-        Seed of the scrambled Sobol sequence (reproducible).
+        Seed of the scrambled Sobol sequence (reproducible; ≥ 0).
     problem : WorstCaseProblem, optional
         Reuse a built problem (the radius search calls this many times).
 
@@ -430,6 +431,7 @@ def worst_case(
         raise InputError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
     if not scale >= 0:
         raise InputError(f"scale must be ≥ 0, got {scale}")
+    seed = check_seed(seed)
     t0 = time.perf_counter()
     P = problem if problem is not None else WorstCaseProblem(system, output)
     if P.output != output or P.system is not system:

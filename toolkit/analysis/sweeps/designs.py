@@ -33,7 +33,7 @@ import numpy as np
 from scipy.stats import qmc
 
 from toolkit.errors import InputError
-from toolkit.paper.calibration import ErrorBox
+from toolkit.paper.calibration import ErrorBox, check_seed
 
 KINDS = ("grid", "sobol", "lhs", "random")
 SAMPLE_KINDS = ("sobol", "lhs", "random")
@@ -110,6 +110,7 @@ class SweepDesign:
         else:
             if self.n < 1:
                 raise InputError(f"number of samples must be ≥ 1, got {self.n}")
+            check_seed(self.seed)
             if self.kind == "lhs" and self.n > LHS_MAX:
                 raise InputError(f"a Latin hypercube is generated whole; n ≤ {LHS_MAX} (got {self.n}); use sobol")
 
