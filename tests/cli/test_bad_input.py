@@ -36,3 +36,81 @@ def test_negative_seed_is_a_usage_error(argv, tmp_path, capsys):
     line = _usage_error(capsys, argv, "--seed")
     assert "0" in line
     assert list(tmp_path.iterdir()) == []      # nothing written (the sweep's checkpoints included)
+
+
+# ---------------------------------------------------------------------------
+# 2. a directory where a file is expected (and a file where a directory is)
+# ---------------------------------------------------------------------------
+
+def _one_line_error(capsys, argv) -> str:
+    """``argv`` exits 2 with one ``taskfn: error:`` line on stderr, nothing on stdout, no traceback."""
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "Traceback" not in err, (out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("taskfn: error: "), err
+    return lines[0]
+
+
+@pytest.mark.parametrize("argv", [
+    ["report", "{d}"],
+    ["check", "{d}"],
+    ["radius", "{d}"],
+    ["document", "{d}", "-o", "{tmp}/doc"],
+    ["simulate", "{d}", "--scenario", "cover", "--short", "-o", "{tmp}/sim"],
+    ["plot", "{d}", "-o", "{tmp}/m.png"],
+    ["report", "-o", "{d}", "--no-robust"],             # was: the PASS table printed, then a traceback at os.replace
+    ["radius", "--of", "left", "-o", "{d}"],
+    ["worst-case", "--of", "left", "--plot", "{d}"],
+    ["sweep", "--samples", "100", "-o", "{d}", "--overwrite"],   # was: a traceback from unlink
+    ["sweep", "--params", "left.u0_px,left.v0_px", "--grid", "3", "-o", "{tmp}/g.nc", "--map", "{d}"],
+    ["plot", "{tmp}/absent.nc", "-o", "{d}"],
+    ["bench", "--points", "1000", "-o", "{d}"],
+    ["contact", "-o", "{d}"],
+    ["tune", "--json-file", "{d}"],
+], ids=lambda a: "-".join(x for x in a[:3] if "{" not in x))
+def test_a_directory_for_a_file_is_one_line_before_any_work(argv, tmp_path, capsys):
+    d = tmp_path / "somedir"
+    d.mkdir()
+    argv = [a.replace("{d}", str(d)).replace("{tmp}", str(tmp_path)) for a in argv]
+    assert _one_line_error(capsys, argv) == f"taskfn: error: {d}: is a directory, expected a file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["somedir"] and list(d.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["report", "-o", "{f}/r.json", "--no-robust"], "{f}/r.json: {f} is not a directory"),
+    (["tune", "-o", "{f}/d.toml"], "{f}/d.toml: {f} is not a directory"),
+    (["document", "-o", "{f}"], "{f}: is a file, expected a directory"),
+    (["simulate", "--scenario", "cover", "--short", "-o", "{f}"], "{f}: is a file, expected a directory"),
+    (["tune", "--plots", "{f}"], "{f}: is a file, expected a directory"),
+], ids=lambda a: a[0] if isinstance(a, list) else "")
+def test_a_file_where_a_directory_is_needed(argv, msg, tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("keep\n")
+    argv = [a.replace("{f}", str(f)) for a in argv]
+    assert _one_line_error(capsys, argv) == "taskfn: error: " + msg.replace("{f}", str(f))
+    assert f.read_text() == "keep\n" and [p.name for p in tmp_path.iterdir()] == ["afile"]
+
+
+@pytest.mark.parametrize("exc, text", [
+    (IsADirectoryError(21, "Is a directory", "/x/d"), "/x/d: is a directory, expected a file"),
+    (NotADirectoryError(20, "Not a directory", "/x/f/y"), "/x/f/y: not a directory"),
+    (PermissionError(13, "Permission denied", "/x/r.json"), "/x/r.json: permission denied"),
+])
+def test_a_path_the_os_refuses_is_bad_input_as_a_last_resort(exc, text, monkeypatch, capsys):
+    import toolkit.cli.cmd_report as cmd_report
+
+    def refuse(path):
+        raise exc
+
+    monkeypatch.setattr(cmd_report, "load_system", refuse)
+    assert _one_line_error(capsys, ["report"]) == f"taskfn: error: {text}"
+
+
+def test_atomic_writes_refuse_a_directory_before_writing(tmp_path):
+    from toolkit.errors import InputError
+    from toolkit.io import write_text_atomic
+
+    with pytest.raises(InputError, match="is a directory, expected a file"):
+        write_text_atomic(tmp_path, "x")
+    assert list(tmp_path.iterdir()) == []

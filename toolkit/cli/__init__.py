@@ -62,11 +62,20 @@ def _register_commands() -> None:
 _register_commands()
 
 
+def _os_error_text(exc: OSError) -> str:
+    """One line for a path the operating system refused: ``PATH: is a directory, expected a file``."""
+    what = {IsADirectoryError: "is a directory, expected a file", NotADirectoryError: "not a directory",
+            PermissionError: "permission denied"}.get(type(exc), (exc.strerror or str(exc)).lower())
+    path = exc.filename if exc.filename is not None else ""
+    return f"{path}: {what}" if path != "" else what
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``taskfn`` console script.
 
-    User errors (:class:`toolkit.errors.TaskfnError`, missing files) are
-    printed on one line to stderr with exit code 2; no traceback.
+    User errors (:class:`toolkit.errors.TaskfnError`, missing files, a path the operating
+    system refuses: a directory for a file, no permission) are printed on one line to stderr
+    with exit code 2; no traceback.
     """
     try:
         rv = app(args=argv, standalone_mode=False)
@@ -81,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except FileNotFoundError as exc:
         print(f"taskfn: error: {exc.filename}: file not found", file=sys.stderr)
+        return 2
+    except (IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        # last resort: the commands check their paths first; a path refused by the OS is still bad input
+        print(f"taskfn: error: {_os_error_text(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("taskfn: interrupted", file=sys.stderr)

@@ -14,7 +14,7 @@ from typing import Any
 import typer
 
 from toolkit.errors import InputError
-from toolkit.io import write_text_atomic
+from toolkit.io import check_output_file, write_text_atomic
 from toolkit.paper.positivity import DEFAULT_MARGIN
 
 # ---------------------------------------------------------------------------
@@ -31,16 +31,26 @@ JSON_OPT = typer.Option(False, "--json", help="Print the result as JSON.")
 JSON_FILE_OPT = typer.Option(None, "-o", "--output", "--json-file", help="Also write the JSON to this file.")
 
 
-def check_output_path(path: Path | None, names) -> None:
-    """Refuse ``-o/--output NAME`` where NAME is a subsystem or combination (the former meaning of ``--output``).
+def check_output_path(path: Path | None, names=()) -> None:
+    """Refuse an output path before any work is done.
+
+    ``-o/--output NAME`` where NAME is a subsystem or combination is the former meaning of ``--output``
+    (the user meant ``--of NAME``); a directory, or a path under a file, cannot be written as a file.
+    ``None`` (no such option given) passes.
 
     Raises
     ------
     InputError
-        ``path`` has no suffix and is one of ``names``: the user meant ``--of NAME``.
+        ``path`` has no suffix and is one of ``names``; or it cannot be a file (``PATH: is a directory,
+        expected a file``).
     """
+    if path is None:
+        return
     if isinstance(path, (str, Path)) and not Path(path).suffix and str(path) in set(names):
         raise InputError(f"--output {path}: --output is the file written; choose the matrix with --of {path}")
+    check_output_file(path)
+
+
 #: ``--margin``: the positivity rule's margin (a condition holds where ``value ≥ margin``, units of ``M``)
 MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", help="A condition holds where value ≥ margin (units of M).")
 

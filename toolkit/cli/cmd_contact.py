@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from toolkit.analysis import contact_phase as cp
-from toolkit.cli._common import emit_json, parse_envelope
+from toolkit.cli._common import check_output_path, emit_json, parse_envelope
 from toolkit.errors import InputError
 
 console = Console()
@@ -92,6 +92,8 @@ def contact(
     from toolkit.study.contact import insertion_study
 
     env, grd = (parse_envelope(envelope) if envelope is not None else None), _grid(grid)
+    check_output_path(json_file)
+    check_output_path(plot)
     d = load_design(design if design is not None else default_system_path())
     rep = insertion_study(d, envelope=env, grid=grd, largest=True)
     if plot is not None:

@@ -21,11 +21,13 @@ def document(
 
     The HTML is one self-contained file (figures embedded, equations as MathML, no network).
     """
+    from toolkit.io import check_output_dir
     from toolkit.present.document import load_simulations
     from toolkit.spec.design_file import load_design
     from toolkit.spec.system_file import load_system
 
     load_simulations(sim)  # a missing or wrong --sim fails in one line before the analysis runs
+    check_output_dir(output)
     if source is None:
         system, design = load_system(None), None
     else:

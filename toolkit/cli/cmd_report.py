@@ -10,7 +10,7 @@ from toolkit.present.report import build_report, render_report, render_verdict
 from toolkit.present.report25d import render_report_25d
 from toolkit.spec.system_file import load_system
 
-from ._common import SYSTEM_ARG, emit_json
+from ._common import SYSTEM_ARG, check_output_path, emit_json
 
 
 def report(
@@ -27,6 +27,7 @@ def report(
     Exit 0: every required condition holds (PASS); 1: one fails (FAIL, named); 2: bad input.
     """
     sysobj = load_system(system)
+    check_output_path(output)   # before the report is computed and printed
     rep = build_report(sysobj, n_samples=samples, seed=seed, robust=robust, cache="refresh" if recompute else True)
     if emit_json(rep, json_out, output):
         pass

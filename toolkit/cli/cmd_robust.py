@@ -64,6 +64,7 @@ def worst_case(
 
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
+    check_output_path(plot)
     if has_25d(sysobj):
         _worst_case_25d(sysobj, outputs, condition, scale, samples or 64, seed, json_out, out_file, plot)
         return
@@ -187,6 +188,7 @@ def radius(
 
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
+    check_output_path(plot)
     from toolkit.present.report25d import has_25d
 
     if has_25d(sysobj):
@@ -289,6 +291,7 @@ def certify(
 
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
+    check_output_path(plot)
     keys = split_list(params) if params else None
     if plot is not None and sysobj.has_25d:
         raise InputError("certify --plot: a system with 2.5-D cameras has no certified map (docs/robustness.md)")
@@ -396,6 +399,7 @@ def domain(
         raise InputError(f"--condition: expected one of {', '.join(CONDITIONS)}, got {condition!r}")
     sysobj = load_system(system)
     check_output_path(out_file, sysobj.output_names)
+    check_output_path(plot)
     rep, doms = domain_report(sysobj, outputs, with_errors=with_errors, t_range_mm=t_range, r_range_deg=r_range,
                               n_grid=grid, margin=margin, condition=condition)
     if plot is not None:

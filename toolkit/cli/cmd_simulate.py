@@ -45,9 +45,11 @@ def simulate(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     import sims
+    from toolkit.io import check_file_input, check_output_dir
 
-    if design is not None and not design.exists():
+    if design is not None and not check_file_input(design).exists():
         raise FileNotFoundError(2, "No such file", str(design))
+    check_output_dir(outdir)
     env = _envelope_arg(envelope)
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=Console(stderr=True))

@@ -20,7 +20,7 @@ import typer
 from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
-from ._common import MARGIN_OPT, SYSTEM_ARG, console, emit_json, key_values, split_list
+from ._common import MARGIN_OPT, SYSTEM_ARG, check_output_path, console, emit_json, key_values, split_list
 
 # ---------------------------------------------------------------------------
 # sweep
@@ -61,7 +61,9 @@ def sweep(
     sysobj = load_system(system)
     design = _design(params, grid, samples, method, seed, fix, ranges)
     qs = _checked_before_start(sysobj, design, quantities, backend)
+    check_output_path(output)
     if map_out is not None:
+        check_output_path(map_out)
         _check_map_possible(design)
     ds = _run_with_progress(sysobj, design, output, quiet or json_out, chunk=chunk, backend=backend, quantities=qs,
                             margin=margin, threads=threads, workers=workers, scheduler=scheduler, resume=resume,
@@ -275,6 +277,7 @@ def bench(
     bad = [x for x in isas if x not in (*ISAS, "all")]
     if bad or not isas or ("all" in isas and len(isas) > 1):
         raise InputError(f"--isa: expected a comma-separated list of {', '.join(ISAS)}, or 'all' alone, got {isa!r}")
+    check_output_path(output)
     res = benchmark(load_system(system), n=points, repeats=repeats, threads=threads, isas=isas)
     for i, why in res["isas_skipped"].items():
         print(f"taskfn bench: skipped {i}: {why}", file=sys.stderr)
@@ -328,6 +331,7 @@ def plot(
     from toolkit.analysis.sweeps import open_results
     from toolkit.present.sweep_plots import plot_slice
 
+    check_output_path(output)
     ds = open_results(results)
     sysname = which if which is not None else _default_plot_output(ds)
     info = plot_slice(ds, output, sysname, quantity, x, y, key_values(at, "--at"), margin)

@@ -12,8 +12,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from toolkit.cli._common import parse_envelope
-from toolkit.io import write_text_atomic
+from toolkit.cli._common import check_output_path, parse_envelope
+from toolkit.io import check_output_dir, write_text_atomic
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
 
@@ -168,10 +168,14 @@ def tune_command(
     opts = _options(samples, seed, worst, kappa_min, gain_margin, damping_margin, envelope, delay, f_max,
                     mismatch, approach, force_margin, lyapunov)
     sysobj = load_system(system)
+    out, plots = _design_path(output, plots)
+    check_output_path(out)          # before the study runs (minutes)
+    check_output_path(json_file)
+    if plots is not None:
+        check_output_dir(plots)
     con = console_stderr if json_out else console   # with --json, stdout carries the JSON only
     res = tune(sysobj, opts, progress=_progress(con))
     d = res.design
-    out, plots = _design_path(output, plots)
     save_design(d, out)
     tb = res.tables
     con.print(design_table(d))

@@ -41,7 +41,7 @@ import numpy as np
 
 from toolkit._version import __version__
 from toolkit.errors import ConfigError
-from toolkit.io import write_text_atomic
+from toolkit.io import read_input_bytes, write_text_atomic
 from toolkit.paper.calibration import ErrorBox, ErrorParam
 from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates
 from toolkit.paper.system import System
@@ -253,7 +253,7 @@ def load_design(path: str | Path) -> Design:
     (0.1, {'right': 0.5, 'wrist': 0.5}, True)
     """
     p = Path(path)
-    data = p.read_bytes()
+    data = read_input_bytes(p)
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

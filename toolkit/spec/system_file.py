@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.errors import ConfigError, InputError
+from toolkit.io import read_input_bytes
 from toolkit.models.camera import Intrinsics, normalized_to_pixel, project
 from toolkit.models.contact import ContactModel, ContactPoint, PegInHole
 from toolkit.models.geometry import pose
@@ -143,7 +144,7 @@ def load_system(path: str | Path | None = None) -> System:
     ('pa10-two-cameras-and-force', ['left', 'right'], 0.1)
     """
     p = Path(path) if path is not None else default_system_path()
-    data = p.read_bytes()
+    data = read_input_bytes(p)
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

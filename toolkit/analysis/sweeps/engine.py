@@ -34,7 +34,7 @@ import xarray as xr
 
 from toolkit._version import __version__
 from toolkit.errors import InputError
-from toolkit.io import atomic_path, write_text_atomic
+from toolkit.io import atomic_path, check_file_input, check_output_file, write_text_atomic
 from toolkit.native.evaluate import check_quantities, get_evaluator
 from toolkit.paper.positivity import DEFAULT_MARGIN as _DEFAULT_MARGIN
 
@@ -513,7 +513,7 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     Raises
     ------
     toolkit.errors.InputError
-        Bad arguments, an existing ``out`` or checkpoint directory without
+        Bad arguments, an ``out`` that is a directory, an existing ``out`` or checkpoint directory without
         ``resume``/``overwrite``, or a resume of a different sweep.
 
     Examples
@@ -571,8 +571,10 @@ def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, 
     if workers is not None and int(workers) < 1:
         raise InputError(f"workers must be ≥ 1, got {workers}")
     N = design.size
-    out = Path(out) if out is not None else None
+    out = check_output_file(out) if out is not None else None
     partdir = Path(str(out) + ".parts") if out is not None else None
+    if partdir is not None and partdir.exists() and not partdir.is_dir():
+        raise InputError(f"{partdir}: is a file, expected the sweep's checkpoint directory")
     manifest = None
     if partdir is not None and (partdir / MANIFEST).exists():
         manifest = json.loads((partdir / MANIFEST).read_text())
@@ -776,7 +778,7 @@ def sample_points(ds: xr.Dataset, start: int = 0, stop: int | None = None) -> np
 
 def open_results(path: str | Path) -> xr.Dataset:
     """Open a saved sweep (NetCDF) lazily; raise a :class:`~toolkit.errors.InputError` if it is not one."""
-    p = Path(path)
+    p = check_file_input(path)
     if not p.exists():
         raise FileNotFoundError(2, "not found", str(p))
     try:
