@@ -114,3 +114,44 @@ def test_atomic_writes_refuse_a_directory_before_writing(tmp_path):
     with pytest.raises(InputError, match="is a directory, expected a file"):
         write_text_atomic(tmp_path, "x")
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# 3. plot --at: a key that is not a held grid dimension
+# ---------------------------------------------------------------------------
+
+GRID_PARAMS = ("left.u0_px", "left.v0_px", "left.fx_scale")
+
+
+@pytest.fixture(scope="module")
+def grid_nc(tmp_path_factory):
+    out = tmp_path_factory.mktemp("grid") / "g.nc"
+    assert main(["sweep", "--params", ",".join(GRID_PARAMS), "--grid", "3,3,2", "--backend", "numpy",
+                 "-o", str(out), "--quiet", "--json"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("at, msg", [
+    ("nope=3", "at 'nope': not a grid dimension of the results (grid dimensions: " + ", ".join(GRID_PARAMS) + ")"),
+    ("left.skew_px=0", "at 'left.skew_px': not a grid dimension of the results (grid dimensions: "),
+    ("left.v0_px=1", "at 'left.v0_px': is the map's x axis; 'at' holds the other grid dimensions (left.fx_scale)"),
+])
+def test_plot_at_refuses_a_key_it_would_ignore(at, msg, grid_nc, tmp_path, capsys):
+    capsys.readouterr()
+    png = tmp_path / "s.png"
+    line = _one_line_error(capsys, ["plot", str(grid_nc), "-o", str(png), "--of", "left",
+                                    "--x", "left.v0_px", "--y", "left.u0_px", "--at", at])
+    assert line.startswith("taskfn: error: " + msg), line
+    assert not png.exists()
+
+
+def test_plot_at_holds_a_grid_dimension(grid_nc, tmp_path, capsys):
+    import json
+
+    capsys.readouterr()
+    assert main(["plot", str(grid_nc), "-o", str(tmp_path / "s.png"), "--of", "left", "--x", "left.v0_px",
+                 "--y", "left.u0_px", "--at", "left.fx_scale=0.1", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["x"] == "left.v0_px" and info["y"] == "left.u0_px"
+    assert info["held"]["left.fx_scale"] == pytest.approx(0.1)   # the grid's nearest value: its upper bound
+    assert (tmp_path / "s.png").stat().st_size > 1000

@@ -40,7 +40,14 @@ ISO_MIN_SPREAD = 1e-9
 def slice2d(ds: xr.Dataset, output: str, quantity: str | None = None, x: str | None = None,
             y: str | None = None, at: Mapping[str, float] | None = None) -> xr.DataArray:
     """The 2-D slice ``quantity(y, x)`` of ``output`` (other grid parameters at ``at`` or nearest 0;
-    ``quantity`` default: the first in the results, ``lambda_min_sym`` or ``directional``)."""
+    ``quantity`` default: the first in the results, ``lambda_min_sym`` or ``directional``).
+
+    Raises
+    ------
+    InputError
+        An unknown quantity or output, axes that are not two grid dimensions with ≥ 2 points, a key of
+        ``at`` that is not a grid dimension or is one of the axes.
+    """
     quantity = quantity or first_quantity(ds)
     if quantity not in ds.data_vars:
         raise InputError(f"quantity {quantity!r} not in the results (have: {', '.join(map(str, ds.data_vars))})")
@@ -65,6 +72,12 @@ def slice2d(ds: xr.Dataset, output: str, quantity: str | None = None, x: str | N
             raise InputError(f"parameter {p!r} has 1 grid point; a map axis needs ≥ 2")
     if x == y:
         raise InputError("x and y must differ")
+    for k in at or {}:   # a held value that holds nothing is a typo, not a default
+        if k not in grid:
+            raise InputError(f"at {k!r}: not a grid dimension of the results (grid dimensions: {', '.join(grid)})")
+        if k in (x, y):
+            raise InputError(f"at {k!r}: is the map's {'x' if k == x else 'y'} axis; 'at' holds the other grid "
+                             f"dimensions ({', '.join(d for d in grid if d not in (x, y)) or 'none'})")
     sel = {}
     for d in grid:
         if d in (x, y):
