@@ -55,3 +55,26 @@ def test_eq13_check_agrees(system):
     cover = _positivity_verdict(M, system.combinations["cover"])
     assert force_only["holds"] is False and cover["holds"] is True
     assert cover["bound"] == tf.DEFAULT_MARGIN
+
+
+@pytest.mark.parametrize("margin", [np.inf, -np.inf, np.nan])
+def test_every_entry_point_refuses_a_margin_that_is_not_finite(system, margin):
+    """``value ≥ -inf`` holds everywhere (a false PROVEN), ``≥ inf`` nowhere, NaN compares false: one message."""
+    from toolkit.analysis.directional import directional_radius
+    from toolkit.analysis.robust.certify import certify
+    from toolkit.analysis.robust.domain import convergence_domain
+    from toolkit.analysis.robust.radius import robustness_radius
+    from toolkit.analysis.sweeps import run_sweep, sample_design
+    from toolkit.errors import InputError
+    from toolkit.present.robust_reports import certify_report, domain_report
+
+    calls = [lambda: robustness_radius(system, "left", margin=margin),
+             lambda: certify(system, "left", params=["left.fx_scale", "left.u0_px"], margin=margin),
+             lambda: certify_report(system, ["left"], margin=margin),
+             lambda: convergence_domain(system, "left", margin=margin),
+             lambda: domain_report(system, ["left"], margin=margin),
+             lambda: directional_radius(system, "left", margin=margin),
+             lambda: run_sweep(system, sample_design(8), margin=margin)]
+    for call in calls:
+        with pytest.raises(InputError, match=rf"^margin must be a finite number, got {margin!r}$"):
+            call()

@@ -155,3 +155,36 @@ def test_plot_at_holds_a_grid_dimension(grid_nc, tmp_path, capsys):
     assert info["x"] == "left.v0_px" and info["y"] == "left.u0_px"
     assert info["held"]["left.fx_scale"] == pytest.approx(0.1)   # the grid's nearest value: its upper bound
     assert (tmp_path / "s.png").stat().st_size > 1000
+
+
+# ---------------------------------------------------------------------------
+# 4. a margin that is not finite
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["radius", "--of", "left", "--margin", "inf"],                                   # was: exit 0
+    ["certify", "--of", "left", "--params", "left.fx_scale,left.u0_px", "--margin", "-inf"],   # was: PROVEN, exit 0
+    ["certify", "--of", "left", "--margin", "nan"],
+    ["domain", "--of", "left", "--margin", "inf"],
+    ["sweep", "--samples", "100", "-o", "{tmp}/s.nc", "--margin", "-inf"],
+    ["plot", "{tmp}/g.nc", "-o", "{tmp}/m.png", "--margin", "inf"],
+], ids=lambda a: f"{a[0]}-{a[-1]}")
+def test_a_margin_that_is_not_finite_is_a_usage_error(argv, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    line = _usage_error(capsys, argv, "--margin")
+    assert line.endswith(f"must be a finite number, got {float(argv[-1])!r}")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_slice_refuses_a_margin_that_is_not_finite(grid_nc, tmp_path):
+    from toolkit.analysis.sweeps import open_results
+    from toolkit.errors import InputError
+    from toolkit.present.sweep_plots import plot_slice
+
+    ds = open_results(grid_nc)
+    try:
+        with pytest.raises(InputError, match=r"^margin must be a finite number, got inf$"):
+            plot_slice(ds, tmp_path / "m.png", "left", margin=float("inf"))
+    finally:
+        ds.close()
+    assert list(tmp_path.iterdir()) == []

@@ -34,7 +34,7 @@ from scipy.stats import norm, qmc
 from toolkit.errors import InputError
 from toolkit.models.geometry import angvec2r, homogeneous, inv_transform
 from toolkit.paper.calibration import check_seed
-from toolkit.paper.positivity import DEFAULT_MARGIN
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin
 from toolkit.paper.system import System
 
 from .robust.radius import DEFAULT_MAX_SCALE, ParamRadius, param_radius_result, physical_limits
@@ -223,6 +223,7 @@ def directional_radius(system: System, output: str, *, margin: float = DEFAULT_M
     """
     import time
 
+    margin = check_margin(margin)
     t0 = time.perf_counter()
     nominal = directional_margin(system, output, system.box.nominal())["margin"]
     sensors = set(system.combinations.get(output, {output: 1.0}))

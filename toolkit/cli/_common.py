@@ -2,7 +2,8 @@
 
 Not a command module (its name does not start with ``cmd_``, so
 :mod:`toolkit.cli` does not register it). Everything here is presentation:
-no validation that the library does itself.
+no validation that the library does itself (a callback such as :func:`finite_margin` only
+names the option in a usage error for a value the library refuses too).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import typer
 
 from toolkit.errors import InputError
 from toolkit.io import check_output_file, write_text_atomic
-from toolkit.paper.positivity import DEFAULT_MARGIN
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin
 
 # ---------------------------------------------------------------------------
 # option definitions used by several commands (typer reads them as defaults)
@@ -51,8 +52,20 @@ def check_output_path(path: Path | None, names=()) -> None:
     check_output_file(path)
 
 
+def finite_margin(value: float | None) -> float | None:
+    """Callback of ``--margin``: a usage error naming the option unless the value is finite (the library
+    refuses it too, :func:`toolkit.paper.positivity.check_margin`); None (not given) passes."""
+    if value is None:
+        return None
+    try:
+        return check_margin(value)
+    except InputError:
+        raise typer.BadParameter(f"must be a finite number, got {value!r}") from None
+
+
 #: ``--margin``: the positivity rule's margin (a condition holds where ``value ≥ margin``, units of ``M``)
-MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", help="A condition holds where value ≥ margin (units of M).")
+MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", callback=finite_margin,
+                          help="A condition holds where value ≥ margin (units of M, finite).")
 
 
 def emit_json(result: dict, json_out: bool, path: Path | None, default: Any = float) -> bool:

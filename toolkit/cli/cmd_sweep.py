@@ -20,7 +20,16 @@ import typer
 from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
-from ._common import MARGIN_OPT, SYSTEM_ARG, check_output_path, console, emit_json, key_values, split_list
+from ._common import (
+    MARGIN_OPT,
+    SYSTEM_ARG,
+    check_output_path,
+    console,
+    emit_json,
+    finite_margin,
+    key_values,
+    split_list,
+)
 
 # ---------------------------------------------------------------------------
 # sweep
@@ -324,7 +333,8 @@ def plot(
     x: str | None = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
     y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
     at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),
-    margin: float | None = typer.Option(None, "--margin", help="Contour level (default: the sweep's margin)."),
+    margin: float | None = typer.Option(None, "--margin", callback=finite_margin,
+                                        help="Contour level (default: the sweep's margin; finite)."),
     json_out: bool = typer.Option(False, "--json", help="Print what was drawn as JSON."),
 ) -> None:
     """A 2-D slice of a margin over two parameters with its zero contour."""

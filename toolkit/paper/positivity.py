@@ -13,7 +13,8 @@ condition *holds* where its value is ``≥ margin``, with the default margin
 :data:`DEFAULT_MARGIN` (units of ``M``, which is the identity at the nominal
 point of a camera). Never test strict positivity (STYLE.md, 6): a point
 contact's λ_min of ≈ ±1e-13 fails everywhere, never "holds" in one command and
-not in another. Use :func:`holds`.
+not in another. Use :func:`holds`; a margin given by a user goes through
+:func:`check_margin` (a finite number: with ``-inf`` every condition would hold, with ``+inf`` none).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from toolkit.errors import InputError
 
 #: default relative tolerance for rank / semidefiniteness decisions
 RANK_RTOL = 1e-9
@@ -42,6 +45,30 @@ def holds(value, margin: float = DEFAULT_MARGIN):
     """
     v = np.asarray(value, float) >= margin
     return bool(v) if v.ndim == 0 else v
+
+
+def check_margin(margin, what: str = "margin") -> float:
+    """``margin`` as a float, or an :class:`~toolkit.errors.InputError` unless it is a finite number.
+
+    ``value ≥ -inf`` holds for every value (a proof of nothing) and ``value ≥ inf`` for none; NaN compares
+    false with everything.
+
+    Examples
+    --------
+    >>> check_margin(0.05)
+    0.05
+    >>> check_margin(float("-inf"))
+    Traceback (most recent call last):
+    ...
+    toolkit.errors.InputError: margin must be a finite number, got -inf
+    """
+    try:
+        m = float(margin)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a finite number, got {margin!r}") from None
+    if isinstance(margin, bool) or not np.isfinite(m):
+        raise InputError(f"{what} must be a finite number, got {margin!r}")
+    return m
 
 
 def sym(M: np.ndarray) -> np.ndarray:

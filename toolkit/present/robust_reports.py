@@ -23,7 +23,7 @@ from toolkit.analysis.robust.worstcase import DEFAULT_SAMPLES, DEFAULT_STARTS, W
 from toolkit.errors import InputError
 from toolkit.io import write_text_atomic
 from toolkit.native.codegen import cache_dir
-from toolkit.paper.positivity import DEFAULT_MARGIN, SEMIDEFINITE_RTOL, sym
+from toolkit.paper.positivity import DEFAULT_MARGIN, SEMIDEFINITE_RTOL, check_margin, sym
 from toolkit.paper.system import System
 
 SCHEMA = "taskfn.robust/1"
@@ -98,6 +98,7 @@ def _certify_one(system: System, output: str, *, margin: float, cells: bool, **k
 def certify_report(system: System, outputs: Sequence[str] | None = None, *, params: Sequence[str] | None = None,
                    scale: float = 1.0, margin: float = DEFAULT_MARGIN, max_cells: int = DEFAULT_MAX_CELLS, cells: bool = False):
     """Certificates of every output: ``({"results": [Certificate.as_dict()…]}, [Certificate…])``."""
+    margin = check_margin(margin)
     t0 = time.perf_counter()
     unknown = [p for p in params or () if p not in system.box.keys]
     if unknown:
@@ -211,6 +212,8 @@ def domain_report(system: System, outputs: Sequence[str] | None = None, *, with_
     ``"nominal"`` or ``"worst_case"`` (the θ above; for 2.5-D found at the goal, whatever the region's
     ``condition``).
     """
+    if "margin" in kw:       # before the worst cases are searched
+        kw["margin"] = check_margin(kw["margin"])
     t0 = time.perf_counter()
     outs = list(outputs) if outputs else camera_outputs(system)
     doms, res = [], []

@@ -25,7 +25,7 @@ import xarray as xr
 
 from toolkit.errors import InputError
 from toolkit.io import atomic_path
-from toolkit.paper.positivity import DEFAULT_MARGIN, holds
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin, holds
 
 #: largest number of grid points per axis used to trace the contour
 CONTOUR_MAX = 1024
@@ -152,7 +152,7 @@ def plot_slice(ds: xr.Dataset, path: str | Path, output: str, quantity: str | No
     path = Path(path)
     if path.suffix.lower() not in (".png", ".svg", ".pdf"):
         raise InputError(f"{path}: the map must be .png, .svg or .pdf")
-    m = float(ds.attrs.get("margin", DEFAULT_MARGIN)) if margin is None else float(margin)
+    m = float(ds.attrs.get("margin", DEFAULT_MARGIN)) if margin is None else check_margin(margin)
     quantity = quantity or first_quantity(ds)
     sl = slice2d(ds, output, quantity, x, y, at)
     yk, xk = sl.dims

@@ -40,7 +40,7 @@ import numpy as np
 from toolkit.errors import InputError
 from toolkit.native.affine import AffineFunction
 from toolkit.native.taylor import TaylorFunction
-from toolkit.paper.positivity import DEFAULT_MARGIN, holds
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
 
@@ -838,6 +838,7 @@ def certify(
     >>> c.complete, c.fractions["certified"]
     (True, 1.0)
     """
+    margin = check_margin(margin)
     t0 = time.perf_counter()
     P = WorstCaseProblem(system, output)
     box = system.box

@@ -46,7 +46,7 @@ from toolkit.errors import InputError
 from toolkit.models import camera as cam
 from toolkit.models.geometry import angvec2r, homogeneous, transform_point
 from toolkit.paper.combination import closed_loop_matrix
-from toolkit.paper.positivity import DEFAULT_MARGIN, holds
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin, holds
 from toolkit.paper.positivity import sym as sym_part
 from toolkit.paper.system import System
 
@@ -664,6 +664,7 @@ def convergence_domain(
     >>> d.translation_radius_mm > 10.0
     True
     """
+    margin = check_margin(margin)
     t0 = time.perf_counter()
     th = system.box.nominal() if theta is None else np.asarray(theta, float)
     model = PoseModel(system, output, th, condition)

@@ -26,8 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from toolkit.errors import InputError
-from toolkit.paper.positivity import DEFAULT_MARGIN, holds
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin, holds
 from toolkit.paper.system import System
 
 from .worstcase import WorstCaseProblem, condition_value, worst_case
@@ -305,8 +304,7 @@ def robustness_radius(
     >>> r.status, round(r.scale_break, 2)       # the box can grow ×2.23 before eq. 17 fails
     ('breaks', 2.23)
     """
-    if not margin == margin:
-        raise InputError(f"margin must be a number, got {margin!r}")
+    margin = check_margin(margin)
     t0 = time.perf_counter()
     P = problem if problem is not None else WorstCaseProblem(system, output)
     box = system.box

@@ -37,6 +37,7 @@ from toolkit.errors import InputError
 from toolkit.io import atomic_path, check_file_input, check_output_file, write_text_atomic
 from toolkit.native.evaluate import check_quantities, get_evaluator
 from toolkit.paper.positivity import DEFAULT_MARGIN as _DEFAULT_MARGIN
+from toolkit.paper.positivity import check_margin
 
 from .designs import SweepDesign
 
@@ -566,6 +567,7 @@ def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, 
           resume, store_theta: bool = False) -> _Plan:
     """Check the arguments of :func:`run_sweep` and fix the sweep's spec (reads an existing manifest)."""
     quantities = check_quantities(quantities, system)
+    margin = check_margin(margin)
     if workers is not None and scheduler is not None:
         raise InputError("give either workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
