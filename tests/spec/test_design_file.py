@@ -79,6 +79,8 @@ def test_save_is_atomic_and_leaves_no_temp(default_design, tmp_path):
     (lambda d: d.__setitem__("assumptions", {"friction": [0.5, 0.1]}), "assumptions.friction"),
     (lambda d: d.__setitem__("verdicts", {"gain": {"holds": True}}), "verdicts.gain.condition"),
     (lambda d: d.__setitem__("schema", "taskfn.design/99"), "schema"),
+    (lambda d: d["assumptions"]["error_box"].__setitem__("left.depth_scale", [-1.5, 0.5]),
+     'assumptions.error_box."left.depth_scale"'),
 ])
 def test_invalid_design_names_the_key(default_design, edit, key):
     doc = _doc(default_design)
@@ -94,3 +96,13 @@ def test_not_toml_is_a_config_error(tmp_path):
     p.write_text("schema = \n")
     with pytest.raises(ConfigError):
         load_design(p)
+
+
+def test_a_scale_error_box_bound_at_or_below_minus_1_is_refused(default_design):
+    """As in a system file: ``s ≤ −1`` makes the true focal length, depth or stiffness ``(1 + s)·nominal ≤ 0``."""
+    doc = _doc(default_design)
+    doc["assumptions"]["error_box"]["wrist.stiffness_scale"] = [-2.0, 1.0]
+    with pytest.raises(ConfigError) as ei:
+        parse_design(doc, "x.toml")
+    assert str(ei.value) == ('x.toml: assumptions.error_box."wrist.stiffness_scale": lower bound -2 must be > -1 '
+                             '(a scale error s multiplies by 1 + s), got [-2.0, 1.0]')

@@ -105,6 +105,16 @@ CASES = [
     # ranges and values
     ("error-range-lo-above-hi", _set(["cameras", "left", "errors", "u0_px"], [20.0, -20.0]),
      "cameras.left.errors.u0_px", "range must be [lo, hi] with lo ≤ hi, got [20.0, -20.0]"),
+    # a scale error s makes the true value (1 + s) × the nominal: s ≤ −1 is no focal length, depth or stiffness
+    ("depth-scale-below-minus-1", _set(["cameras", "left", "errors", "depth_scale"], [-1.5, 0.50]),
+     "cameras.left.errors.depth_scale",
+     "lower bound -1.5 must be > -1 (a scale error s multiplies by 1 + s), got [-1.5, 0.5]"),
+    ("focal-scale-at-minus-1", _set(["cameras", "right", "errors", "fy_scale"], [-1.0, 0.1]),
+     "cameras.right.errors.fy_scale", "lower bound -1 must be > -1 (a scale error s multiplies by 1 + s)"),
+    ("stiffness-scale-below-minus-1", _set(["force_sensors", "wrist", "errors", "stiffness_scale"], [-2, 1.0]),
+     "force_sensors.wrist.errors.stiffness_scale", "lower bound -2 must be > -1 (a scale error s multiplies by 1 + s)"),
+    ("scale-range-below-minus-1", _set(["cameras", "left", "errors", "fx_scale"], [-3.0, -2.0]),
+     "cameras.left.errors.fx_scale", "lower bound -3 must be > -1"),
     ("negative-gain", _set(["control", "gain"], -0.1), "control.gain", "must be > 0, got -0.1"),
     ("teach-images-fraction", _set(["cameras", "left", "teach_images"], 2.5), "cameras.left.teach_images",
      "must be an integer ≥ 1 (images averaged to teach s*), got 2.5"),
@@ -213,7 +223,8 @@ def _toml_dump(doc) -> str:
 
 CLI_CASES = [c for c in CASES if c[0] in {
     "point-behind-camera", "weights-sum-0.7", "collinear-target", "unknown-camera-key", "gain-is-a-string",
-    "missing-fx", "error-range-lo-above-hi", "unknown-camera-error-parameter", "unknown-sensor-in-combination"}]
+    "missing-fx", "error-range-lo-above-hi", "unknown-camera-error-parameter", "unknown-sensor-in-combination",
+    "depth-scale-below-minus-1", "stiffness-scale-below-minus-1"}]
 
 
 @pytest.mark.parametrize("case,mutate,key,expected", CLI_CASES, ids=[c[0] for c in CLI_CASES])

@@ -379,6 +379,7 @@ def _error_box(r: _Reader, eb: dict, base: System) -> dict[str, list[float]]:
         if k not in known:
             raise r.fail(f"assumptions.error_box.{k}", f"unknown error parameter (expected one of: {', '.join(base.box.keys)})")
         box[k] = _range(r, v, f'assumptions.error_box."{k}"')
+        r.scale_bounds(f'assumptions.error_box."{k}"', k.rpartition(".")[2], np.array(box[k]), v)
     return box
 
 

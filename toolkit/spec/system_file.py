@@ -30,6 +30,8 @@ from toolkit.paper.system import System
 
 SCHEMA = "taskfn.system/1"
 DEG = math.pi / 180.0
+#: every bound of a relative error ``*_scale`` must exceed this: the true value is ``(1 + s)`` × the nominal
+SCALE_ERROR_MIN = -1.0
 
 
 def default_system_path() -> Path:
@@ -115,9 +117,20 @@ class _Reader:
             r = self.vector(rng, p, 2)
             if r[0] > r[1]:
                 raise self.fail(p, f"range must be [lo, hi] with lo ≤ hi, got {rng!r}")
+            self.scale_bounds(p, name, r, rng)
             unit, _, desc = table[name]
             out.append(ErrorParam(sensor, name, float(r[0]), float(r[1]), unit, desc))
         return out
+
+
+    def scale_bounds(self, path: str, name: str, r: np.ndarray, raw: Any) -> None:
+        """A relative error ``*_scale`` makes the true value ``(1 + s)`` times the nominal: ``s ≤ −1`` is a
+        focal length, depth or stiffness ≤ 0, not a calibration error."""
+        if name.endswith("_scale"):
+            for which, v in (("lower", r[0]), ("upper", r[1])):
+                if v <= SCALE_ERROR_MIN:
+                    raise self.fail(path, f"{which} bound {v:g} must be > {SCALE_ERROR_MIN:g} (a scale error s "
+                                          f"multiplies by 1 + s), got {raw!r}")
 
 
 def _join(path: str, key: Any) -> str:
