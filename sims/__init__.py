@@ -125,6 +125,7 @@ def simulate(
     >>> s["variants"]["D1/two"]["success_rate"]  # doctest: +SKIP
     1.0
     """
+    import math
     from pathlib import Path
 
     from toolkit.errors import InputError
@@ -135,8 +136,8 @@ def simulate(
         raise InputError(f"unknown scenario {scenario!r} (expected one of: {', '.join(SCENARIOS)})")
     if workers < 1:
         raise InputError(f"workers must be ≥ 1, got {workers}")
-    if calib_scale < 0:
-        raise InputError(f"calib_scale must be ≥ 0, got {calib_scale}")
+    if not (math.isfinite(calib_scale) and calib_scale >= 0):   # NaN compares false
+        raise InputError(f"calib_scale must be a finite number ≥ 0, got {calib_scale}")
 
     from .campaign import run_campaign
     from .claims import judge, overall

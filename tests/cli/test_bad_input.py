@@ -188,3 +188,20 @@ def test_plot_slice_refuses_a_margin_that_is_not_finite(grid_nc, tmp_path):
     finally:
         ds.close()
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# 6. taskfn simulate names its options, not the Python parameters
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--calib-scale", "-1", "greater than or equal to 0"),     # was: "calib_scale must be ≥ 0, got -1.0"
+    ("--calib-scale", "inf", "must be a finite number, got inf"),
+    ("--workers", "0", "greater than or equal to 1"),          # was: "workers must be ≥ 1, got 0"
+    ("--seeds", "0", "greater than or equal to 1"),
+])
+def test_simulate_errors_name_the_option(option, value, expected, tmp_path, capsys):
+    line = _usage_error(capsys, ["simulate", "--scenario", "cover", "--short", "-o", str(tmp_path / "sim"),
+                                 option, value], option)
+    assert line.endswith(expected) and "calib_scale" not in line
+    assert list(tmp_path.iterdir()) == []

@@ -46,7 +46,8 @@ def _physics(summary: dict) -> dict:
 @pytest.mark.parametrize("kwargs, match", [
     ({"scenario": "nope"}, "unknown scenario 'nope'"),
     ({"scenario": "cover", "workers": 0}, "workers must be ≥ 1"),
-    ({"scenario": "cover", "calib_scale": -1.0}, "calib_scale must be ≥ 0"),
+    ({"scenario": "cover", "calib_scale": -1.0}, "calib_scale must be a finite number ≥ 0, got -1.0"),
+    ({"scenario": "cover", "calib_scale": float("nan")}, "calib_scale must be a finite number ≥ 0, got nan"),
     ({"scenario": "cover", "seeds": 0}, "seeds must be ≥ 1"),
 ])
 def test_simulate_rejects_bad_arguments(kwargs, match):

@@ -9,6 +9,7 @@ names the option in a usage error for a value the library refuses too).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,14 @@ def check_output_path(path: Path | None, names=()) -> None:
     if isinstance(path, (str, Path)) and not Path(path).suffix and str(path) in set(names):
         raise InputError(f"--output {path}: --output is the file written; choose the matrix with --of {path}")
     check_output_file(path)
+
+
+def finite(value: float | None) -> float | None:
+    """Callback of a float option: a usage error naming the option for NaN or ±inf (click's ``min=``/``max=``
+    let NaN through); None (not given) passes."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"must be a finite number, got {value!r}")
+    return value
 
 
 def finite_margin(value: float | None) -> float | None:

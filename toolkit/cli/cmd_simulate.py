@@ -15,16 +15,19 @@ from pathlib import Path
 
 import typer
 
+from toolkit.cli._common import finite
+
 
 def simulate(
     design: Path | None = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
     scenario: str = typer.Option(..., "--scenario", "-s", help="cover | insertion | large-error | refute"),
-    seeds: int = typer.Option(3, "--seeds", help="Noise/calibration seeds per variant."),
-    workers: int = typer.Option(1, "--workers", help="Parallel processes."),
+    seeds: int = typer.Option(3, "--seeds", min=1, help="Noise/calibration seeds per variant."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Parallel processes."),
     outdir: Path = typer.Option(Path("sim-out"), "-o", "--output", "--outdir",
                                  help="Output directory (--outdir: the former spelling)."),
     short: bool = typer.Option(False, "--short", help="CI-sized version of the scenario."),
-    calib_scale: float = typer.Option(1.0, "--calib-scale", help="Scale of the sampled calibration errors (0: perfect)."),
+    calib_scale: float = typer.Option(1.0, "--calib-scale", min=0.0, callback=finite,
+                                      help="Scale of the sampled calibration errors (0: perfect)."),
     elastic_arm: bool = typer.Option(False, "--elastic-arm",
                                      help="Joint elasticity of the arm (harmonic drives, estimate) in series with the mount."),
     time_constants: float | None = typer.Option(None, "--time-constants",
