@@ -205,3 +205,23 @@ def test_simulate_errors_name_the_option(option, value, expected, tmp_path, caps
                                  option, value], option)
     assert line.endswith(expected) and "calib_scale" not in line
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------
+# 7. taskfn check on a design file with a system file's schema
+# ---------------------------------------------------------------------------
+
+def test_check_says_the_schema_is_wrong_first(tmp_path, capsys):
+    import tomllib
+
+    from toolkit.spec import load_system
+    from toolkit.spec.design_file import SCHEMA, design_from_system, save_design
+
+    p = save_design(design_from_system(load_system()), tmp_path / "d.toml")
+    text = p.read_text(encoding="utf-8")
+    assert tomllib.loads(text)["schema"] == SCHEMA
+    p.write_text(text.replace(f'schema = "{SCHEMA}"', 'schema = "taskfn.system/1"', 1), encoding="utf-8")
+    line = _one_line_error(capsys, ["check", str(p)])
+    assert line.startswith(f"taskfn: error: {p}: schema: 'taskfn.system/1' is a system file's schema, but this is "
+                           f"a design file (it has [system]")
+    assert line.endswith(f"a design file has schema = {SCHEMA!r}") and "unknown key" not in line

@@ -106,3 +106,39 @@ def test_a_scale_error_box_bound_at_or_below_minus_1_is_refused(default_design):
         parse_design(doc, "x.toml")
     assert str(ei.value) == ('x.toml: assumptions.error_box."wrist.stiffness_scale": lower bound -2 must be > -1 '
                              '(a scale error s multiplies by 1 + s), got [-2.0, 1.0]')
+
+
+def test_a_design_with_the_system_schema_says_the_schema_is_wrong(default_design, tmp_path):
+    """Not "assumptions: unknown key" (the design's tables refused one by one as a system file's)."""
+    import tomli_w
+
+    doc = _doc(default_design)
+    doc["schema"] = "taskfn.system/1"
+    p = tmp_path / "d.toml"
+    p.write_text(tomli_w.dumps(doc))
+    want = (f"{p}: schema: 'taskfn.system/1' is a system file's schema, but this is a design file (it has "
+            f"[system], [assumptions], [provenance]); a design file has schema = {SCHEMA!r}")
+    for load in (load_design, load_system):
+        with pytest.raises(ConfigError) as ei:
+            load(p)
+        assert str(ei.value) == want and ei.value.key == "schema"
+
+
+def test_a_system_file_with_the_design_schema_says_the_schema_is_wrong(tmp_path):
+    text = default_system_path().read_text(encoding="utf-8").replace('schema = "taskfn.system/1"',
+                                                                       f'schema = "{SCHEMA}"', 1)
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as ei:
+        load_design(p)
+    assert str(ei.value) == (f"{p}: schema: {SCHEMA!r} is a design file's schema, but this is a system file (it has "
+                             "[cameras] and no [system]); a system file has schema = 'taskfn.system/1'")
+    with pytest.raises(ConfigError, match=r"must be 'taskfn\.system/1', got 'taskfn\.design/1'$"):
+        load_system(p)
+
+
+def test_a_design_given_to_a_system_command_names_the_schema(default_design, tmp_path):
+    p = save_design(default_design, tmp_path / "d.toml")
+    with pytest.raises(ConfigError) as ei:
+        load_system(p)
+    assert ei.value.key == "schema" and "(a design file: taskfn check, contact, document and simulate" in str(ei.value)

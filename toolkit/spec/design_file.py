@@ -46,11 +46,11 @@ from toolkit.paper.calibration import ErrorBox, ErrorParam
 from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates
 from toolkit.paper.system import System
 
+from .system_file import DESIGN_SCHEMA, _Reader, check_not_a_design, parse_combinations, parse_system
 from .system_file import SCHEMA as SYSTEM_SCHEMA
-from .system_file import _Reader, parse_combinations, parse_system
 
-#: Schema tag of design files written by this version.
-SCHEMA = "taskfn.design/1"
+#: Schema tag of design files written by this version (defined in system_file, whose errors name it).
+SCHEMA = DESIGN_SCHEMA
 
 _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_sensors", "rates",
              "assumptions", "verdicts", "provenance", "system"}
@@ -265,13 +265,24 @@ def load_design(path: str | Path) -> Design:
     return dataclasses.replace(d, source=str(p))
 
 
+#: top-level keys only a system file has (a design embeds its system in [system])
+_SYSTEM_ONLY_KEYS = ("cameras",)
+
+
 def parse_design(doc: dict, file: str | None = None) -> Design:
     """Validate a parsed design document and build the :class:`Design`."""
     r = _Reader(file)
     if "schema" not in doc:
         raise r.fail("schema", f"required key is missing (expected {SCHEMA!r} or {SYSTEM_SCHEMA!r})")
+    if doc["schema"] == SYSTEM_SCHEMA:
+        check_not_a_design(doc, file)
     if doc["schema"] != SCHEMA:
         raise r.fail("schema", f"must be {SCHEMA!r} (or {SYSTEM_SCHEMA!r} for a system file), got {doc['schema']!r}")
+    sys_keys = [k for k in _SYSTEM_ONLY_KEYS if k in doc]
+    if sys_keys and "system" not in doc:
+        raise r.fail("schema", f"{SCHEMA!r} is a design file's schema, but this is a system file (it has "
+                               f"{', '.join(f'[{k}]' for k in sys_keys)} and no [system]); a system file has "
+                               f"schema = {SYSTEM_SCHEMA!r}")
     r.keys(doc, "", _TOP_KEYS, {"schema", "name", "control", "combinations", "system"})
     if not isinstance(doc["name"], str):
         raise r.fail("name", "must be a string")

@@ -165,13 +165,31 @@ def load_system(path: str | Path | None = None) -> System:
     return parse_system(doc, str(p), hashlib.sha256(data).hexdigest())
 
 
+#: schema tag of design files (:mod:`toolkit.spec.design_file`) and the top-level tables only they have
+DESIGN_SCHEMA = "taskfn.design/1"
+DESIGN_ONLY_KEYS = ("system", "assumptions", "verdicts", "provenance")
+
+
+def check_not_a_design(doc: dict, file: str | None) -> None:
+    """A document with a system file's schema but a design's tables: the schema is wrong; say so first (the
+    tables would otherwise be refused one by one as unknown keys of a system file)."""
+    found = [k for k in DESIGN_ONLY_KEYS if k in doc]
+    if found:
+        raise ConfigError(file, "schema", f"{doc.get('schema')!r} is a system file's schema, but this is a design "
+                                          f"file (it has {', '.join(f'[{k}]' for k in found)}); a design file has "
+                                          f"schema = {DESIGN_SCHEMA!r}")
+
+
 def parse_system(doc: dict, file: str | None = None, sha256: str | None = None) -> System:
     """Validate a parsed TOML document and build the :class:`System`."""
     r = _Reader(file)
+    if "schema" in doc and doc["schema"] != SCHEMA:     # the wrong kind of file: before its keys are refused
+        hint = (" (a design file: taskfn check, contact, document and simulate read design files)"
+                if doc["schema"] == DESIGN_SCHEMA and "system" in doc else "")
+        raise r.fail("schema", f"must be {SCHEMA!r}, got {doc['schema']!r}{hint}")
+    check_not_a_design(doc, file)
     r.keys(doc, "", {"schema", "name", "description", "control", "rates", "combinations", "cameras", "force_sensors"},
            {"schema", "name", "control", "combinations"})
-    if doc["schema"] != SCHEMA:
-        raise r.fail("schema", f"must be {SCHEMA!r}, got {doc['schema']!r}")
     if not isinstance(doc["name"], str):
         raise r.fail("name", "must be a string")
     gain, interaction = _control(r, doc)
