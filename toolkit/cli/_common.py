@@ -38,7 +38,7 @@ def check_output_path(path: Path | None, names=()) -> None:
 
     ``-o/--output NAME`` where NAME is a subsystem or combination is the former meaning of ``--output``
     (the user meant ``--of NAME``); a directory, or a path under a file, cannot be written as a file.
-    ``None`` (no such option given) passes.
+    ``None`` (the option not given) passes.
 
     Raises
     ------
@@ -46,9 +46,9 @@ def check_output_path(path: Path | None, names=()) -> None:
         ``path`` has no suffix and is one of ``names``; or it cannot be a file (``PATH: is a directory,
         expected a file``).
     """
-    if path is None:
+    if not isinstance(path, (str, Path)):   # None, or typer's default when the command is called as a function
         return
-    if isinstance(path, (str, Path)) and not Path(path).suffix and str(path) in set(names):
+    if not Path(path).suffix and str(path) in set(names):
         raise InputError(f"--output {path}: --output is the file written; choose the matrix with --of {path}")
     check_output_file(path)
 

@@ -15,7 +15,7 @@ def document(
     sim: list[Path] = typer.Option([], "--sim", help="The directory `taskfn simulate -o DIR` wrote (every *_metrics.json "
                                    "in it, with its figures) or one metrics JSON (repeatable)."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Calibration-error samples for the margins (default 4096; 64 for a system with 2.5-D cameras)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed of the margins (≥ 0)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed of the margins."),
 ) -> None:
     """Write the design document: verdict table, equations, assumptions, margins, maps, gains, simulation.
 

@@ -17,7 +17,7 @@ def report(
     system: Path | None = SYSTEM_ARG,
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON (documented in docs/report.md)."),
     samples: int = typer.Option(None, "--samples", min=1, help="Calibration-error samples (scrambled Sobol; default 4096, 64 for a system with 2.5-D cameras)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed (≥ 0)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed."),
     output: Path | None = typer.Option(None, "-o", "--output", help="Also write the JSON report to this file."),
     robust: bool = typer.Option(True, "--robust/--no-robust", help="Include the worst case and the robustness radius (docs/robustness.md)."),
     recompute: bool = typer.Option(False, "--recompute", help="Compute the robustness section again (and store it) instead of reusing the one cached for the same inputs."),

@@ -53,7 +53,7 @@ def worst_case(
     scale: float = typer.Option(1.0, "--scale", min=0.0, help="Scale of the error box about θ = 0."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Sobol seed points (plus box vertices); default 2048, 64 for a system with 2.5-D cameras."),
     starts: int = typer.Option(4, "--starts", min=1, help="IPOPT starts."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Sobol seed (≥ 0)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sobol seed."),
     json_out: bool = typer.Option(False, "--json", help="Print JSON (with units)."),
     out_file: Path | None = JSON_FILE_OPT,
     plot: Path | None = typer.Option(None, "--plot", help="Margin map (PNG/SVG) around the worst case of the first output."),

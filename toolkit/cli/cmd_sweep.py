@@ -41,7 +41,7 @@ def sweep(
     grid: str | None = typer.Option(None, "--grid", help="Full-factorial grid: points per parameter, e.g. 200,200 (or one count for all); 1 = the nominal value 0."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Number of quasi-random samples."),
     method: str = typer.Option("sobol", "--method", help="Sampler: sobol, lhs or random (scipy.stats.qmc)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Sampler seed (≥ 0)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampler seed."),
     fix: list[str] | None = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
     ranges: list[str] | None = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
     output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
@@ -332,7 +332,8 @@ def plot(
     quantity: str | None = typer.Option(None, "--quantity", help="lambda_min_sym or min_real_eig (default: the first in the results; directional for 2.5-D)."),
     x: str | None = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
     y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
-    at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),
+    at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters (grid dimensions "
+                                        "other than --x, --y): key=value (nearest)."),
     margin: float | None = typer.Option(None, "--margin", callback=finite_margin,
                                         help="Contour level (default: the sweep's margin; finite)."),
     json_out: bool = typer.Option(False, "--json", help="Print what was drawn as JSON."),

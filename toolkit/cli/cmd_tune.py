@@ -142,7 +142,7 @@ def tune_command(
     json_out: bool = typer.Option(False, "--json", help="Print all tables as JSON on stdout (progress on stderr)."),
     json_file: Path | None = typer.Option(None, "--json-file", help="Also write all tables as JSON to this file."),
     samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed, ≥ 0 (validation uses seed + 1)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed (validation uses seed + 1)."),
     worst: int = typer.Option(8, "--worst-cases", help="Local worst-case searches per combination."),
     kappa_min: float = typer.Option(0.05, "--kappa-min", help="Lower bound of every κ_i."),
     gain_margin: float = typer.Option(2.0, "--gain-margin", help="λ ≤ λ_max / gain_margin."),
