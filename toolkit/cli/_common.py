@@ -2,20 +2,22 @@
 
 Not a command module (its name does not start with ``cmd_``, so
 :mod:`toolkit.cli` does not register it). Everything here is presentation:
-no validation that the library does itself.
+no validation that the library does itself (a callback such as :func:`finite_margin` only
+names the option in a usage error for a value the library refuses too).
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from toolkit.errors import InputError
-from toolkit.io import write_text_atomic
-from toolkit.paper.positivity import DEFAULT_MARGIN
+from toolkit.io import check_output_file, write_text_atomic
+from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin
 
 # ---------------------------------------------------------------------------
 # option definitions used by several commands (typer reads them as defaults)
@@ -31,18 +33,48 @@ JSON_OPT = typer.Option(False, "--json", help="Print the result as JSON.")
 JSON_FILE_OPT = typer.Option(None, "-o", "--output", "--json-file", help="Also write the JSON to this file.")
 
 
-def check_output_path(path: Path | None, names) -> None:
-    """Refuse ``-o/--output NAME`` where NAME is a subsystem or combination (the former meaning of ``--output``).
+def check_output_path(path: Path | None, names=()) -> None:
+    """Refuse an output path before any work is done.
+
+    ``-o/--output NAME`` where NAME is a subsystem or combination is the former meaning of ``--output``
+    (the user meant ``--of NAME``); a directory, or a path under a file, cannot be written as a file.
+    ``None`` (the option not given) passes.
 
     Raises
     ------
     InputError
-        ``path`` has no suffix and is one of ``names``: the user meant ``--of NAME``.
+        ``path`` has no suffix and is one of ``names``; or it cannot be a file (``PATH: is a directory,
+        expected a file``).
     """
-    if isinstance(path, (str, Path)) and not Path(path).suffix and str(path) in set(names):
+    if not isinstance(path, (str, Path)):   # None, or typer's default when the command is called as a function
+        return
+    if not Path(path).suffix and str(path) in set(names):
         raise InputError(f"--output {path}: --output is the file written; choose the matrix with --of {path}")
+    check_output_file(path)
+
+
+def finite(value: float | None) -> float | None:
+    """Callback of a float option: a usage error naming the option for NaN or ±inf (click's ``min=``/``max=``
+    let NaN through); None (not given) passes."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"must be a finite number, got {value!r}")
+    return value
+
+
+def finite_margin(value: float | None) -> float | None:
+    """Callback of ``--margin``: a usage error naming the option unless the value is finite (the library
+    refuses it too, :func:`toolkit.paper.positivity.check_margin`); None (not given) passes."""
+    if value is None:
+        return None
+    try:
+        return check_margin(value)
+    except InputError:
+        raise typer.BadParameter(f"must be a finite number, got {value!r}") from None
+
+
 #: ``--margin``: the positivity rule's margin (a condition holds where ``value ≥ margin``, units of ``M``)
-MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", help="A condition holds where value ≥ margin (units of M).")
+MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", callback=finite_margin,
+                          help="A condition holds where value ≥ margin (units of M, finite).")
 
 
 def emit_json(result: dict, json_out: bool, path: Path | None, default: Any = float) -> bool:

@@ -15,7 +15,7 @@ def document(
     sim: list[Path] = typer.Option([], "--sim", help="The directory `taskfn simulate -o DIR` wrote (every *_metrics.json "
                                    "in it, with its figures) or one metrics JSON (repeatable)."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Calibration-error samples for the margins (default 4096; 64 for a system with 2.5-D cameras)."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed of the margins."),
 ) -> None:
     """Write the design document: verdict table, equations, assumptions, margins, maps, gains, simulation.
 
@@ -23,11 +23,13 @@ def document(
     document's verdict: exit 0 when every required condition holds (PASS), 1 when one fails (FAIL, named; the
     document is written in both cases), 2 on bad input.
     """
+    from toolkit.io import check_output_dir
     from toolkit.present.document import load_simulations
     from toolkit.spec.design_file import load_design
     from toolkit.spec.system_file import default_system_path
 
     load_simulations(sim)  # a missing or wrong --sim fails in one line before the analysis runs
+    check_output_dir(output)
     # a system file loads as a design without verdicts (the gains section says it is untuned); its own values
     # are checked like a design's, as `taskfn check SYSTEM.toml` does
     design = load_design(source if source is not None else default_system_path())

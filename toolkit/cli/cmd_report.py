@@ -10,14 +10,14 @@ from toolkit.present.report import build_report, render_report, render_verdict
 from toolkit.present.report25d import render_report_25d
 from toolkit.spec.system_file import load_system
 
-from ._common import SYSTEM_ARG, emit_json
+from ._common import SYSTEM_ARG, check_output_path, emit_json
 
 
 def report(
     system: Path | None = SYSTEM_ARG,
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON (documented in docs/report.md)."),
     samples: int = typer.Option(None, "--samples", min=1, help="Calibration-error samples (scrambled Sobol; default 4096, 64 for a system with 2.5-D cameras)."),
-    seed: int = typer.Option(0, "--seed", help="Sampling seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed."),
     output: Path | None = typer.Option(None, "-o", "--output", help="Also write the JSON report to this file."),
     robust: bool = typer.Option(True, "--robust/--no-robust", help="Include the worst case and the robustness radius (docs/robustness.md)."),
     recompute: bool = typer.Option(False, "--recompute", help="Compute the robustness section again (and store it) instead of reusing the one cached for the same inputs."),
@@ -28,6 +28,7 @@ def report(
     in the file (gain, damping, contact forces, insertion) is checked by `taskfn check`.
     """
     sysobj = load_system(system)
+    check_output_path(output)   # before the report is computed and printed
     rep = build_report(sysobj, n_samples=samples, seed=seed, robust=robust, cache="refresh" if recompute else True)
     if emit_json(rep, json_out, output):
         pass

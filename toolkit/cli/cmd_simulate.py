@@ -15,16 +15,19 @@ from pathlib import Path
 
 import typer
 
+from toolkit.cli._common import finite
+
 
 def simulate(
     design: Path | None = typer.Argument(None, help="Design or system TOML (default: the shipped paper set-up)."),
     scenario: str = typer.Option(..., "--scenario", "-s", help="cover | insertion | large-error | refute"),
-    seeds: int = typer.Option(3, "--seeds", help="Noise/calibration seeds per variant."),
-    workers: int = typer.Option(1, "--workers", help="Parallel processes."),
+    seeds: int = typer.Option(3, "--seeds", min=1, help="Noise/calibration seeds per variant."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Parallel processes."),
     outdir: Path = typer.Option(Path("sim-out"), "-o", "--output", "--outdir",
                                  help="Output directory (--outdir: the former spelling)."),
     short: bool = typer.Option(False, "--short", help="CI-sized version of the scenario."),
-    calib_scale: float = typer.Option(1.0, "--calib-scale", help="Scale of the sampled calibration errors (0: perfect)."),
+    calib_scale: float = typer.Option(1.0, "--calib-scale", min=0.0, callback=finite,
+                                      help="Scale of the sampled calibration errors (0: perfect)."),
     elastic_arm: bool = typer.Option(False, "--elastic-arm",
                                      help="Joint elasticity of the arm (harmonic drives, estimate) in series with the mount."),
     time_constants: float | None = typer.Option(None, "--time-constants",
@@ -45,9 +48,11 @@ def simulate(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     import sims
+    from toolkit.io import check_file_input, check_output_dir
 
-    if design is not None and not design.exists():
+    if design is not None and not check_file_input(design).exists():
         raise FileNotFoundError(2, "No such file", str(design))
+    check_output_dir(outdir)
     env = _envelope_arg(envelope)
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=Console(stderr=True))

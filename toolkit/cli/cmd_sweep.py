@@ -20,7 +20,16 @@ import typer
 from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
-from ._common import MARGIN_OPT, SYSTEM_ARG, console, emit_json, key_values, split_list
+from ._common import (
+    MARGIN_OPT,
+    SYSTEM_ARG,
+    check_output_path,
+    console,
+    emit_json,
+    finite_margin,
+    key_values,
+    split_list,
+)
 
 # ---------------------------------------------------------------------------
 # sweep
@@ -32,7 +41,7 @@ def sweep(
     grid: str | None = typer.Option(None, "--grid", help="Full-factorial grid: points per parameter, e.g. 200,200 (or one count for all); 1 = the nominal value 0."),
     samples: int | None = typer.Option(None, "--samples", min=1, help="Number of quasi-random samples."),
     method: str = typer.Option("sobol", "--method", help="Sampler: sobol, lhs or random (scipy.stats.qmc)."),
-    seed: int = typer.Option(0, "--seed", help="Sampler seed."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampler seed."),
     fix: list[str] | None = typer.Option(None, "--fix", help="Hold parameters at values: key=value[,key=value] (file units)."),
     ranges: list[str] | None = typer.Option(None, "--range", help="Grid range of a varied parameter instead of the box's: key=lo:hi (file units)."),
     output: Path = typer.Option(..., "-o", "--output", help="Results file (NetCDF); checkpoints in <file>.parts/."),
@@ -61,7 +70,9 @@ def sweep(
     sysobj = load_system(system)
     design = _design(params, grid, samples, method, seed, fix, ranges)
     qs = _checked_before_start(sysobj, design, quantities, backend)
+    check_output_path(output)
     if map_out is not None:
+        check_output_path(map_out)
         _check_map_possible(design)
     ds = _run_with_progress(sysobj, design, output, quiet or json_out, chunk=chunk, backend=backend, quantities=qs,
                             margin=margin, threads=threads, workers=workers, scheduler=scheduler, resume=resume,
@@ -275,6 +286,7 @@ def bench(
     bad = [x for x in isas if x not in (*ISAS, "all")]
     if bad or not isas or ("all" in isas and len(isas) > 1):
         raise InputError(f"--isa: expected a comma-separated list of {', '.join(ISAS)}, or 'all' alone, got {isa!r}")
+    check_output_path(output)
     res = benchmark(load_system(system), n=points, repeats=repeats, threads=threads, isas=isas)
     for i, why in res["isas_skipped"].items():
         print(f"taskfn bench: skipped {i}: {why}", file=sys.stderr)
@@ -320,14 +332,17 @@ def plot(
     quantity: str | None = typer.Option(None, "--quantity", help="lambda_min_sym or min_real_eig (default: the first in the results; directional for 2.5-D)."),
     x: str | None = typer.Option(None, "--x", help="Parameter on the x axis (default: last grid dimension)."),
     y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
-    at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters: key=value (nearest)."),
-    margin: float | None = typer.Option(None, "--margin", help="Contour level (default: the sweep's margin)."),
+    at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters (grid dimensions "
+                                        "other than --x, --y): key=value (nearest)."),
+    margin: float | None = typer.Option(None, "--margin", callback=finite_margin,
+                                        help="Contour level (default: the sweep's margin; finite)."),
     json_out: bool = typer.Option(False, "--json", help="Print what was drawn as JSON."),
 ) -> None:
     """A 2-D slice of a margin over two parameters with its zero contour."""
     from toolkit.analysis.sweeps import open_results
     from toolkit.present.sweep_plots import plot_slice
 
+    check_output_path(output)
     ds = open_results(results)
     sysname = which if which is not None else _default_plot_output(ds)
     info = plot_slice(ds, output, sysname, quantity, x, y, key_values(at, "--at"), margin)

@@ -11,8 +11,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from toolkit.cli._common import parse_envelope
-from toolkit.io import write_text_atomic
+from toolkit.cli._common import check_output_path, parse_envelope
+from toolkit.io import check_output_dir, write_text_atomic
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
 
@@ -169,7 +169,7 @@ def tune_command(
     json_out: bool = typer.Option(False, "--json", help="Print all tables as JSON on stdout (progress on stderr)."),
     json_file: Path | None = typer.Option(None, "--json-file", help="Also write all tables as JSON to this file."),
     samples: int = typer.Option(256, "--samples", min=1, help="Calibration-error samples (design set)."),
-    seed: int = typer.Option(0, "--seed", help="Sampling seed (validation uses seed + 1)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Sampling seed (validation uses seed + 1)."),
     worst: int = typer.Option(8, "--worst-cases", help="Local worst-case searches per combination."),
     kappa_min: float = typer.Option(0.05, "--kappa-min", help="Lower bound of every κ_i."),
     gain_margin: float = typer.Option(2.0, "--gain-margin", help="λ ≤ λ_max / gain_margin."),
@@ -199,10 +199,14 @@ def tune_command(
     opts = _options(samples, seed, worst, kappa_min, gain_margin, damping_margin, envelope, delay, f_max,
                     mismatch, approach, force_margin, lyapunov)
     sysobj = load_system(system)
+    out, plots = _design_path(output, plots)
+    check_output_path(out)          # before the study runs (minutes)
+    check_output_path(json_file)
+    if plots is not None:
+        check_output_dir(plots)
     con = console_stderr if json_out else console   # with --json, stdout carries the JSON only
     res = tune(sysobj, opts, progress=_progress(con))
     d = res.design
-    out, plots = _design_path(output, plots)
     save_design(d, out)
     tb = res.tables
     con.print(design_table(d))

@@ -41,16 +41,16 @@ import numpy as np
 
 from toolkit._version import __version__
 from toolkit.errors import ConfigError
-from toolkit.io import write_text_atomic
+from toolkit.io import read_input_bytes, write_text_atomic
 from toolkit.paper.calibration import ErrorBox, ErrorParam
 from toolkit.paper.law import INTERACTION_CHOICES, ControlLaw, Rates
 from toolkit.paper.system import System
 
+from .system_file import DESIGN_SCHEMA, _Reader, check_not_a_design, parse_combinations, parse_system
 from .system_file import SCHEMA as SYSTEM_SCHEMA
-from .system_file import _Reader, parse_combinations, parse_system
 
-#: Schema tag of design files written by this version.
-SCHEMA = "taskfn.design/1"
+#: Schema tag of design files written by this version (defined in system_file, whose errors name it).
+SCHEMA = DESIGN_SCHEMA
 
 _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_sensors", "rates",
              "assumptions", "verdicts", "provenance", "system"}
@@ -255,7 +255,7 @@ def load_design(path: str | Path) -> Design:
     (0.1, {'right': 0.5, 'wrist': 0.5}, True)
     """
     p = Path(path)
-    data = p.read_bytes()
+    data = read_input_bytes(p)
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -267,13 +267,24 @@ def load_design(path: str | Path) -> Design:
     return dataclasses.replace(d, source=str(p))
 
 
+#: top-level keys only a system file has (a design embeds its system in [system])
+_SYSTEM_ONLY_KEYS = ("cameras",)
+
+
 def parse_design(doc: dict, file: str | None = None) -> Design:
     """Validate a parsed design document and build the :class:`Design`."""
     r = _Reader(file)
     if "schema" not in doc:
         raise r.fail("schema", f"required key is missing (expected {SCHEMA!r} or {SYSTEM_SCHEMA!r})")
+    if doc["schema"] == SYSTEM_SCHEMA:
+        check_not_a_design(doc, file)
     if doc["schema"] != SCHEMA:
         raise r.fail("schema", f"must be {SCHEMA!r} (or {SYSTEM_SCHEMA!r} for a system file), got {doc['schema']!r}")
+    sys_keys = [k for k in _SYSTEM_ONLY_KEYS if k in doc]
+    if sys_keys and "system" not in doc:
+        raise r.fail("schema", f"{SCHEMA!r} is a design file's schema, but this is a system file (it has "
+                               f"{', '.join(f'[{k}]' for k in sys_keys)} and no [system]); a system file has "
+                               f"schema = {SYSTEM_SCHEMA!r}")
     r.keys(doc, "", _TOP_KEYS, {"schema", "name", "control", "combinations", "system"})
     if not isinstance(doc["name"], str):
         raise r.fail("name", "must be a string")
@@ -381,6 +392,7 @@ def _error_box(r: _Reader, eb: dict, base: System) -> dict[str, list[float]]:
         if k not in known:
             raise r.fail(f"assumptions.error_box.{k}", f"unknown error parameter (expected one of: {', '.join(base.box.keys)})")
         box[k] = _range(r, v, f'assumptions.error_box."{k}"')
+        r.scale_bounds(f'assumptions.error_box."{k}"', k.rpartition(".")[2], np.array(box[k]), v)
     return box
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from toolkit.errors import ConfigError, InputError
+from toolkit.io import read_input_bytes
 from toolkit.models.camera import Intrinsics, normalized_to_pixel, project
 from toolkit.models.contact import ContactModel, ContactPoint, PegInHole
 from toolkit.models.geometry import pose
@@ -29,6 +30,8 @@ from toolkit.paper.system import System
 
 SCHEMA = "taskfn.system/1"
 DEG = math.pi / 180.0
+#: every bound of a relative error ``*_scale`` must exceed this: the true value is ``(1 + s)`` × the nominal
+SCALE_ERROR_MIN = -1.0
 
 
 def default_system_path() -> Path:
@@ -114,9 +117,20 @@ class _Reader:
             r = self.vector(rng, p, 2)
             if r[0] > r[1]:
                 raise self.fail(p, f"range must be [lo, hi] with lo ≤ hi, got {rng!r}")
+            self.scale_bounds(p, name, r, rng)
             unit, _, desc = table[name]
             out.append(ErrorParam(sensor, name, float(r[0]), float(r[1]), unit, desc))
         return out
+
+
+    def scale_bounds(self, path: str, name: str, r: np.ndarray, raw: Any) -> None:
+        """A relative error ``*_scale`` makes the true value ``(1 + s)`` times the nominal: ``s ≤ −1`` is a
+        focal length, depth or stiffness ≤ 0, not a calibration error."""
+        if name.endswith("_scale"):
+            for which, v in (("lower", r[0]), ("upper", r[1])):
+                if v <= SCALE_ERROR_MIN:
+                    raise self.fail(path, f"{which} bound {v:g} must be > {SCALE_ERROR_MIN:g} (a scale error s "
+                                          f"multiplies by 1 + s), got {raw!r}")
 
 
 def _join(path: str, key: Any) -> str:
@@ -143,7 +157,7 @@ def load_system(path: str | Path | None = None) -> System:
     ('pa10-two-cameras-and-force', ['left', 'right'], 0.1)
     """
     p = Path(path) if path is not None else default_system_path()
-    data = p.read_bytes()
+    data = read_input_bytes(p)
     try:
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -151,13 +165,31 @@ def load_system(path: str | Path | None = None) -> System:
     return parse_system(doc, str(p), hashlib.sha256(data).hexdigest())
 
 
+#: schema tag of design files (:mod:`toolkit.spec.design_file`) and the top-level tables only they have
+DESIGN_SCHEMA = "taskfn.design/1"
+DESIGN_ONLY_KEYS = ("system", "assumptions", "verdicts", "provenance")
+
+
+def check_not_a_design(doc: dict, file: str | None) -> None:
+    """A document with a system file's schema but a design's tables: the schema is wrong; say so first (the
+    tables would otherwise be refused one by one as unknown keys of a system file)."""
+    found = [k for k in DESIGN_ONLY_KEYS if k in doc]
+    if found:
+        raise ConfigError(file, "schema", f"{doc.get('schema')!r} is a system file's schema, but this is a design "
+                                          f"file (it has {', '.join(f'[{k}]' for k in found)}); a design file has "
+                                          f"schema = {DESIGN_SCHEMA!r}")
+
+
 def parse_system(doc: dict, file: str | None = None, sha256: str | None = None) -> System:
     """Validate a parsed TOML document and build the :class:`System`."""
     r = _Reader(file)
+    if "schema" in doc and doc["schema"] != SCHEMA:     # the wrong kind of file: before its keys are refused
+        hint = (" (a design file: taskfn check, contact, document and simulate read design files)"
+                if doc["schema"] == DESIGN_SCHEMA and "system" in doc else "")
+        raise r.fail("schema", f"must be {SCHEMA!r}, got {doc['schema']!r}{hint}")
+    check_not_a_design(doc, file)
     r.keys(doc, "", {"schema", "name", "description", "control", "rates", "combinations", "cameras", "force_sensors"},
            {"schema", "name", "control", "combinations"})
-    if doc["schema"] != SCHEMA:
-        raise r.fail("schema", f"must be {SCHEMA!r}, got {doc['schema']!r}")
     if not isinstance(doc["name"], str):
         raise r.fail("name", "must be a string")
     gain, interaction = _control(r, doc)

@@ -34,9 +34,10 @@ import xarray as xr
 
 from toolkit._version import __version__
 from toolkit.errors import InputError
-from toolkit.io import atomic_path, write_text_atomic
+from toolkit.io import atomic_path, check_file_input, check_output_file, write_text_atomic
 from toolkit.native.evaluate import check_quantities, get_evaluator
 from toolkit.paper.positivity import DEFAULT_MARGIN as _DEFAULT_MARGIN
+from toolkit.paper.positivity import check_margin
 
 from .designs import SweepDesign
 
@@ -513,7 +514,7 @@ def run_sweep(system, design: SweepDesign, out: str | Path | None = None, *, chu
     Raises
     ------
     toolkit.errors.InputError
-        Bad arguments, an existing ``out`` or checkpoint directory without
+        Bad arguments, an ``out`` that is a directory, an existing ``out`` or checkpoint directory without
         ``resume``/``overwrite``, or a resume of a different sweep.
 
     Examples
@@ -566,13 +567,16 @@ def _plan(system, design: SweepDesign, out, chunk, backend, quantities, margin, 
           resume, store_theta: bool = False) -> _Plan:
     """Check the arguments of :func:`run_sweep` and fix the sweep's spec (reads an existing manifest)."""
     quantities = check_quantities(quantities, system)
+    margin = check_margin(margin)
     if workers is not None and scheduler is not None:
         raise InputError("give either workers or scheduler, not both")
     if workers is not None and int(workers) < 1:
         raise InputError(f"workers must be ≥ 1, got {workers}")
     N = design.size
-    out = Path(out) if out is not None else None
+    out = check_output_file(out) if out is not None else None
     partdir = Path(str(out) + ".parts") if out is not None else None
+    if partdir is not None and partdir.exists() and not partdir.is_dir():
+        raise InputError(f"{partdir}: is a file, expected the sweep's checkpoint directory")
     manifest = None
     if partdir is not None and (partdir / MANIFEST).exists():
         manifest = json.loads((partdir / MANIFEST).read_text())
@@ -776,7 +780,7 @@ def sample_points(ds: xr.Dataset, start: int = 0, stop: int | None = None) -> np
 
 def open_results(path: str | Path) -> xr.Dataset:
     """Open a saved sweep (NetCDF) lazily; raise a :class:`~toolkit.errors.InputError` if it is not one."""
-    p = Path(path)
+    p = check_file_input(path)
     if not p.exists():
         raise FileNotFoundError(2, "not found", str(p))
     try:
