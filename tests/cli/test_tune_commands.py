@@ -87,6 +87,20 @@ def test_check_accepts_the_tuned_design(tuned, capsys):
 
 
 @pytest.mark.slow
+def test_contact_and_check_judge_the_insertion_claim_on_the_same_set(tuned):
+    # `taskfn contact` and `taskfn check` of one design: the same calibration errors (samples + worst cases), so
+    # the same count of starts that insert
+    from toolkit.study.contact import insertion_study
+
+    d = load_design(tuned / "design.toml")
+    rep = check(d)
+    con = insertion_study(d)
+    assert con["samples"] == rep["samples"] > 33     # nominal + 32 samples + the worst cases
+    ins, cv = rep["verdicts"]["insertion_insertion"], con["pairs"]["insertion"]["verdict"]
+    assert (cv["value"], cv["bound"], cv["holds"]) == (ins["value"], ins["bound"], ins["holds"])
+
+
+@pytest.mark.slow
 def test_check_says_its_verdict_on_stdout_with_the_comparison(capsys):
     # the shipped system file's hand-set design: one required condition fails (the impact bound), named with the
     # comparison it needs, and the summary line names the claims that are not certified; both on stdout

@@ -33,7 +33,7 @@ from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
 from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
-from toolkit.study.samples import describe_set, n_calibration_errors, sample_directions, sample_set, worst_cases
+from toolkit.study.samples import describe_set, design_set, n_calibration_errors, sample_directions, sample_set
 
 __all__ = ["POSITIVITY_MARGIN", "check", "contact_conditions", "contact_inputs", "force_condition", "verify"]
 
@@ -530,13 +530,7 @@ def check(design: Design, progress: Progress = _noop) -> dict:
     >>> rep["ok"], rep["failed"]  # doctest: +SKIP
     (False, ['contact_impact_insertion'])
     """
-    a = design.assumptions
-    thetas = _assumed_samples(design)
-    nwc = int(a.get("worst_cases", 0))
-    if nwc > 0:
-        progress("searching worst cases of the design's combinations")
-        wc = worst_cases(design.system, design.error_box(), thetas, design.weights, nwc)
-        thetas = np.vstack([thetas, wc]) if len(wc) else thetas
+    thetas = design_set(design, progress=progress)
     rep = verify(design, thetas=thetas, progress=progress)
     rep.pop("_M", None)
     rep["ok"] = not rep["failed"]

@@ -360,7 +360,9 @@ def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple
     grid : (int, int, int)
         Points of the region's grid (lateral, height, tilt).
     samples : int, optional
-        Calibration errors for the vision gains (default: the design's, else 256).
+        Calibration errors for the vision gains (default: the design's, else 256), with the worst cases of
+        the design's combinations when its assumptions ask for some: the set ``taskfn check`` judges it on
+        (:func:`toolkit.study.samples.design_set`).
     worst_case : bool
         True: the worst vision gains over the samples and the largest μ of the
         design's range (the design's claim). False: the nominal calibration and
@@ -390,17 +392,17 @@ def insertion_study(design: Design, *, envelope: dict | None = None, grid: tuple
     """
     from toolkit.analysis.contact_force import reaction_time
     from toolkit.study.check import stiffness_range
-    from toolkit.study.samples import sample_set
+    from toolkit.study.samples import design_set
 
     a = design.assumptions
-    n = int(a.get("samples", 256)) if samples is None else int(samples)
     if not worst_case:
-        n = 0
         fs = list(design.system.force_sensors.values())
         design = design.replace(assumptions={**a, "friction": [f.contact.friction for f in fs],
                                              "stiffness_N_per_m": [min(f.contact.points[0].stiffness for f in fs),
-                                                                   max(f.contact.points[0].stiffness for f in fs)]})
-    thetas = sample_set(design.system, design.error_box(), n, a.get("method", "sobol"), int(a.get("seed", 0)))
+                                                                   max(f.contact.points[0].stiffness for f in fs)],
+                                             "worst_cases": 0})
+    # the set `taskfn check` judges the design on (samples + worst cases), so both give the same claim
+    thetas = design_set(design, n=0 if not worst_case else samples)
     M = design.system.evaluate(thetas)
     names = list(design.system.force_sensors)
     if not names:

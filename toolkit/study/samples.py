@@ -19,7 +19,7 @@ from toolkit.paper.local25d import rows_theta, sample_rows
 from toolkit.paper.positivity import lambda_min_sym
 from toolkit.paper.system import System
 
-__all__ = ["describe_set", "robust_worst_cases", "sample_directions", "sample_set", "worst_cases"]
+__all__ = ["describe_set", "design_set", "robust_worst_cases", "sample_directions", "sample_set", "worst_cases"]
 
 
 def sample_directions(system: System, rows: np.ndarray, weights: dict | None = None) -> np.ndarray | None:
@@ -132,3 +132,28 @@ def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict,
             r = minimize(f, thetas[i], method="L-BFGS-B", bounds=list(zip(lo, hi)), options={"maxiter": 30})
             out.append(np.clip(r.x, lo, hi))
     return np.vstack([extra, np.array(out)]) if out else extra
+
+
+def design_set(design, n: int | None = None, progress=None) -> np.ndarray:
+    """The calibration-error set a design's verdicts are judged on (``taskfn check`` and ``taskfn contact``):
+    nominal point + the samples of its assumptions (``n`` of them when given) + the worst cases of its
+    combinations when its assumptions ask for some (``worst_cases``).
+
+    Parameters
+    ----------
+    design : toolkit.spec.design_file.Design
+    n : int, optional
+        Samples instead of the assumptions' ``samples``.
+    progress : callable, optional
+        Told when the worst-case search starts.
+    """
+    a = design.assumptions
+    n = int(a.get("samples", 256)) if n is None else int(n)
+    thetas = sample_set(design.system, design.error_box(), n, a.get("method", "sobol"), int(a.get("seed", 0)))
+    nwc = int(a.get("worst_cases", 0))
+    if nwc > 0:
+        if progress is not None:
+            progress("searching worst cases of the design's combinations")
+        wc = worst_cases(design.system, design.error_box(), thetas, design.weights, nwc)
+        thetas = np.vstack([thetas, wc]) if len(wc) else thetas
+    return thetas
