@@ -88,6 +88,44 @@ def fmt(x) -> str:
     return str(x)
 
 
+def sig3(x) -> str:
+    """Three significant digits without an exponent from 10⁻³ to 10⁶: ``0.0257``, ``79.2``, ``3080``;
+    ``2.44e7`` outside (``—`` for None). For the 80-column tables: never ``3.08e+03``."""
+    if x is None:
+        return "—"
+    x = float(x)
+    if x != x or x in (float("inf"), float("-inf")) or x == 0:
+        return f"{x:g}"
+    if 1e-3 <= abs(x) < 1e6:
+        v = float(f"{x:.3g}")
+        return f"{v:.0f}" if abs(v) >= 100 else f"{v:.3g}"
+    m, e = f"{x:.2e}".split("e")
+    return f"{float(m):g}e{int(e)}"
+
+
+def si(x, unit: str = "") -> str:
+    """Three significant digits with an SI prefix: ``794 points/s``, ``27.8 k points/s``, ``2.44 M points/s``."""
+    if x is None:
+        return "—"
+    x = float(x)
+    for scale, prefix in ((1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(x) >= scale * 0.9995:
+            return f"{sig3(x / scale)} {prefix}" + (f" {unit}" if unit else "")
+    return sig3(x) + (f" {unit}" if unit else "")
+
+
+def fits(renderable, width: int) -> bool:
+    """True when ``renderable`` renders within ``width`` columns with no cell cut short (no ``…``)."""
+    import io
+
+    from rich.console import Console
+
+    con = Console(file=io.StringIO(), width=width, color_system=None, force_terminal=False)
+    con.print(renderable)
+    text = con.file.getvalue()
+    return "…" not in text and all(len(line.rstrip()) <= width for line in text.splitlines())
+
+
 def split_list(s: str | None) -> list[str]:
     """``"a, b,,c"`` → ``["a", "b", "c"]`` (None or empty → ``[]``)."""
     return [x.strip() for x in (s or "").split(",") if x.strip()]

@@ -20,7 +20,7 @@ import typer
 from toolkit.errors import InputError
 from toolkit.spec.system_file import load_system
 
-from ._common import MARGIN_OPT, SYSTEM_ARG, console, emit_json, key_values, split_list
+from ._common import MARGIN_OPT, SYSTEM_ARG, console, emit_json, fits, key_values, si, sig3, split_list
 
 # ---------------------------------------------------------------------------
 # sweep
@@ -282,31 +282,67 @@ def bench(
         _print_bench(res)
 
 
-def _g3(x) -> str:
-    return "—" if x is None else f"{x:.3g}"
+#: short labels of the rows' ``what`` in the table (the JSON keeps the full names and each row's ``detail``)
+_BENCH_WHAT = {"M + lambda_min_sym": "M + λmin", "margins, lane QR": "lane QR"}
+_BENCH_LEGEND = ("M + λmin: M and λ_min(sym M) only; lane QR: margins by the former min Re eig; "
+                 "of M only: margins ÷ M only (points/s)")
+#: the bench table's columns (header, right-aligned, cell of a row), most important first; the last ones are
+#: left out when the console is too narrow for them (a number is never cut)
+_BENCH_COLUMNS = (
+    ("backend", False, lambda r: r["backend"]),
+    ("ISA (W)", False, lambda r: r.get("isa") or "" if not r.get("vector_width") else f"{r['isa']} ({r['vector_width']})"),
+    ("what", False, lambda r: _BENCH_WHAT.get(r["what"], r["what"])),
+    ("points/s", True, lambda r: si(r.get("points_per_second"))),
+    ("× loop", True, lambda r: sig3(r.get("speedup_vs_loop"))),
+    ("of M only", True, lambda r: f"{r['fraction_of_M_only']:.2f}" if "fraction_of_M_only" in r else ""),
+    ("× numpy", True, lambda r: sig3(r.get("speedup_vs_numpy"))),
+    ("per CPU-s", True, lambda r: si(r.get("points_per_cpu_second"))),
+    ("points", True, lambda r: str(r["points"]) if "points" in r else "—"),
+)
+_BENCH_OPTIONAL = 4   # columns that may be left out: the last four (the JSON has them all)
 
 
-def _print_bench(res: dict) -> None:
+def _bench_table(res: dict, columns):
+    from rich import box
     from rich.table import Table
 
-    t = Table(title=f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
-                    f"threads={res['threads']}, medians of {res['repeats']}", title_justify="left")
-    for c in ("backend", "what", "ISA (W)", "points", "points/s", "points/CPU-s", "× loop", "× numpy"):
-        t.add_column(c, justify="right" if c not in ("backend", "what", "ISA (W)") else "left")
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    for name, right, _ in columns:
+        t.add_column(name, justify="right" if right else "left", no_wrap=True)
     for r in res["rows"]:
-        where = "" if r.get("isa") is None else f"{r['isa']} ({r.get('vector_width') or '?'})"
         if "error" in r:
-            t.add_row(r["backend"], r["what"], where, "—", r["error"], "", "", "")
-            continue
-        t.add_row(r["backend"], r["what"], where, str(r["points"]), f"{r['points_per_second']:.3g}",
-                  _g3(r.get("points_per_cpu_second")), _g3(r["speedup_vs_loop"]), _g3(r["speedup_vs_numpy"]))
-    out = console()
-    out.print(f"{res['cpu_model']}; load average {res['load_average']} on {res['cpu_count']} cores "
-              "(a shared machine slows the wall clock)")
+            t.add_row(*[cell(r) if name in ("backend", "ISA (W)", "what") else "—" for name, _, cell in columns])
+        else:
+            t.add_row(*[cell(r) for _, _, cell in columns])
+    return t
+
+
+def _load_average(la) -> str:
+    """``load average 0.79 1.09 1.41`` (1, 5, 15 min), or nothing where the platform has none."""
+    return "" if not la else "load average " + " ".join(f"{x:.2f}" for x in la)
+
+
+def _print_bench(res: dict, out=None) -> None:
+    """The bench table at the console's width: the last columns of :data:`_BENCH_COLUMNS` left out if needed."""
+    out = out or console()
+    cols = list(_BENCH_COLUMNS)
+    t = _bench_table(res, cols)
+    while len(cols) > len(_BENCH_COLUMNS) - _BENCH_OPTIONAL and not fits(t, out.width):
+        cols.pop()
+        t = _bench_table(res, cols)
+    la = _load_average(res.get("load_average"))
+    out.print(f"{res['cpu_model']}, {res['cpu_count']} cores" + (f"; {la}" if la else "")
+              + " (other jobs slow the wall clock)")
+    out.print(f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
+              f"threads={res['threads']}, medians of {res['repeats']}")
     out.print(t)
+    out.print(_BENCH_LEGEND)
+    left = [name for name, _, _ in _BENCH_COLUMNS[len(cols):]]
+    if left:
+        out.print(f"not shown at {out.width} columns: {', '.join(left)} (in --json)")
     for r in res["rows"]:
-        if "fraction_of_M_only" in r:
-            out.print(f"{r['backend']} {r['isa']}: margins / M only = {r['fraction_of_M_only']:.2f}")
+        if "error" in r:
+            out.print(f"{r['backend']} {r['what']} ({r.get('isa') or 'no ISA'}): {r['error']}", markup=False)
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,84 @@
+"""What the commands print fits 80 columns: no line longer, no cell cut short with '…' (rich's ellipsis).
+
+The commands run through :func:`toolkit.cli.main` with ``COLUMNS=80`` (pytest's captured stdout is not
+a terminal, as in ``taskfn … | cat``); the bench table is also rendered from a fixed result into a
+``Console(width=80)``, so that its layout is tested without timing anything.
+"""
+
+from __future__ import annotations
+
+import pytest
+from rich.console import Console
+
+from toolkit.cli import main
+from toolkit.cli._common import si, sig3
+
+WIDTH = 80
+
+
+def _lines(text: str) -> list[str]:
+    return [line.rstrip() for line in text.splitlines()]
+
+
+def _assert_fits(text: str, width: int = WIDTH, skip: tuple[str, ...] = ()) -> None:
+    """Every line ≤ width (lines starting with ``skip`` aside) and no '…' anywhere."""
+    lines = [line for line in _lines(text) if not line.startswith(skip)]
+    assert all(len(line) <= width for line in lines), [line for line in lines if len(line) > width]
+    assert "…" not in text, [line for line in lines if "…" in line]
+
+
+@pytest.fixture
+def columns80(monkeypatch):
+    monkeypatch.setenv("COLUMNS", str(WIDTH))
+
+
+def test_numbers_have_three_significant_digits_and_no_exponent_plus():
+    assert [sig3(x) for x in (0.0257, 79.16, 3079.97, 11799.5, 2.444e7, -2.345e-13, None)] == \
+        ["0.0257", "79.2", "3080", "11800", "2.44e7", "-2.35e-13", "—"]
+    assert [si(x, "points/s") for x in (793.7, 3390.0, 113_000.0, 2_444_538.9)] == \
+        ["794 points/s", "3.39 k points/s", "113 k points/s", "2.44 M points/s"]
+
+
+def _bench_result() -> dict:
+    rows = []
+    for b in ("compiled", "compiled-exact"):
+        for what, pps in (("margins", 2.44e6), ("M + lambda_min_sym", 5.05e6), ("M only", 9.37e6),
+                          ("margins, lane QR", 3.89e5)):
+            rows.append({"backend": b, "what": what, "isa": "x86-64-v3", "vector_width": 4, "points": 1_000_000,
+                         "points_per_second": pps, "points_per_cpu_second": pps * 1.01,
+                         "speedup_vs_loop": pps / 794.0, "speedup_vs_numpy": pps / 3.09e4,
+                         **({"fraction_of_M_only": pps / 9.37e6} if what == "margins" else {})})
+    for b, pps, m in (("casadi", 2.78e4, 20000), ("numpy", 3.09e4, 20000), ("loop", 794.0, 300)):
+        rows.append({"backend": b, "what": "margins", "isa": None, "vector_width": None, "points": m,
+                     "points_per_second": pps, "points_per_cpu_second": pps, "speedup_vs_loop": pps / 794.0,
+                     "speedup_vs_numpy": pps / 3.09e4})
+    rows.append({"backend": "compiled", "what": "margins", "isa": "x86-64-v4", "error": "no AVX-512 [here]"})
+    return {"system": "pa10-two-cameras-and-force", "n_params": 25, "outputs": ["a"] * 5, "threads": 1,
+            "repeats": 1, "cpu_model": "AMD EPYC", "cpu_count": 2,
+            "load_average": [0.7919921875, 1.09033203125, 1.4072265625], "rows": rows}
+
+
+def test_bench_table_fits_80_columns_and_keeps_every_digit():
+    from toolkit.cli.cmd_sweep import _print_bench
+
+    con = Console(width=WIDTH, record=True)
+    _print_bench(_bench_result(), con)
+    text = con.export_text()
+    _assert_fits(text)
+    assert "load average 0.79 1.09 1.41 " in text                        # not the raw list
+    # both compiled backends by name, their speeds in three digits
+    assert "compiled-exact   x86-64-v3 (4)" in text and "compiled         x86-64-v3 (4)" in text
+    assert "2.44 M" in text and "e+" not in text
+    # the columns left out at 80 columns are named, the error is said in a line of its own (markup kept)
+    assert "not shown at 80 columns:" in text and "compiled margins (x86-64-v4): no AVX-512 [here]" in text
+    wide = Console(width=140, record=True)
+    _print_bench(_bench_result(), wide)
+    text = wide.export_text()
+    assert "not shown" not in text and "per CPU-s" in text
+
+
+def test_bench_command_at_80_columns(columns80, capsys):
+    assert main(["bench", "--points", "2000", "--repeats", "1", "--threads", "1"]) == 0
+    out = capsys.readouterr().out
+    _assert_fits(out)
+    assert "compiled-exact" in out and "load average [" not in out
