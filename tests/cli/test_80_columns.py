@@ -82,3 +82,49 @@ def test_bench_command_at_80_columns(columns80, capsys):
     out = capsys.readouterr().out
     _assert_fits(out)
     assert "compiled-exact" in out and "load average [" not in out
+
+
+def test_sweep_tables_and_plain_progress_at_80_columns(columns80, tmp_path, capsys):
+    keys = "left.handeye_roll_deg,left.handeye_yaw_deg"
+    assert main(["sweep", "--grid", "11,11", "--params", keys, "-o", str(tmp_path / "g.nc")]) == 0
+    cap = capsys.readouterr()
+    _assert_fits(cap.out)
+    assert "left.handeye…" not in cap.out and f"at: {keys.replace(',', ', ')} where the minimum is" in cap.out
+    # outputs that do not depend on the left camera's parameters: the same value at every point
+    right = [line for line in _lines(cap.out) if line.lstrip().startswith("right")]
+    assert right and all(line.endswith("every point") for line in right)
+    # not a terminal: plain progress lines, no squeezed bar
+    assert "sweep 121/121 points (100 %)" in cap.err and "━" not in cap.err
+    _assert_fits(cap.err)
+    assert main(["sweep", "--samples", "2048", "-o", str(tmp_path / "s.nc")]) == 0
+    cap = capsys.readouterr()
+    _assert_fits(cap.out)
+    assert "see --json" not in cap.out and " #" in cap.out       # the point's index, on one line
+    rate = [line for line in _lines(cap.out) if line.startswith("backend ")]
+    assert rate and "points/s" in rate[0] and "e+" not in rate[0]
+
+
+def test_sweep_progress_bar_fits_a_terminal_of_80_columns():
+    import io
+
+    from toolkit.cli.cmd_sweep import _sweep_progress
+
+    for total in (10_201, 100_000_000):
+        con = Console(file=io.StringIO(), width=WIDTH, force_terminal=True, color_system=None)
+        prog = _sweep_progress(con, total, hide=False)
+        task = prog.add_task("sweep", total=total, rate="163 k points/s", worst="min λ_min(sym M) -5.684e-14 (wrist)")
+        prog.update(task, completed=total // 2)
+        con.print(prog.get_renderable())
+        _assert_fits(con.file.getvalue())
+        assert f"{total // 2}/{total}" in con.file.getvalue()
+
+
+def test_sweep_says_when_its_rate_includes_compiling_the_backend(columns80, tmp_path, capsys, monkeypatch):
+    from toolkit.cli import cmd_sweep
+
+    calls = iter([set(), {"taskfn_margins_new.so"}])          # a library appeared in the cache during the run
+    monkeypatch.setattr(cmd_sweep, "_compiled_libraries", lambda: next(calls))
+    assert main(["sweep", "--samples", "512", "-o", str(tmp_path / "s.nc"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "(includes compiling the backend, done once: the next run reuses it)" in out
+    _assert_fits(out)

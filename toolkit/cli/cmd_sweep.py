@@ -63,6 +63,7 @@ def sweep(
     qs = _checked_before_start(sysobj, design, quantities, backend)
     if map_out is not None:
         _check_map_possible(design)
+    libs = _compiled_libraries()
     ds = _run_with_progress(sysobj, design, output, quiet or json_out, chunk=chunk, backend=backend, quantities=qs,
                             margin=margin, threads=threads, workers=workers, scheduler=scheduler, resume=resume,
                             overwrite=overwrite, store_theta=store_theta)
@@ -77,7 +78,7 @@ def sweep(
     if json_out:
         print(json.dumps(res, indent=2))
         return
-    _print_sweep(sysobj, design, res)
+    _print_sweep(sysobj, design, res, compiled=bool(_compiled_libraries() - libs))
 
 
 def _design(params: str | None, grid: str | None, samples: int | None, method: str, seed: int,
@@ -146,8 +147,15 @@ def _checked_before_start(sysobj, design, quantities: str | None, backend: str) 
     return qs
 
 
-def _progress_callback(prog, task):
-    """``progress(done, total, summary)`` of :func:`run_sweep`: points/s and the worst margin so far."""
+#: the quantities as the progress lines name them
+_Q_SHORT = {"lambda_min_sym": "λ_min(sym M)", "min_real_eig": "min Re eig", "directional": "μ"}
+#: seconds between two plain progress lines (stderr not a terminal)
+PLAIN_EVERY_S = 10.0
+
+
+def _progress_callback(show):
+    """``progress(done, total, summary)`` of :func:`run_sweep` → ``show(done, total, rate, worst)``:
+    points/s since the first call and the worst margin so far (in words)."""
     t0 = time.perf_counter()
     first = {"n": None}
 
@@ -160,19 +168,41 @@ def _progress_callback(prog, task):
         q = "lambda_min_sym" if "lambda_min_sym" in summ.quantities else summ.quantities[0]
         if summ.n:
             k = int(min(range(len(summ.names)), key=lambda i: summ.min[q][i]))
-            worst = f"min {q} {summ.min[q][k]:.4g} ({summ.names[k]})"
-        prog.update(task, completed=done, rate=_rate(rate), worst=worst)
+            worst = f"min {_Q_SHORT.get(q, q)} {summ.min[q][k]:.4g} ({summ.names[k]})"
+        show(done, total, _rate(rate) if done > first["n"] else "", worst)
 
     return cb
 
 
 def _rate(pps: float) -> str:
-    """Points per second as the progress bar shows them (M/s for the compiled sweeps, /s for 2.5-D)."""
-    return f"{pps / 1e6:.3g} M points/s" if pps >= 1e4 else f"{pps:.3g} points/s"
+    """Points per second, one format for every sweep: ``794 points/s``, ``163 k points/s``, ``2.44 M points/s``."""
+    return si(pps, "points/s")
 
 
-def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
-    """:func:`run_sweep` under a rich progress bar on stderr (``hide``: no bar)."""
+def _plain_progress(err, total: int):
+    """``show`` of :func:`_progress_callback` when stderr is not a terminal: a plain line every
+    :data:`PLAIN_EVERY_S` seconds and at the end (a rich bar squeezed into a file is unreadable)."""
+    last = {"t": None}
+
+    def show(done, total_, rate, worst):
+        now = time.perf_counter()
+        if done < total and last["t"] is not None and now - last["t"] < PLAIN_EVERY_S:
+            return
+        if last["t"] is None and done == 0:     # the call before the first chunk: nothing to say yet
+            last["t"] = now
+            return
+        last["t"] = now
+        line = f"sweep {done}/{total} points ({100 * done / max(total, 1):.0f} %)" + (f", {rate}" if rate else "")
+        if worst and len(line) + 2 + len(worst) <= err.width:
+            line, worst = f"{line}; {worst}", ""
+        print(line + (f"\n  {worst}" if worst else ""), file=sys.stderr, flush=True)
+
+    return show
+
+
+def _sweep_progress(err, total: int, hide: bool):
+    """The rich progress display of a sweep on a terminal: a bar that fits the console's width, then a line
+    with the rate and the worst margin so far (wrapped, never cut)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -181,7 +211,25 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+    from rich.text import Text
 
+    class _Progress(Progress):
+        def get_renderables(self):
+            yield self.make_tasks_table(self.tasks)
+            for t in self.tasks:
+                line = ", ".join(x for x in (t.fields.get("rate"), t.fields.get("worst")) if x)
+                if line:
+                    yield Text("  " + line, overflow="fold")
+
+    fixed = 5 + 2 * len(str(total)) + 1 + 7 + 7 + 5       # "sweep", done/total, elapsed, remaining, gaps
+    return _Progress(TextColumn("[bold]sweep"), BarColumn(bar_width=max(5, min(40, err.width - fixed - 1))),
+                     MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(), console=err,
+                     disable=hide, transient=False)
+
+
+def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
+    """:func:`run_sweep` under a progress display on stderr (``hide``: none): a rich bar on a terminal, plain
+    lines otherwise."""
     from toolkit.analysis.sweeps import run_sweep
 
     err = console(stderr=True)
@@ -195,12 +243,14 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
 
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, on_sigint) if main_thread else None
-    with Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("points"),
-                  TextColumn("{task.fields[rate]}"), TextColumn("{task.fields[worst]}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=err,
-                  disable=hide, transient=False) as prog:
+    plain = not hide and not err.is_terminal
+    with _sweep_progress(err, design.size, hide or plain) as prog:
         task = prog.add_task("sweep", total=design.size, rate="", worst="")
-        shown = _progress_callback(prog, task)
+        if plain:
+            shown = _progress_callback(_plain_progress(err, design.size))
+        else:
+            shown = _progress_callback(lambda done, total, rate, worst: prog.update(task, completed=done, rate=rate,
+                                                                                     worst=worst))
 
         def cb(done, total, summ):
             if interrupted:
@@ -217,36 +267,74 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
                 signal.signal(signal.SIGINT, old)
 
 
-def _summary_table(summary: dict, title: str, varied: list[str]):
+#: longest ``at`` cell given as parameter values; longer ones are given as the point's index
+AT_VALUES_MAX = 24
+
+
+def _summary_table(summary: dict, varied: list[str]):
+    """The sweep's table (80 columns) and the line that says what its ``at`` column holds.
+
+    ``at``: the values of the varied parameters at the minimum, in the order the line names them, when
+    they are short (a grid over a few parameters); else the point's index (its θ in ``--json``).
+    ``every point``: the output does not vary over the sweep (min = max).
+    """
+    from rich import box
     from rich.table import Table
 
-    t = Table(title=title, title_justify="left")
-    t.add_column("output", no_wrap=True)
-    t.add_column("quantity", no_wrap=True, min_width=14)
+    rows = [(name, q, s) for name, d in summary["outputs"].items() for q, s in d.items()]
+    vals = {}
+    for name, q, s in rows:
+        loc = s.get("argmin") or {}
+        vals[name, q] = ", ".join(f"{loc[k]:.4g}" for k in varied if k in loc)
+    by_value = bool(varied) and all(len(v) <= AT_VALUES_MAX for v in vals.values())
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    t.add_column("output", overflow="fold")
+    t.add_column("quantity", no_wrap=True)
     t.add_column("min", justify="right", no_wrap=True)
-    t.add_column("at (varied parameters)")
-    t.add_column(f"holds (≥ {summary['margin']:g})", justify="right")
-    t.add_column("NaN", justify="right")
-    for name, d in summary["outputs"].items():
-        for q, s in d.items():
-            loc = s.get("argmin") or {}
-            short = ", ".join(f"{k}={loc[k]:.4g}" for k in varied if k in loc)
-            mn = "—" if s["min"] is None else f"{s['min']:.6g}"
-            fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
-            if len(short) > 60:
-                short = f"point #{s['argmin_index']} (see --json)"
-            t.add_row(name, q, mn, short or "nominal", fr, str(s["n_nan"]))
-    return t
+    t.add_column(f"holds\n(≥ {summary['margin']:g})", justify="right", no_wrap=True)
+    t.add_column("NaN", justify="right", no_wrap=True)
+    t.add_column("at", no_wrap=True)
+    constant = False
+    for name, q, s in rows:
+        mn = "—" if s["min"] is None else f"{s['min']:.6g}"
+        fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
+        if s["min"] is not None and s.get("max") == s["min"]:
+            at, constant = "every point", True
+        elif by_value:
+            at = vals[name, q] or "nominal"
+        else:
+            at = f"#{s['argmin_index']}"
+        t.add_row(name, q, mn, fr, str(s["n_nan"]), at)
+    if by_value:
+        what = f"at: {', '.join(varied)} where the minimum is"
+    else:
+        what = "at: the index of the point of the minimum (its θ: 'argmin' in --json)"
+    return t, what + ("\nevery point: the same value at every point of the sweep" if constant else "")
 
 
-def _print_sweep(sysobj, design, res: dict) -> None:
+def _compiled_libraries() -> set:
+    """The compiled margins libraries in the cache (to tell whether this run compiled one)."""
+    try:
+        from toolkit.native.codegen import cache_dir
+
+        return set(cache_dir().glob("taskfn_margins_*.so"))
+    except OSError:
+        return set()
+
+
+def _print_sweep(sysobj, design, res: dict, compiled: bool = False) -> None:
+    """The table, what its ``at`` column holds and the run (``compiled``: this run compiled the backend)."""
     summary, run = res["summary"], res["run"]
     out = console()
-    out.print(_summary_table(summary, f"{sysobj.name}: {summary['n_points']} points → {res['output']}",
-                             list(design.varied(sysobj.box))))
+    t, what = _summary_table(summary, list(design.varied(sysobj.box)))
+    out.print(f"{sysobj.name}: {summary['n_points']} points → {res['output']}", markup=False)
+    out.print(t)
+    out.print(what, markup=False)
     pps = run.get("points_per_second")
     out.print(f"backend {res['backend']}; chunks computed {run['chunks_computed']}, reused {run['chunks_reused']}; "
               f"{run['total_seconds']:.2f} s" + (f", {_rate(pps)}" if pps else ""))
+    if compiled:
+        out.print("(includes compiling the backend, done once: the next run reuses it)")
     if "map" in res:
         out.print(f"map: {res['map']['path']} ({res['map']['quantity']} of {res['map']['output']})")
 
