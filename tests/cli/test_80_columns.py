@@ -7,6 +7,8 @@ a terminal, as in ``taskfn … | cat``); the bench table is also rendered from a
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from rich.console import Console
 
@@ -128,3 +130,23 @@ def test_sweep_says_when_its_rate_includes_compiling_the_backend(columns80, tmp_
     out = capsys.readouterr().out
     assert "(includes compiling the backend, done once: the next run reuses it)" in out
     _assert_fits(out)
+
+
+def test_worst_case_table_at_80_columns(columns80, capsys):
+    assert main(["worst-case", "--of", "left", "--of", "wrist", "--of", "insertion"]) == 0
+    out = capsys.readouterr().out
+    _assert_fits(out)
+    assert "semidefinite" in out and "insertion " in out    # the words whole (were 'semidefi…', 'inserti…')
+    assert main(["worst-case", "--of", "left", "--scale", "0"]) == 0
+    assert "left sym: at θ = 0 (no calibration error)" in capsys.readouterr().out
+
+
+def test_radius_table_says_the_status_in_words(columns80, capsys):
+    assert main(["radius", "--of", "wrist", "--of", "insertion"]) == 0
+    out = capsys.readouterr().out
+    _assert_fits(out)
+    assert "fails at θ = 0" in out and "holds to the limit" in out
+    assert "fails_at_nominal" not in out and "holds_to_limit" not in out
+    # the JSON keeps the names
+    assert main(["radius", "--of", "wrist", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["status"] == "fails_at_nominal"

@@ -110,42 +110,61 @@ def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, 
            "results": res, "time_s": time.perf_counter() - t0}
     if emit_json(rep, json_out, out_file):
         return
-    from rich.table import Table
-
-    t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g}), 2.5-D: directional test")
-    for c in ("output", "worst μ", "best sample", escape("time [s]")):
-        t.add_column(c)
+    t, shown = _robust_table(f"Worst calibration error — {sysobj.name} (box × {scale:g}), 2.5-D: directional test",
+                      (("output", False), ("worst μ", True), ("best\nsample", True), (escape("time\n[s]"), True)))
     for r in res:
         t.add_row(r["output"], fmt(r["value"]), fmt(r["sampled_value"]), f"{r['time_s']:.1f}")
     con = console()
-    con.print(t)
+    con.print(shown)
     for r in res:
-        errs = sorted(r["theta"].items(), key=lambda kv: -_box_fraction(kv[1]))
-        es = ", ".join(f"{k} {v['value']:+.3g}" + ("" if v["unit"] in ("1", "") else f" {v['unit']}") for k, v in errs[:4])
-        more = f" (+{len(errs) - 4} more)" if len(errs) > 4 else ""
-        con.print(f"[bold]{r['output']}[/bold]: at {es}{more}")
+        con.print(f"[bold]{r['output']}[/bold]: at {escape(_errors_text(r['theta']))}")
     con.print(f"μ = min over unit twists ξ of ξᵀ g(ξ) at the goal (docs/report.md); {rep['label']}. "
               f"total {rep['time_s']:.1f} s", soft_wrap=True)
 
 
-def _print_worst_case(sysobj, rep: dict, scale: float) -> None:
+def _errors_text(theta: dict) -> str:
+    """The largest errors (relative to the box) of a worst case, ``key +value unit``; θ = 0 said so."""
+    errs = sorted(theta.items(), key=lambda kv: -_box_fraction(kv[1]))
+    if not errs:
+        return "θ = 0 (no calibration error)"
+    # the full sensor.param key (which camera's fx); no unit for relative errors (unit "1")
+    es = ", ".join(f"{k} {v['value']:+.3g}" + ("" if v["unit"] in ("1", "") else f" {v['unit']}") for k, v in errs[:4])
+    return es + (f" (+{len(errs) - 4} more)" if len(errs) > 4 else "")
+
+
+def _robust_table(title: str, columns):
+    """A table of the robustness commands that fits 80 columns: numbers right-aligned and never cut, text
+    wrapped at spaces (``columns``: (header, numeric)); the title is a line of its own above it (wrapped at
+    the console's width, not the table's)."""
+    from rich import box
+    from rich.console import Group
     from rich.table import Table
 
-    t = Table(title=f"Worst calibration error — {sysobj.name} (box × {scale:g})")
-    for c in ("output", "condition", "worst", "sym M there", "best sample", "verified", escape("time [s]")):
-        t.add_column(c)
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    for c, num in columns:
+        t.add_column(c, justify="right" if num else "left", no_wrap=num, overflow="fold")
+    return t, Group(title, t)
+
+
+def _conditions_column(results: list[dict]) -> tuple[bool, str]:
+    """(show a condition column, the title's words): one condition for every row goes in the title instead."""
+    conds = list(dict.fromkeys(r["condition"] for r in results))
+    words = {"sym": "λ_min(sym M)", "eig": "min Re eig M"}
+    return len(conds) > 1, ("" if len(conds) != 1 else words.get(conds[0], conds[0]))
+
+
+def _print_worst_case(sysobj, rep: dict, scale: float) -> None:
+    many, cond = _conditions_column(rep["results"])
+    cols = [("output", False)] + [("condition", False)] * many + [
+        ("worst", True), ("sym M there", False), ("best\nsample", True), ("verified", False), (escape("time\n[s]"), True)]
+    t, shown = _robust_table(f"Worst calibration error — {sysobj.name} (box × {scale:g}{', ' + cond if cond else ''})", cols)
     for r in rep["results"]:
-        t.add_row(r["output"], r["condition"], fmt(r["value"]), r["definiteness"], fmt(r["sampled_value"]),
+        t.add_row(r["output"], *[r["condition"]] * many, fmt(r["value"]), r["definiteness"], fmt(r["sampled_value"]),
                   "yes" if r["verified"] else "NO", f"{r['time_s']:.2f}")
     con = console()
-    con.print(t)
+    con.print(shown)
     for r in rep["results"]:
-        errs = sorted(r["theta"].items(), key=lambda kv: -_box_fraction(kv[1]))
-        # the full sensor.param key (which camera's fx); no unit for relative errors (unit "1")
-        es = ", ".join(f"{k} {v['value']:+.3g}" + ("" if v["unit"] in ("1", "") else f" {v['unit']}")
-                       for k, v in errs[:4])
-        more = f" (+{len(errs) - 4} more)" if len(errs) > 4 else ""
-        con.print(f"[bold]{r['output']}[/bold] {r['condition']}: at {es}{more}")
+        con.print(f"[bold]{r['output']}[/bold] {r['condition']}: at {escape(_errors_text(r['theta']))}")
     con.print(_WORST_NOTE)
     con.print(f"total {rep['time_s']:.2f} s")
 
@@ -220,28 +239,45 @@ def _radius_25d(sysobj, outputs, condition, margin, max_scale, weakest, json_out
             con.print(f"[bold]{r['output']}[/bold]: fails at θ = 0 (μ = {fmt(r['nominal_margin'])})")
             continue
         con.print(f"[bold]{r['output']}[/bold] (μ = {r['nominal_margin']:.4g} at θ = 0, {r['time_s']:.0f} s): "
-                  f"{r['status']}; weakest parameters alone:")
-        for p in r["weakest"][:weakest]:
-            con.print(f"  • {p['text']}  ({p['box_multiple']:.3g} × its bound)")
+                  f"{_STATUS_TEXT.get(r['status'], r['status'])}; weakest parameters alone:")
+        _bullets(con, [f"{p['text']} ({p['box_multiple']:.3g} × its bound)" for p in r["weakest"][:weakest]])
+
+
+#: the radius statuses in words (the JSON keeps the names)
+_STATUS_TEXT = {"breaks": "breaks", "holds_to_limit": "holds to the limit", "fails_at_nominal": "fails at θ = 0"}
+
+
+def _bullets(con, items: list[str]) -> None:
+    """``  • text`` lines wrapped at the console's width, continuation lines indented under the text."""
+    import textwrap
+
+    for it in items:
+        con.print(textwrap.fill(it, width=max(con.width, 40), initial_indent="  • ", subsequent_indent="    ",
+                                break_long_words=False, break_on_hyphens=False), markup=False, soft_wrap=True)
 
 
 def _print_radius(sysobj, rep: dict, margin: float, weakest: int) -> None:
-    from rich.table import Table
-
     con = console()
-    t = Table(title=f"Robustness radius — {sysobj.name} (condition ≥ {margin:g})")
-    for c in ("output", "condition", "status", "box scale s*", "breaks at", escape("time [s]")):
-        t.add_column(c)
+    many, cond = _conditions_column(rep["results"])
+    cols = [("output", False)] + [("condition", False)] * many + [
+        ("status", False), ("box scale s*", True), ("breaks at", True), (escape("time\n[s]"), True)]
+    t, shown = _robust_table(f"Robustness radius — {sysobj.name} ({cond + ' ' if cond else ''}≥ {margin:g})", cols)
     for r in rep["results"]:
-        t.add_row(r["output"], r["condition"], r["status"], fmt(r["scale"]), fmt(r["scale_break"]), f"{r['time_s']:.2f}")
-    con.print(t)
+        s_txt = ("≥ " if r["status"] == "holds_to_limit" else "") + fmt(r["scale"])
+        t.add_row(r["output"], *[r["condition"]] * many, _STATUS_TEXT.get(r["status"], r["status"]), s_txt,
+                  fmt(r["scale_break"]), f"{r['time_s']:.2f}")
+    con.print(shown)
     for r in rep["results"]:
         if r["status"] == "fails_at_nominal":
-            con.print(f"[bold]{r['output']}[/bold]: the condition already fails at θ = 0 (value {fmt(r['breaking_value'])}); no radius")
+            semi = ("; a point contact is semidefinite by design, eq. 27"
+                    if sysobj.semidefinite_by_design(r["output"]) else "")
+            con.print(f"[bold]{r['output']}[/bold]: the condition already fails at θ = 0 "
+                      f"(value {fmt(r['breaking_value'])}{semi}): no radius")
             continue
-        con.print(f"[bold]{r['output']}[/bold] ({r['condition']}): holds up to {r['scale']:.4g} × the box; weakest parameters alone:")
-        for p in r["weakest"][:weakest]:
-            con.print(f"  • {p['text']}  ({p['box_multiple']:.3g} × its bound)")
+        reach = (f"holds to the search limit, {r['scale']:.4g} × the box (no break found)"
+                 if r["status"] == "holds_to_limit" else f"holds up to {r['scale']:.4g} × the box")
+        con.print(f"[bold]{r['output']}[/bold] ({r['condition']}): {reach}; weakest parameters alone:")
+        _bullets(con, [f"{p['text']} ({p['box_multiple']:.3g} × its bound)" for p in r["weakest"][:weakest]])
 
 
 def _plot_radius(sysobj, rep: dict, path: Path) -> None:
