@@ -150,3 +150,19 @@ def test_radius_table_says_the_status_in_words(columns80, capsys):
     # the JSON keeps the names
     assert main(["radius", "--of", "wrist", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["results"][0]["status"] == "fails_at_nominal"
+
+
+def test_report_follows_columns_and_says_a_sobol_count_that_is_not_a_power_of_2(monkeypatch, capsys):
+    monkeypatch.setenv("COLUMNS", str(WIDTH))
+    assert main(["report", "--samples", "3", "--no-robust"]) == 0
+    cap = capsys.readouterr()
+    # the verdict lines are never wrapped (one line each, for grep): not this test's business
+    _assert_fits(cap.out, skip=("PASS", "FAIL", "next:", "taskfn report"))
+    assert "UserWarning" not in cap.err and "3 is not a power of 2" in cap.out and "(3 sobol points)" in cap.out
+    assert main(["report", "--samples", "1", "--no-robust"]) == 0
+    assert "(1 sobol point)" in capsys.readouterr().out
+    # a wider COLUMNS is followed too (the notes were wrapped at 100 whatever COLUMNS said)
+    monkeypatch.setenv("COLUMNS", "130")
+    assert main(["report", "--samples", "4", "--no-robust"]) == 0
+    notes = [line for line in _lines(capsys.readouterr().out) if line.startswith("  ")]
+    assert max(len(line) for line in notes) > 100 and all(len(line) <= 130 for line in notes)

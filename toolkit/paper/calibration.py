@@ -8,6 +8,7 @@ truth). Samplers are seeded and reproducible (``scipy.stats.qmc``).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -95,12 +96,17 @@ class ErrorBox:
         ----------
         method : {"sobol", "lhs", "random"}
             Scrambled Sobol, Latin hypercube (scipy.stats.qmc) or uniform.
+            Sobol' points are balanced in sets of 2^k only; scipy's warning
+            for another ``n`` is not passed on (``taskfn report`` says it in
+            one line).
         seed : int
         """
         if self.dim == 0:
             return np.zeros((n, 0))
         if method == "sobol":
-            u = qmc.Sobol(d=self.dim, scramble=True, seed=seed).random(n)
+            with warnings.catch_warnings():   # scipy warns when n is not a power of 2 (the report says so)
+                warnings.filterwarnings("ignore", message="The balance properties of Sobol", category=UserWarning)
+                u = qmc.Sobol(d=self.dim, scramble=True, seed=seed).random(n)
         elif method == "lhs":
             u = qmc.LatinHypercube(d=self.dim, seed=seed).random(n)
         elif method == "random":

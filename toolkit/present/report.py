@@ -226,7 +226,8 @@ def verdict_section(system: System, rep: dict[str, Any]) -> dict[str, Any]:
                       "condition": "λmin(sym M) ≥ 1e-9 (eq. 17, P = I)", "value": float(value),
                       "fraction": lam["fraction_positive"]})
     failed = [c["output"] for c in conds if not c["holds"]]
-    how = (f"sampled ({rep['sampled']['n_samples']} {rep['sampled']['method']} points) and the nominal point"
+    n_s = rep["sampled"]["n_samples"]
+    how = (f"sampled ({n_s} {rep['sampled']['method']} point{'s' * (n_s != 1)}) and the nominal point"
            + (", worst case by multistart NLP" if wc else "") + ": found, not proven")
     nxt = (["taskfn certify [SYSTEM] --of NAME: prove the condition on the whole box (--params A,B: on a slice)",
             "taskfn tune [SYSTEM] -o design/: gains, damping and dead-zones with their margins"] if not failed else
@@ -248,6 +249,24 @@ def _g(x: float) -> str:
     return f"{x:.2g}" if x != 0 and abs(x) < 1e-3 else f"{x:.4g}"
 
 
+def print_note(con, text: str) -> None:
+    """A note under a table: indented two columns, wrapped at the console's width with its continuation
+    lines indented four (plain text, no rich markup)."""
+    import textwrap
+
+    body = text[2:] if text.startswith("  ") else text
+    con.print(textwrap.fill(body, width=max(con.width, 40), initial_indent="  ", subsequent_indent="    ",
+                            break_long_words=False, break_on_hyphens=False), markup=False, soft_wrap=True)
+
+
+def _sobol_note(con, smp: dict) -> None:
+    """One line when the Sobol' sample is not a power of 2 (scipy's warning, said plainly)."""
+    n_s = int(smp["n_samples"])
+    if smp["method"] == "sobol" and n_s & (n_s - 1):
+        print_note(con, f"  {n_s} is not a power of 2: Sobol' points are balanced in sets of 2^k only "
+                   f"(e.g. --samples {2 ** max(1, round(np.log2(n_s)))})")
+
+
 def render_report(rep: dict[str, Any], console=None) -> None:
     """Print a report dict as tables that fit 80 columns (numbers never cut; long texts as lines below)."""
     from rich import box
@@ -255,7 +274,7 @@ def render_report(rep: dict[str, Any], console=None) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    con = console or Console(width=None if Console().is_terminal else 100)
+    con = console or Console()     # the width of the terminal or COLUMNS, else 80 (as every command's console)
 
     def table(title: str, cols: Sequence[str], numeric: Sequence[bool]) -> Table:
         t = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left")
@@ -277,7 +296,7 @@ def render_report(rep: dict[str, Any], console=None) -> None:
     con.print(t)
     for n, v in nom["subsystems"].items():
         if "note" in v:
-            con.print(f"  {n}: {v['note']}")
+            print_note(con, f"  {n}: {v['note']}")
     t = table("Nominal combinations Σ κ_i M_i, eq. (9), (14)",
               ("combination", "λmin(sym)", "min Re λ", "definiteness", "eq. 9 resid.", "‖Σκ M − I‖"),
               (False, True, True, False, True, True))
@@ -287,8 +306,8 @@ def render_report(rep: dict[str, Any], console=None) -> None:
                   _g(v["identity_residual"]) if cams else "— (force)")
     con.print(t)
     for n, v in nom["combinations"].items():
-        con.print(f"  {n}: κ = " + ", ".join(f"{k} {w:g}" for k, w in v["weights"].items()))
-    con.print("  eq. 9 resid. = ‖C L̂*Ŵ − I‖ (Frobenius)")
+        print_note(con, f"  {n}: κ = " + ", ".join(f"{k} {w:g}" for k, w in v["weights"].items()))
+    print_note(con, "  eq. 9 resid. = ‖C L̂*Ŵ − I‖ (Frobenius)")
     smp = rep["sampled"]
     semi = {c["output"] for c in rep.get("verdict", {}).get("conditions", []) if c["expected"] == "semidefinite"}
     t = table(f"Over the calibration-error box ({smp['n_samples']} {smp['method']} samples, seed {smp['seed']}; "
@@ -301,19 +320,21 @@ def render_report(rep: dict[str, Any], console=None) -> None:
                   f"{100 * v['lambda_min_sym']['fraction_semidefinite']:.1f} %", _g(v["min_real_eig"]["min"]),
                   "—" if n in semi else f"{100 * v['min_real_eig']['fraction_positive']:.1f} %")
     con.print(t)
+    _sobol_note(con, smp)
     if semi:
-        con.print(f"  semi exp.: {', '.join(sorted(semi))} — a point contact is semi-definite by design (eq. 27); "
-                  "its requirement is ≥ 0 (semi)")
+        print_note(con, f"  semi exp.: {', '.join(sorted(semi))} — a point contact is semi-definite by design (eq. 27); "
+                   "its requirement is ≥ 0 (semi)")
     for n, v in smp["results"].items():
         dr = "; ".join(f"{d['parameter']}={d['at']:g}{_unit(d['unit'])} (−{d['drop']:.3g})" for d in v.get("drivers", [])[:3])
         if dr:
-            con.print(f"  main drivers of {n} (one at a time): {dr}")
+            print_note(con, f"  main drivers of {n} (one at a time): {dr}")
     span = {p["key"]: max(abs(p["lo"]), abs(p["hi"]), 1e-300) for p in s["error_parameters"]}
     for n, v in smp["results"].items():
         at = v["lambda_min_sym"]["at"]
         big = sorted(((k, d) for k, d in at.items() if d["value"] != 0.0), key=lambda kd: -abs(kd[1]["value"]) / span[kd[0]])
-        con.print(f"  worst sample for {n} (largest relative errors): "
-                  + ", ".join(f"{k}={d['value']:.3g}{_unit(d['unit'])}" for k, d in big[:4]) + (" …" if len(big) > 4 else ""))
+        print_note(con, f"  worst sample for {n} (largest relative errors): "
+                   + ", ".join(f"{k}={d['value']:.3g}{_unit(d['unit'])}" for k, d in big[:4])
+                   + (f" (+{len(big) - 4} more)" if len(big) > 4 else ""))
     for extra in rep.get("extra_sections", []):
         renderer = extra.get("render")
         if callable(renderer):

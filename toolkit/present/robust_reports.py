@@ -402,13 +402,15 @@ def render_robustness(section: dict, console=None, semidefinite=None) -> None:
             b_txt = "—" if r.get("scale_break") is None else f"{r['scale_break']:.4g}"
         t.add_row(w["output"], f"{w['value']:.4g}", w.get("definiteness", ""), s_txt, b_txt)
     con.print(t)
+    from toolkit.present.report import print_note
+
     if limited:
-        con.print("  * holds to the search limit: no break found up to this multiple of the box (the largest "
-                  "physically possible one, e.g. a scale error reaching −99.9 %, or `taskfn radius --max-scale`)")
+        print_note(con, "  * holds to the search limit: no break found up to this multiple of the box (the largest "
+                   "physically possible one, e.g. a scale error reaching −99.9 %, or `taskfn radius --max-scale`)")
     for r in section["radius"]:
         weak = r.get("weakest") or []
         if weak:
-            con.print(f"  {r['output']}: weakest alone — {weak[0]['text']} ({weak[0]['box_multiple']:.3g} × its bound)")
+            print_note(con, f"  {r['output']}: weakest alone — {weak[0]['text']} ({weak[0]['box_multiple']:.3g} × its bound)")
     if section.get("cached"):
-        con.print(f"  (this section was computed before for the same inputs, in {section.get('time_s', 0.0):.1f} s, "
-                  "and reused from the cache; --recompute runs it again)", soft_wrap=False)
+        print_note(con, f"  (this section was computed before for the same inputs, in {section.get('time_s', 0.0):.1f} s, "
+                   "and reused from the cache; --recompute runs it again)")
