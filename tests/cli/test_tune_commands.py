@@ -79,6 +79,22 @@ def test_tune_writes_a_design_whose_gains_carry_bound_and_margin(tuned):
 
 
 @pytest.mark.slow
+def test_design_and_verdict_tables_fit_80_columns(tuned):
+    # at 80 columns (a pipe, COLUMNS=80): no line longer, no unit or number cut to '…' (were 118 columns wide)
+    from rich.console import Console
+
+    from toolkit.cli.cmd_tune import design_table, verdict_table
+
+    d = load_design(tuned / "design.toml")
+    con = Console(width=80, record=True)
+    con.print(design_table(d))
+    con.print(verdict_table(d.verdicts, "Verdicts"))
+    text = con.export_text()
+    assert max(len(line.rstrip()) for line in text.splitlines()) <= 80 and "…" not in text
+    assert "N·s/m" in text and "starts" in text and f"right={d.weights['insertion']['right']:.4g}" in text
+
+
+@pytest.mark.slow
 def test_check_accepts_the_tuned_design(tuned):
     assert main(["check", str(tuned / "design.toml")]) == 0
 

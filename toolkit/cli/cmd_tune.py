@@ -12,13 +12,15 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from toolkit.cli._common import console as _console
 from toolkit.cli._common import parse_envelope
 from toolkit.io import write_text_atomic
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
 
-console = Console(width=None if Console().is_terminal else 140)
-console_stderr = Console(stderr=True, width=None if Console(stderr=True).is_terminal else 140)
+# as every command's console: the terminal's width or COLUMNS, else 80
+console = _console()
+console_stderr = _console(stderr=True)
 
 
 def _progress(con: Console | None = None):
@@ -47,10 +49,10 @@ def verdict_table(verdicts: dict, title: str) -> Table:
     """One row per verdict; fits 80 columns (numbers never cut, the kind abbreviated: req/info/claim/cert)."""
     from rich import box
 
-    t = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left")
+    t = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left", collapse_padding=True)
     for col, num in (("verdict", False), ("holds", False), ("value", True), ("bound", True), ("margin", True),
                      ("unit", False), ("kind", False)):
-        t.add_column(col, justify="right" if num else "left", no_wrap=num or col in ("verdict", "holds", "kind"))
+        t.add_column(col, justify="right" if num else "left", no_wrap=num or col in ("holds", "kind"), overflow="fold")
     kinds = {"required": "req", "information": "info", "certificate": "cert", "claim": "claim"}
     for name, v in verdicts.items():
         style = None if v["holds"] or v.get("kind") != "required" else "bold red"
@@ -86,42 +88,47 @@ def _options(samples: int, seed: int, worst: int, kappa_min: float, gain_margin:
 
 
 def design_table(d) -> Table:
-    """λ, the adaptive law, κ, B, dead-zones and contact forces of a design, each with its bound and margin."""
+    """λ, the adaptive law, κ, B, dead-zones and contact forces of a design, each with its bound and margin.
+
+    Fits 80 columns: long cells are broken into lines where they read well (one κ per line, the unit of a
+    quantity under its name), numbers are never cut (a longer sensor name folds instead).
+    """
     from rich import box
 
-    t = Table(title="Design", box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left")
+    t = Table(title="Design", box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left", collapse_padding=True)
     for col in ("quantity", "value", "bound", "margin"):
-        t.add_column(col, no_wrap=col == "margin")
+        t.add_column(col, no_wrap=col == "margin", overflow="fold")
     v = d.verdicts
     t.add_row("λ [1/s]", _fmt(d.gain), f"λ_max = {_fmt(v['gain']['bound'])}", _fmt(v["gain"]["margin"]))
     if d.adaptive:
-        t.add_row("adaptive λ₀ / λ∞ / λ′₀", f"{d.adaptive['lambda_0']:.4g} / {d.adaptive['lambda_inf']:.4g} / {d.adaptive['slope_0']:.4g}",
-                  f"λ_max = {_fmt(v['gain_adaptive']['bound'])}", _fmt(v["gain_adaptive"]["margin"]))
+        t.add_row("adaptive\nλ₀ / λ∞ / λ′₀", f"{d.adaptive['lambda_0']:.4g} /\n{d.adaptive['lambda_inf']:.4g} /\n"
+                  f"{d.adaptive['slope_0']:.4g}", f"λ_max = {_fmt(v['gain_adaptive']['bound'])}",
+                  _fmt(v["gain_adaptive"]["margin"]))
     for c, w in d.weights.items():
-        t.add_row(f"κ {c}", ", ".join(f"{s}={k:.4g}" for s, k in w.items()),
+        t.add_row(f"κ {c}", "\n".join(f"{s}={k:.4g}" for s, k in w.items()),
                   ("min ξᵀΣκJξ" if "directional" in v[f"positivity_{c}"]["condition"] else "λ_min(sym ΣκM)")
-                  + f" = {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
+                  + f"\n= {_fmt(v[f'positivity_{c}']['value'])} ≥ 0",
                   _fmt(v[f"positivity_{c}"]["margin"]))
     for n in d.damping:
         if f"damping_{n}" in v:
             t.add_row(f"B {n} [N·s/m]", _fmt(v[f"damping_{n}"]["value"]), f"b_safe = {_fmt(v[f'damping_{n}']['bound'])}",
                       _fmt(v[f"damping_{n}"]["margin"]))
-            t.add_row(f"B {n} torque [N·m·s/rad]", _fmt(float(min(d.damping[n][3:]))),
-                      "tilt at δ_r ≤ chamfer limit / 2", "")
+            t.add_row(f"B {n} torque\n[N·m·s/rad]", _fmt(float(min(d.damping[n][3:]))),
+                      "tilt at δ_r ≤\nchamfer limit / 2", "")
             vz = v[f"dead_zone_{n}"]
-            dz = (f"{_fmt(float(min(d.dead_zone[n][:2])))} / {_fmt(float(d.dead_zone[n][2]))} / "
-                  f"{_fmt(float(min(d.dead_zone[n][3:5])))}")
-            label = f"dead-zone {n} [N lateral / N axial / N·m]"
+            dz = (f"{_fmt(float(min(d.dead_zone[n][:2])))} N lateral\n{_fmt(float(d.dead_zone[n][2]))} N axial\n"
+                  f"{_fmt(float(min(d.dead_zone[n][3:5])))} N·m")
+            label = f"dead-zone {n}"
             if vz.get("kind") == "claim":
-                t.add_row(label, dz, f"μ_limit = {_fmt(vz['value'])} "
+                t.add_row(label, dz, f"μ_limit = {_fmt(vz['value'])}\n"
                           f"{'≥' if vz['holds'] else '<'} μ = {_fmt(vz['bound'])}", f"Δμ = {_fmt(vz['margin'])}")
             else:
-                t.add_row(label, dz, "not checked (no camera with it)", "")
+                t.add_row(label, dz, "not checked (no\ncamera with it)", "")
     for c in d.weights:
         for kind, label in (("static", "quasi-static force"), ("impact", "impact force")):
             vv = v.get(f"contact_{kind}_{c}")
             if vv:
-                t.add_row(f"{label} {c} [N]", _fmt(vv["value"]), f"F_max = {_fmt(vv['bound'])}", _fmt(vv["margin"]))
+                t.add_row(f"{label}\n{c} [N]", _fmt(vv["value"]), f"F_max = {_fmt(vv['bound'])}", _fmt(vv["margin"]))
     return t
 
 
