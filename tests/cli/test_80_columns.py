@@ -86,6 +86,35 @@ def test_bench_command_at_80_columns(columns80, capsys):
     assert "compiled-exact" in out and "load average [" not in out
 
 
+def test_certify_table_at_80_columns(columns80, capsys):
+    assert main(["certify", "--of", "left", "--params", "left.handeye_roll_deg,left.handeye_yaw_deg",
+                 "--max-cells", "50"]) == 0
+    out = capsys.readouterr().out
+    _assert_fits(out, skip=("PROVEN", "NOT PROVEN", "FAIL"))        # the verdict lines: one line each, for grep
+    assert "left varies left.handeye_roll_deg, left.handeye_yaw_deg" in out
+
+
+def _domain_result(output: str, calibration: str) -> dict:
+    ext = {a: {"-": 115.0, "+": 78.9} for a in ("tx", "ty", "tz", "rx", "ry", "rz")}
+    return {"output": output, "calibration": calibration, "condition": "sym", "c_star": 0.0936,
+            "c_star_source": "field_of_view", "axis_extent": ext, "translation_radius_mm": 67.3,
+            "rotation_radius_deg": 4.88, "combined_factor": 0.89, "local_minima": [{"in_region": False}]}
+
+
+def test_domain_table_is_split_to_fit_80_columns(monkeypatch):
+    from toolkit.cli import cmd_robust
+    from toolkit.spec.system_file import load_system
+
+    rep = {"results": [_domain_result(o, c) for o in ("left", "right", "cover", "insertion")
+                       for c in ("nominal", "worst")]}
+    con = Console(width=WIDTH, record=True)
+    monkeypatch.setattr(cmd_robust, "console", lambda: con)
+    cmd_robust._print_domain(load_system(), rep)
+    text = con.export_text()
+    _assert_fits(text)
+    assert text.count("-115/+78.9") == 6 * 8 and text.count("field of view") == 8   # every cell, whole
+
+
 def test_sweep_tables_and_plain_progress_at_80_columns(columns80, tmp_path, capsys):
     keys = "left.handeye_roll_deg,left.handeye_yaw_deg"
     assert main(["sweep", "--grid", "11,11", "--params", keys, "-o", str(tmp_path / "g.nc")]) == 0

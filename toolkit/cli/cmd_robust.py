@@ -24,6 +24,7 @@ from ._common import (
     check_output_path,
     console,
     emit_json,
+    fits,
     fmt,
     split_list,
 )
@@ -379,19 +380,21 @@ def _print_certify_verdict(rep: dict, sliced: bool = False) -> None:
 
 
 def _print_certify(sysobj, rep: dict, scale: float, margin: float) -> None:
-    from rich.table import Table
-
     test = "λ_min(sym M); 2.5-D: directional μ" if sysobj.has_25d else "λ_min(sym M)"
     semi = "; point contacts: semidefinite" if any(r.get("expected") == "semidefinite" for r in rep["results"]) else ""
-    t = Table(title=f"Certified cells — {sysobj.name} (box × {scale:g}, {test} ≥ {margin:g}{semi})")
-    for c in ("output", "parameters", "certified", "refuted", "undecided", "cells", escape("time [s]")):
-        t.add_column(c)
+    t, shown = _robust_table(f"Certified cells — {sysobj.name} (box × {scale:g}, {test} ≥ {margin:g}{semi})",
+                             [("output", False)]
+                             + [(c, True) for c in ("parameters", "certified", "refuted", "undecided", "cells")]
+                             + [(escape("time\n[s]"), True)])
     for r in rep["results"]:
         f = r["fractions"]
-        t.add_row(r["output"], str(len(r["keys"])) if len(r["keys"]) > 2 else ", ".join(r["keys"]),
-                  f"{f['certified']:.1%}", f"{f['refuted']:.1%}", f"{f['undecided']:.1%}", str(r["n_cells"]), f"{r['time_s']:.2f}")
+        t.add_row(r["output"], str(len(r["keys"])), f"{f['certified']:.1%}", f"{f['refuted']:.1%}",
+                  f"{f['undecided']:.1%}", str(r["n_cells"]), f"{r['time_s']:.2f}")
     con = console()
-    con.print(t)
+    con.print(shown)
+    for r in rep["results"]:     # a slice's parameters by name (the table has their number)
+        if 0 < len(r["keys"]) <= 2:
+            con.print(f"{r['output']} varies {', '.join(r['keys'])}", markup=False)
     for r in rep["results"]:
         if r.get("complete") and "lower_bound" in r and r.get("expected") == "semidefinite":
             con.print(f"{r['output']}: certified semidefinite, λ_min(sym M) ≥ {r['lower_bound']:.2g} over the whole "
@@ -462,21 +465,37 @@ def _domain_rows() -> list[tuple[str, object]]:
     return rows
 
 
-def _print_domain(sysobj, rep: dict) -> None:
-    from rich.markup import escape
+def _domain_table(results: list[dict]):
+    """The domain table of ``results`` (one column each, never wrapped: cut to '…' if too narrow, which
+    :func:`_print_domain` avoids)."""
+    from rich import box
     from rich.table import Table
 
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    t.add_column("", no_wrap=True)
+    for r in results:
+        t.add_column(f"{r['output']}\n{'nominal' if r['calibration'] == 'nominal' else 'worst θ'}", justify="right",
+                     no_wrap=True)
+    for name, cell in _domain_rows():
+        t.add_row(escape(name), *[cell(r) for r in results])
+    return t
+
+
+def _print_domain(sysobj, rep: dict) -> None:
+    """The domain table, split into as many tables side by side as the console's width needs."""
     conds = sorted({r.get("condition", "sym") for r in rep["results"]})
     test = {"sym": "λ_min(sym M) ≥ margin", "decrease": "êᵀMê ≥ margin·‖ê‖²"}
-    t = Table(title=f"Convergence domain — {sysobj.name} (estimated, not proven; region: "
-                    f"{', '.join(test.get(c, c) for c in conds)})")
-    t.add_column("")
-    for r in rep["results"]:
-        t.add_column(f"{r['output']}\n{'nominal' if r['calibration'] == 'nominal' else 'worst θ'}", justify="right")
-    for name, cell in _domain_rows():
-        t.add_row(escape(name), *[cell(r) for r in rep["results"]])
     con = console()
-    con.print(t)
+    con.print(f"Convergence domain — {sysobj.name} (estimated, not proven; region: "
+              f"{', '.join(test.get(c, c) for c in conds)})")
+    res = rep["results"]
+    k = len(res)
+    while k > 1 and not fits(_domain_table(res[:k]), con.width):
+        k -= 1
+    if 1 < k < len(res) and res[0]["output"] == res[1]["output"]:
+        k -= k % 2          # an output's nominal and worst-θ columns stay side by side
+    for i in range(0, len(res), max(k, 1)):
+        con.print(_domain_table(res[i:i + k]))
     con.print(_DOMAIN_NOTE)
 
 
