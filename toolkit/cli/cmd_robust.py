@@ -120,7 +120,7 @@ def _worst_case_25d(sysobj, outputs, condition, scale, samples, seed, json_out, 
     for r in res:
         con.print(f"[bold]{r['output']}[/bold]: at {escape(_errors_text(r['theta']))}")
     con.print(f"μ = min over unit twists ξ of ξᵀ g(ξ) at the goal (docs/report.md); {rep['label']}. "
-              f"total {rep['time_s']:.1f} s", soft_wrap=True)
+              f"total {rep['time_s']:.1f} s")
 
 
 def _errors_text(theta: dict) -> str:
@@ -234,7 +234,7 @@ def _radius_25d(sysobj, outputs, condition, margin, max_scale, weakest, json_out
         return
     con = console()
     con.print(f"Robustness radius — {sysobj.name}: 2.5-D cameras, each parameter alone under the directional "
-              f"test μ ≥ {margin:g} (docs/report.md); the box scale s* is not computed", soft_wrap=True)
+              f"test μ ≥ {margin:g} (docs/report.md); the box scale s* is not computed")
     for r in rep["results"]:
         if r["status"] == "fails_at_nominal":
             con.print(f"[bold]{r['output']}[/bold]: fails at θ = 0 (μ = {fmt(r['nominal_margin'])})")
