@@ -27,7 +27,10 @@ from ._common import (
     console,
     emit_json,
     finite_margin,
+    fits,
     key_values,
+    si,
+    sig3,
     split_list,
 )
 
@@ -74,6 +77,7 @@ def sweep(
     if map_out is not None:
         check_output_path(map_out)
         _check_map_possible(design)
+    libs = _compiled_libraries()
     ds = _run_with_progress(sysobj, design, output, quiet or json_out, chunk=chunk, backend=backend, quantities=qs,
                             margin=margin, threads=threads, workers=workers, scheduler=scheduler, resume=resume,
                             overwrite=overwrite, store_theta=store_theta)
@@ -88,7 +92,7 @@ def sweep(
     if json_out:
         print(json.dumps(res, indent=2))
         return
-    _print_sweep(sysobj, design, res)
+    _print_sweep(sysobj, design, res, compiled=bool(_compiled_libraries() - libs))
 
 
 def _design(params: str | None, grid: str | None, samples: int | None, method: str, seed: int,
@@ -157,8 +161,15 @@ def _checked_before_start(sysobj, design, quantities: str | None, backend: str) 
     return qs
 
 
-def _progress_callback(prog, task):
-    """``progress(done, total, summary)`` of :func:`run_sweep`: points/s and the worst margin so far."""
+#: the quantities as the progress lines name them
+_Q_SHORT = {"lambda_min_sym": "λ_min(sym M)", "min_real_eig": "min Re eig", "directional": "μ"}
+#: seconds between two plain progress lines (stderr not a terminal)
+PLAIN_EVERY_S = 10.0
+
+
+def _progress_callback(show):
+    """``progress(done, total, summary)`` of :func:`run_sweep` → ``show(done, total, rate, worst)``:
+    points/s since the first call and the worst margin so far (in words)."""
     t0 = time.perf_counter()
     first = {"n": None}
 
@@ -171,19 +182,41 @@ def _progress_callback(prog, task):
         q = "lambda_min_sym" if "lambda_min_sym" in summ.quantities else summ.quantities[0]
         if summ.n:
             k = int(min(range(len(summ.names)), key=lambda i: summ.min[q][i]))
-            worst = f"min {q} {summ.min[q][k]:.4g} ({summ.names[k]})"
-        prog.update(task, completed=done, rate=_rate(rate), worst=worst)
+            worst = f"min {_Q_SHORT.get(q, q)} {summ.min[q][k]:.4g} ({summ.names[k]})"
+        show(done, total, _rate(rate) if done > first["n"] else "", worst)
 
     return cb
 
 
 def _rate(pps: float) -> str:
-    """Points per second as the progress bar shows them (M/s for the compiled sweeps, /s for 2.5-D)."""
-    return f"{pps / 1e6:.3g} M points/s" if pps >= 1e4 else f"{pps:.3g} points/s"
+    """Points per second, one format for every sweep: ``794 points/s``, ``163 k points/s``, ``2.44 M points/s``."""
+    return si(pps, "points/s")
 
 
-def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
-    """:func:`run_sweep` under a rich progress bar on stderr (``hide``: no bar)."""
+def _plain_progress(err, total: int):
+    """``show`` of :func:`_progress_callback` when stderr is not a terminal: a plain line every
+    :data:`PLAIN_EVERY_S` seconds and at the end (a rich bar squeezed into a file is unreadable)."""
+    last = {"t": None}
+
+    def show(done, total_, rate, worst):
+        now = time.perf_counter()
+        if done < total and last["t"] is not None and now - last["t"] < PLAIN_EVERY_S:
+            return
+        if last["t"] is None and done == 0:     # the call before the first chunk: nothing to say yet
+            last["t"] = now
+            return
+        last["t"] = now
+        line = f"sweep {done}/{total} points ({100 * done / max(total, 1):.0f} %)" + (f", {rate}" if rate else "")
+        if worst and len(line) + 2 + len(worst) <= err.width:
+            line, worst = f"{line}; {worst}", ""
+        print(line + (f"\n  {worst}" if worst else ""), file=sys.stderr, flush=True)
+
+    return show
+
+
+def _sweep_progress(err, total: int, hide: bool):
+    """The rich progress display of a sweep on a terminal: a bar that fits the console's width, then a line
+    with the rate and the worst margin so far (wrapped, never cut)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -192,7 +225,25 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+    from rich.text import Text
 
+    class _Progress(Progress):
+        def get_renderables(self):
+            yield self.make_tasks_table(self.tasks)
+            for t in self.tasks:
+                line = ", ".join(x for x in (t.fields.get("rate"), t.fields.get("worst")) if x)
+                if line:
+                    yield Text("  " + line, overflow="fold")
+
+    fixed = 5 + 2 * len(str(total)) + 1 + 7 + 7 + 5       # "sweep", done/total, elapsed, remaining, gaps
+    return _Progress(TextColumn("[bold]sweep"), BarColumn(bar_width=max(5, min(40, err.width - fixed - 1))),
+                     MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(), console=err,
+                     disable=hide, transient=False)
+
+
+def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
+    """:func:`run_sweep` under a progress display on stderr (``hide``: none): a rich bar on a terminal, plain
+    lines otherwise."""
     from toolkit.analysis.sweeps import run_sweep
 
     err = console(stderr=True)
@@ -206,12 +257,14 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
 
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, on_sigint) if main_thread else None
-    with Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("points"),
-                  TextColumn("{task.fields[rate]}"), TextColumn("{task.fields[worst]}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=err,
-                  disable=hide, transient=False) as prog:
+    plain = not hide and not err.is_terminal
+    with _sweep_progress(err, design.size, hide or plain) as prog:
         task = prog.add_task("sweep", total=design.size, rate="", worst="")
-        shown = _progress_callback(prog, task)
+        if plain:
+            shown = _progress_callback(_plain_progress(err, design.size))
+        else:
+            shown = _progress_callback(lambda done, total, rate, worst: prog.update(task, completed=done, rate=rate,
+                                                                                     worst=worst))
 
         def cb(done, total, summ):
             if interrupted:
@@ -228,36 +281,74 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
                 signal.signal(signal.SIGINT, old)
 
 
-def _summary_table(summary: dict, title: str, varied: list[str]):
+#: longest ``at`` cell given as parameter values; longer ones are given as the point's index
+AT_VALUES_MAX = 24
+
+
+def _summary_table(summary: dict, varied: list[str]):
+    """The sweep's table (80 columns) and the line that says what its ``at`` column holds.
+
+    ``at``: the values of the varied parameters at the minimum, in the order the line names them, when
+    they are short (a grid over a few parameters); else the point's index (its θ in ``--json``).
+    ``every point``: the output does not vary over the sweep (min = max).
+    """
+    from rich import box
     from rich.table import Table
 
-    t = Table(title=title, title_justify="left")
-    t.add_column("output", no_wrap=True)
-    t.add_column("quantity", no_wrap=True, min_width=14)
+    rows = [(name, q, s) for name, d in summary["outputs"].items() for q, s in d.items()]
+    vals = {}
+    for name, q, s in rows:
+        loc = s.get("argmin") or {}
+        vals[name, q] = ", ".join(f"{loc[k]:.4g}" for k in varied if k in loc)
+    by_value = bool(varied) and all(len(v) <= AT_VALUES_MAX for v in vals.values())
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    t.add_column("output", overflow="fold")
+    t.add_column("quantity", no_wrap=True)
     t.add_column("min", justify="right", no_wrap=True)
-    t.add_column("at (varied parameters)")
-    t.add_column(f"holds (≥ {summary['margin']:g})", justify="right")
-    t.add_column("NaN", justify="right")
-    for name, d in summary["outputs"].items():
-        for q, s in d.items():
-            loc = s.get("argmin") or {}
-            short = ", ".join(f"{k}={loc[k]:.4g}" for k in varied if k in loc)
-            mn = "—" if s["min"] is None else f"{s['min']:.6g}"
-            fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
-            if len(short) > 60:
-                short = f"point #{s['argmin_index']} (see --json)"
-            t.add_row(name, q, mn, short or "nominal", fr, str(s["n_nan"]))
-    return t
+    t.add_column(f"holds\n(≥ {summary['margin']:g})", justify="right", no_wrap=True)
+    t.add_column("NaN", justify="right", no_wrap=True)
+    t.add_column("at", no_wrap=True)
+    constant = False
+    for name, q, s in rows:
+        mn = "—" if s["min"] is None else f"{s['min']:.6g}"
+        fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
+        if s["min"] is not None and s.get("max") == s["min"]:
+            at, constant = "every point", True
+        elif by_value:
+            at = vals[name, q] or "nominal"
+        else:
+            at = f"#{s['argmin_index']}"
+        t.add_row(name, q, mn, fr, str(s["n_nan"]), at)
+    if by_value:
+        what = f"at: {', '.join(varied)} where the minimum is"
+    else:
+        what = "at: the index of the point of the minimum (its θ: 'argmin' in --json)"
+    return t, what + ("\nevery point: the same value at every point of the sweep" if constant else "")
 
 
-def _print_sweep(sysobj, design, res: dict) -> None:
+def _compiled_libraries() -> set:
+    """The compiled margins libraries in the cache (to tell whether this run compiled one)."""
+    try:
+        from toolkit.native.codegen import cache_dir
+
+        return set(cache_dir().glob("taskfn_margins_*.so"))
+    except OSError:
+        return set()
+
+
+def _print_sweep(sysobj, design, res: dict, compiled: bool = False) -> None:
+    """The table, what its ``at`` column holds and the run (``compiled``: this run compiled the backend)."""
     summary, run = res["summary"], res["run"]
     out = console()
-    out.print(_summary_table(summary, f"{sysobj.name}: {summary['n_points']} points → {res['output']}",
-                             list(design.varied(sysobj.box))))
+    t, what = _summary_table(summary, list(design.varied(sysobj.box)))
+    out.print(f"{sysobj.name}: {summary['n_points']} points → {res['output']}", markup=False)
+    out.print(t)
+    out.print(what, markup=False)
     pps = run.get("points_per_second")
     out.print(f"backend {res['backend']}; chunks computed {run['chunks_computed']}, reused {run['chunks_reused']}; "
               f"{run['total_seconds']:.2f} s" + (f", {_rate(pps)}" if pps else ""))
+    if compiled:
+        out.print("(includes compiling the backend, done once: the next run reuses it)")
     if "map" in res:
         out.print(f"map: {res['map']['path']} ({res['map']['quantity']} of {res['map']['output']})")
 
@@ -294,31 +385,67 @@ def bench(
         _print_bench(res)
 
 
-def _g3(x) -> str:
-    return "—" if x is None else f"{x:.3g}"
+#: short labels of the rows' ``what`` in the table (the JSON keeps the full names and each row's ``detail``)
+_BENCH_WHAT = {"M + lambda_min_sym": "M + λmin", "margins, lane QR": "lane QR"}
+_BENCH_LEGEND = ("M + λmin: M and λ_min(sym M) only; lane QR: margins by the former min Re eig; "
+                 "of M only: margins ÷ M only (points/s)")
+#: the bench table's columns (header, right-aligned, cell of a row), most important first; the last ones are
+#: left out when the console is too narrow for them (a number is never cut)
+_BENCH_COLUMNS = (
+    ("backend", False, lambda r: r["backend"]),
+    ("ISA (W)", False, lambda r: r.get("isa") or "" if not r.get("vector_width") else f"{r['isa']} ({r['vector_width']})"),
+    ("what", False, lambda r: _BENCH_WHAT.get(r["what"], r["what"])),
+    ("points/s", True, lambda r: si(r.get("points_per_second"))),
+    ("× loop", True, lambda r: sig3(r.get("speedup_vs_loop"))),
+    ("of M only", True, lambda r: f"{r['fraction_of_M_only']:.2f}" if "fraction_of_M_only" in r else ""),
+    ("× numpy", True, lambda r: sig3(r.get("speedup_vs_numpy"))),
+    ("per CPU-s", True, lambda r: si(r.get("points_per_cpu_second"))),
+    ("points", True, lambda r: str(r["points"]) if "points" in r else "—"),
+)
+_BENCH_OPTIONAL = 4   # columns that may be left out: the last four (the JSON has them all)
 
 
-def _print_bench(res: dict) -> None:
+def _bench_table(res: dict, columns):
+    from rich import box
     from rich.table import Table
 
-    t = Table(title=f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
-                    f"threads={res['threads']}, medians of {res['repeats']}", title_justify="left")
-    for c in ("backend", "what", "ISA (W)", "points", "points/s", "points/CPU-s", "× loop", "× numpy"):
-        t.add_column(c, justify="right" if c not in ("backend", "what", "ISA (W)") else "left")
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+    for name, right, _ in columns:
+        t.add_column(name, justify="right" if right else "left", no_wrap=True)
     for r in res["rows"]:
-        where = "" if r.get("isa") is None else f"{r['isa']} ({r.get('vector_width') or '?'})"
         if "error" in r:
-            t.add_row(r["backend"], r["what"], where, "—", r["error"], "", "", "")
-            continue
-        t.add_row(r["backend"], r["what"], where, str(r["points"]), f"{r['points_per_second']:.3g}",
-                  _g3(r.get("points_per_cpu_second")), _g3(r["speedup_vs_loop"]), _g3(r["speedup_vs_numpy"]))
-    out = console()
-    out.print(f"{res['cpu_model']}; load average {res['load_average']} on {res['cpu_count']} cores "
-              "(a shared machine slows the wall clock)")
+            t.add_row(*[cell(r) if name in ("backend", "ISA (W)", "what") else "—" for name, _, cell in columns])
+        else:
+            t.add_row(*[cell(r) for _, _, cell in columns])
+    return t
+
+
+def _load_average(la) -> str:
+    """``load average 0.79 1.09 1.41`` (1, 5, 15 min), or nothing where the platform has none."""
+    return "" if not la else "load average " + " ".join(f"{x:.2f}" for x in la)
+
+
+def _print_bench(res: dict, out=None) -> None:
+    """The bench table at the console's width: the last columns of :data:`_BENCH_COLUMNS` left out if needed."""
+    out = out or console()
+    cols = list(_BENCH_COLUMNS)
+    t = _bench_table(res, cols)
+    while len(cols) > len(_BENCH_COLUMNS) - _BENCH_OPTIONAL and not fits(t, out.width):
+        cols.pop()
+        t = _bench_table(res, cols)
+    la = _load_average(res.get("load_average"))
+    out.print(f"{res['cpu_model']}, {res['cpu_count']} cores" + (f"; {la}" if la else "")
+              + " (other jobs slow the wall clock)")
+    out.print(f"{res['system']}: {res['n_params']} parameters, {len(res['outputs'])} outputs, "
+              f"threads={res['threads']}, medians of {res['repeats']}")
     out.print(t)
+    out.print(_BENCH_LEGEND)
+    left = [name for name, _, _ in _BENCH_COLUMNS[len(cols):]]
+    if left:
+        out.print(f"not shown at {out.width} columns: {', '.join(left)} (in --json)")
     for r in res["rows"]:
-        if "fraction_of_M_only" in r:
-            out.print(f"{r['backend']} {r['isa']}: margins / M only = {r['fraction_of_M_only']:.2f}")
+        if "error" in r:
+            out.print(f"{r['backend']} {r['what']} ({r.get('isa') or 'no ISA'}): {r['error']}", markup=False)
 
 
 # ---------------------------------------------------------------------------
