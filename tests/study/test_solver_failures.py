@@ -107,5 +107,5 @@ def test_a_lyapunov_verdict_without_a_finite_contraction_has_no_value():
     assert v == {"condition": tn.LYAPUNOV_CONDITION, "holds": False, "bound": 1.0,
                  "unit": "contraction of √V per period", "kind": "certificate", "sense": "<", "note": "not found"}
     v = tn._lyapunov_verdict(True, 0.99, "holds")
-    assert list(v) == ["condition", "holds", "value", "bound", "margin", "unit", "kind", "note"]
+    assert list(v) == ["condition", "holds", "value", "bound", "margin", "unit", "kind", "sense", "note"]
     assert v["margin"] == pytest.approx(0.01)
