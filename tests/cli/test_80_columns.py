@@ -12,7 +12,7 @@ import json
 import pytest
 from rich.console import Console
 
-from toolkit.cli import main
+from toolkit.cli import cmd_robust, main
 from toolkit.cli._common import si, sig3
 
 WIDTH = 80
@@ -102,7 +102,6 @@ def _domain_result(output: str, calibration: str) -> dict:
 
 
 def test_domain_table_is_split_to_fit_80_columns(monkeypatch):
-    from toolkit.cli import cmd_robust
     from toolkit.spec.system_file import load_system
 
     rep = {"results": [_domain_result(o, c) for o in ("left", "right", "cover", "insertion")
@@ -174,8 +173,9 @@ def test_radius_table_says_the_status_in_words(columns80, capsys):
     assert main(["radius", "--of", "wrist", "--of", "insertion"]) == 0
     out = capsys.readouterr().out
     _assert_fits(out)
-    assert "fails at θ = 0" in out and "holds to the limit" in out
+    assert "semi exp." in out and "holds to the limit" in out     # the wrist: semi-definite by design, eq. 27
     assert "fails_at_nominal" not in out and "holds_to_limit" not in out
+    assert cmd_robust._STATUS_TEXT["fails_at_nominal"] == "fails at θ = 0"     # what another output would say
     # the JSON keeps the names
     assert main(["radius", "--of", "wrist", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["results"][0]["status"] == "fails_at_nominal"
@@ -195,3 +195,19 @@ def test_report_follows_columns_and_says_a_sobol_count_that_is_not_a_power_of_2(
     assert main(["report", "--samples", "4", "--no-robust"]) == 0
     notes = [line for line in _lines(capsys.readouterr().out) if line.startswith("  ")]
     assert max(len(line) for line in notes) > 100 and all(len(line) <= 130 for line in notes)
+
+
+def test_a_semidefinite_force_sensor_is_labelled_in_sweep_and_radius(columns80, tmp_path, capsys):
+    # the wrist (rank-1 point contact, eq. 27) is 0 up to rounding by design: the sweep's table says "semi exp."
+    # as `taskfn report` does, its progress line shows the worst of the outputs that must be positive, and
+    # `taskfn radius` says why there is no radius instead of "fails at θ = 0"
+    assert main(["sweep", "--samples", "256", "-o", str(tmp_path / "s.nc")]) == 0
+    cap = capsys.readouterr()
+    wrist = [line for line in _lines(cap.out) if line.lstrip().startswith("wrist")]
+    assert len(wrist) == 2 and all("semi exp." in line and "%" not in line for line in wrist)
+    assert "semi exp.: wrist semi-definite by design (rank-1 point contact, eq. 27)" in " ".join(cap.out.split())
+    assert "(wrist)" not in cap.err and "min λ_min(sym M) " in cap.err
+    assert main(["radius", "--of", "wrist"]) == 0
+    said = " ".join(capsys.readouterr().out.split())
+    assert "semi exp." in said and "fails at θ = 0" not in said
+    assert "wrist: semi-definite by design (rank-1 point contact, eq. 27): λ_min = 0 at θ = 0" in said

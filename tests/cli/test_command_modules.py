@@ -16,10 +16,10 @@ from toolkit.errors import InputError, TaskfnError
 
 CLI_DIR = Path(_common.__file__).parent
 
-#: ``taskfn --help`` before the commands became module-level functions (same order), and ``contact``
-#: (registered first: the command modules are registered in the order of their names)
-COMMANDS = ["contact", "document", "report", "worst-case", "radius", "certify", "domain", "simulate", "sweep", "bench", "plot",
-            "tune", "check"]
+#: ``taskfn --help``: the commands in the order of the workflow (toolkit.cli.WORKFLOW: report, robustness,
+#: sweeps, tuning, contact, simulation, document)
+COMMANDS = ["report", "worst-case", "radius", "certify", "domain", "sweep", "bench", "plot", "tune", "check", "contact",
+            "simulate", "document"]
 
 #: (option strings, default, required) of every parameter, as before the restructure (but --margin:
 #: the positivity rule's DEFAULT_MARGIN = 1e-9 everywhere, formerly 0 in the robustness commands)

@@ -47,9 +47,14 @@ def _root(version: bool = typer.Option(False, "--version", callback=_print_versi
     """taskfn: stability reports, sweeps, robustness, tuning, simulation and design documents."""
 
 
+#: the command modules in the order of the workflow (``taskfn --help`` lists their commands so); others after
+WORKFLOW = ("cmd_report", "cmd_robust", "cmd_sweep", "cmd_tune", "cmd_contact", "cmd_simulate", "cmd_document")
+
+
 def _register_commands() -> None:
     pkg = sys.modules[__name__]
-    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
+    order = {m: i for i, m in enumerate(WORKFLOW)}
+    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: (order.get(m.name, len(order)), m.name)):
         if info.name.startswith("cmd_"):
             mod = importlib.import_module(f"{__name__}.{info.name}")
             mod.register(app)

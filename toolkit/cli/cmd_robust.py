@@ -267,15 +267,20 @@ def _print_radius(sysobj, rep: dict, margin: float, weakest: int) -> None:
     t, shown = _robust_table(f"Robustness radius — {sysobj.name} ({cond + ' ' if cond else ''}≥ {margin:g})", cols)
     for r in rep["results"]:
         s_txt = ("≥ " if r["status"] == "holds_to_limit" else "") + fmt(r["scale"])
-        t.add_row(r["output"], *[r["condition"]] * many, _STATUS_TEXT.get(r["status"], r["status"]), s_txt,
-                  fmt(r["scale_break"]), f"{r['time_s']:.2f}")
+        semi = r["status"] == "fails_at_nominal" and sysobj.semidefinite_by_design(r["output"])
+        status = "semi exp." if semi else _STATUS_TEXT.get(r["status"], r["status"])
+        t.add_row(r["output"], *[r["condition"]] * many, status, "—" if semi else s_txt,
+                  "—" if semi else fmt(r["scale_break"]), f"{r['time_s']:.2f}")
     con.print(shown)
     for r in rep["results"]:
+        if r["status"] == "fails_at_nominal" and sysobj.semidefinite_by_design(r["output"]):
+            con.print(f"[bold]{r['output']}[/bold]: semi-definite by design (rank-1 point contact, eq. 27): "
+                      f"λ_min = {fmt(r['breaking_value'])} at θ = 0, as expected, so no positivity radius; "
+                      f"`taskfn certify --of {r['output']}` proves it semi-definite on the whole box")
+            continue
         if r["status"] == "fails_at_nominal":
-            semi = ("; a point contact is semidefinite by design, eq. 27"
-                    if sysobj.semidefinite_by_design(r["output"]) else "")
             con.print(f"[bold]{r['output']}[/bold]: the condition already fails at θ = 0 "
-                      f"(value {fmt(r['breaking_value'])}{semi}): no radius")
+                      f"(value {fmt(r['breaking_value'])}): no radius")
             continue
         reach = (f"holds to the search limit, {r['scale']:.4g} × the box (no break found)"
                  if r["status"] == "holds_to_limit" else f"holds up to {r['scale']:.4g} × the box")

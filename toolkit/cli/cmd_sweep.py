@@ -167,9 +167,10 @@ _Q_SHORT = {"lambda_min_sym": "λ_min(sym M)", "min_real_eig": "min Re eig", "di
 PLAIN_EVERY_S = 10.0
 
 
-def _progress_callback(show):
+def _progress_callback(show, semidefinite=frozenset()):
     """``progress(done, total, summary)`` of :func:`run_sweep` → ``show(done, total, rate, worst)``:
-    points/s since the first call and the worst margin so far (in words)."""
+    points/s since the first call and the worst margin so far (in words), over the outputs that must be
+    positive (``semidefinite``: the point-contact force sensors, 0 up to rounding by design, left out)."""
     t0 = time.perf_counter()
     first = {"n": None}
 
@@ -180,8 +181,9 @@ def _progress_callback(show):
         rate = (done - first["n"]) / dt if dt > 0 else 0.0
         worst = ""
         q = "lambda_min_sym" if "lambda_min_sym" in summ.quantities else summ.quantities[0]
+        ks = [i for i, n in enumerate(summ.names) if n not in semidefinite] or list(range(len(summ.names)))
         if summ.n:
-            k = int(min(range(len(summ.names)), key=lambda i: summ.min[q][i]))
+            k = int(min(ks, key=lambda i: summ.min[q][i]))
             worst = f"min {_Q_SHORT.get(q, q)} {summ.min[q][k]:.4g} ({summ.names[k]})"
         show(done, total, _rate(rate) if done > first["n"] else "", worst)
 
@@ -258,13 +260,14 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, on_sigint) if main_thread else None
     plain = not hide and not err.is_terminal
+    semi = frozenset(n for n in sysobj.output_names if sysobj.semidefinite_by_design(n))
     with _sweep_progress(err, design.size, hide or plain) as prog:
         task = prog.add_task("sweep", total=design.size, rate="", worst="")
         if plain:
-            shown = _progress_callback(_plain_progress(err, design.size))
+            shown = _progress_callback(_plain_progress(err, design.size), semi)
         else:
             shown = _progress_callback(lambda done, total, rate, worst: prog.update(task, completed=done, rate=rate,
-                                                                                     worst=worst))
+                                                                                     worst=worst), semi)
 
         def cb(done, total, summ):
             if interrupted:
@@ -285,12 +288,14 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
 AT_VALUES_MAX = 24
 
 
-def _summary_table(summary: dict, varied: list[str]):
+def _summary_table(summary: dict, varied: list[str], semidefinite=frozenset()):
     """The sweep's table (80 columns) and the line that says what its ``at`` column holds.
 
     ``at``: the values of the varied parameters at the minimum, in the order the line names them, when
     they are short (a grid over a few parameters); else the point's index (its θ in ``--json``).
-    ``every point``: the output does not vary over the sweep (min = max).
+    ``every point``: the output does not vary over the sweep (min = max). ``semi exp.``: an output that is
+    semi-definite by design (a point-contact force sensor, rank 1, eq. 27; its λ_min is 0 up to rounding, so the
+    share above the margin says nothing), as in ``taskfn report``.
     """
     from rich import box
     from rich.table import Table
@@ -312,6 +317,8 @@ def _summary_table(summary: dict, varied: list[str]):
     for name, q, s in rows:
         mn = "—" if s["min"] is None else f"{s['min']:.6g}"
         fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
+        if name in semidefinite:
+            fr = "semi exp."
         if s["min"] is not None and s.get("max") == s["min"]:
             at, constant = "every point", True
         elif by_value:
@@ -323,7 +330,13 @@ def _summary_table(summary: dict, varied: list[str]):
         what = f"at: {', '.join(varied)} where the minimum is"
     else:
         what = "at: the index of the point of the minimum (its θ: 'argmin' in --json)"
-    return t, what + ("\nevery point: the same value at every point of the sweep" if constant else "")
+    if constant:
+        what += "\nevery point: the same value at every point of the sweep"
+    if semidefinite & set(summary["outputs"]):
+        what += ("\nsemi exp.: " + ", ".join(sorted(semidefinite & set(summary["outputs"])))
+                 + " semi-definite by design (rank-1 point contact, eq. 27): its minimum is 0 up to rounding, "
+                   "not a failure; taskfn certify proves it")
+    return t, what
 
 
 def _compiled_libraries() -> set:
@@ -340,7 +353,8 @@ def _print_sweep(sysobj, design, res: dict, compiled: bool = False) -> None:
     """The table, what its ``at`` column holds and the run (``compiled``: this run compiled the backend)."""
     summary, run = res["summary"], res["run"]
     out = console()
-    t, what = _summary_table(summary, list(design.varied(sysobj.box)))
+    semi = frozenset(n for n in sysobj.output_names if sysobj.semidefinite_by_design(n))
+    t, what = _summary_table(summary, list(design.varied(sysobj.box)), semi)
     out.print(f"{sysobj.name}: {summary['n_points']} points → {res['output']}", markup=False)
     out.print(t)
     out.print(what, markup=False)
