@@ -453,7 +453,7 @@ def domain(
             p = plot if i == 0 else plot.with_name(f"{plot.stem}-{i}{plot.suffix}")
             plot_domain(d, p, title=f"{d.output} ({r['calibration']}): ‖ê‖ < c* = {d.c_star:.3g} (green), λ_min(sym M) = 0 (black)")
     if not emit_json(rep, json_out, out_file):
-        _print_domain(sysobj, rep)
+        _print_domain(sysobj, rep, grid)
 
 
 def _axis_extent(r: dict, a: str) -> str:
@@ -490,8 +490,9 @@ def _domain_table(results: list[dict]):
     return t
 
 
-def _print_domain(sysobj, rep: dict) -> None:
-    """The domain table, split into as many tables side by side as the console's width needs."""
+def _print_domain(sysobj, rep: dict, grid: int | None = None) -> None:
+    """The domain table, split into as many tables side by side as the console's width needs; ``grid``: the
+    points per axis of each slice (said, since a coarser grid sees fewer failing poses)."""
     conds = sorted({r.get("condition", "sym") for r in rep["results"]})
     test = {"sym": "λ_min(sym M) ≥ margin", "decrease": "êᵀMê ≥ margin·‖ê‖²"}
     con = console()
@@ -506,6 +507,9 @@ def _print_domain(sysobj, rep: dict) -> None:
     for i in range(0, len(res), max(k, 1)):
         con.print(_domain_table(res[i:i + k]))
     con.print(_DOMAIN_NOTE)
+    if grid is not None:
+        con.print(f"grids of {grid} × {grid} per slice (--grid): a coarser grid sees fewer of the poses where the "
+                  "condition fails, so it can report a larger domain")
 
 
 def register(app: typer.Typer) -> None:
