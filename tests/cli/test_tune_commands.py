@@ -129,8 +129,8 @@ def test_check_says_its_verdict_on_stdout_with_the_comparison(capsys):
                                 "not certified (claims, reported only): dead_zone_wrist, insertion_insertion")
     assert " ≤ 20 " in cap.out and "< 1 " in cap.out and "≥ 1e-09" in cap.out and "≈ " in cap.out   # the table
     assert "FAIL" not in cap.err
-    # with --json, stdout is the JSON alone and the verdict lines go to stderr
-    assert main(["check", str(default_system_path()), "--json"]) == 1
+    # with --json, stdout is the JSON alone and the verdict lines go to stderr; no file: the shipped system file
+    assert main(["check", "--json"]) == 1
     cap = capsys.readouterr()
     assert json.loads(cap.out)["failed"] == ["contact_impact_insertion"]
     assert cap.err.strip().splitlines()[-1].startswith("FAIL  1 required condition")

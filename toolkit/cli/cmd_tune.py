@@ -246,12 +246,15 @@ def tune_command(
 
 
 def check_command(
-    design: Path = typer.Argument(..., help="Design TOML (or a system TOML: its own values are checked)."),
+    design: Path | None = typer.Argument(None, help="Design TOML (or a system TOML: its own values are checked; "
+                                                    "default: the shipped system file)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Re-verify a design (also a hand-edited one); exit 1 naming the failing conditions."""
+    from toolkit.spec.system_file import default_system_path
     from toolkit.study.check import check
 
+    design = design if design is not None else default_system_path()
     d = load_design(design)
     rep = check(d, progress=(lambda m: None) if json_out else _progress())
     if json_out:
