@@ -1,7 +1,7 @@
 """The README's Usage block runs: every command in it, in a scratch folder, with small sizes.
 
-Each line of the block is taken as written (alternatives ``a | b`` expanded, placeholders such as
-``SYSTEM`` and ``my_system.toml`` bound to the shipped system); only size options are added or replaced
+Each line of the block is taken as written (alternatives ``a | b``, if a line has them, expanded; placeholders
+such as ``SYSTEM`` and ``my_system.toml`` bound to the shipped system); only size options are added or replaced
 (:data:`SMALL`) so the whole block runs in minutes. A command may exit 0 or 1 (a verdict); it must not
 exit 2 (bad input: the README names a flag or file that does not exist) or raise.
 """

@@ -91,6 +91,7 @@ def test_design_and_verdict_tables_fit_80_columns(tuned):
     con.print(verdict_table(d.verdicts, "Verdicts"))
     text = con.export_text()
     assert max(len(line.rstrip()) for line in text.splitlines()) <= 80 and "…" not in text
+    assert all(name in text for name in d.verdicts)        # every verdict's name whole, never folded
     assert "N·s/m" in text and "starts" in text and f"right={d.weights['insertion']['right']:.4g}" in text
 
 
@@ -106,12 +107,24 @@ def test_check_accepts_the_tuned_design(tuned, capsys):
 def test_contact_and_check_judge_the_insertion_claim_on_the_same_set(tuned):
     # `taskfn contact` and `taskfn check` of one design: the same calibration errors (samples + worst cases), so
     # the same count of starts that insert
+    from toolkit.study import check as check_module
+    from toolkit.study import samples
     from toolkit.study.contact import insertion_study
 
     d = load_design(tuned / "design.toml")
-    rep = check(d)
-    con = insertion_study(d)
-    assert con["samples"] == rep["samples"] > 33     # nominal + 32 samples + the worst cases
+    seen, original = [], samples.design_set
+
+    def spy(*a, **k):
+        seen.append(original(*a, **k))
+        return seen[-1]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(check_module, "design_set", spy)
+        rep = check(d)
+        mp.setattr(samples, "design_set", spy)
+        con = insertion_study(d)
+    assert len(seen) == 2 and np.array_equal(seen[0], seen[1])   # the very same calibration errors
+    assert con["samples"] == rep["samples"] == len(seen[0]) > 33     # nominal + 32 samples + the worst cases
     ins, cv = rep["verdicts"]["insertion_insertion"], con["pairs"]["insertion"]["verdict"]
     assert (cv["value"], cv["bound"], cv["holds"]) == (ins["value"], ins["bound"], ins["holds"])
 
@@ -125,15 +138,15 @@ def test_check_says_its_verdict_on_stdout_with_the_comparison(capsys):
     cap = capsys.readouterr()
     lines = cap.out.strip().splitlines()
     assert lines[-2].startswith("FAIL  contact_impact_insertion: F_imp") and "needs ≤ 20 N" in lines[-2]
-    assert lines[-1].startswith("FAIL  1 required condition of the design fails: contact_impact_insertion; "
+    assert lines[-1].startswith("FAIL  1 of 8 required conditions of the design fails: contact_impact_insertion; "
                                 "not certified (claims, reported only): dead_zone_wrist, insertion_insertion")
-    assert " ≤ 20 " in cap.out and "< 1 " in cap.out and "≥ 1e-09" in cap.out and "≈ " in cap.out   # the table
-    assert "FAIL" not in cap.err
+    assert " ≤ 20 " in cap.out and "< 1 " in cap.out and "≥ 1e-09" in cap.out and "est. " in cap.out   # the table
+    assert "FAIL" not in cap.err and "checking 'cover'" in cap.err and "checking" not in cap.out    # progress: stderr
     # with --json, stdout is the JSON alone and the verdict lines go to stderr; no file: the shipped system file
     assert main(["check", "--json"]) == 1
     cap = capsys.readouterr()
     assert json.loads(cap.out)["failed"] == ["contact_impact_insertion"]
-    assert cap.err.strip().splitlines()[-1].startswith("FAIL  1 required condition")
+    assert cap.err.strip().splitlines()[-1].startswith("FAIL  1 of 8 required conditions")
 
 
 def _edit(path, out, pattern, repl):

@@ -245,7 +245,7 @@ def test_cli_document_writes_files(tmp_path, simdir, capsys):
     # so the document says FAIL on its last line and exits 1, with every file written
     assert main(["document", "-o", str(out), "--samples", "64", "--sim", str(d)]) == 1
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("FAIL  the design fails: 1 of 13 required conditions fail: contact_impact_insertion; ")
+    assert last.startswith("FAIL  1 of 13 required conditions of the design fails: contact_impact_insertion; ")
     md = (out / "design-document.md").read_text()
     assert md.startswith("# Design document") and "### Scenario `insertion`: REFUTED" in md
     page = (out / "design-document.html").read_text()

@@ -1000,5 +1000,5 @@ def envelope_verdict(region: dict, f_max: float) -> dict:
     return {"condition": "every start of the approach envelope inserts (direct or sliding from the face) "
                          "with the peak contact force ≤ F_max",
             "holds": bool(not bad and peak <= f_max), "value": float(len(pts) - len(bad)), "bound": float(len(pts)),
-            "margin": float(-len(bad)), "unit": "starts", "kind": "claim", "sense": "=", "note": note,
+            "margin": float(-len(bad)), "unit": "starts", "kind": "claim", "note": note,
             "peak_force_N": float(peak), "force_margin_N": float(f_max - peak)}

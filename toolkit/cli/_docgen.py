@@ -14,10 +14,12 @@ HEADER = """# Command-line reference
 
 Generated from the CLI (`python -m toolkit.cli._docgen > docs/cli.md`); do not edit by hand.
 
-**Exit codes:** `report`, `check`, `certify`, `contact`, `simulate`, `tune` and
-`document` end with one verdict line (`PASS …` / `FAIL …`, or PROVEN / CONFIRMED …):
-0 when it holds, 1 when a condition fails (named); `tune` and `document` write their
-files in both cases. The other commands exit 0 once they have done their job, even
+**Exit codes:** `report`, `check`, `tune` and `document` end with one verdict line
+(`PASS …` / `FAIL …`; on stderr with `--json`, except `report --json`, whose verdict
+is the JSON's `verdict`), `certify` with PROVEN / REFUTED / UNDECIDED, `contact`
+with one line per combination (`INSERTS` / `FAILS`) and `simulate` with
+CONFIRMED / REFUTED / UNDECIDED: 0 when the verdict holds, 1 when a condition fails
+or is not decided (named); `tune` and `document` write their files in both cases. The other commands exit 0 once they have done their job, even
 when the margins they print are negative. 2 — bad input (one line naming the
 file, the key and what was expected; no traceback); 130 — interrupted (long work is
 kept: `sweep --resume`, `simulate` writes what finished).

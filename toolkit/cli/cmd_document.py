@@ -30,7 +30,7 @@ def document(
 
     load_simulations(sim)  # a missing or wrong --sim fails in one line before the analysis runs
     check_output_dir(output)
-    # a system file loads as a design without verdicts (the gains section says it is untuned); its own values
+    # a system file loads as a design without verdicts (the design section says its values are untuned); they
     # are checked like a design's, as `taskfn check SYSTEM.toml` does
     design = load_design(source if source is not None else default_system_path())
     system = design.system

@@ -288,15 +288,18 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
 AT_VALUES_MAX = 24
 
 
-def _summary_table(summary: dict, varied: list[str], semidefinite=frozenset()):
+def _summary_table(summary: dict, varied: list[str], semidefinite: dict | None = None):
     """The sweep's table (80 columns) and the line that says what its ``at`` column holds.
 
     ``at``: the values of the varied parameters at the minimum, in the order the line names them, when
     they are short (a grid over a few parameters); else the point's index (its θ in ``--json``).
     ``every point``: the output does not vary over the sweep (min = max). ``semi exp.``: an output that is
-    semi-definite by design (a point-contact force sensor, rank 1, eq. 27; its λ_min is 0 up to rounding, so the
-    share above the margin says nothing), as in ``taskfn report``.
+    semi-definite by design (a point-contact force sensor, rank 1, eq. 27; ``semidefinite``: name → its floor,
+    :func:`toolkit.present.robust_reports.required_margin`) and whose minimum is not below that floor: 0 up to
+    rounding, so the share above the margin says nothing (as in ``taskfn report``). Below the floor it is
+    indefinite somewhere: its share is shown like any other's.
     """
+    semidefinite = semidefinite or {}
     from rich import box
     from rich.table import Table
 
@@ -314,11 +317,14 @@ def _summary_table(summary: dict, varied: list[str], semidefinite=frozenset()):
     t.add_column("NaN", justify="right", no_wrap=True)
     t.add_column("at", no_wrap=True)
     constant = False
+    labelled: set[str] = set()
     for name, q, s in rows:
         mn = "—" if s["min"] is None else f"{s['min']:.6g}"
         fr = "—" if s["fraction_holding"] is None else f"{100 * s['fraction_holding']:.2f} %"
-        if name in semidefinite:
+        semi = name in semidefinite and s["min"] is not None and s["min"] >= semidefinite[name]
+        if semi:
             fr = "semi exp."
+            labelled.add(name)
         if s["min"] is not None and s.get("max") == s["min"]:
             at, constant = "every point", True
         elif by_value:
@@ -332,8 +338,8 @@ def _summary_table(summary: dict, varied: list[str], semidefinite=frozenset()):
         what = "at: the index of the point of the minimum (its θ: 'argmin' in --json)"
     if constant:
         what += "\nevery point: the same value at every point of the sweep"
-    if semidefinite & set(summary["outputs"]):
-        what += ("\nsemi exp.: " + ", ".join(sorted(semidefinite & set(summary["outputs"])))
+    if labelled:
+        what += ("\nsemi exp.: " + ", ".join(sorted(labelled))
                  + " semi-definite by design (rank-1 point contact, eq. 27): its minimum is 0 up to rounding, "
                    "not a failure; taskfn certify proves it")
     return t, what
@@ -353,7 +359,10 @@ def _print_sweep(sysobj, design, res: dict, compiled: bool = False) -> None:
     """The table, what its ``at`` column holds and the run (``compiled``: this run compiled the backend)."""
     summary, run = res["summary"], res["run"]
     out = console()
-    semi = frozenset(n for n in sysobj.output_names if sysobj.semidefinite_by_design(n))
+    from toolkit.present.robust_reports import required_margin
+
+    semi = {n: required_margin(sysobj, n, summary["margin"]) for n in sysobj.output_names
+            if sysobj.semidefinite_by_design(n)}
     t, what = _summary_table(summary, list(design.varied(sysobj.box)), semi)
     out.print(f"{sysobj.name}: {summary['n_points']} points → {res['output']}", markup=False)
     out.print(t)

@@ -14,6 +14,7 @@ from rich.table import Table
 from toolkit.cli._common import check_output_path, parse_envelope
 from toolkit.cli._common import console as _console
 from toolkit.io import check_output_dir, write_text_atomic
+from toolkit.present.verdicts import bound_text, not_certified, summary_line
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
 
@@ -23,11 +24,12 @@ console_stderr = _console(stderr=True)
 
 
 def _progress(con: Console | None = None):
+    """Progress lines on stderr (stdout carries the tables and the verdict), one line each."""
     t0 = time.time()
-    con = con or console
+    con = con or console_stderr
 
     def cb(msg: str) -> None:
-        con.print(f"[dim][{time.time() - t0:6.1f} s][/dim] {msg}")
+        con.print(f"[dim][{time.time() - t0:6.1f} s][/dim] {msg}", soft_wrap=True)
 
     return cb
 
@@ -51,17 +53,13 @@ def verdict_table(verdicts: dict, title: str) -> Table:
     t = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left", collapse_padding=True)
     for col, num in (("verdict", False), ("holds", False), ("value", True), ("bound", True), ("margin", True),
                      ("unit", False), ("kind", False)):
-        t.add_column(col, justify="right" if num else "left", no_wrap=num or col in ("holds", "kind"), overflow="fold")
+        t.add_column(col, justify="right" if num else "left", no_wrap=num or col in ("verdict", "holds", "kind"),
+                     overflow="fold")
     kinds = {"required": "req", "information": "info", "certificate": "cert", "claim": "claim"}
     for name, v in verdicts.items():
         style = None if v["holds"] or v.get("kind") != "required" else "bold red"
         unit = v.get("unit", "")
-        bound = _fmt(v.get("bound"))
-        if bound and v.get("sense"):
-            bound = f"{v['sense']} {bound}"
-        elif bound and v.get("kind") == "information" and "margin" not in v:
-            bound = f"≈ {bound}"       # an estimate to compare with, not a limit (e.g. the asymptotic convergence time)
-        t.add_row(name, _fmt(v["holds"]), _fmt(v.get("value")), bound,
+        t.add_row(name, _fmt(v["holds"]), _fmt(v.get("value")), bound_text(v),
                   _fmt(v.get("margin")), _SHORT_UNITS.get(unit, unit), kinds.get(v.get("kind", ""), v.get("kind", "")),
                   style=style)
     return t
@@ -71,23 +69,9 @@ def verdict_lines(verdicts: dict, failed: list[str]) -> list[str]:
     """The verdict lines of ``check`` and ``tune``: one ``FAIL`` line per failing required condition, then one
     ``PASS``/``FAIL`` summary that also names the claims not certified (reported, never failing)."""
     req = [k for k, v in verdicts.items() if v.get("kind") == "required"]
-    out = []
-    for k in failed:
-        v = verdicts.get(k)
-        if v is None:       # e.g. a required condition of tune's independent validation sample
-            out.append(f"FAIL  {k}")
-            continue
-        bound = f"{v['sense']} {_fmt(v.get('bound'))}" if v.get("sense") else f"bound {_fmt(v.get('bound'))}"
-        out.append(f"FAIL  {k}: {v['condition']}: value {_fmt(v.get('value'))}, needs {bound} {v.get('unit', '')}".rstrip())
-    claims = [k for k, v in verdicts.items() if v.get("kind") in ("claim", "certificate") and not v["holds"]]
-    tail = f"; not certified (claims, reported only): {', '.join(claims)}" if claims else ""
-    if failed:
-        n = len(failed)
-        out.append(f"FAIL  {n} required condition{'s' if n != 1 else ''} of the design "
-                   f"fail{'' if n != 1 else 's'}: {', '.join(failed)}{tail}")
-    else:
-        out.append(f"PASS  every required condition of the design holds ({len(req)} of {len(req)}){tail}")
-    return out
+    out = [f"FAIL  {k}: {verdicts[k]['condition']}: value {_fmt(verdicts[k].get('value'))}, needs "
+           f"{bound_text(verdicts[k]) or 'to hold'} {verdicts[k].get('unit', '')}".rstrip() for k in failed]
+    return [*out, summary_line("the design", failed, len(req), not_certified(verdicts))]
 
 
 def _json_default(o):
@@ -197,8 +181,8 @@ def tune_command(
 ) -> None:
     """Gain-tuning study: λ, κ_i, damping B, dead-zones; writes a verified design file.
 
-    Ends with the design's verdict: exit 0 when every required condition holds on the design sample and the
-    independent validation sample (PASS), 1 when one fails (FAIL, named; the design is written in both cases).
+    Ends with the design's verdict, the one ``taskfn check`` gives the file: exit 0 when every required condition
+    holds on the design's sample set (PASS), 1 when one fails (FAIL, named; the design is written in both cases).
     """
     from toolkit.present.tuning_plots import all_plots
     from toolkit.study.tune import tune
@@ -222,8 +206,8 @@ def tune_command(
         con.print(f"friction '{n}': static error without dead-zone {f['static_error_without_dead_zone_mm']:.3g} mm "
                       f"({f['static_error_without_dead_zone_px']:.3g} px); residual force allowed {f['residual_force_N']:.3g} N")
     bad_val = [k for k, x in tb["validation"].items() if not x["holds"] and d.verdicts.get(k, {}).get("kind") == "required"]
-    con.print(f"independent validation sample (seed + 1): "
-                  f"{'every required condition holds' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
+    con.print(f"independent validation sample (seed + 1; evidence, not the verdict: `taskfn check` judges the "
+              f"design's own set): {'every required condition holds' if not bad_val else 'FAILS: ' + ', '.join(bad_val)}")
     claims = [k for k, v in d.verdicts.items() if v.get("kind") == "claim"]
     for k in claims:
         v = d.verdicts[k]
@@ -235,8 +219,8 @@ def tune_command(
     if json_file is not None:
         write_text_atomic(json_file, text)
     con.print(f"design written to {out}")
+    # the verdict the file records and `taskfn check` recomputes (the validation sample above is evidence only)
     failed = [k for k, v in d.verdicts.items() if v.get("kind") == "required" and not v["holds"]]
-    failed += [f"{k} (validation sample)" for k in bad_val if k not in failed]
     for line in verdict_lines(d.verdicts, failed):
         con.print(escape(line), soft_wrap=True)
     if json_out:

@@ -43,6 +43,7 @@ from toolkit.paper.positivity import holds, lambda_min_sym
 from toolkit.paper.system import System
 
 from .report import build_report
+from .verdicts import bound_text, summary_line
 
 #: grid resolution of the margin maps (points per axis)
 MAP_POINTS = 61
@@ -308,8 +309,9 @@ def verdict_rows(rep: dict, design: Any = None, sims: Sequence[dict] = (), sourc
         for name, v in design.verdicts.items():
             kind = v.get("kind", "required")
             unit = "" if v.get("unit", "1") in ("1", "-", "") else " " + v["unit"]
-            val = (f": value {_num(v.get('value'))}{unit}" + (f" vs bound {_num(v['bound'])}{unit}" if "bound" in v else "")
-                   if "value" in v else "")
+            need = (f", needs {bound_text(v)}{unit}" if v.get("sense") else f" vs bound {_num(v['bound'])}{unit}"
+                    if "bound" in v else "")
+            val = f": value {_num(v.get('value'))}{unit}{need}" if "value" in v else ""
             word = ("information" if kind == "information" else "holds" if v["holds"]
                     else "not certified" if kind == "claim" else "FAILS")
             if kind == "information":  # a value to know, not a condition: its "bound" is a reference
@@ -352,14 +354,16 @@ def overall_verdict(rows: list[dict]) -> tuple[bool, list[str], int]:
     return not bad, bad, len(req)
 
 
+def _open_claims(rows: list[dict]) -> list[str]:
+    """The document's claims and certificates that do not hold (simulation claims are listed per scenario)."""
+    return [r["claim"] for r in rows if r["kind"] in ("claim", "certificate") and r["holds"] is False]
+
+
 def verdict_line(doc: Document) -> str:
-    """The one-line verdict ``taskfn document`` prints: ``PASS …`` or ``FAIL …`` with the failing conditions."""
-    ok, bad, n = overall_verdict(doc.verdicts)
-    open_claims = [r["claim"] for r in doc.verdicts if r["kind"] == "claim" and not r["holds"]]
-    tail = f"; not certified (claims, reported only): {', '.join(open_claims)}" if open_claims else ""
-    if ok:
-        return f"PASS  the design passes: every required condition holds ({n} of {n}){tail}"
-    return f"FAIL  the design fails: {len(bad)} of {n} required conditions fail: {', '.join(bad)}{tail}"
+    """The one-line verdict ``taskfn document`` prints (:func:`toolkit.present.verdicts.summary_line`, over the
+    report's conditions and the design's)."""
+    _, bad, n = overall_verdict(doc.verdicts)
+    return summary_line("the design", bad, n, _open_claims(doc.verdicts))
 
 
 def _verdict_section(rows: list[dict], sims: Sequence[dict]) -> str:
@@ -369,7 +373,7 @@ def _verdict_section(rows: list[dict], sims: Sequence[dict]) -> str:
     else:
         overall = f"**The design PASSES**: every required condition holds ({n} of {n})."
     lines = ["## Verdict", "", overall, ""]
-    open_claims = [r["claim"] for r in rows if r["kind"] == "claim" and not r["holds"]]
+    open_claims = _open_claims(rows)
     if open_claims:
         lines.append(f"- Claims not certified (reported, not required): {', '.join(open_claims)}.")
     for s in sims:
@@ -725,26 +729,28 @@ def _design_section(design: Any) -> str:
         lines.append(f"Force sensor **{f}**: damping B = diag({', '.join(f'{x:g}' for x in B)}) "
                      f"[N·s/m ×3, N·m·s/rad ×3]; dead-zone ({', '.join(f'{x:g}' for x in dz)}) [N ×3, N·m ×3].")
         lines.append("")
+    if "command" not in design.provenance:
+        lines += ["These are the system file's own values, not a tuned design (`taskfn tune` derives one); they are "
+                  "checked below as `taskfn check` checks them.", ""]
     if design.verdicts:
-        rows = [[n, v["condition"], "yes" if v["holds"] else "**NO**", v.get("value", "—"), v.get("bound", "—"),
+        rows = [[n, v["condition"], "yes" if v["holds"] else "**NO**", v.get("value", "—"), bound_text(v) or "—",
                  v.get("margin", "—"), v.get("unit", ""), v.get("kind", "")] for n, v in design.verdicts.items()]
         lines += ["Each value with the bound it satisfies and the margin it leaves:", "",
                   _md_table(["item", "condition", "holds", "value", "bound", "margin", "unit", "verdict kind"], rows), ""]
-    else:
-        lines += ["This file carries no verdicts (a system file, not a tuned design): run `taskfn tune`.", ""]
     return "\n".join(lines)
 
 
 def verified_verdicts(design: Any) -> dict:
     """The design's verdicts as ``taskfn check`` computes them now (the file's recorded ones are not trusted: a
-    hand edit or another taskfn version could have made them stale), and the recorded ones check does not
-    recompute (the Lyapunov certificates of ``taskfn tune``), marked as recorded. A system file's own values get
-    the same verdicts as from ``taskfn check SYSTEM.toml``."""
+    hand edit or another taskfn version could have made them stale), and the recorded certificates check does not
+    recompute (the Lyapunov certificates of ``taskfn tune``), marked as recorded (for the λ and κ they were found
+    with); any other recorded verdict check no longer computes is dropped. A system file's own values get the
+    same verdicts as from ``taskfn check SYSTEM.toml``."""
     from toolkit.study.check import check
 
     out = dict(check(design)["verdicts"])
     for k, v in design.verdicts.items():
-        if k not in out:
+        if k not in out and v.get("kind") == "certificate":
             out[k] = {**v, "note": (v.get("note", "") + "; " if v.get("note") else "")
                       + "recorded by taskfn tune, not recomputed by taskfn check"}
     return out

@@ -57,8 +57,9 @@ _TOP_KEYS = {"schema", "name", "description", "control", "combinations", "force_
 _ASSUMPTION_KEYS = {"error_box", "samples", "method", "seed", "worst_cases", "stiffness_N_per_m", "friction",
                     "normal_force_N", "initial_error_px", "convergence_px", "compute_delay_steps", "kappa_min",
                     "max_contact_force_N", "position_mismatch_mm", "approach_error_mm", "approach_envelope", "notes"}
-#: how a verdict's value compares with its bound when it holds (``value < bound``, …; ``=``: every one counted)
-VERDICT_SENSES = ("<", "≤", ">", "≥", "=")
+#: how a verdict's value compares with its bound when it holds (``value < bound``, …); computed by check and tune
+#: and shown in the verdict tables, not written to design files (a file that has it is still read)
+VERDICT_SENSES = ("<", "≤", ">", "≥")
 _VERDICT_KEYS = {"condition", "holds", "value", "bound", "margin", "relative_margin", "unit", "kind", "note", "sense",
                  "peak_force_N", "force_margin_N", "envelope_lateral_mm", "envelope_height_mm", "envelope_tilt_deg"}
 _PROVENANCE_KEYS = {"taskfn_version", "system_file", "system_sha256", "embedded_system_sha256", "created",
@@ -167,8 +168,8 @@ class Design:
         doc["rates"] = rates_to_dict(self.rates)
         if self.assumptions:
             doc["assumptions"] = _plain(self.assumptions)
-        if self.verdicts:
-            doc["verdicts"] = _plain(self.verdicts)
+        if self.verdicts:       # `sense` is computed with each verdict, not stored: files stay readable by older readers
+            doc["verdicts"] = _plain({k: {kk: x for kk, x in v.items() if kk != "sense"} for k, v in self.verdicts.items()})
         if self.provenance:
             doc["provenance"] = _plain(self.provenance)
         doc["system"] = _plain(self.system.raw)

@@ -33,7 +33,7 @@ from toolkit.paper.system import System
 from toolkit.spec.design_file import Design, design_from_system, embedded_hash
 from toolkit.study.contact import contact_gains, contact_phase
 from toolkit.study.options import DEFAULTS
-from toolkit.study.samples import describe_set, design_set, n_calibration_errors, sample_directions, sample_set
+from toolkit.study.samples import describe_set, design_set, n_calibration_errors, sample_directions
 
 __all__ = ["POSITIVITY_MARGIN", "check", "contact_conditions", "contact_inputs", "force_condition", "verify"]
 
@@ -450,9 +450,7 @@ def _insertion_verdicts(L: _Loop, combination: str, ci: dict) -> tuple[dict, dic
 
 def _assumed_samples(design: Design) -> np.ndarray:
     """The design set of the design's assumptions (nominal + samples, no worst cases)."""
-    a = design.assumptions
-    return sample_set(design.system, design.error_box(), int(a.get("samples", DEFAULTS["samples"])),
-                      a.get("method", "sobol"), int(a.get("seed", 0)))
+    return design_set(design, worst=False)
 
 
 def verify(design: Design, thetas: np.ndarray | None = None, progress: Progress = _noop,

@@ -134,23 +134,28 @@ def worst_cases(system: System, box: ErrorBox, thetas: np.ndarray, combos: dict,
     return np.vstack([extra, np.array(out)]) if out else extra
 
 
-def design_set(design, n: int | None = None, progress=None) -> np.ndarray:
-    """The calibration-error set a design's verdicts are judged on (``taskfn check`` and ``taskfn contact``):
-    nominal point + the samples of its assumptions (``n`` of them when given) + the worst cases of its
-    combinations when its assumptions ask for some (``worst_cases``).
+def design_set(design, n: int | None = None, progress=None, worst: bool = True) -> np.ndarray:
+    """The calibration-error set ``taskfn check`` and ``taskfn contact`` judge a design on: nominal point + the
+    samples of its assumptions (``n`` of them when given) + the worst cases of its combinations when its
+    assumptions ask for some (``worst_cases``; ``worst=False``: none). ``taskfn tune`` builds its own set (with
+    the IPOPT worst cases of :func:`robust_worst_cases` too).
 
     Parameters
     ----------
     design : toolkit.spec.design_file.Design
     n : int, optional
-        Samples instead of the assumptions' ``samples``.
+        Samples instead of the assumptions' ``samples`` (default 256, :data:`toolkit.study.options.DEFAULTS`).
     progress : callable, optional
         Told when the worst-case search starts.
+    worst : bool
+        Add the worst cases the assumptions ask for.
     """
+    from toolkit.study.options import DEFAULTS
+
     a = design.assumptions
-    n = int(a.get("samples", 256)) if n is None else int(n)
+    n = int(a.get("samples", DEFAULTS["samples"])) if n is None else int(n)
     thetas = sample_set(design.system, design.error_box(), n, a.get("method", "sobol"), int(a.get("seed", 0)))
-    nwc = int(a.get("worst_cases", 0))
+    nwc = int(a.get("worst_cases", 0)) if worst else 0
     if nwc > 0:
         if progress is not None:
             progress("searching worst cases of the design's combinations")
