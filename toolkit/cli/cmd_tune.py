@@ -14,7 +14,7 @@ from rich.table import Table
 from toolkit.cli._common import check_output_path, parse_envelope
 from toolkit.cli._common import console as _console
 from toolkit.io import check_output_dir, write_text_atomic
-from toolkit.present.verdicts import bound_text, not_certified, summary_line
+from toolkit.present.verdicts import bound_text, not_certified, summary_line, value_text
 from toolkit.spec.design_file import load_design, save_design
 from toolkit.spec.system_file import load_system
 
@@ -34,12 +34,7 @@ def _progress(con: Console | None = None):
     return cb
 
 
-def _fmt(x) -> str:
-    if isinstance(x, bool):
-        return "yes" if x else "NO"
-    if isinstance(x, float):
-        return f"{x:.4g}"
-    return "" if x is None else str(x)
+_fmt = value_text
 
 
 #: short unit labels for the 80-column verdict table (T_v: the vision period; the design file keeps the full text)

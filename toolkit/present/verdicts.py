@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["bound_text", "not_certified", "summary_line"]
+__all__ = ["bound_text", "not_certified", "summary_line", "value_text"]
 
 
-def _num(x) -> str:
+def value_text(x) -> str:
+    """A verdict's value in its tables: ``yes``/``NO`` for a bool, 4 significant digits, ``""`` for None."""
     if isinstance(x, bool):
         return "yes" if x else "NO"
     if isinstance(x, float):
@@ -25,7 +26,7 @@ def bound_text(v: dict) -> str:
     """The bound of a verdict as a user reads it: ``"< 0.5457"``, ``"≥ 1e-09"``; ``"est. 54.4"`` for an
     information row whose bound is an estimate to compare with (no margin); the bare number otherwise;
     ``""`` without a bound."""
-    b = _num(v.get("bound"))
+    b = value_text(v.get("bound"))
     if not b:
         return ""
     if v.get("sense"):
