@@ -191,7 +191,7 @@ def tune_command(
     if plots is not None:
         check_output_dir(plots)
     con = console_stderr if json_out else console   # with --json, stdout carries the JSON only
-    res = tune(sysobj, opts, progress=_progress(con))
+    res = tune(sysobj, opts, progress=_progress())      # progress on stderr, as check's
     d = res.design
     save_design(d, out)
     tb = res.tables
