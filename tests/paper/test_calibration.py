@@ -181,3 +181,18 @@ def test_sampling_refuses_a_seed_that_is_not_an_integer_at_least_0(seed):
     with pytest.raises(InputError, match=f"^{re.escape(f'seed must be an integer ≥ 0, got {seed!r}')}$"):
         box.sample(4, seed=seed)
     assert box.sample(4, seed=0).shape == (4, box.dim)
+
+
+def test_a_scaled_box_stops_relative_errors_at_minus_99_9_percent():
+    # ×4 of the default depth_scale [−0.3, 0.5] would be −1.2: a negative depth; the scaled box stops at −0.999
+    from toolkit.paper.calibration import PHYSICAL_SCALE_MIN
+    from toolkit.spec.system_file import load_system
+
+    box = load_system().box
+    big = box.scaled(4.0)
+    for p, q in zip(box.params, big.params, strict=True):
+        if p.name.endswith("_scale"):
+            assert q.lo == max(4.0 * p.lo, PHYSICAL_SCALE_MIN) and q.hi == max(4.0 * p.hi, PHYSICAL_SCALE_MIN)
+        else:
+            assert (q.lo, q.hi) == (4.0 * p.lo, 4.0 * p.hi)
+    assert any(q.lo == PHYSICAL_SCALE_MIN for q in big.params)     # the default has such a bound

@@ -17,6 +17,9 @@ from scipy.stats import qmc
 
 from toolkit.errors import InputError
 
+#: a relative (``*_scale``) error stops here: δ = −1 would be a zero focal length, depth or stiffness
+PHYSICAL_SCALE_MIN = -0.999
+
 
 def check_seed(seed, what: str = "seed") -> int:
     """``seed`` as an int, or an :class:`InputError` unless it is an integer ≥ 0 (numpy's and scipy's generators
@@ -97,8 +100,14 @@ class ErrorBox:
         return np.zeros(self.dim)
 
     def scaled(self, factor: float) -> ErrorBox:
-        """The box with every range scaled about 0 by ``factor``."""
-        return ErrorBox(tuple(ErrorParam(p.sensor, p.name, p.lo * factor, p.hi * factor, p.unit, p.description) for p in self.params))
+        """The box with every range scaled about 0 by ``factor``; a relative (``*_scale``) error's bounds stop at
+        :data:`PHYSICAL_SCALE_MIN` (−99.9 %: beyond −1 a focal length, depth or stiffness would vanish or change
+        sign)."""
+        def cut(p: ErrorParam, x: float) -> float:
+            return max(x, PHYSICAL_SCALE_MIN) if p.name.endswith("_scale") else x
+
+        return ErrorBox(tuple(ErrorParam(p.sensor, p.name, cut(p, p.lo * factor), cut(p, p.hi * factor), p.unit,
+                                         p.description) for p in self.params))
 
     def to_physical(self, u: np.ndarray) -> np.ndarray:
         """Map points of the unit cube ``[0, 1]^d`` to the box."""

@@ -73,3 +73,14 @@ def test_worst_case_never_above_best_of_a_million_random_samples(system):
             wc = worst_case(system, o, c, problem=P)
             assert brute[o][c]["n"] == 1_000_000
             assert wc.value <= brute[o][c]["value"] + TIE_TOL, (o, c, wc.value, brute[o][c]["value"])
+
+
+def test_worst_case_of_a_scaled_box_keeps_relative_errors_physical():
+    # ×4: the default's depth and focal scale errors would reach −120 %; the search stays at or above −99.9 %
+    from toolkit.paper.calibration import PHYSICAL_SCALE_MIN
+
+    system = load_system()
+    wc = worst_case(system, "left", scale=4.0, n_samples=16, n_starts=1)
+    rel = [v for p, v in zip(system.box.params, wc.theta, strict=True) if p.name.endswith("_scale")]
+    assert min(rel) >= PHYSICAL_SCALE_MIN - 1e-12
+    assert wc.lo[list(system.box.keys).index("left.depth_scale")] == PHYSICAL_SCALE_MIN     # the box it reports

@@ -26,13 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from toolkit.paper.calibration import PHYSICAL_SCALE_MIN
 from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin, holds
 from toolkit.paper.system import System
 
 from .worstcase import WorstCaseProblem, condition_value, worst_case
 
-#: relative parameters stop here (δ = −1 would be a zero focal length/depth/stiffness)
-PHYSICAL_SCALE_MIN = -0.999
 #: the searches stop at this multiple of the box
 DEFAULT_MAX_SCALE = 20.0
 #: relative precision of the box-radius bisection

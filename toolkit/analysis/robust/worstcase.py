@@ -436,9 +436,9 @@ def worst_case(
     P = problem if problem is not None else WorstCaseProblem(system, output)
     if P.output != output or P.system is not system:
         raise InputError("worst_case: the problem given was built for another system or output")
-    box = system.box
-    lo_u = np.minimum(box.lo[P.index], box.hi[P.index]) * scale / P.span
-    hi_u = np.maximum(box.lo[P.index], box.hi[P.index]) * scale / P.span
+    box = system.box.scaled(scale)      # a relative error's bound stops at −99.9 %
+    lo_u = np.minimum(box.lo[P.index], box.hi[P.index]) / P.span
+    hi_u = np.maximum(box.lo[P.index], box.hi[P.index]) / P.span
     U = _seeds(P, lo_u, hi_u, n_samples, seed)
     Ms = P.evaluate_u(U)
     vals = condition_value(Ms, condition)
@@ -476,8 +476,8 @@ def worst_case(
         definiteness=definiteness,
         keys=tuple(box.keys),
         units=tuple(p.unit for p in box.params),
-        lo=tuple(float(a) * scale for a in box.lo),
-        hi=tuple(float(a) * scale for a in box.hi),
+        lo=tuple(float(a) for a in box.lo),
+        hi=tuple(float(a) for a in box.hi),
     )
 
 
