@@ -46,9 +46,7 @@ def check_output_file(path: str | os.PathLike) -> Path:
     InputError
         ``path`` is a directory, or its nearest existing parent is not a directory or not writable.
     """
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"{p}: is a directory, expected a file")
+    p = check_file_input(path)      # not a directory
     _check_parents(p, str(p))
     return p
 

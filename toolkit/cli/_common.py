@@ -2,7 +2,7 @@
 
 Not a command module (its name does not start with ``cmd_``, so
 :mod:`toolkit.cli` does not register it). Everything here is presentation:
-no validation that the library does itself (a callback such as :func:`finite_margin` only
+no validation that the library does itself (a callback such as :func:`finite` only
 names the option in a usage error for a value the library refuses too).
 """
 
@@ -17,7 +17,7 @@ import typer
 
 from toolkit.errors import InputError
 from toolkit.io import check_output_file, write_text_atomic
-from toolkit.paper.positivity import DEFAULT_MARGIN, check_margin
+from toolkit.paper.positivity import DEFAULT_MARGIN
 
 # ---------------------------------------------------------------------------
 # option definitions used by several commands (typer reads them as defaults)
@@ -61,19 +61,8 @@ def finite(value: float | None) -> float | None:
     return value
 
 
-def finite_margin(value: float | None) -> float | None:
-    """Callback of ``--margin``: a usage error naming the option unless the value is finite (the library
-    refuses it too, :func:`toolkit.paper.positivity.check_margin`); None (not given) passes."""
-    if value is None:
-        return None
-    try:
-        return check_margin(value)
-    except InputError:
-        raise typer.BadParameter(f"must be a finite number, got {value!r}") from None
-
-
 #: ``--margin``: the positivity rule's margin (a condition holds where ``value ≥ margin``, units of ``M``)
-MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", callback=finite_margin,
+MARGIN_OPT = typer.Option(DEFAULT_MARGIN, "--margin", callback=finite,   # the library: check_margin
                           help="A condition holds where value ≥ margin (units of M, finite).")
 
 

@@ -26,7 +26,7 @@ from ._common import (
     check_output_path,
     console,
     emit_json,
-    finite_margin,
+    finite,
     fits,
     key_values,
     si,
@@ -243,6 +243,12 @@ def _sweep_progress(err, total: int, hide: bool):
                      disable=hide, transient=False)
 
 
+def _semidefinite_outputs(sysobj) -> frozenset:
+    """The outputs semi-definite by design (point-contact force sensors, eq. 27), labelled so in the progress
+    line and the table."""
+    return frozenset(n for n in sysobj.output_names if sysobj.semidefinite_by_design(n))
+
+
 def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
     """:func:`run_sweep` under a progress display on stderr (``hide``: none): a rich bar on a terminal, plain
     lines otherwise."""
@@ -260,7 +266,7 @@ def _run_with_progress(sysobj, design, output: Path, hide: bool, **kw):
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, on_sigint) if main_thread else None
     plain = not hide and not err.is_terminal
-    semi = frozenset(n for n in sysobj.output_names if sysobj.semidefinite_by_design(n))
+    semi = _semidefinite_outputs(sysobj)
     with _sweep_progress(err, design.size, hide or plain) as prog:
         task = prog.add_task("sweep", total=design.size, rate="", worst="")
         if plain:
@@ -361,8 +367,7 @@ def _print_sweep(sysobj, design, res: dict, compiled: bool = False) -> None:
     out = console()
     from toolkit.present.robust_reports import required_margin
 
-    semi = {n: required_margin(sysobj, n, summary["margin"]) for n in sysobj.output_names
-            if sysobj.semidefinite_by_design(n)}
+    semi = {n: required_margin(sysobj, n, summary["margin"]) for n in _semidefinite_outputs(sysobj)}
     t, what = _summary_table(summary, list(design.varied(sysobj.box)), semi)
     out.print(f"{sysobj.name}: {summary['n_points']} points → {res['output']}", markup=False)
     out.print(t)
@@ -484,7 +489,7 @@ def plot(
     y: str | None = typer.Option(None, "--y", help="Parameter on the y axis (default: the one before)."),
     at: list[str] | None = typer.Option(None, "--at", help="Values of the other grid parameters (grid dimensions "
                                         "other than --x, --y): key=value (nearest)."),
-    margin: float | None = typer.Option(None, "--margin", callback=finite_margin,
+    margin: float | None = typer.Option(None, "--margin", callback=finite,
                                         help="Contour level (default: the sweep's margin; finite)."),
     json_out: bool = typer.Option(False, "--json", help="Print what was drawn as JSON."),
 ) -> None:
