@@ -295,7 +295,9 @@ def _assert_compiled_agrees(system, th):
 
 def test_multi_point_contact_takes_the_general_path(tmp_path):
     """Three contact points (K of rank 3, eq. 24): no rank-1 shortcut; the wrist's
-    threefold zero eigenvalue is rejected by the certificate and computed by the QR."""
+    threefold zero eigenvalue is rejected by the certificate and computed by the QR.
+    Five general outputs: an odd count, so the Hessenberg reductions (in pairs)
+    get a zero matrix as the fifth's partner."""
     import tomllib
 
     from toolkit.spec.system_file import default_system_path, parse_system

@@ -95,12 +95,13 @@ ISA_LEVELS: dict[str, tuple[tuple[str, ...], int]] = {"x86-64-v2": (_V2, 2), "x8
 #: every accepted ``isa``: the levels and ``native`` (the flags' own ``-march=native``)
 ISAS = ("native", *ISA_LEVELS)
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
-DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi")
+DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off",
+                 "-falign-functions=64", "-Wno-psabi")
 #: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
-              "-fno-trapping-math", "-fno-signed-zeros", "-Wno-psabi")
+              "-fno-trapping-math", "-fno-signed-zeros", "-falign-functions=64", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "21"
+GENERATOR_VERSION = "22"
 #: the C kernels (package data under ``toolkit/native/c``), in the order they are concatenated
 KERNEL_FILES = ("vec.h", "qr_point.c", "lmin.c", "qr_lanes.c", "charpoly.c", "margins.c")
 #: the line of ``margins.c`` replaced by the generated model function

@@ -44,22 +44,25 @@ unsigned long long cp_t_[16];   /* TSC cycles per section (index: the CP_T calls
 #define CP_T(i) ((void)0)
 #endif
 
-/* hess6 for nk matrices at once, every step done for all nk before the
-   next, so that their dependency chains overlap */
-static EIG_FN void hess6_k(vd a[][6][6], int nk)
+/* hess6 for two matrices at once, every step done for both before the
+   next, so that their dependency chains overlap; two rather than all CPK of
+   a call: with four interleaved the code spills the registers and the
+   reductions took 1.25-1.3x as long with 4 and 2 lanes (AVX2, SSE2), 1.2x
+   with 8 (AVX-512) (TSC sections, default system, 2026-12-24) */
+static EIG_FN void hess6_2(vd a[2][6][6])
 {
     /* A <- P A P with P = I - beta v v^T applied as one rank-2 update,
        a_ij -= v_i r'_j + w_i v_j (r = beta v^T A, w = beta A v,
        r' = r - (beta v^T w) v), each element written once per step; the
        zeros below the subdiagonal are not stored (only the Hessenberg part
        is read afterwards) */
-    enum { n = 6, KX = 8 };
+    enum { n = 6, KX = 2 };
     #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
         vd v[KX][n], beta[KX], alpha[KX], x0s[KX];
         vl oks[KX];
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) {
+        for (int m = 0; m < 2; m++) {
             vd sig = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
@@ -75,7 +78,7 @@ static EIG_FN void hess6_k(vd a[][6][6], int nk)
             alpha[m] = al; x0s[m] = x0; oks[m] = ok;
         }
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) {
+        for (int m = 0; m < 2; m++) {
             vd r[n], w[n], g = vbc(0.0);
             #pragma GCC unroll 8
             for (int j = k + 1; j < n; j++) {
@@ -110,77 +113,65 @@ static EIG_FN void hess6_k(vd a[][6][6], int nk)
 }
 
 
-/* charpoly6 for nk matrices, interleaved */
-static EIG_FN void charpoly6_k(vd a[][6][6], vd c[][7], int nk)
+/* the characteristic polynomial of the Hessenberg matrix a (ascending
+   coefficients c, monic) by the Hessenberg recurrence over its leading
+   principal submatrices; one matrix per call (four interleaved spilled the
+   registers: 1.8x as long on AVX2, TSC sections) */
+static EIG_FN void charpoly6(vd a[6][6], vd c[7])
 {
-    enum { KX = 8 };
-    vd P[7][7][KX];
-    #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++) P[0][0][m] = vbc(1.0);
+    vd P[7][7];
+    P[0][0] = vbc(1.0);
     #pragma GCC unroll 8
     for (int k = 1; k <= 6; k++) {
         #pragma GCC unroll 8
-        for (int j = 0; j <= k; j++)
-            #pragma GCC unroll 8
-            for (int m = 0; m < CPK; m++) P[k][j][m] = vbc(0.0);
+        for (int j = 0; j <= k; j++) P[k][j] = vbc(0.0);
         #pragma GCC unroll 8
-        for (int j = 0; j < k; j++)
-            #pragma GCC unroll 8
-            for (int m = 0; m < CPK; m++) {
-                P[k][j + 1][m] += P[k - 1][j][m];
-                P[k][j][m] -= a[m][k - 1][k - 1] * P[k - 1][j][m];
-            }
-        vd prod[KX];
+        for (int j = 0; j < k; j++) {
+            P[k][j + 1] += P[k - 1][j];
+            P[k][j] -= a[k - 1][k - 1] * P[k - 1][j];
+        }
+        vd prod = vbc(1.0);
         #pragma GCC unroll 8
-        for (int m = 0; m < CPK; m++) prod[m] = vbc(1.0);
-        #pragma GCC unroll 8
-        for (int i = k - 1; i >= 1; i--)
+        for (int i = k - 1; i >= 1; i--) {
+            prod *= a[i][i - 1];
+            vd f = prod * a[i - 1][k - 1];
             #pragma GCC unroll 8
-            for (int m = 0; m < CPK; m++) {
-                prod[m] *= a[m][i][i - 1];
-                vd f = prod[m] * a[m][i - 1][k - 1];
-                #pragma GCC unroll 8
-                for (int j = 0; j < i; j++) P[k][j][m] -= f * P[i - 1][j][m];
-            }
+            for (int j = 0; j < i; j++) P[k][j] -= f * P[i - 1][j];
+        }
     }
     #pragma GCC unroll 8
-    for (int m = 0; m < CPK; m++)
-        #pragma GCC unroll 8
-        for (int j = 0; j <= 6; j++) c[m][j] = P[6][j][m];
+    for (int j = 0; j <= 6; j++) c[j] = P[6][j];
 }
 
+
 /* Hurwitz tests of q(s) = p(alpha - s) (p ascending, degree 6, monic) at
-   alpha = best[m] -+ CP_TAU for the NK polynomials c[m]: ok_[2m] (minus) and
-   ok_[2m+1] (plus) = all roots of p have Re > alpha. One Taylor shift to
-   best (t_k = p^(k)(best)/k!), then each side to first order in CP_TAU
+   alpha = best -+ CP_TAU for the polynomial c: ok_[0] (minus) and ok_[1]
+   (plus) = all roots of p have Re > alpha. One Taylor shift to best
+   (t_k = p^(k)(best)/k!), then each side to first order in CP_TAU
    (t_k + (k+1) t_(k+1) (-+CP_TAU); the second-order term, ~CP_TAU^2, is far
    below rounding); the Routh array division-free (each new row scaled by
    the previous pivot, which is positive whenever the test can still pass,
    so that the signs are those of the classical array; the magnitudes stay
-   far from overflow for O(1) roots). The 2 NK chains are interleaved. */
-static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(vd c[][7], const vd *best, vl *ok_, const int NK)
+   far from overflow for O(1) roots). One polynomial per call, the callers'
+   loops not unrolled (four interleaved spilled the registers: the stage's
+   deflation and tests took 1.5x as long on AVX2, TSC sections) */
+static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(const vd c[7], vd best, vl ok_[2])
 {
-    enum { KX = CP_KX };
-    vd t[KX][7];
-    #pragma GCC unroll 8
-    for (int m = 0; m < NK; m++)
-        #pragma GCC unroll 7
-        for (int k = 0; k < 7; k++) t[m][k] = c[m][k];
+    vd t[7];
+    #pragma GCC unroll 7
+    for (int k = 0; k < 7; k++) t[k] = c[k];
     #pragma GCC unroll 6
     for (int i = 0; i < 6; i++)
         #pragma GCC unroll 6
-        for (int k = 5; k >= i; k--)
-            #pragma GCC unroll 8
-            for (int m = 0; m < NK; m++) t[m][k] += best[m] * t[m][k + 1];
+        for (int k = 5; k >= i; k--) t[k] += best * t[k + 1];
     /* t: p(best + s); descending coefficients of p(best -+ tau - s) */
-    #pragma GCC unroll 16
-    for (int q = 0; q < 2 * NK; q++) {
-        int m = q >> 1;
-        vd d = vbc((q & 1) ? CP_TAU : -CP_TAU);
+    #pragma GCC unroll 2
+    for (int q = 0; q < 2; q++) {
+        vd d = vbc(q ? CP_TAU : -CP_TAU);
         vd a[7];
         #pragma GCC unroll 7
         for (int k = 0; k < 7; k++) {
-            vd tk = k < 6 ? t[m][k] + (double)(k + 1) * t[m][k + 1] * d : t[m][6];
+            vd tk = k < 6 ? t[k] + (double)(k + 1) * t[k + 1] * d : t[6];
             a[6 - k] = (k & 1) ? -tk : tk;
         }
         vl o = a[0] > 0.0;
@@ -367,7 +358,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
     }
     /* done as soon as no root of p lies left of the smallest found */
     vl rok[2 * KX];
-    right_of6_pm(c0, best, rok, NK);
+    _Pragma("GCC unroll 1") for (int m = 0; m < NK; m++) right_of6_pm(c0[m], best[m], rok + 2 * m);
     CP_FOR {
         vl ok = fin[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
         cert[m] |= ok;
@@ -394,7 +385,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_finish(vd c[][7], vd
         fin2[m] = (deg[m] == 2.0) | (deg[m] == 1.0);
         best[m] = vsel(fin2[m], vmin(best[m], vsel(deg[m] == 2.0, m2, m1)), best[m]);
     }
-    right_of6_pm(c0, best, rok, NK);
+    _Pragma("GCC unroll 1") for (int m = 0; m < NK; m++) right_of6_pm(c0[m], best[m], rok + 2 * m);
     CP_FOR {
         cert[m] |= fin2[m] & ~bad[m] & rok[2 * m] & ~rok[2 * m + 1];
         deg[m] = vsel(fin2[m], zero, deg[m]);
@@ -529,7 +520,7 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
     const vd zero = vbc(0.0), one = vbc(1.0);
     if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
     CP_T0();
-    vd a[KX][6][6];
+    vd a[(KX + 1) & ~1][6][6];   /* reduced in pairs (hess6_2): an odd count gets a zero matrix */
     vl zA[KX], fin[KX];
     #pragma GCC unroll 8
     for (int m = 0; m < CPK; m++) {
@@ -548,13 +539,20 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
         zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
         sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
     }
+    if (CPK & 1)
+        #pragma GCC unroll 8
+        for (int i = 0; i < 6; i++)
+            #pragma GCC unroll 8
+            for (int j = 0; j < 6; j++) a[CPK][i][j] = zero;
     CP_T(0);
     /* the reduction and the characteristic polynomial of M - L I, whose
        coefficients are then scaled to those of A = (M - L I)/s:
        c_k(A) = c_k(M - L I) s^(k-6) (both are homogeneous in the matrix) */
-    hess6_k(a, CPK);
+    #pragma GCC unroll 1
+    for (int m0 = 0; m0 < CPK; m0 += 2) hess6_2(a + m0);
     CP_T(1);
-    charpoly6_k(a, c, CPK);
+    #pragma GCC unroll 1
+    for (int m = 0; m < CPK; m++) charpoly6(a[m], c[m]);
     #pragma GCC unroll 8
     for (int m = 0; m < CPK; m++) {
         vd is = vrcp(sc[m]), f = is;
