@@ -296,8 +296,8 @@ def _assert_compiled_agrees(system, th):
 def test_multi_point_contact_takes_the_general_path(tmp_path):
     """Three contact points (K of rank 3, eq. 24): no rank-1 shortcut; the wrist's
     threefold zero eigenvalue is rejected by the certificate and computed by the QR.
-    Five general outputs: an odd count, so the Hessenberg reductions (in pairs)
-    get a zero matrix as the fifth's partner."""
+    Five general outputs: an odd count, so the last Hessenberg reduction (they
+    run in pairs) is the one-matrix one."""
     import tomllib
 
     from toolkit.spec.system_file import default_system_path, parse_system
@@ -309,6 +309,8 @@ def test_multi_point_contact_takes_the_general_path(tmp_path):
         {"position_mm": [-5.0, -8.66, 0.0], "normal": [0.0, 0.0, 1.0], "stiffness_N_per_m": 1e5}]}
     system = parse_system(doc, "multi-point.toml")
     assert codegen.rank_one_outputs(system) == ()
+    plan = codegen.output_plan(len(system.output_names), (), codegen.combination_outputs(system))
+    assert len(plan.general) == 5
     _assert_compiled_agrees(system, np.vstack([system.box.sample(300, "random", 3),
                                                system.box.scaled(1.5).sample(100, "random", 4)]))
 

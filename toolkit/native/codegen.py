@@ -97,6 +97,8 @@ ISAS = ("native", *ISA_LEVELS)
 #: default compiler flags (no -ffast-math: results must agree with LAPACK to 1e-9)
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=off",
                  "-falign-functions=64", "-Wno-psabi")
+#: (``-falign-functions=64``: the kernels' speed depended on their functions' address
+#: modulo 64 without it, docs/sweeps.md "Eigenvalues in C")
 #: flags of the ``fast`` variant: FMA contraction allowed (see :func:`compile_margins`)
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-falign-functions=64", "-Wno-psabi")

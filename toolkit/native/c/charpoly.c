@@ -44,12 +44,14 @@ unsigned long long cp_t_[16];   /* TSC cycles per section (index: the CP_T calls
 #define CP_T(i) ((void)0)
 #endif
 
-/* hess6 for two matrices at once, every step done for both before the
-   next, so that their dependency chains overlap; two rather than all CPK of
-   a call: with four interleaved the code spills the registers and the
-   reductions took 1.25-1.3x as long with 4 and 2 lanes (AVX2, SSE2), 1.2x
-   with 8 (AVX-512) (TSC sections, default system, 2026-12-24) */
-static EIG_FN void hess6_2(vd a[2][6][6])
+/* hess6 for nk (1 or 2, a compile-time constant after inlining) matrices
+   at once, every step done for both before the next, so that their
+   dependency chains overlap; two rather than all CPK of a call: with four
+   interleaved the code spills the registers and the reductions took
+   1.25-1.3x as long with 4 and 2 lanes (AVX2, SSE2), 1.2x with 8 (AVX-512)
+   (TSC sections, default system, 2026-12-24, with and without
+   -falign-functions=64) */
+static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], const int nk)
 {
     /* A <- P A P with P = I - beta v v^T applied as one rank-2 update,
        a_ij -= v_i r'_j + w_i v_j (r = beta v^T A, w = beta A v,
@@ -62,7 +64,7 @@ static EIG_FN void hess6_2(vd a[2][6][6])
         vd v[KX][n], beta[KX], alpha[KX], x0s[KX];
         vl oks[KX];
         #pragma GCC unroll 8
-        for (int m = 0; m < 2; m++) {
+        for (int m = 0; m < nk; m++) {
             vd sig = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
@@ -78,7 +80,7 @@ static EIG_FN void hess6_2(vd a[2][6][6])
             alpha[m] = al; x0s[m] = x0; oks[m] = ok;
         }
         #pragma GCC unroll 8
-        for (int m = 0; m < 2; m++) {
+        for (int m = 0; m < nk; m++) {
             vd r[n], w[n], g = vbc(0.0);
             #pragma GCC unroll 8
             for (int j = k + 1; j < n; j++) {
@@ -111,13 +113,21 @@ static EIG_FN void hess6_2(vd a[2][6][6])
         }
     }
 }
+/* out of line (their code alignment is then the flags' -falign-functions) */
+#if CPK >= 2
+static EIG_FN __attribute__((noinline)) void hess6_2(vd a[][6][6]) { hess6_n(a, 2); }
+#endif
+#if CPK & 1
+static EIG_FN __attribute__((noinline)) void hess6_1(vd a[][6][6]) { hess6_n(a, 1); }
+#endif
 
 
 /* the characteristic polynomial of the Hessenberg matrix a (ascending
    coefficients c, monic) by the Hessenberg recurrence over its leading
    principal submatrices; one matrix per call (four interleaved spilled the
-   registers: 1.8x as long on AVX2, TSC sections) */
-static EIG_FN void charpoly6(vd a[6][6], vd c[7])
+   registers: the section with the starts took 1.8x as long on AVX2, TSC
+   sections) */
+static EIG_FN __attribute__((noinline)) void charpoly6(vd a[6][6], vd c[7])
 {
     vd P[7][7];
     P[0][0] = vbc(1.0);
@@ -152,9 +162,10 @@ static EIG_FN void charpoly6(vd a[6][6], vd c[7])
    below rounding); the Routh array division-free (each new row scaled by
    the previous pivot, which is positive whenever the test can still pass,
    so that the signs are those of the classical array; the magnitudes stay
-   far from overflow for O(1) roots). One polynomial per call, the callers'
-   loops not unrolled (four interleaved spilled the registers: the stage's
-   deflation and tests took 1.5x as long on AVX2, TSC sections) */
+   far from overflow for O(1) roots). One polynomial per call, the callers
+   looping over theirs with unrolling off (GCC still peels a two-trip loop);
+   four interleaved spilled the registers: the stage's deflation and tests
+   took 1.1-1.5x as long on AVX2 (TSC sections, two runs) */
 static EIG_FN inline __attribute__((always_inline)) void right_of6_pm(const vd c[7], vd best, vl ok_[2])
 {
     vd t[7];
@@ -520,7 +531,7 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
     const vd zero = vbc(0.0), one = vbc(1.0);
     if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
     CP_T0();
-    vd a[(KX + 1) & ~1][6][6];   /* reduced in pairs (hess6_2): an odd count gets a zero matrix */
+    vd a[KX][6][6];
     vl zA[KX], fin[KX];
     #pragma GCC unroll 8
     for (int m = 0; m < CPK; m++) {
@@ -539,17 +550,17 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
         zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
         sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
     }
-    if (CPK & 1)
-        #pragma GCC unroll 8
-        for (int i = 0; i < 6; i++)
-            #pragma GCC unroll 8
-            for (int j = 0; j < 6; j++) a[CPK][i][j] = zero;
     CP_T(0);
     /* the reduction and the characteristic polynomial of M - L I, whose
        coefficients are then scaled to those of A = (M - L I)/s:
        c_k(A) = c_k(M - L I) s^(k-6) (both are homogeneous in the matrix) */
+#if CPK >= 2
     #pragma GCC unroll 1
-    for (int m0 = 0; m0 < CPK; m0 += 2) hess6_2(a + m0);
+    for (int m0 = 0; m0 + 1 < CPK; m0 += 2) hess6_2(a + m0);
+#endif
+#if CPK & 1
+    hess6_1(a + CPK - 1);   /* an odd count: the last matrix alone */
+#endif
     CP_T(1);
     #pragma GCC unroll 1
     for (int m = 0; m < CPK; m++) charpoly6(a[m], c[m]);
