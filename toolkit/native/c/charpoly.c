@@ -249,14 +249,15 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
         vl dz[KX], pz[KX];
         CP_FOR { u[m] = 2.0 * zr[m]; v[m] = -(zr[m] * zr[m] + zi[m] * zi[m]); }
         if (!anyl(far)) {
-            /* every live lane is close to its root: Newton steps (quadratic, a third of the work) */
+            /* every live lane is close to its root: Newton steps (quadratic, a third
+               of the work; the divisions' steps grouped as in the Laguerre branch) */
             vd b0[KX], b1[KX], b2[KX], d1[KX], d2[KX];
             CP_FOR { b1[m] = zero; b2[m] = zero; d1[m] = zero; d2[m] = zero; }
             #pragma GCC unroll 7
             for (int k = 6; k >= 0; k--)
                 CP_FOR {
-                    vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m];
-                    if (k >= 2) { vd d0 = bk + u[m] * d1[m] + v[m] * d2[m]; d2[m] = d1[m]; d1[m] = d0; }
+                    vd bk = (c[m][k] + v[m] * b2[m]) + u[m] * b1[m];
+                    if (k >= 2) { vd d0 = (bk + v[m] * d2[m]) + u[m] * d1[m]; d2[m] = d1[m]; d1[m] = d0; }
                     b2[m] = b1[m]; b1[m] = bk; b0[m] = bk;
                 }
             /* p(z) = b_0 - b_1 zbar... with B1 = b_1 (b2 after the loop), Q(z) from d */
@@ -275,20 +276,24 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             }
             tol = vbc(CP_TOLN * CP_TOLN);
         } else {
-            /* p, p', p'' at z by repeated division by x^2 - u x - v (real) */
+            /* p, p', p'' at z by repeated division by x^2 - u x - v (real); each
+               step as (c_k + v b_(k+2)) + u b_(k+1), so that only the last fused
+               multiply-add waits for the previous step (the dependency chain of
+               the divisions half as long: Laguerre iterations 2-3 % faster on
+               AVX2, TSC sections, 2026-12-24) */
             vd b[KX][7], d[KX][5], b1[KX], b2[KX], e1[KX], e2[KX];
             CP_FOR { b1[m] = zero; b2[m] = zero; }
             #pragma GCC unroll 7
             for (int k = 6; k >= 0; k--)
-                CP_FOR { vd bk = c[m][k] + u[m] * b1[m] + v[m] * b2[m]; b[m][k] = bk; b2[m] = b1[m]; b1[m] = bk; }
+                CP_FOR { vd bk = (c[m][k] + v[m] * b2[m]) + u[m] * b1[m]; b[m][k] = bk; b2[m] = b1[m]; b1[m] = bk; }
             CP_FOR { b1[m] = zero; b2[m] = zero; }
             #pragma GCC unroll 5
             for (int k = 4; k >= 0; k--)
-                CP_FOR { vd dk = b[m][k + 2] + u[m] * b1[m] + v[m] * b2[m]; d[m][k] = dk; b2[m] = b1[m]; b1[m] = dk; }
+                CP_FOR { vd dk = (b[m][k + 2] + v[m] * b2[m]) + u[m] * b1[m]; d[m][k] = dk; b2[m] = b1[m]; b1[m] = dk; }
             CP_FOR { e1[m] = zero; e2[m] = zero; }
             #pragma GCC unroll 3
             for (int k = 2; k >= 0; k--)
-                CP_FOR { vd ek = d[m][k + 2] + u[m] * e1[m] + v[m] * e2[m]; e2[m] = e1[m]; e1[m] = ek; }
+                CP_FOR { vd ek = (d[m][k + 2] + v[m] * e2[m]) + u[m] * e1[m]; e2[m] = e1[m]; e1[m] = ek; }
             /* the Laguerre step n / (G +- sqrt(W)), G = p'/p, W = (n-1)((n-1) G^2 - n p''/p),
                computed with every term multiplied by p t (t^2 = (|W'| + |Re W'|)/2 below),
                so that one division is left: step = n p t / (t p' +- t S'), with
