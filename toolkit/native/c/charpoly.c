@@ -133,20 +133,21 @@ static EIG_FN __attribute__((noinline)) void charpoly6(vd a[6][6], vd c[7])
     P[0][0] = vbc(1.0);
     #pragma GCC unroll 8
     for (int k = 1; k <= 6; k++) {
+        /* P_k = (z - a_(k-1,k-1)) P_(k-1) - sum_i f_i P_(i-1), f_i = a_(i-1,k-1) prod_(l=i)^(k-1) a_(l,l-1):
+           the older P_(i-1) terms summed first, P_(k-1)'s last, so that each P_k
+           waits for P_(k-1) by two fused multiply-adds */
+        vd f[6], prod = vbc(1.0);
         #pragma GCC unroll 8
-        for (int j = 0; j <= k; j++) P[k][j] = vbc(0.0);
+        for (int i = k - 1; i >= 1; i--) { prod *= a[i][i - 1]; f[i] = prod * a[i - 1][k - 1]; }
         #pragma GCC unroll 8
-        for (int j = 0; j < k; j++) {
-            P[k][j + 1] += P[k - 1][j];
-            P[k][j] -= a[k - 1][k - 1] * P[k - 1][j];
-        }
-        vd prod = vbc(1.0);
-        #pragma GCC unroll 8
-        for (int i = k - 1; i >= 1; i--) {
-            prod *= a[i][i - 1];
-            vd f = prod * a[i - 1][k - 1];
+        for (int j = 0; j <= k; j++) {
+            vd t = vbc(0.0);
             #pragma GCC unroll 8
-            for (int j = 0; j < i; j++) P[k][j] -= f * P[i - 1][j];
+            for (int i = 1; i < k; i++)
+                if (j < i) t -= f[i] * P[i - 1][j];
+            if (j < k) t -= a[k - 1][k - 1] * P[k - 1][j];
+            if (j >= 1) t += P[k - 1][j - 1];
+            P[k][j] = t;
         }
     }
     #pragma GCC unroll 8
