@@ -278,9 +278,10 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
             tol = vbc(CP_TOLN * CP_TOLN);
         } else {
             /* p, p', p'' at z by repeated division by x^2 - u x - v (real); each
-               step as (c_k + v b_(k+2)) + u b_(k+1), so that only the last fused
+               step as (c_k + v b_(k+2)) + u b_(k+1): GCC keeps the order and fuses
+               each product into the running sum, so only the last fused
                multiply-add waits for the previous step (the dependency chain of
-               the divisions half as long: Laguerre iterations 2-3 % faster on
+               the divisions half as long: Laguerre iterations 1-4 % faster on
                AVX2, TSC sections, 2026-12-24) */
             vd b[KX][7], d[KX][5], b1[KX], b2[KX], e1[KX], e2[KX];
             CP_FOR { b1[m] = zero; b2[m] = zero; }
