@@ -134,8 +134,9 @@ static EIG_FN __attribute__((noinline)) void charpoly6(vd a[6][6], vd c[7])
     #pragma GCC unroll 8
     for (int k = 1; k <= 6; k++) {
         /* P_k = (z - a_(k-1,k-1)) P_(k-1) - sum_i f_i P_(i-1), f_i = a_(i-1,k-1) prod_(l=i)^(k-1) a_(l,l-1):
-           the older P_(i-1) terms summed first, P_(k-1)'s last, so that each P_k
-           waits for P_(k-1) by two fused multiply-adds */
+           (sum over i = 1 .. k-1) the older P_(i-1) terms summed first, P_(k-1)'s
+           last, so that each P_k waits for P_(k-1) by one fused multiply-add and
+           one addition (were up to k fused multiply-adds) */
         vd f[6], prod = vbc(1.0);
         #pragma GCC unroll 8
         for (int i = k - 1; i >= 1; i--) { prod *= a[i][i - 1]; f[i] = prod * a[i - 1][k - 1]; }
@@ -251,7 +252,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
         CP_FOR { u[m] = 2.0 * zr[m]; v[m] = -(zr[m] * zr[m] + zi[m] * zi[m]); }
         if (!anyl(far)) {
             /* every live lane is close to its root: Newton steps (quadratic, a third
-               of the work; the divisions' steps grouped as in the Laguerre branch) */
+               of the work; the divisions' steps grouped as in the Laguerre branch below) */
             vd b0[KX], b1[KX], b2[KX], d1[KX], d2[KX];
             CP_FOR { b1[m] = zero; b2[m] = zero; d1[m] = zero; d2[m] = zero; }
             #pragma GCC unroll 7
@@ -281,8 +282,7 @@ static EIG_FN inline __attribute__((always_inline)) void cp_stage(vd c[][7], vd 
                step as (c_k + v b_(k+2)) + u b_(k+1): GCC keeps the order and fuses
                each product into the running sum, so only the last fused
                multiply-add waits for the previous step (the dependency chain of
-               the divisions half as long: Laguerre iterations 1-4 % faster on
-               AVX2, TSC sections, 2026-12-24) */
+               the divisions half as long; docs/sweeps.md, "Eigenvalues in C") */
             vd b[KX][7], d[KX][5], b1[KX], b2[KX], e1[KX], e2[KX];
             CP_FOR { b1[m] = zero; b2[m] = zero; }
             #pragma GCC unroll 7

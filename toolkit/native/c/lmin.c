@@ -139,8 +139,8 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
         /* f, f', f'' by the recurrence, each new value's last operation a fused
            multiply-add with the previous value of its own sequence (the terms
            ready earlier grouped first), and the radicand below likewise: the
-           iteration's dependency chain shorter (lambda_min 6 % faster on AVX2,
-           TSC sections, 2026-12-24) */
+           iteration's dependency chain shorter (docs/sweeps.md, "Eigenvalues
+           in C") */
         #pragma GCC unroll 8
         for (int i = 1; i < n; i++)
             #pragma GCC unroll 8
@@ -152,15 +152,16 @@ static EIG_FN void lmin_sym6_k(const vd *const *Ms, int nk, const vd *start, vd 
                 p0[m] = p1[m]; p1[m] = p2; q0[m] = q1[m]; q1[m] = q2; r0[m] = r1[m]; r1[m] = r2;
             }
         /* the step -n / (G - sqrt((n-1)(n H - G^2))) (n = 6, G = f'/f, H = G^2 - f''/f)
-           multiplied through by f > 0: -6 f / (f' - sqrt(5 (5 f'^2 - 6 f f''))), one division */
+           multiplied through by f > 0: -6 f / (f' - sqrt(25 f'^2 - 30 f f'')), one division */
         vd rad[KX], sq[KX];
         vl pz[KX];
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) {
             pz[m] = ~(p1[m] > 0.0);
-            /* 25 f'^2 - 30 f f'', f'' (the last ready) in the last operation */
-            vd q25 = 25.0 * q1[m] * q1[m], p30 = 30.0 * p1[m];
-            rad[m] = vmax(q25 - p30 * r1[m], zero);
+            /* 25 f'^2 - 30 f f'': the product with f'' (the last ready) written
+               first, so that it is the one fused into the subtraction */
+            vd fr = 30.0 * p1[m] * r1[m], q25 = 25.0 * q1[m] * q1[m];
+            rad[m] = vmax(q25 - fr, zero);
         }
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) sq[m] = vsqrt1(rad[m]);
