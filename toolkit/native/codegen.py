@@ -103,7 +103,7 @@ DEFAULT_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-m
 FAST_FLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-shared", "-fno-math-errno", "-ffp-contract=fast",
               "-fno-trapping-math", "-fno-signed-zeros", "-falign-functions=64", "-Wno-psabi")
 #: version of the generator (part of the cache key)
-GENERATOR_VERSION = "23"
+GENERATOR_VERSION = "24"
 #: the C kernels (package data under ``toolkit/native/c``), in the order they are concatenated
 KERNEL_FILES = ("vec.h", "qr_point.c", "lmin.c", "qr_lanes.c", "charpoly.c", "margins.c")
 #: the line of ``margins.c`` replaced by the generated model function

@@ -10,7 +10,7 @@
    (linear for a real root, quadratic for a complex pair; each lane has its
    own degree), min Re. The result is certified by Routh-Hurwitz tests on
    p(alpha - s): no root left of best - CP_TAU, some root left of best +
-   CP_TAU. minre_cp_a does the first search of a call's matrices (their
+   CP_TAU. minre_cp_search does the first search of a call's matrices (their
    iterations interleaved, capped at CP_K1); the lanes it leaves go to a
    pool (cp_pool) that cp_flush finishes in passes over full vectors. Lanes
    that do not converge or fail the test are recomputed by the QR
@@ -57,7 +57,12 @@ static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], c
        a_ij -= v_i r'_j + w_i v_j (r = beta v^T A, w = beta A v,
        r' = r - (beta v^T w) v), each element written once per step; the
        zeros below the subdiagonal are not stored (only the Hessenberg part
-       is read afterwards) */
+       is read afterwards). Ordered for a short dependency chain per step:
+       v_(k+1), the one entry that waits for the square root, enters every
+       product last; beta = 1 / (v^T v / 2), which waits for the division
+       after it, is applied after the sums (r, w from v^T A and A v, and
+       beta v^T w = beta^2 v^T A v); v^T v / 2 = |alpha| (|alpha| + |x0|),
+       one operation after the root (docs/sweeps.md, "Eigenvalues in C") */
     enum { n = 6, KX = 2 };
     #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
@@ -70,37 +75,39 @@ static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], c
             for (int i = k + 2; i < n; i++) sig += a[m][i][k] * a[m][i][k];
             vl ok = sig > 0.0;
             vd x0 = a[m][k + 1][k];
-            vd nrm = vsqrtf(x0 * x0 + sig);
+            vd nn = x0 * x0 + sig, nrm = vsqrtf(nn);
             vd al = vsel(x0 >= 0.0, -nrm, nrm);
             v[m][k + 1] = x0 - al;
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[m][i] = a[m][i][k];
-            vd vtv = v[m][k + 1] * v[m][k + 1] + sig;
-            beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
+            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 = |alpha| (|alpha| + |x0|): one operation after the root */
+            beta[m] = vsel(ok, vrcp(vsel(ok, hv, vbc(1.0))), vbc(0.0));
             alpha[m] = al; x0s[m] = x0; oks[m] = ok;
         }
         #pragma GCC unroll 8
         for (int m = 0; m < nk; m++) {
-            vd r[n], w[n], g = vbc(0.0);
+            vd r[n], w[n], q = vbc(0.0);
             #pragma GCC unroll 8
             for (int j = k + 1; j < n; j++) {
                 vd t = vbc(0.0);
                 #pragma GCC unroll 8
-                for (int i = k + 1; i < n; i++) t += v[m][i] * a[m][i][j];
-                r[j] = beta[m] * t;
+                for (int i = k + 2; i < n; i++) t += v[m][i] * a[m][i][j];
+                r[j] = t + v[m][k + 1] * a[m][k + 1][j];
             }
             #pragma GCC unroll 8
             for (int i = 0; i < n; i++) {
                 vd t = vbc(0.0);
                 #pragma GCC unroll 8
-                for (int j = k + 1; j < n; j++) t += a[m][i][j] * v[m][j];
-                w[i] = beta[m] * t;
+                for (int j = k + 2; j < n; j++) t += a[m][i][j] * v[m][j];
+                w[i] = t + a[m][i][k + 1] * v[m][k + 1];
             }
             #pragma GCC unroll 8
-            for (int i = k + 1; i < n; i++) g += v[m][i] * w[i];
-            g *= beta[m];
+            for (int j = k + 1; j < n; j++) q += r[j] * v[m][j];
+            vd g = (beta[m] * beta[m]) * q;
             #pragma GCC unroll 8
-            for (int j = k + 1; j < n; j++) r[j] -= g * v[m][j];
+            for (int j = k + 1; j < n; j++) r[j] = beta[m] * r[j] - g * v[m][j];
+            #pragma GCC unroll 8
+            for (int i = 0; i < n; i++) w[i] *= beta[m];
             #pragma GCC unroll 8
             for (int i = 0; i <= k; i++)
                 #pragma GCC unroll 8
@@ -525,18 +532,28 @@ static EIG_FN void cp_flush(cp_pool *P)
 }
 
 /* min Re eig of the nk <= CPK matrices Ms (W lanes each; Ms[nk..CPK-1] are
-   read but not used) with Lm = lambda_min(sym M): the block pass
-   (reduction, characteristic polynomial, first search); the results it
-   certifies go to *res[m], the other lanes to the pool P, whose cp_flush
-   writes theirs. P is flushed here when it could overflow, so the matrices
-   and the res vectors must stay valid until the caller's last cp_flush. */
-static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
+   read but not used) with Lm = lambda_min(sym M): the block pass, in two
+   phases: minre_cp_prep (reduction, characteristic polynomial, starts) and
+   minre_cp_search (the first search; the results it certifies go to
+   *res[m], the other lanes to the pool P, whose cp_flush writes theirs).
+   The driver runs the first phase for all blocks of a work item, then the
+   second (margins.c), so that each phase's code runs for NP blocks in a
+   row: together, unrolled, they are about 40 KB on x86-64-v3, more than a
+   32 KB L1 instruction cache (the min Re eig section took 8-9 % less time
+   on x86-64-v3 and 4 % less on AVX-512 than with both per block; TSC
+   sections, docs/sweeps.md).
+   minre_cp_a does both for one call. P is flushed when it could overflow,
+   so the matrices and the res vectors must stay valid until the caller's
+   last cp_flush. */
+typedef struct {   /* one call's state between the two phases */
+    vd c[CPK][7], c0[CPK][7], sc[CPK], best[CPK], deg[CPK], zr[CPK], zi[CPK], Lm[CPK];
+    vl bad[CPK], cert[CPK];
+} cp_block;
+
+static EIG_FN void minre_cp_prep(const vd *const *Ms, const vd *Lm, cp_block *B)
 {
     enum { KX = CPK };
-    vd c[KX][7], c0[KX][7], sc[KX], best[KX], deg[KX], zr[KX], zi[KX];
-    vl bad[KX], cert[KX], moving[KX];
     const vd zero = vbc(0.0), one = vbc(1.0);
-    if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
     CP_T0();
     vd a[KX][6][6];
     vl zA[KX], fin[KX];
@@ -555,7 +572,8 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
         /* |lambda - L| <= |M - L I|_2 <= 6 s for every eigenvalue lambda of M:
            when that is below rounding, min Re eig = L (e.g. M = I at zero error) */
         zA[m] = 6.0 * s <= CP_TINY * (1.0 + vabs(Lm[m]));
-        sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
+        B->sc[m] = vsel((s > 0.0) & (s < INFINITY), s, one);
+        B->Lm[m] = Lm[m];
     }
     CP_T(0);
     /* the reduction and the characteristic polynomial of M - L I, whose
@@ -570,41 +588,56 @@ static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *con
 #endif
     CP_T(1);
     #pragma GCC unroll 1
-    for (int m = 0; m < CPK; m++) charpoly6(a[m], c[m]);
+    for (int m = 0; m < CPK; m++) charpoly6(a[m], B->c[m]);
     #pragma GCC unroll 8
     for (int m = 0; m < CPK; m++) {
-        vd is = vrcp(sc[m]), f = is;
+        vd is = vrcp(B->sc[m]), f = is;
         #pragma GCC unroll 6
-        for (int k = 5; k >= 0; k--) { c[m][k] = vsel(fin[m], c[m][k] * f, zero); f *= is; }
+        for (int k = 5; k >= 0; k--) { B->c[m][k] = vsel(fin[m], B->c[m][k] * f, zero); f *= is; }
         #pragma GCC unroll 8
-        for (int k = 0; k < 7; k++) c0[m][k] = c[m][k];
-        best[m] = vsel(zA[m], zero, vbc(INFINITY)); deg[m] = vsel(zA[m], zero, vbc(6.0)); bad[m] = ~fin[m];
-        cert[m] = zA[m];
-        cp_start(c[m], 1, zero == zero, zr + m, zi + m);
+        for (int k = 0; k < 7; k++) B->c0[m][k] = B->c[m][k];
+        B->best[m] = vsel(zA[m], zero, vbc(INFINITY)); B->deg[m] = vsel(zA[m], zero, vbc(6.0)); B->bad[m] = ~fin[m];
+        B->cert[m] = zA[m];
+        cp_start(B->c[m], 1, zero == zero, B->zr + m, B->zi + m);
         CP_STAT(0, 1);
     }
     CP_T(2);
+}
+
+static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd *const *res, cp_pool *P)
+{
+    enum { KX = CPK };
+    vl moving[KX];
+    if (P->n > (CP_PV - CPK) * W || P->nf > (CP_PV - CPK) * W) cp_flush(P);
+    CP_T0();
     /* the first search, capped at CP_K1 iterations: most lanes converge in
-       4-5, and the slow ones would hold up all CPK x 8 */
-    cp_stage(c, c0, best, deg, bad, cert, zr, zi, moving, CPK, CP_K1, 1);
+       4-5, and the slow ones would hold up all CPK x W */
+    cp_stage(B->c, B->c0, B->best, B->deg, B->bad, B->cert, B->zr, B->zi, moving, CPK, CP_K1, 1);
     CP_T(3);
     for (int m = 0; m < nk; m++) {
-        vl ok = cert[m] & ~bad[m];
-        *res[m] = vsel(ok, Lm[m] + sc[m] * best[m], vbc(NAN));
+        vl ok = B->cert[m] & ~B->bad[m];
+        *res[m] = vsel(ok, B->Lm[m] + B->sc[m] * B->best[m], vbc(NAN));
         if (!anyl(~ok)) continue;
         for (int l = 0; l < W; l++) {
             if (ok[l]) continue;
-            if (bad[m][l] || !(deg[m][l] > 0.0)) { cp_pool_fallback(P, Ms[m], l, res[m], l); continue; }
+            if (B->bad[m][l] || !(B->deg[m][l] > 0.0)) { cp_pool_fallback(P, Ms[m], l, res[m], l); continue; }
             int q = P->n++, v = q / W, pl = q % W;
-            for (int k = 0; k < 7; k++) { P->c[v][k][pl] = c[m][k][l]; P->c0[v][k][pl] = c0[m][k][l]; }
-            P->best[v][pl] = best[m][l]; P->deg[v][pl] = deg[m][l];
-            P->zr[v][pl] = zr[m][l]; P->zi[v][pl] = zi[m][l];
+            for (int k = 0; k < 7; k++) { P->c[v][k][pl] = B->c[m][k][l]; P->c0[v][k][pl] = B->c0[m][k][l]; }
+            P->best[v][pl] = B->best[m][l]; P->deg[v][pl] = B->deg[m][l];
+            P->zr[v][pl] = B->zr[m][l]; P->zi[v][pl] = B->zi[m][l];
             P->fresh[v][pl] = moving[m][l] ? 0 : -1;
             P->bad[v][pl] = 0; P->cert[v][pl] = 0;
-            P->L[v][pl] = Lm[m][l]; P->s[v][pl] = sc[m][l];
+            P->L[v][pl] = B->Lm[m][l]; P->s[v][pl] = B->sc[m][l];
             P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = Ms[m]; P->pl[q] = l;
         }
     }
+}
+
+static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
+{
+    cp_block B;
+    minre_cp_prep(Ms, Lm, &B);
+    minre_cp_search(&B, Ms, nk, res, P);
 }
 
 /* min Re eig of nk matrices, every lane finished on return */

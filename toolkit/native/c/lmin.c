@@ -4,7 +4,10 @@
 /* lambda_min of sym M = (M + M^T)/2 (eq. 13/17) for LMK matrices of W lanes
    at once: Householder tridiagonalisation T of all of them interleaved, then
    Laguerre's method on det(T - xI) (lmin_sym6_k), every step done for all
-   matrices so that their dependency chains overlap in the pipeline. */
+   matrices so that their dependency chains overlap in the pipeline. In each
+   reflection v_(k+1) (the entry that waits for the square root) enters the
+   products last and beta (which waits for the division) is applied after
+   them, as in charpoly.c's hess6_n. */
 static EIG_FN void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd *lo_, vd *hi_, vd *scale_)
 {
     enum { n = 6, KX = 8 };
@@ -27,14 +30,14 @@ static EIG_FN void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) sig += AU(k, i)[m] * AU(k, i)[m];
             vd x0 = AU(k, k + 1)[m];
-            vd nrm = vsqrtf(x0 * x0 + sig);
+            vd nn = x0 * x0 + sig, nrm = vsqrtf(nn);
             vd alpha = vsel(x0 >= 0.0, -nrm, nrm);
             v[k + 1][m] = x0 - alpha;
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[i][m] = AU(k, i)[m];
-            vd vtv = v[k + 1][m] * v[k + 1][m] + sig;
-            vl ok = vtv > 0.0;
-            beta[m] = vsel(ok, 2.0 * vrcp(vsel(ok, vtv, vbc(1.0))), vbc(0.0));
+            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 = |alpha| (|alpha| + |x0|): one operation after the root */
+            vl ok = hv > 0.0;
+            beta[m] = vsel(ok, vrcp(vsel(ok, hv, vbc(1.0))), vbc(0.0));
             e[k][m] = vsel(ok, alpha, x0);
         }
         #pragma GCC unroll 8
@@ -43,17 +46,17 @@ static EIG_FN void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd
             for (int m = 0; m < LMK; m++) {
                 vd s = vbc(0.0);
                 #pragma GCC unroll 8
-                for (int j = k + 1; j < n; j++) s += AU(i, j)[m] * v[j][m];
-                p[i][m] = beta[m] * s;
+                for (int j = k + 2; j < n; j++) s += AU(i, j)[m] * v[j][m];
+                p[i][m] = s + AU(i, k + 1)[m] * v[k + 1][m];
             }
         #pragma GCC unroll 8
         for (int m = 0; m < LMK; m++) {
             vd K = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++) K += p[i][m] * v[i][m];
-            K = 0.5 * beta[m] * K;
+            K = (0.5 * beta[m] * beta[m]) * K;
             #pragma GCC unroll 8
-            for (int i = k + 1; i < n; i++) p[i][m] -= K * v[i][m];
+            for (int i = k + 1; i < n; i++) p[i][m] = beta[m] * p[i][m] - K * v[i][m];
         }
         #pragma GCC unroll 8
         for (int i = k + 1; i < n; i++)
