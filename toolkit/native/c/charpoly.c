@@ -58,11 +58,12 @@ static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], c
        r' = r - (beta v^T w) v), each element written once per step; the
        zeros below the subdiagonal are not stored (only the Hessenberg part
        is read afterwards). Ordered for a short dependency chain per step:
-       v_(k+1), the one entry that waits for the square root, enters every
-       product last; beta = 1 / (v^T v / 2), which waits for the division
-       after it, is applied after the sums (r, w from v^T A and A v, and
+       v_(k+1), the one entry that waits for the square root, enters the
+       products v^T A and A v last; beta = 1 / (v^T v / 2), which waits for
+       the division, is applied to the finished products (and
        beta v^T w = beta^2 v^T A v); v^T v / 2 = |alpha| (|alpha| + |x0|),
-       one operation after the root (docs/sweeps.md, "Eigenvalues in C") */
+       one operation after the root, which needs nrm from vsqrtf (to an ulp,
+       never vsqrt1) (docs/sweeps.md, "Eigenvalues in C") */
     enum { n = 6, KX = 2 };
     #pragma GCC unroll 8
     for (int k = 0; k < n - 2; k++) {
@@ -80,7 +81,7 @@ static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], c
             v[m][k + 1] = x0 - al;
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[m][i] = a[m][i][k];
-            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 = |alpha| (|alpha| + |x0|): one operation after the root */
+            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 */
             beta[m] = vsel(ok, vrcp(vsel(ok, hv, vbc(1.0))), vbc(0.0));
             alpha[m] = al; x0s[m] = x0; oks[m] = ok;
         }
@@ -103,9 +104,9 @@ static EIG_FN inline __attribute__((always_inline)) void hess6_n(vd a[][6][6], c
             }
             #pragma GCC unroll 8
             for (int j = k + 1; j < n; j++) q += r[j] * v[m][j];
-            vd g = (beta[m] * beta[m]) * q;
+            vd gn = -(beta[m] * beta[m]) * q;   /* -beta v^T w */
             #pragma GCC unroll 8
-            for (int j = k + 1; j < n; j++) r[j] = beta[m] * r[j] - g * v[m][j];
+            for (int j = k + 1; j < n; j++) r[j] = gn * v[m][j] + beta[m] * r[j];   /* the gn product (the last ready) fused */
             #pragma GCC unroll 8
             for (int i = 0; i < n; i++) w[i] *= beta[m];
             #pragma GCC unroll 8
@@ -531,25 +532,19 @@ static EIG_FN void cp_flush(cp_pool *P)
     CP_T(5);
 }
 
-/* min Re eig of the nk <= CPK matrices Ms (W lanes each; Ms[nk..CPK-1] are
-   read but not used) with Lm = lambda_min(sym M): the block pass, in two
-   phases: minre_cp_prep (reduction, characteristic polynomial, starts) and
-   minre_cp_search (the first search; the results it certifies go to
-   *res[m], the other lanes to the pool P, whose cp_flush writes theirs).
-   The driver runs the first phase for all blocks of a work item, then the
-   second (margins.c), so that each phase's code runs for NP blocks in a
-   row: together, unrolled, they are about 40 KB on x86-64-v3, more than a
-   32 KB L1 instruction cache (the min Re eig section took 8-9 % less time
-   on x86-64-v3 and 4 % less on AVX-512 than with both per block; TSC
-   sections, docs/sweeps.md).
-   minre_cp_a does both for one call. P is flushed when it could overflow,
-   so the matrices and the res vectors must stay valid until the caller's
-   last cp_flush. */
-typedef struct {   /* one call's state between the two phases */
+/* one call's state between the two phases of the block pass */
+typedef struct {
     vd c[CPK][7], c0[CPK][7], sc[CPK], best[CPK], deg[CPK], zr[CPK], zi[CPK], Lm[CPK];
     vl bad[CPK], cert[CPK];
 } cp_block;
 
+/* min Re eig of the nk <= CPK matrices Ms (W lanes each; Ms[nk..CPK-1] are
+   read but not used) with Lm = lambda_min(sym M): the block pass, in two
+   phases. minre_cp_prep: the reduction, characteristic polynomial and
+   start of each matrix, into B. The driver runs it for all blocks of a
+   work item before their minre_cp_search, so that each phase's code runs
+   for NP blocks in a row (together they are about the size of the L1
+   instruction cache; docs/sweeps.md, "Eigenvalues in C"). */
 static EIG_FN void minre_cp_prep(const vd *const *Ms, const vd *Lm, cp_block *B)
 {
     enum { KX = CPK };
@@ -604,6 +599,11 @@ static EIG_FN void minre_cp_prep(const vd *const *Ms, const vd *Lm, cp_block *B)
     CP_T(2);
 }
 
+/* the block pass's second phase: the first search of B's matrices; the
+   results it certifies go to *res[m], the other lanes to the pool P, whose
+   cp_flush writes theirs. P is flushed here when it could overflow, so the
+   matrices Ms and the res vectors must stay valid until the caller's last
+   cp_flush. */
 static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd *const *res, cp_pool *P)
 {
     enum { KX = CPK };
@@ -633,6 +633,7 @@ static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd 
     }
 }
 
+/* both phases for one call (taskfn_eig) */
 static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
 {
     cp_block B;

@@ -35,7 +35,7 @@ static EIG_FN void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd
             v[k + 1][m] = x0 - alpha;
             #pragma GCC unroll 8
             for (int i = k + 2; i < n; i++) v[i][m] = AU(k, i)[m];
-            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 = |alpha| (|alpha| + |x0|): one operation after the root */
+            vd hv = nn + nrm * vabs(x0);   /* v^T v / 2 = |alpha| (|alpha| + |x0|), nrm from vsqrtf (to an ulp) */
             vl ok = hv > 0.0;
             beta[m] = vsel(ok, vrcp(vsel(ok, hv, vbc(1.0))), vbc(0.0));
             e[k][m] = vsel(ok, alpha, x0);
@@ -54,9 +54,9 @@ static EIG_FN void tri6_k(const vd *const *Ms, int nk, vd d[][6], vd e2[][6], vd
             vd K = vbc(0.0);
             #pragma GCC unroll 8
             for (int i = k + 1; i < n; i++) K += p[i][m] * v[i][m];
-            K = (0.5 * beta[m] * beta[m]) * K;
+            K = (-0.5 * beta[m] * beta[m]) * K;
             #pragma GCC unroll 8
-            for (int i = k + 1; i < n; i++) p[i][m] = beta[m] * p[i][m] - K * v[i][m];
+            for (int i = k + 1; i < n; i++) p[i][m] = K * v[i][m] + beta[m] * p[i][m];   /* the K product (the last ready) fused */
         }
         #pragma GCC unroll 8
         for (int i = k + 1; i < n; i++)

@@ -174,7 +174,8 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         if (cp) {
             /* min Re eig of the general outputs: the reductions and polynomials of
                all NP blocks, then their first searches (charpoly.c, minre_cp_prep
-               and minre_cp_search: each phase's code runs for NP blocks in a row) */
+               and minre_cp_search: each phase's code runs for NP blocks in a row);
+               both loops build the same mp (the pool keeps pointers into out) */
             enum { NG8 = (NGEN + 7) / 8 };
             cp_block CB[NP][NG8 > 0 ? NG8 : 1];
             for (int b = 0; b < NP; b++)
