@@ -532,8 +532,11 @@ static EIG_FN void cp_flush(cp_pool *P)
     CP_T(5);
 }
 
-/* one call's state between the two phases of the block pass */
+/* one call's state between the two phases of the block pass: its matrices
+   (Ms[0..nk-1] used), their scaled polynomials and the searches' state */
 typedef struct {
+    const vd *Ms[CPK];
+    int nk;
     vd c[CPK][7], c0[CPK][7], sc[CPK], best[CPK], deg[CPK], zr[CPK], zi[CPK], Lm[CPK];
     vl bad[CPK], cert[CPK];
 } cp_block;
@@ -545,10 +548,12 @@ typedef struct {
    work item before their minre_cp_search, so that each phase's code runs
    for NP blocks in a row (together they are about the size of the L1
    instruction cache; docs/sweeps.md, "Eigenvalues in C"). */
-static EIG_FN void minre_cp_prep(const vd *const *Ms, const vd *Lm, cp_block *B)
+static EIG_FN void minre_cp_prep(const vd *const *Ms, int nk, const vd *Lm, cp_block *B)
 {
     enum { KX = CPK };
     const vd zero = vbc(0.0), one = vbc(1.0);
+    B->nk = nk;
+    for (int m = 0; m < CPK; m++) B->Ms[m] = Ms[m];
     CP_T0();
     vd a[KX][6][6];
     vl zA[KX], fin[KX];
@@ -600,11 +605,11 @@ static EIG_FN void minre_cp_prep(const vd *const *Ms, const vd *Lm, cp_block *B)
 }
 
 /* the block pass's second phase: the first search of B's matrices; the
-   results it certifies go to *res[m], the other lanes to the pool P, whose
-   cp_flush writes theirs. P is flushed here when it could overflow, so the
-   matrices Ms and the res vectors must stay valid until the caller's last
-   cp_flush. */
-static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd *const *res, cp_pool *P)
+   results it certifies go to *res[m] (m < B->nk), the other lanes to the
+   pool P, whose cp_flush writes theirs. P is flushed here when it could
+   overflow, so B's matrices and the res vectors must stay valid until the
+   caller's last cp_flush. */
+static EIG_FN void minre_cp_search(cp_block *B, vd *const *res, cp_pool *P)
 {
     enum { KX = CPK };
     vl moving[KX];
@@ -614,13 +619,13 @@ static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd 
        4-5, and the slow ones would hold up all CPK x W */
     cp_stage(B->c, B->c0, B->best, B->deg, B->bad, B->cert, B->zr, B->zi, moving, CPK, CP_K1, 1);
     CP_T(3);
-    for (int m = 0; m < nk; m++) {
+    for (int m = 0; m < B->nk; m++) {
         vl ok = B->cert[m] & ~B->bad[m];
         *res[m] = vsel(ok, B->Lm[m] + B->sc[m] * B->best[m], vbc(NAN));
         if (!anyl(~ok)) continue;
         for (int l = 0; l < W; l++) {
             if (ok[l]) continue;
-            if (B->bad[m][l] || !(B->deg[m][l] > 0.0)) { cp_pool_fallback(P, Ms[m], l, res[m], l); continue; }
+            if (B->bad[m][l] || !(B->deg[m][l] > 0.0)) { cp_pool_fallback(P, B->Ms[m], l, res[m], l); continue; }
             int q = P->n++, v = q / W, pl = q % W;
             for (int k = 0; k < 7; k++) { P->c[v][k][pl] = B->c[m][k][l]; P->c0[v][k][pl] = B->c0[m][k][l]; }
             P->best[v][pl] = B->best[m][l]; P->deg[v][pl] = B->deg[m][l];
@@ -628,7 +633,7 @@ static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd 
             P->fresh[v][pl] = moving[m][l] ? 0 : -1;
             P->bad[v][pl] = 0; P->cert[v][pl] = 0;
             P->L[v][pl] = B->Lm[m][l]; P->s[v][pl] = B->sc[m][l];
-            P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = Ms[m]; P->pl[q] = l;
+            P->dst[q] = res[m]; P->dl[q] = l; P->pM[q] = B->Ms[m]; P->pl[q] = l;
         }
     }
 }
@@ -637,8 +642,8 @@ static EIG_FN void minre_cp_search(cp_block *B, const vd *const *Ms, int nk, vd 
 static EIG_FN void minre_cp_a(const vd *const *Ms, int nk, const vd *Lm, vd *const *res, cp_pool *P)
 {
     cp_block B;
-    minre_cp_prep(Ms, Lm, &B);
-    minre_cp_search(&B, Ms, nk, res, P);
+    minre_cp_prep(Ms, nk, Lm, &B);
+    minre_cp_search(&B, res, P);
 }
 
 /* min Re eig of nk matrices, every lane finished on return */

@@ -174,8 +174,7 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
         if (cp) {
             /* min Re eig of the general outputs: the reductions and polynomials of
                all NP blocks, then their first searches (charpoly.c, minre_cp_prep
-               and minre_cp_search: each phase's code runs for NP blocks in a row);
-               both loops build the same mp (the pool keeps pointers into out) */
+               and minre_cp_search: each phase's code runs for NP blocks in a row) */
             enum { NG8 = (NGEN + 7) / 8 };
             cp_block CB[NP][NG8 > 0 ? NG8 : 1];
             for (int b = 0; b < NP; b++)
@@ -184,15 +183,14 @@ int taskfn_margins(const double *theta, long n, double *lmin, double *minre, dou
                     const vd *mp[8];
                     vd lg[8];
                     for (int j = 0; j < 8; j++) { int jj = j < ng ? j : 0; mp[j] = out[b] + 36 * GEN[g0 + jj]; lg[j] = lm[b][GEN[g0 + jj]]; }
-                    minre_cp_prep(mp, lg, &CB[b][g0 / 8]);
+                    minre_cp_prep(mp, ng, lg, &CB[b][g0 / 8]);
                 }
             for (int b = 0; b < NP; b++) {
                 for (int g0 = 0; g0 < NGEN; g0 += 8) {
                     int ng = NGEN - g0 < 8 ? NGEN - g0 : 8;
-                    const vd *mp[8];
                     vd *rp[8];
-                    for (int j = 0; j < 8; j++) { int jj = j < ng ? j : 0; mp[j] = out[b] + 36 * GEN[g0 + jj]; rp[j] = &mr[b][GEN[g0 + jj]]; }
-                    minre_cp_search(&CB[b][g0 / 8], mp, ng, rp, &pool);   /* the lanes it leaves are finished by cp_flush below */
+                    for (int j = 0; j < 8; j++) rp[j] = &mr[b][GEN[g0 + (j < ng ? j : 0)]];
+                    minre_cp_search(&CB[b][g0 / 8], rp, &pool);   /* the lanes it leaves are finished by cp_flush below */
                 }
                 /* rank-1 M = u v^T (a point contact, eq. 25-26): its eigenvalues are tr M and five zeros */
                 for (int j = 0; j < NR1; j++) {
